@@ -17,6 +17,7 @@ mod episode;
 mod scalarise;
 mod space;
 mod spec;
+pub mod state;
 mod vector;
 mod weights;
 
@@ -81,6 +82,20 @@ pub trait Env: Send {
             out.is_empty(),
             "env declares step info but does not report it"
         );
+    }
+
+    /// The env's whole dynamic state (including its random generator), for exact resume of a
+    /// training run. `None` if the env cannot save it; then a resumed run resets its envs.
+    fn save_state(&self) -> Option<Vec<u8>> {
+        None
+    }
+
+    /// Restores what [`Env::save_state`] wrote.
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), String> {
+        Err(format!(
+            "environment {} cannot restore a saved state",
+            self.spec().name
+        ))
     }
 }
 

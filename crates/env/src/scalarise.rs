@@ -109,4 +109,12 @@ impl VecEnv for Scalarised {
     fn step_info(&self) -> &[f64] {
         self.inner.step_info()
     }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        self.inner.save_state()
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        self.inner.load_state(bytes)
+    }
 }

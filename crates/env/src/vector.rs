@@ -2,6 +2,7 @@
 
 use rayon::prelude::*;
 
+use crate::state::{StateReader, StateWriter};
 use crate::{Env, EnvError, EnvSpec, Episode};
 
 /// `N` environments stepped in lock-step. After every [`VecEnv::step`], an environment whose
@@ -34,6 +35,20 @@ pub trait VecEnv: Send {
     fn record_step_info(&mut self, on: bool);
     /// `num_envs × spec().step_info.len()` values of the last step, when recording is on.
     fn step_info(&self) -> &[f64];
+
+    /// Everything needed to continue bit for bit after a restart (see [`Env::save_state`]);
+    /// `None` when some environment cannot save its state.
+    fn save_state(&self) -> Option<Vec<u8>> {
+        None
+    }
+
+    /// Restores what [`VecEnv::save_state`] wrote.
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), EnvError> {
+        Err(EnvError::Backend(format!(
+            "{} cannot restore a saved state",
+            self.spec().name
+        )))
+    }
 }
 
 /// The seed environment `index` of a vector env gets when the vector env is reset with `seed`.
@@ -266,5 +281,34 @@ impl VecEnv for NativeVecEnv {
 
     fn step_info(&self) -> &[f64] {
         &self.info[..self.slots.len() * self.spec.step_info.len()]
+    }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.f32s(&self.obs);
+        for slot in &self.slots {
+            w.bytes(&slot.env.save_state()?)
+                .f64s(&slot.returns)
+                .u64(slot.length as u64);
+        }
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        let fail = |e: String| EnvError::Backend(format!("{}: {e}", self.spec.name));
+        let mut r = StateReader::new(bytes);
+        let obs = r.f32s().map_err(fail)?;
+        if obs.len() != self.obs.len() {
+            return Err(fail("saved state is for a different number of envs".into()));
+        }
+        self.obs = obs;
+        for slot in &mut self.slots {
+            let env_bytes = r.bytes().map_err(fail)?;
+            slot.env.load_state(env_bytes).map_err(fail)?;
+            slot.returns = r.f64s().map_err(fail)?;
+            slot.length = r.u64().map_err(fail)? as usize;
+            slot.finished = None;
+        }
+        r.finish().map_err(fail)
     }
 }
