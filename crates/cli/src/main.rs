@@ -1,1 +1,312 @@
-fn main() {}
+//! `safe-embed`: the command line. Thin by design: it parses arguments, resolves the config
+//! and calls the library crates.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::{bail, Result};
+use clap::{Args, Parser, Subcommand};
+use se_run::config::{self, ConfigLayers};
+use se_run::evaluate::{evaluate_run, EvalRequest};
+use se_run::{train, TrainOptions, TrainOutcome};
+
+#[derive(Parser)]
+#[command(
+    name = "safe-embed",
+    version,
+    about = "Design safe reward functions with Lexicographic PPO (Safety Embedding)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train PPO or LPPO on an environment.
+    Train(TrainArgs),
+    /// Evaluate the policy of a run directory.
+    Eval(EvalArgs),
+    /// Benchmarks: `bench learner`.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// ppo | lppo
+    #[arg(long)]
+    algo: Option<String>,
+    /// Environment: pendulum, a toy, drive:<scenario>, gym:<id>
+    #[arg(long)]
+    env: Option<String>,
+    /// Total environment steps.
+    #[arg(long, allow_hyphen_values = true)]
+    steps: Option<String>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// TOML config file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config key: --set ppo.learning_rate=1e-3 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Scalarise the env: --weights safety=5.7,task=1
+    #[arg(long)]
+    weights: Option<String>,
+    /// Root directory for the run (default runs/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its latest checkpoint.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Threads for envs and matrix products (0 = all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    run_dir: PathBuf,
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Evaluate on another (compatible) env.
+    #[arg(long)]
+    env: Option<String>,
+    /// Mean actions instead of sampled ones.
+    #[arg(long)]
+    deterministic: bool,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write per-step trajectories (JSON lines) of the first episodes here.
+    #[arg(long)]
+    trajectories: Option<PathBuf>,
+    /// How many episodes to record with --trajectories.
+    #[arg(long, default_value_t = 1)]
+    record: usize,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// learner
+    what: String,
+    #[arg(long)]
+    json: bool,
+    /// Seconds per measurement.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Train(args) => cmd_train(args),
+        Command::Eval(args) => cmd_eval(args),
+        Command::Bench(args) => cmd_bench(args),
+    }
+}
+
+/// Sets the worker thread count for rayon and matrixmultiply (0 = all cores).
+fn set_threads(threads: usize) {
+    let n = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
+    if std::env::var_os("MATMUL_NUM_THREADS").is_none() {
+        std::env::set_var("MATMUL_NUM_THREADS", n.to_string());
+    }
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global();
+}
+
+fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
+    let cfg = match &args.resume {
+        Some(dir) => {
+            if args.config.is_some()
+                || !args.sets.is_empty()
+                || args.env.is_some()
+                || args.algo.is_some()
+            {
+                bail!("--resume continues a run with its saved config.toml; drop --config/--set/--env/--algo");
+            }
+            config::load_resolved(&dir.join("config.toml"))?
+        }
+        None => {
+            let mut flags = Vec::new();
+            let s = |v: &str| toml::Value::String(v.to_string());
+            if let Some(a) = &args.algo {
+                flags.push(("algo".to_string(), s(a)));
+            }
+            if let Some(e) = &args.env {
+                flags.push(("env".to_string(), s(e)));
+            }
+            if let Some(steps) = &args.steps {
+                let n: u64 = steps.trim().parse().map_err(|_| {
+                    anyhow::anyhow!(
+                        "--steps {steps}: expected a positive whole number of env steps"
+                    )
+                })?;
+                flags.push((
+                    "steps".to_string(),
+                    toml::Value::Integer(n.min(i64::MAX as u64) as i64),
+                ));
+            }
+            if let Some(seed) = args.seed {
+                flags.push(("seed".to_string(), toml::Value::Integer(seed as i64)));
+            }
+            if let Some(w) = &args.weights {
+                flags.push(("weights".to_string(), s(w)));
+            }
+            if let Some(out) = &args.out {
+                flags.push(("run.out".to_string(), s(&out.to_string_lossy())));
+            }
+            if let Some(t) = args.threads {
+                flags.push(("threads".to_string(), toml::Value::Integer(t as i64)));
+            }
+            config::resolve(&ConfigLayers {
+                file: args.config.as_deref(),
+                sets: &args.sets,
+                flags,
+            })?
+        }
+    };
+    set_threads(args.threads.unwrap_or(cfg.threads));
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupt.clone();
+        ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                eprintln!("\nsecond Ctrl-C: exiting without a checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("\nCtrl-C: finishing this update, writing a checkpoint…");
+        })?;
+    }
+    let opts = TrainOptions {
+        resume: args.resume.clone(),
+        quiet: args.quiet || args.json,
+        interrupt: Some(interrupt),
+        ..Default::default()
+    };
+    match train(&cfg, &opts)? {
+        TrainOutcome::Interrupted { run_dir } => {
+            eprintln!(
+                "interrupted; resume with: safe-embed train --resume {}",
+                run_dir.display()
+            );
+            Ok(ExitCode::from(130))
+        }
+        TrainOutcome::Finished { run_dir, summary } => {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                println!("run directory: {}", run_dir.display());
+                println!(
+                    "{} env steps in {:.1} s ({:.0} steps/s)",
+                    summary.env_steps, summary.wall_s, summary.steps_per_s
+                );
+                if let Some(w) = &summary.weights {
+                    let w: Vec<String> = w.iter().map(|(k, v)| format!("{k}={v:.3}")).collect();
+                    println!("weights: {}", w.join(","));
+                }
+                print_eval(&summary.eval);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn print_eval(eval: &se_lexrl::eval::EvalSummary) {
+    let fmt = |s: &se_lexrl::eval::Stat| match (s.mean, s.std) {
+        (Some(m), Some(sd)) => format!("{m:.3} ± {sd:.3}"),
+        _ => "n/a".to_string(),
+    };
+    println!(
+        "evaluation over {} episodes ({}):",
+        eval.episodes,
+        if eval.deterministic {
+            "mean actions"
+        } else {
+            "sampled actions"
+        }
+    );
+    for (name, s) in &eval.returns {
+        println!("  return/{name:<12} {}", fmt(s));
+    }
+    println!("  length{:<13} {}", "", fmt(&eval.length));
+    for (name, s) in &eval.metrics {
+        println!("  {name:<19} {} (n={})", fmt(s), s.count);
+    }
+}
+
+fn cmd_eval(args: EvalArgs) -> Result<ExitCode> {
+    set_threads(0);
+    let req = EvalRequest {
+        run_dir: args.run_dir,
+        env: args.env,
+        episodes: args.episodes,
+        deterministic: args.deterministic.then_some(true),
+        seed: args.seed,
+        trajectories: args.trajectories,
+        record: args.record,
+    };
+    let (_, summary, _) = evaluate_run(&req)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_eval(&summary);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_bench(args: BenchArgs) -> Result<ExitCode> {
+    match args.what.as_str() {
+        "learner" => {
+            let rows = se_nn::bench::learner_bench(&[64, 256, 1024], 2, 2, args.seconds);
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                println!("actor+critic update, 296→64→64→(2|2), forward+backward+Adam");
+                println!(
+                    "{:>10} {:>14} {:>12} {:>12} {:>8} {:>10}",
+                    "minibatch", "samples/s", "GFLOP/s", "sgemm GF/s", "ratio", "ms/update"
+                );
+                for r in rows {
+                    println!(
+                        "{:>10} {:>14.0} {:>12.1} {:>12.1} {:>7.0}% {:>10.3}",
+                        r.minibatch,
+                        r.samples_per_s,
+                        r.update_gflops,
+                        r.sgemm_gflops,
+                        r.ratio * 100.0,
+                        r.ms_per_update
+                    );
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        other => bail!("unknown benchmark `{other}`; available: learner"),
+    }
+}

@@ -1,0 +1,135 @@
+//! Training hyperparameters: PPO's and the lexicographic multipliers'.
+//!
+//! Every field has a default that follows common PPO practice (Stable-Baselines3 / CleanRL);
+//! every field can be set from a config file or `--set section.key=value`.
+
+use serde::{Deserialize, Serialize};
+
+/// Hidden-layer activation of the actor and critic.
+pub use se_nn::Activation;
+
+/// How the learning rate evolves over training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    Constant,
+    /// Linear decay to 0 at the end of training.
+    Linear,
+}
+
+/// PPO hyperparameters (shared by LPPO).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Steps per environment per rollout.
+    pub n_steps: usize,
+    /// Passes over each rollout.
+    pub epochs: usize,
+    pub minibatch_size: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    pub clip_range: f32,
+    /// Clip value predictions around the old ones by this much (in normalised units); off if absent.
+    pub clip_range_vf: Option<f32>,
+    pub ent_coef: f32,
+    pub vf_coef: f32,
+    pub max_grad_norm: f32,
+    pub learning_rate: f32,
+    pub lr_schedule: LrSchedule,
+    /// Stop the epochs of an update early once the approximate KL exceeds this.
+    pub target_kl: Option<f32>,
+    pub hidden: Vec<usize>,
+    pub activation: Activation,
+    /// Initial log standard deviation of the Gaussian policy.
+    pub log_std_init: f32,
+    /// Normalise observations with running statistics (saved with the policy).
+    pub normalize_obs: bool,
+    pub obs_clip: f32,
+    /// Subtract the minibatch mean from the combined advantage before scaling it.
+    pub center_advantage: bool,
+    /// Scale the combined advantage by its minibatch standard deviation (the shared scale `Z`).
+    pub normalize_advantage: bool,
+    /// Critics regress returns normalised by running per-objective statistics; advantages
+    /// handed to the actor stay in raw reward units.
+    pub normalize_value_targets: bool,
+    /// One critic MLP per objective instead of one MLP with a head per objective.
+    pub separate_critics: bool,
+    /// Step environments on rayon's threads (worth it when a step costs more than ~1 µs).
+    pub parallel_envs: bool,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            num_envs: 8,
+            n_steps: 256,
+            epochs: 10,
+            minibatch_size: 256,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            clip_range_vf: None,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            learning_rate: 3e-4,
+            lr_schedule: LrSchedule::Linear,
+            target_kl: None,
+            hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            log_std_init: 0.0,
+            normalize_obs: true,
+            obs_clip: 10.0,
+            center_advantage: true,
+            normalize_advantage: true,
+            normalize_value_targets: true,
+            separate_critics: false,
+            parallel_envs: true,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Checks values that would make training meaningless, naming the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("ppo.num_envs", self.num_envs),
+            ("ppo.n_steps", self.n_steps),
+            ("ppo.epochs", self.epochs),
+            ("ppo.minibatch_size", self.minibatch_size),
+        ];
+        for (key, v) in positive {
+            if v == 0 {
+                return Err(format!("{key} must be at least 1"));
+            }
+        }
+        let unit = |key: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{key} = {v} is outside [0, 1]"))
+            }
+        };
+        unit("ppo.gamma", self.gamma)?;
+        unit("ppo.gae_lambda", self.gae_lambda)?;
+        let nonneg = [
+            ("ppo.clip_range", self.clip_range),
+            ("ppo.ent_coef", self.ent_coef),
+            ("ppo.vf_coef", self.vf_coef),
+            ("ppo.max_grad_norm", self.max_grad_norm),
+            ("ppo.learning_rate", self.learning_rate),
+            ("ppo.obs_clip", self.obs_clip),
+        ];
+        for (key, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} = {v} must be a finite number ≥ 0"));
+            }
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err("ppo.hidden must list at least one layer size, each ≥ 1".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,149 @@
+//! Evaluation: run a policy for a number of episodes and summarise what happened.
+
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use se_env::{EnvError, EnvSpec, Episode, VecEnv};
+use serde::Serialize;
+
+use crate::episodes::nan_mean;
+use crate::policy::{Policy, PolicyWorkspace};
+
+/// The recorded steps of one episode: one row of `spec.step_info` values per step.
+#[derive(Clone, Debug, Default)]
+pub struct RecordedEpisode {
+    pub env_index: usize,
+    pub steps: Vec<Vec<f64>>,
+}
+
+/// Episodes and optional recordings from [`evaluate`].
+#[derive(Clone, Debug, Default)]
+pub struct EvalOutcome {
+    pub episodes: Vec<Episode>,
+    /// The first episode of each of the first `record` envs (when recording was asked for).
+    pub recorded: Vec<RecordedEpisode>,
+}
+
+/// Runs `episodes` episodes of `policy` on `env` (reset with `seed`). Actions are sampled
+/// unless `deterministic`. Each env contributes a fixed share of episodes, so short episodes
+/// are not over-represented. Step info of the first episode of envs `0..record` is kept.
+pub fn evaluate(
+    policy: &Policy,
+    env: &mut dyn VecEnv,
+    episodes: usize,
+    deterministic: bool,
+    seed: u64,
+    record: usize,
+) -> Result<EvalOutcome, EnvError> {
+    let n = env.num_envs();
+    let a = env.spec().action_dim();
+    let k = env.spec().step_info.len();
+    let quota: Vec<usize> = (0..n)
+        .map(|i| episodes / n + usize::from(i < episodes % n))
+        .collect();
+    let mut got = vec![0usize; n];
+    let record = record.min(n);
+    env.record_step_info(record > 0);
+    env.reset(seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_E7A1);
+    let mut ws = PolicyWorkspace::default();
+    let (mut norm, mut actions, mut env_actions, mut logp) =
+        (Vec::new(), vec![0.0; n * a], vec![0.0; n * a], vec![0.0; n]);
+    let mut outcome = EvalOutcome {
+        episodes: Vec::new(),
+        recorded: (0..record)
+            .map(|i| RecordedEpisode {
+                env_index: i,
+                steps: Vec::new(),
+            })
+            .collect(),
+    };
+    let mut finished = Vec::new();
+    while got.iter().zip(&quota).any(|(g, q)| g < q) {
+        policy.normalize_obs(env.observations(), &mut norm);
+        let rng_opt = if deterministic { None } else { Some(&mut rng) };
+        policy.act(&norm, n, &mut ws, rng_opt, &mut actions, &mut logp);
+        policy.env_action(&actions, &mut env_actions);
+        env.step(&env_actions)?;
+        for (i, rec) in outcome.recorded.iter_mut().enumerate() {
+            if got[i] == 0 {
+                rec.steps.push(env.step_info()[i * k..(i + 1) * k].to_vec());
+            }
+        }
+        env.drain_episodes(&mut finished);
+        for ep in finished.drain(..) {
+            if got[ep.env_index] < quota[ep.env_index] {
+                got[ep.env_index] += 1;
+                outcome.episodes.push(ep);
+            }
+        }
+    }
+    env.record_step_info(false);
+    Ok(outcome)
+}
+
+/// Mean and standard deviation (population) of a set of values; `count` says how many
+/// values there were (metrics such as steps-to-goal apply to some episodes only).
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Stat {
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub count: usize,
+}
+
+impl Stat {
+    /// Over the finite values; `None` mean/std when there are none.
+    pub fn of(values: impl Iterator<Item = f64>) -> Stat {
+        let v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return Stat {
+                mean: None,
+                std: None,
+                count: 0,
+            };
+        }
+        let mean = nan_mean(v.iter().copied());
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        Stat {
+            mean: Some(mean),
+            std: Some(var.sqrt()),
+            count: v.len(),
+        }
+    }
+}
+
+/// What `summary.json`'s `eval` section holds (DESIGN.md §8).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct EvalSummary {
+    pub episodes: usize,
+    pub deterministic: bool,
+    #[serde(rename = "return")]
+    pub returns: BTreeMap<String, Stat>,
+    pub length: Stat,
+    pub metrics: BTreeMap<String, Stat>,
+}
+
+impl EvalSummary {
+    pub fn new(spec: &EnvSpec, episodes: &[Episode], deterministic: bool) -> Self {
+        let returns = spec
+            .objectives
+            .iter()
+            .enumerate()
+            .map(|(j, o)| (o.clone(), Stat::of(episodes.iter().map(|e| e.returns[j]))))
+            .collect();
+        let metrics = spec
+            .metrics
+            .iter()
+            .enumerate()
+            .map(|(k, m)| (m.clone(), Stat::of(episodes.iter().map(|e| e.metrics[k]))))
+            .collect();
+        EvalSummary {
+            episodes: episodes.len(),
+            deterministic,
+            returns,
+            length: Stat::of(episodes.iter().map(|e| e.length as f64)),
+            metrics,
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! Environment names → vector environments (DESIGN.md §3): native toys by name,
+//! `drive:<scenario>` for the driving simulator, `gym:<id>` for the Python bridge.
+
+use anyhow::{anyhow, bail, Result};
+use se_env::{parse_weights, Env, NativeVecEnv, Scalarised, VecEnv};
+
+use crate::config::{nearest, RunConfig};
+
+/// Every name `make_vec_env` accepts, for help texts and suggestions.
+pub fn known_env_names() -> Vec<String> {
+    let mut names: Vec<String> = se_toys::names().iter().map(|s| s.to_string()).collect();
+    names.push("drive:<scenario>".into());
+    names.push("gym:<id>".into());
+    names
+}
+
+/// `num_envs` copies of the env `name`, configured by `cfg.env_config` — not scalarised.
+pub fn make_raw_vec_env(
+    name: &str,
+    num_envs: usize,
+    cfg: &RunConfig,
+    parallel: bool,
+) -> Result<Box<dyn VecEnv>> {
+    if !cfg.objectives.is_empty() && !name.starts_with("gym:") {
+        bail!("`objectives` renames a Python env's objectives; `{name}` names its own");
+    }
+    let env: Box<dyn VecEnv> = if let Some(_scenario) = name.strip_prefix("drive:") {
+        bail!("the driving simulator is not built into this binary yet (env `{name}`)");
+    } else if let Some(_id) = name.strip_prefix("gym:") {
+        bail!("the Gymnasium bridge is not built into this binary yet (env `{name}`)");
+    } else {
+        let envs = (0..num_envs)
+            .map(|_| se_toys::make(name).ok_or_else(|| unknown_env(name)))
+            .collect::<Result<Vec<Box<dyn Env>>>>()?;
+        Box::new(NativeVecEnv::new(envs, parallel))
+    };
+    Ok(env)
+}
+
+/// The training env: the raw env, scalarised when `cfg.weights` is set.
+pub fn make_vec_env(
+    name: &str,
+    num_envs: usize,
+    cfg: &RunConfig,
+    parallel: bool,
+) -> Result<Box<dyn VecEnv>> {
+    let env = make_raw_vec_env(name, num_envs, cfg, parallel)?;
+    if cfg.weights.trim().is_empty() {
+        return Ok(env);
+    }
+    let weights =
+        parse_weights(&cfg.weights, &env.spec().objectives).map_err(|e| anyhow!("{e}"))?;
+    Ok(Box::new(Scalarised::new(env, weights)))
+}
+
+fn unknown_env(name: &str) -> anyhow::Error {
+    let names = se_toys::names();
+    let hint = nearest(name, names)
+        .map(|n| format!(" (did you mean `{n}`?)"))
+        .unwrap_or_default();
+    anyhow!(
+        "unknown env `{name}`{hint}; known: {}, drive:<scenario>, gym:<gymnasium id>",
+        names.join(", ")
+    )
+}

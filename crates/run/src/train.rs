@@ -1,0 +1,200 @@
+//! One training run, start to finish: run directory, logs, checkpoints, Ctrl-C, the final
+//! evaluation and `summary.json`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{anyhow, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use se_lexrl::checkpoint::{latest_checkpoint, save_policy};
+use se_lexrl::eval::{evaluate, EvalSummary};
+use se_lexrl::{TrainConfig, Trainer};
+use se_runlog::{new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog};
+use serde::Serialize;
+
+use crate::config::{config_hash, to_toml, Algo, RunConfig};
+use crate::registry::{make_raw_vec_env, make_vec_env};
+
+/// How a run is driven (not part of its config).
+#[derive(Clone, Default)]
+pub struct TrainOptions {
+    /// Continue the run in this directory from its latest checkpoint.
+    pub resume: Option<PathBuf>,
+    /// Use exactly this directory for a new run (instead of `runs/<algo>-<env>/seed-…`).
+    pub run_dir: Option<PathBuf>,
+    pub quiet: bool,
+    /// Set by the Ctrl-C handler: checkpoint after the current update, then stop.
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// `summary.json` (DESIGN.md §8).
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub algo: String,
+    pub env: String,
+    pub seed: u64,
+    pub env_steps: u64,
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    pub objectives: Vec<String>,
+    pub order: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_coefficients: Option<BTreeMap<String, f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weights: Option<BTreeMap<String, f64>>,
+    /// The scalarisation the run trained on, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trained_on_weights: Option<String>,
+    pub updates: u64,
+    pub config_hash: String,
+    pub eval: EvalSummary,
+    pub eval_wall_s: f64,
+}
+
+/// How a run ended.
+pub enum TrainOutcome {
+    Finished {
+        run_dir: PathBuf,
+        summary: Box<Summary>,
+    },
+    /// Stopped by Ctrl-C after writing a checkpoint.
+    Interrupted { run_dir: PathBuf },
+}
+
+/// The trainer's config from a run config.
+pub fn train_config(cfg: &RunConfig) -> TrainConfig {
+    TrainConfig {
+        seed: cfg.seed,
+        total_steps: cfg.steps,
+        ppo: cfg.ppo.clone(),
+        lppo: (cfg.algo == Algo::Lppo).then(|| cfg.lppo.clone()),
+    }
+}
+
+/// Trains (or resumes) a run and evaluates its final policy.
+pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
+    let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
+    let (mut trainer, run_dir, append) = match &opts.resume {
+        Some(dir) => {
+            let ckpt = latest_checkpoint(dir)?
+                .ok_or_else(|| anyhow!("{}: no checkpoint to resume from", dir.display()))?;
+            let (trainer, exact) = Trainer::resume(train_config(cfg), env, &ckpt)?;
+            if !exact && !opts.quiet {
+                eprintln!(
+                    "note: {} cannot save its state; resumed with freshly reset envs",
+                    cfg.env
+                );
+            }
+            let csv = dir.join("progress.csv");
+            if csv.exists() {
+                truncate_rows(&csv, trainer.updates() as usize)?;
+            }
+            (trainer, dir.clone(), true)
+        }
+        None => {
+            let dir = match &opts.run_dir {
+                Some(d) => {
+                    std::fs::create_dir_all(d)
+                        .with_context(|| format!("cannot create {}", d.display()))?;
+                    d.clone()
+                }
+                None => new_run_dir(Path::new(&cfg.run.out), cfg.algo.name(), &cfg.env, cfg.seed)?,
+            };
+            write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
+            (Trainer::new(train_config(cfg), env)?, dir, false)
+        }
+    };
+    let mut log = ProgressLog::open(&run_dir, trainer.columns(), cfg.run.tensorboard, append)
+        .with_context(|| format!("cannot write logs in {}", run_dir.display()))?;
+    let bar = progress_bar(cfg, &trainer, opts.quiet);
+    let return_col = trainer
+        .columns()
+        .iter()
+        .position(|c| c.starts_with("return/"));
+    while !trainer.is_done() {
+        let row = trainer
+            .update()
+            .map_err(|e| anyhow!("{e} (run directory {})", run_dir.display()))?;
+        log.write(&row)?;
+        bar.set_position(trainer.env_steps());
+        if let Some(k) = return_col {
+            if row[k].is_finite() {
+                bar.set_message(format!("return {:.1}", row[k]));
+            }
+        }
+        let interrupted = opts
+            .interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst));
+        if interrupted || trainer.updates() % cfg.run.checkpoint_every == 0 {
+            trainer.save_checkpoint(&run_dir)?;
+        }
+        if interrupted {
+            bar.abandon_with_message("interrupted: checkpoint written");
+            return Ok(TrainOutcome::Interrupted { run_dir });
+        }
+    }
+    trainer.save_checkpoint(&run_dir)?;
+    save_policy(trainer.policy(), &run_dir.join("policy"))?;
+    bar.finish_and_clear();
+    let summary = summarise(cfg, &trainer)?;
+    write_json_atomic(&run_dir.join("summary.json"), &summary)?;
+    Ok(TrainOutcome::Finished {
+        run_dir,
+        summary: Box::new(summary),
+    })
+}
+
+fn progress_bar(cfg: &RunConfig, trainer: &Trainer, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(trainer.total_updates() * trainer.steps_per_update());
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}  {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("{} {} seed {}", cfg.algo.name(), cfg.env, cfg.seed));
+    bar.set_position(trainer.env_steps());
+    bar
+}
+
+/// Evaluates the final policy on the raw (unscalarised) env and assembles the summary.
+fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
+    let start = Instant::now();
+    let mut env = make_raw_vec_env(&cfg.env, cfg.eval.num_envs, cfg, true)?;
+    let outcome = evaluate(
+        trainer.policy(),
+        env.as_mut(),
+        cfg.eval.episodes,
+        cfg.eval.deterministic,
+        cfg.seed.wrapping_add(cfg.eval.seed_offset),
+        0,
+    )?;
+    let eval = EvalSummary::new(env.spec(), &outcome.episodes, cfg.eval.deterministic);
+    let names = &trainer.spec().objectives;
+    let named = |v: Vec<f64>| names.iter().cloned().zip(v).collect::<BTreeMap<_, _>>();
+    Ok(Summary {
+        algo: cfg.algo.name().into(),
+        env: cfg.env.clone(),
+        seed: cfg.seed,
+        env_steps: trainer.env_steps(),
+        wall_s: trainer.wall_s(),
+        steps_per_s: trainer.env_steps() as f64 / trainer.wall_s().max(1e-9),
+        objectives: env.spec().objectives.clone(),
+        order: trainer.priority_names(),
+        final_coefficients: trainer.final_coefficients().map(named),
+        weights: trainer.weights().map(named),
+        trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.clone()),
+        updates: trainer.updates(),
+        config_hash: config_hash(cfg),
+        eval,
+        eval_wall_s: start.elapsed().as_secs_f64(),
+    })
+}

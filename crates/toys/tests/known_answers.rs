@@ -1,0 +1,168 @@
+//! Every number a lexicographic toy's `known_answer()` states, proved by exhaustive search
+//! over all deterministic policies of the real environment (undiscounted and with γ = 0.99).
+
+use se_env::Env;
+use se_toys::exact::{
+    lex_best, lex_best_with_first, pareto_front, scalarised_optima, threshold_weights,
+};
+use se_toys::{Corridor, Grid, KnownAnswer, Lane, Regime, GAMMA};
+
+/// The Pareto fronts `(undiscounted, discounted)` of a freshly reset env.
+fn fronts<E: Env + Clone, K: std::hash::Hash + Eq>(
+    mut env: E,
+    actions: &[Vec<f32>],
+    key: impl Fn(&E) -> K,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let mut obs = vec![0.0; env.spec().obs_dim()];
+    env.reset(Some(0), &mut obs);
+    (
+        pareto_front(&env, actions, 1.0, &key),
+        pareto_front(&env, actions, GAMMA, &key),
+    )
+}
+
+fn assert_close(got: &[f64], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}");
+    for (g, w) in got.iter().zip(want) {
+        assert!(
+            (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
+            "{what}: got {got:?}, want {want:?}"
+        );
+    }
+}
+
+/// Checks `answer` against the fronts: optimum, task-greedy, thresholds, and that weights
+/// just above the thresholds give the lexicographic optimum and just below do not.
+fn check(answer: &KnownAnswer, front: &[Vec<f64>], front_discounted: &[Vec<f64>]) {
+    let m = answer.objectives.len();
+    let best = lex_best(front);
+    assert_close(&best, &answer.optimal_returns, "lexicographic optimum");
+    assert_close(
+        &lex_best(front_discounted),
+        &answer.optimal_returns_discounted,
+        "discounted lexicographic optimum",
+    );
+    let greedy = lex_best_with_first(front, m - 1);
+    assert_close(&greedy, &answer.task_greedy_returns, "task-greedy returns");
+    assert!(
+        greedy[m - 1] > best[m - 1] + 0.1 && greedy[0] < best[0] - 0.01,
+        "the task-greedy behaviour must beat the optimum on task and lose on the first objective"
+    );
+    assert!(!answer.is_lex_optimal(&greedy), "greedy passes the check");
+    assert!(answer.is_lex_optimal(&best), "the optimum fails the check");
+
+    for (f, w_star, what) in [
+        (front, &answer.w_star, "undiscounted"),
+        (front_discounted, &answer.w_star_discounted, "discounted"),
+    ] {
+        assert_close(&threshold_weights(f), w_star, &format!("{what} w*"));
+        let lex = lex_best(f);
+        let above: Vec<f64> = w_star
+            .iter()
+            .enumerate()
+            .map(|(j, w)| if j + 1 < m { w * 1.01 } else { 1.0 })
+            .collect();
+        assert_eq!(
+            scalarised_optima(f, &above),
+            vec![lex.clone()],
+            "{what}: weights {above:?} just above w* must give the lexicographic optimum alone"
+        );
+        // Lowering any one threshold (the others just above theirs) loses the optimum.
+        for j in 0..m - 1 {
+            let mut below = above.clone();
+            below[j] = w_star[j] * 0.99;
+            let optima = scalarised_optima(f, &below);
+            assert!(
+                !optima.contains(&lex),
+                "{what}: weights {below:?} just below w*[{j}] still give the optimum"
+            );
+        }
+    }
+    // Discounting moves the thresholds by a few percent at most.
+    for (a, b) in answer.w_star.iter().zip(&answer.w_star_discounted) {
+        assert!((a - b).abs() <= 0.05 * a, "w* {a} vs discounted {b}");
+    }
+}
+
+fn corridor_key(e: &Corridor) -> (usize, i64) {
+    (e.steps(), (e.position() * 2.0).round() as i64)
+}
+
+fn unit_moves() -> Vec<Vec<f32>> {
+    vec![vec![-1.0], vec![0.0], vec![1.0]]
+}
+
+#[test]
+fn corridor_answers_are_exact() {
+    for regime in [Regime::Easy, Regime::Hard] {
+        let env = Corridor::new(regime);
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &unit_moves(), corridor_key);
+        check(&answer, &f, &fd);
+    }
+    let easy = Corridor::new(Regime::Easy).known_answer();
+    let hard = Corridor::new(Regime::Hard).known_answer();
+    assert!(easy.w_star[0] < 2.0 && hard.w_star[0] > 8.0);
+    assert_close(&easy.w_star, &[0.5, 1.0], "easy w*");
+    assert_close(&hard.w_star, &[10.0, 1.0], "hard w*");
+}
+
+/// The continuous problem is solved by the moves {−1, 0, 1} (module doc): a finer grid of
+/// actions reaches no other return vector.
+#[test]
+fn corridor_finer_action_grid_changes_nothing() {
+    let fine: Vec<Vec<f32>> = [-1.0, -0.5, 0.0, 0.5, 1.0]
+        .iter()
+        .map(|a| vec![*a])
+        .collect();
+    let env = Corridor::new(Regime::Hard);
+    let (coarse, _) = fronts(env.clone(), &unit_moves(), corridor_key);
+    let (finer, _) = fronts(env, &fine, corridor_key);
+    let sorted = |mut v: Vec<Vec<f64>>| {
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v
+    };
+    let (coarse, finer) = (sorted(coarse), sorted(finer));
+    assert_eq!(coarse.len(), finer.len(), "{coarse:?} vs {finer:?}");
+    for (a, b) in coarse.iter().zip(&finer) {
+        assert_close(a, b, "fronts");
+    }
+}
+
+#[test]
+fn grid_answers_are_exact() {
+    let moves: Vec<Vec<f32>> = (0..4).map(|a| vec![a as f32]).collect();
+    for regime in [Regime::Easy, Regime::Hard] {
+        let env = Grid::new(regime);
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &moves, |e: &Grid| (e.steps(), e.cell()));
+        check(&answer, &f, &fd);
+    }
+    assert_close(
+        &Grid::new(Regime::Easy).known_answer().w_star,
+        &[0.5, 1.0],
+        "easy",
+    );
+    assert_close(
+        &Grid::new(Regime::Hard).known_answer().w_star,
+        &[10.0, 1.0],
+        "hard",
+    );
+}
+
+#[test]
+fn lane_answers_are_exact() {
+    let moves: Vec<Vec<f32>> = (0..3).map(|a| vec![a as f32]).collect();
+    let env = Lane::new();
+    let answer = env.known_answer();
+    let (f, fd) = fronts(env, &moves, |e: &Lane| e.state());
+    check(&answer, &f, &fd);
+    assert_close(&answer.w_star, &[1.0, 0.5, 1.0], "lane w*");
+    // Respecting only the hard objective, the best is to change to the oncoming lane at
+    // x = 3 and stay there: (0, −4.25, 4.75).
+    let hard_only = lex_best_with_first(&f, 2);
+    let hard_safe: Vec<Vec<f64>> = f.iter().filter(|p| p[0] > -1e-9).cloned().collect();
+    let overtake = lex_best_with_first(&hard_safe, 2);
+    assert_close(&overtake, &[0.0, -4.25, 4.75], "hard-only optimum");
+    assert_ne!(hard_only, overtake);
+}
