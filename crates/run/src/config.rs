@@ -185,9 +185,9 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
         );
     }
     merge(&mut full, user);
-    let cfg: RunConfig = Value::Table(full)
-        .try_into()
-        .map_err(|e: toml::de::Error| anyhow!("config: {}", e.message().trim()))?;
+    // Deserialise from text so a type error has a position, which names the key.
+    let text = toml::to_string(&full).expect("merged config serialises");
+    let cfg: RunConfig = toml::from_str(&text).map_err(|e| anyhow!("config: {}", key_of_error(&text, &e)))?;
     validate(&cfg)?;
     Ok(cfg)
 }
@@ -356,6 +356,25 @@ fn merge(base: &mut Table, over: Table) {
                 base.insert(k, v);
             }
         }
+    }
+}
+
+/// `` `section.key` = value: message `` for an error at a key/value line of `text`.
+fn key_of_error(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else { return msg };
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let section = text[..line_start]
+        .lines()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix('[').and_then(|l| l.strip_suffix(']')))
+        .map(|s| format!("{s}."))
+        .unwrap_or_default();
+    match line.split_once('=') {
+        Some((key, value)) => format!("`{section}{}` = {}: {msg}", key.trim(), value.trim()),
+        None => msg,
     }
 }
 
