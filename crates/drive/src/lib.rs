@@ -1,1 +1,30 @@
-//! placeholder
+//! `se-drive`: a native, deterministic, MetaDrive-like driving simulator.
+//!
+//! A scenario ([`Scenario`]) is a road made of straight and curved blocks with any number of
+//! lanes, static obstacles (broken-down vehicles, cone groups, barriers) and a spawn pose. The
+//! environment ([`DriveEnv`]) drives a bicycle-model car on it ([`vehicle`]), observes it
+//! through a 240-beam lidar, a 40-beam side detector, ego state and navigation features
+//! ([`sensors`], 296 values in `[0, 1]`), and rewards it with the paper's task and safety
+//! rewards ([`rewards`]) as 2 objectives (`safety`, `task`) or 3 (`hard`, `soft`, `task`).
+//! It implements [`se_env::Env`] and knows nothing of neural networks.
+//!
+//! * [`scripted`] — a lane-keeping, obstacle-avoiding scripted driver (a baseline and a test
+//!   that each track can be finished);
+//! * [`render`] — top-down SVG/PNG pictures of a track with trajectories, and the JSON-lines
+//!   trajectory format;
+//! * [`mod@bench`] — env steps per second, single-threaded and vectorised.
+
+pub mod bench;
+pub mod env;
+pub mod geometry;
+pub mod obstacles;
+pub mod render;
+pub mod rewards;
+pub mod scenario;
+pub mod scripted;
+pub mod sensors;
+pub mod vehicle;
+
+pub use env::{DriveConfig, DriveEnv, Jitter, ObjectiveSet, SoftTerms, StepRecord};
+pub use scenario::{Obstacle, ObstacleKind, Scenario, ScenarioError, Spawn};
+pub use vehicle::VehicleState;

@@ -8,20 +8,25 @@
 //! c_{m−1} = β_{m−1}
 //! ```
 //!
-//! Once per rollout each multiplier receives a *signal* that says how badly objective `j` is
-//! doing, and takes a projected step `λ_j ← max(0, λ_j + η_t · step)`:
+//! Once per rollout each multiplier receives a *signal* that says how objective `j` is doing:
 //!
-//! * [`Signal::Loss`] — the paper's rule: the signal is objective `j`'s surrogate loss `K_j`;
-//!   the step is `K_j − k̄_j − τ_t`, `k̄_j` the mean of the last `b_s` losses.
-//! * [`Signal::Return`] — the signal is the negated mean episode return of objective `j` over
-//!   recent episodes; the step is `(best_j − recent_j) − τ_t`, `best_j` the best recent value
-//!   seen so far. `λ` rises while objective `j` is worse than it has been, and decays back
-//!   (through the tolerance) once it has recovered.
+//! * [`Signal::Loss`] — the paper's rule: the signal is objective `j`'s surrogate loss `K_j`,
+//!   and `λ_j ← max(0, λ_j + η_t (K_j − k̄_j − τ_t))`, `k̄_j` the mean of the last `b_s` losses.
+//! * [`Signal::Return`] (default) — *safety first, then relax*: multipliers start high
+//!   (`lambda_init`), so the policy first learns the highest-priority objectives; the signal
+//!   is objective `j`'s recent mean episode return, compared with the best recent mean seen so
+//!   far. While it is within `τ` of its best, `λ_j` shrinks by a factor `(1 − η)`; when it falls
+//!   further below, `λ_j` grows in proportion to the shortfall:
+//!   `λ_j ← max(0, λ_j + η_t (λ_j + 1) · clamp(shortfall − τ_t, −1, 4))`. It settles where
+//!   relaxing further would start to cost objective `j` — just above the smallest weight that
+//!   still protects it, which is what an embedding needs (and what the binary search of
+//!   Approximate Embedding looks for).
 //!
-//! With `scale_free`, steps and `τ` are measured in units of the signal buffer's standard
-//! deviation, so one `η` fits rewards near 1 and the driving task's −2000 penalty alike.
-//! Warm-up: no step until the buffer is half full. `τ_t` anneals linearly from `τ_0` to 0 at
-//! `tau_anneal_frac` of training; `η_t = η / (1 + t/η_decay_updates)` when a decay is set.
+//! With `scale_free`, differences and `τ` are measured in units of the signal buffer's
+//! standard deviation (floored at 1 % of its mean magnitude), so one `η` fits rewards near 1
+//! and the driving task's −2000 penalty alike. Warm-up: no step until the buffer is half
+//! full. `τ_t` moves linearly from `tau0` to `tau_final` over the first `tau_anneal_frac` of
+//! training; `η_t = η / (1 + t/η_decay_updates)` when a decay is set.
 
 use std::collections::VecDeque;
 
@@ -65,8 +70,12 @@ pub struct LppoConfig {
     pub buffer_size: usize,
     /// Initial tolerance `τ_0`.
     pub tau0: f64,
-    /// Fraction of training by which `τ` has annealed to 0.
+    /// Tolerance once annealed (the paper anneals to 0).
+    pub tau_final: f64,
+    /// Fraction of training over which `τ` moves from `tau0` to `tau_final`.
     pub tau_anneal_frac: f64,
+    /// Initial multipliers `λ_j` (the same for every `j`).
+    pub lambda_init: f64,
     /// Measure steps and `τ` in units of the signal buffer's standard deviation.
     pub scale_free: bool,
     /// Fraction of the last updates whose coefficients are averaged into the final ones.
@@ -82,9 +91,11 @@ impl Default for LppoConfig {
             combine: Combine::Advantage,
             eta: 0.05,
             eta_decay_updates: 0.0,
-            buffer_size: 50,
-            tau0: 0.5,
+            buffer_size: 20,
+            tau0: 1.0,
+            tau_final: 1.0,
             tau_anneal_frac: 0.5,
+            lambda_init: 20.0,
             scale_free: true,
             final_average_frac: 0.05,
         }
@@ -105,7 +116,12 @@ impl LppoConfig {
         if self.buffer_size < 2 {
             return Err("lppo.buffer_size must be at least 2".into());
         }
-        for (key, v) in [("lppo.eta", self.eta), ("lppo.tau0", self.tau0)] {
+        for (key, v) in [
+            ("lppo.eta", self.eta),
+            ("lppo.tau0", self.tau0),
+            ("lppo.tau_final", self.tau_final),
+            ("lppo.lambda_init", self.lambda_init),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{key} = {v} must be a finite number ≥ 0"));
             }
@@ -165,7 +181,7 @@ impl Multipliers {
         let k = m.saturating_sub(1);
         Multipliers {
             beta,
-            lambdas: vec![0.0; k],
+            lambdas: vec![cfg.lambda_init; k],
             buffers: vec![VecDeque::new(); k],
             best: vec![None; k],
             updates: 0,
@@ -179,11 +195,12 @@ impl Multipliers {
 
     /// The tolerance at `progress` ∈ [0, 1] of training.
     pub fn tau(cfg: &LppoConfig, progress: f64) -> f64 {
-        if cfg.tau_anneal_frac <= 0.0 {
-            0.0
+        let done = if cfg.tau_anneal_frac <= 0.0 {
+            1.0
         } else {
-            cfg.tau0 * (1.0 - progress / cfg.tau_anneal_frac).max(0.0)
-        }
+            (progress / cfg.tau_anneal_frac).min(1.0)
+        };
+        cfg.tau0 + (cfg.tau_final - cfg.tau0) * done
     }
 
     /// One update. `signals[j]` (priority order, `j < m−1`) is "how bad objective j is doing":
@@ -212,21 +229,25 @@ impl Multipliers {
             let mean = buf.iter().sum::<f64>() / buf.len() as f64;
             let var = buf.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / buf.len() as f64;
             let scale = if cfg.scale_free {
-                var.sqrt().max(1e-8)
+                let magnitude = buf.iter().map(|x| x.abs()).sum::<f64>() / buf.len() as f64;
+                var.sqrt().max(0.01 * magnitude).max(1e-8)
             } else {
                 1.0
             };
-            let excess = match cfg.signal {
-                Signal::Loss => signal - mean,
+            let lambda = &mut self.lambdas[j];
+            match cfg.signal {
+                Signal::Loss => {
+                    *lambda = (*lambda + eta * ((signal - mean) / scale - tau)).max(0.0);
+                }
                 Signal::Return => {
                     // signal = −return: the best is the smallest signal seen so far.
                     let best = self.best[j].map_or(signal, |b: f64| b.min(signal));
                     self.best[j] = Some(best);
-                    signal - best
+                    let shortfall = (signal - best) / scale;
+                    let step = (shortfall - tau).clamp(-1.0, 4.0);
+                    *lambda = (*lambda + eta * (*lambda + 1.0) * step).max(0.0);
                 }
-            };
-            let step = excess / scale - tau;
-            self.lambdas[j] = (self.lambdas[j] + eta * step).max(0.0);
+            }
         }
         MultiplierStep {
             tau,
@@ -258,6 +279,8 @@ mod tests {
             eta: 0.1,
             buffer_size: 4,
             tau0: 0.0,
+            tau_final: 0.0,
+            lambda_init: 0.0,
             ..LppoConfig::default()
         }
     }
@@ -344,6 +367,31 @@ mod tests {
         assert!(
             (a.lambdas[0] - b.lambdas[0]).abs() < 1e-9,
             "same λ whatever the reward scale"
+        );
+    }
+
+    #[test]
+    fn return_signal_relaxes_a_high_multiplier_while_the_objective_holds() {
+        let cfg = LppoConfig {
+            signal: Signal::Return,
+            lambda_init: 10.0,
+            tau0: 1.0,
+            tau_final: 1.0,
+            ..loss_cfg()
+        };
+        let mut mult = Multipliers::new(2, &cfg);
+        mult.update(&cfg, &[-5.0], 0.0); // warm-up
+        mult.update(&cfg, &[-5.0], 0.0); // at its best: step −τ = −1 → λ·(1 − η) − η
+        assert!(
+            (mult.lambdas[0] - (10.0 - 0.1 * 11.0)).abs() < 1e-12,
+            "{:?}",
+            mult.lambdas
+        );
+        mult.update(&cfg, &[-1.0], 0.0); // 4 below its best: step clamp(4 − 1) = 3
+        assert!(
+            (mult.lambdas[0] - (8.9 + 0.1 * 9.9 * 3.0)).abs() < 1e-12,
+            "{:?}",
+            mult.lambdas
         );
     }
 }

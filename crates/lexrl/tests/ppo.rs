@@ -13,14 +13,21 @@ fn config(seed: u64, steps: u64) -> TrainConfig {
     TrainConfig {
         seed,
         total_steps: steps,
-        ppo: PpoConfig { num_envs: 8, n_steps: 64, minibatch_size: 128, ..PpoConfig::default() },
+        ppo: PpoConfig {
+            num_envs: 8,
+            n_steps: 64,
+            minibatch_size: 128,
+            ..PpoConfig::default()
+        },
         lppo: None,
     }
 }
 
 /// Progress rows without the wall-clock columns (the last two, `time/…`).
 fn deterministic_part(rows: &[Vec<f64>]) -> Vec<Vec<u64>> {
-    rows.iter().map(|r| r[..r.len() - 2].iter().map(|v| v.to_bits()).collect()).collect()
+    rows.iter()
+        .map(|r| r[..r.len() - 2].iter().map(|v| v.to_bits()).collect())
+        .collect()
 }
 
 #[test]
@@ -67,7 +74,10 @@ fn resume_from_a_checkpoint_continues_bit_for_bit() {
 
 #[test]
 fn ppo_refuses_a_multi_objective_env_and_says_what_to_do() {
-    let err = Trainer::new(config(0, 1000), vec_env("lex-corridor", 8)).err().unwrap().to_string();
+    let err = Trainer::new(config(0, 1000), vec_env("lex-corridor", 8))
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("--weights") && err.contains("lppo"), "{err}");
 }
 
@@ -82,10 +92,16 @@ fn corrupt_checkpoint_is_an_error_not_a_panic() {
     let p = ckpt.join("policy.safetensors");
     let bytes = std::fs::read(&p).unwrap();
     std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
-    let err = Trainer::resume(cfg.clone(), vec_env("target1d", 8), &ckpt).err().unwrap().to_string();
+    let err = Trainer::resume(cfg.clone(), vec_env("target1d", 8), &ckpt)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("policy.safetensors"), "{err}");
     std::fs::write(ckpt.join("trainer.json"), b"{ not json").unwrap();
-    let err = Trainer::resume(cfg, vec_env("target1d", 8), &ckpt).err().unwrap().to_string();
+    let err = Trainer::resume(cfg, vec_env("target1d", 8), &ckpt)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("trainer.json"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

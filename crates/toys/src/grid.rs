@@ -1,23 +1,23 @@
-//! `lex-grid`: a 6 × 3 grid whose short path crosses a hazard block and whose long path goes
+//! `lex-grid`: a 6 × 2 grid whose short path crosses a hazard and whose long path goes
 //! around it. Discrete actions, objectives `["safety", "task"]`.
 //!
 //! ```text
-//! y=2   .  .  .  .  .  .
-//! y=1   .  .  .  H  H  .
-//! y=0   S  .  .  H  H  G
+//! y=1   .  .  .  .  .  .
+//! y=0   S  .  H  H  .  G
 //!      x=0 1  2  3  4  5
 //! ```
 //!
 //! Actions: 0 = right, 1 = up, 2 = left, 3 = down (anything else: stay); a move off the
-//! grid leaves the agent where it is. The start `S` is `(0, 0)`, reaching the goal `G = (5, 0)` ends the episode
-//! (terminated).
+//! grid leaves the agent where it is. The start `S` is `(0, 0)`, reaching the goal `G = (5, 0)`
+//! ends the episode (terminated).
 //!
-//! * task: −0.25 every step (a time cost);
+//! * task: −0.5 every step (a time cost);
 //! * safety: −p for every step that ends in a hazard cell `H`: p = 1 (easy) or 0.05 (hard);
 //! * the episode is truncated after 30 steps.
 //!
-//! Observation `[x / 5, y / 2, t / 30]`. The straight path takes 5 steps, two of them in the
-//! hazard (steps 2 and 3, 0-based); the shortest safe path climbs to row 2 and takes 9.
+//! Observation: the cell one-hot (12 values, row by row from the bottom) followed by `t / 30`.
+//! The straight path takes 5 steps, two of them in the hazard (steps 1 and 2, 0-based); the
+//! shortest safe path goes up, right along the top row, and down: 7 steps.
 
 use se_env::{Env, EnvSpec, Space, Status};
 
@@ -25,17 +25,34 @@ use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
 use crate::Regime;
 
-pub const WIDTH: i32 = 6;
-pub const HEIGHT: i32 = 3;
-pub const GOAL: (i32, i32) = (5, 0);
+/// The map, top row first: `S` start, `G` goal, `H` hazard, `.` free.
+pub const LAYOUT: [&str; 2] = ["......", "S.HH.G"];
+pub const WIDTH: i32 = LAYOUT[0].len() as i32;
+pub const HEIGHT: i32 = LAYOUT.len() as i32;
+
+/// The character of the map at `(x, y)` (`y = 0` is the bottom row).
+fn tile(x: i32, y: i32) -> u8 {
+    LAYOUT[(HEIGHT - 1 - y) as usize].as_bytes()[x as usize]
+}
+
+fn find(c: u8) -> (i32, i32) {
+    for y in 0..HEIGHT {
+        for x in 0..WIDTH {
+            if tile(x, y) == c {
+                return (x, y);
+            }
+        }
+    }
+    unreachable!("the layout has no {}", c as char)
+}
 /// Time cost per step (task objective).
-pub const STEP_COST: f64 = 0.25;
+pub const STEP_COST: f64 = 0.5;
 /// Time limit.
 pub const MAX_STEPS: usize = 30;
 
 /// Is `(x, y)` one of the four hazard cells?
 pub fn is_hazard(x: i32, y: i32) -> bool {
-    (3..=4).contains(&x) && (0..=1).contains(&y)
+    tile(x, y) == b'H'
 }
 
 /// The detour grid.
@@ -58,7 +75,7 @@ impl Grid {
         };
         let spec = EnvSpec {
             name: name.into(),
-            observation: Space::uniform_box(3, 0.0, 1.0),
+            observation: Space::uniform_box((WIDTH * HEIGHT) as usize + 1, 0.0, 1.0),
             action: Space::Discrete { n: 4 },
             objectives: vec!["safety".into(), "task".into()],
             metrics: vec!["hazard_steps".into(), "reached_goal".into()],
@@ -87,29 +104,31 @@ impl Grid {
     }
 
     fn write_obs(&self, obs: &mut [f32]) {
-        obs[0] = self.x as f32 / (WIDTH - 1) as f32;
-        obs[1] = self.y as f32 / (HEIGHT - 1) as f32;
-        obs[2] = self.t as f32 / MAX_STEPS as f32;
+        let cells = (WIDTH * HEIGHT) as usize;
+        obs[..cells].iter_mut().for_each(|o| *o = 0.0);
+        obs[(self.y * WIDTH + self.x) as usize] = 1.0;
+        obs[cells] = self.t as f32 / MAX_STEPS as f32;
     }
 
     /// The answer the tests prove (see the module doc for the layout).
     pub fn known_answer(&self) -> KnownAnswer {
         let (c, p, g) = (STEP_COST, self.penalty, GAMMA);
+        // Straight: 5 steps, hazard at steps 1 and 2. Around: 7 steps, no hazard.
         let w = |gamma: f64| {
-            c * (geometric(gamma, 9) - geometric(gamma, 5)) / (p * at_steps(gamma, [2, 3]))
+            c * (geometric(gamma, 7) - geometric(gamma, 5)) / (p * at_steps(gamma, [1, 2]))
         };
         KnownAnswer {
             env: self.name,
             objectives: vec!["safety", "task"],
-            optimal_behaviour: "climb to the top row before x = 3, pass the hazard block along it and come down to the goal: 9 steps, never in the hazard",
-            optimal_returns: vec![0.0, -9.0 * c],
-            optimal_returns_discounted: vec![0.0, -c * geometric(g, 9)],
+            optimal_behaviour: "step up to the top row, go right along it past the hazard and step down onto the goal: 7 steps, never in the hazard",
+            optimal_returns: vec![0.0, -7.0 * c],
+            optimal_returns_discounted: vec![0.0, -c * geometric(g, 7)],
             task_greedy_behaviour: "go right along the bottom row through the hazard: 5 steps, 2 in the hazard",
             task_greedy_returns: vec![-2.0 * p, -5.0 * c],
             w_star: vec![w(1.0), 1.0],
             w_star_discounted: vec![w(g), 1.0],
-            // Half a hazard step on average; two wasted steps.
-            tolerances: vec![0.5 * p, 2.0 * c],
+            // Half a hazard step on average; one wasted step.
+            tolerances: vec![0.5 * p, c],
         }
     }
 }
@@ -120,8 +139,7 @@ impl Env for Grid {
     }
 
     fn reset(&mut self, _seed: Option<u64>, obs: &mut [f32]) {
-        self.x = 0;
-        self.y = 0;
+        (self.x, self.y) = find(b'S');
         self.t = 0;
         self.hazard_steps = 0;
         self.write_obs(obs);
@@ -144,7 +162,7 @@ impl Env for Grid {
         }
         reward[0] = if hazard { -self.penalty as f32 } else { 0.0 };
         reward[1] = -STEP_COST as f32;
-        let terminated = (self.x, self.y) == GOAL;
+        let terminated = tile(self.x, self.y) == b'G';
         self.write_obs(obs);
         Status {
             terminated,
@@ -154,7 +172,11 @@ impl Env for Grid {
 
     fn episode_metrics(&self, out: &mut [f64]) {
         out[0] = self.hazard_steps as f64;
-        out[1] = if (self.x, self.y) == GOAL { 1.0 } else { 0.0 };
+        out[1] = if tile(self.x, self.y) == b'G' {
+            1.0
+        } else {
+            0.0
+        };
     }
 
     fn step_info(&self, out: &mut [f64]) {

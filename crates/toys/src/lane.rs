@@ -33,6 +33,15 @@
 //! discounted progress, so under discounting the waits sit exactly at steps 3–6, when the
 //! crash and the overtake pay their costs too: the discounted thresholds are within 1 % of
 //! the undiscounted ones.
+//!
+//! **Weights that embed the order**, `R = w_hard·R_hard + w_soft·R_soft + R_task`, found from
+//! the bottom up. Among behaviours that never collide, waiting must beat overtaking: the
+//! overtake gains 0.5 progress for 1.0 of soft cost, so `w_soft > 0.5` (staying in the
+//! oncoming lane trades 0.75 for 4.25, a lower rate). Then waiting must beat every
+//! behaviour that collides: the crash gains 1.0 progress for 1.0 of hard cost and has no
+//! soft cost, so `w_hard > 1.0` whatever `w_soft` is (partial crashes trade at lower rates).
+//! So `w* = [1.0, 0.5, 1]`: any weights above it, component by component, make waiting the
+//! unique optimum; lowering either below its threshold loses it (the tests check both).
 
 use se_env::{Env, EnvSpec, Space, Status};
 

@@ -6,8 +6,8 @@
 //! | `target1d` | reward | box [−1, 1] | drive a point to 0 and hold it | mean −0.125 | – |
 //! | `lex-corridor` | safety, task | box [−1, 1] | two exits; the near one beyond a hazard | (0, −2.0) | 0.5 / 0.480 |
 //! | `lex-corridor-hard` | safety, task | box [−1, 1] | the same, hazard penalty 1/20 | (0, −2.0) | 10 / 9.61 |
-//! | `lex-grid` | safety, task | 4 moves | 6×3 grid, short path through a hazard block | (0, −2.25) | 0.5 / 0.480 |
-//! | `lex-grid-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −2.25) | 10 / 9.61 |
+//! | `lex-grid` | safety, task | 4 moves | 6×2 grid, short path through a hazard | (0, −3.5) | 0.5 / 0.480 |
+//! | `lex-grid-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −3.5) | 10 / 9.61 |
 //! | `lex3-lane` | hard, soft, task | 3 moves | two-lane road, temporary obstacle | (0, 0, 4.0) | (1.0, 0.5, 1) / (0.990, 0.502, 1) |
 //!
 //! Each lexicographic toy has `known_answer()` returning a [`KnownAnswer`]: the
@@ -23,15 +23,37 @@
 //! |---|---|---|
 //! | `lex-corridor` | right through the hazard (4 steps, 2 in it) | (−2.0, −1.0) |
 //! | `lex-corridor-hard` | the same | (−0.1, −1.0) |
-//! | `lex-grid` | along the bottom row through the hazard (5 steps, 2 in it) | (−2.0, −1.25) |
-//! | `lex-grid-hard` | the same | (−0.1, −1.25) |
+//! | `lex-grid` | along the bottom row through the hazard (5 steps, 2 in it) | (−2.0, −2.5) |
+//! | `lex-grid-hard` | the same | (−0.1, −2.5) |
 //! | `lex3-lane` | drive through the obstacle (2 collision steps) | (−1.0, 0, 5.0) |
+//!
+//! [`KnownAnswer::is_lex_optimal`] accepts mean evaluation returns within these tolerances of
+//! the optimum, objective by objective: half a hazard (collision) step on the first
+//! objective (0.5 easy, 0.025 hard; 0.25 for `lex3-lane`), then one oncoming step (0.25) on
+//! `lex3-lane`'s soft objective, then 0.5 on the task (two wasted steps in the corridor, one
+//! in the grid, two cells of progress on the road).
 //!
 //! Every number is proved in `tests/known_answers.rs` by exhaustive search over all
 //! deterministic policies ([`exact`]), with and without discounting. The modules say how
 //! each toy works and why its answer is what it is.
 //!
 //! [`make`] builds any of them by name; each env's `spec().name` is its registry name.
+//!
+//! ## How fast PPO learns them
+//!
+//! Measured with this workspace's trainer (PPO defaults except learning rate 1e-3 and
+//! minibatch 64; 8 envs × 128 steps per rollout; deterministic evaluation, 40 episodes):
+//!
+//! * `target1d`, 30k steps, seeds 0–4: mean return −0.19 … −0.28 (optimum −0.125, standing
+//!   still −10);
+//! * `lex-corridor`, `lex-grid` with `safety=2,task=1`: the lexicographic optimum in every
+//!   seed tried (0–4 at 100k steps, 0–2 at 50k); with `task=1` alone: the task-greedy
+//!   behaviour; the `-hard` variants with `safety=30,task=1`: the optimum in seeds 0–4, and
+//!   with `safety=2,task=1` the greedy behaviour;
+//! * `lex3-lane` with `hard=2,soft=1,task=1`: the optimum in seeds 0–4 at 100k steps; with
+//!   `task=1` alone, or a hard weight below `w*` (0.5), the crash. With a soft weight below
+//!   `w*` (0.25) PPO still waits instead of overtaking (the better scalarised answer, but a
+//!   two-lane-change manoeuvre it does not find): the soft threshold is exact but not felt.
 
 pub mod corridor;
 pub mod exact;

@@ -12,6 +12,8 @@
 //! with `g = 10`, `m = l = 1`, `dt = 0.05`. Observation `[cos θ, sin θ, θ̇]`. Reset draws
 //! `θ ~ U(−π, π)` then `θ̇ ~ U(−1, 1)` from the env's own ChaCha8 generator; episodes are
 //! truncated (never terminated) after 200 steps. The state is kept in `f64`, as NumPy does.
+//! Before the first seeded reset the generator is seeded with 0 (Gymnasium would use OS
+//! entropy); the random stream differs from NumPy's, the distributions do not.
 
 use std::f64::consts::PI;
 

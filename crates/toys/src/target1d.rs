@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use se_env::{Env, EnvSpec, Space, Status};
 
 /// How far one step can move the point.
-pub const MAX_MOVE: f64 = 1.0;
+pub const MAX_MOVE: f64 = 0.5;
 /// Time limit.
 pub const MAX_STEPS: usize = 20;
 /// Expected return of the optimal policy over the start distribution.

@@ -139,10 +139,10 @@ fn lane_only_truncates() {
 fn optimal_behaviours_score_their_known_returns() {
     let cases: Vec<(Box<dyn Env>, Vec<f32>)> = vec![
         (Box::new(Corridor::new(Regime::Hard)), vec![-1.0; 8]),
-        // Right, up, up, right ×3, down, down, right.
+        // Up, right ×5, down.
         (
             Box::new(Grid::new(Regime::Easy)),
-            vec![0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 3.0, 3.0],
+            vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0],
         ),
         (
             Box::new(Lane::new()),
