@@ -133,8 +133,10 @@ fn set_threads(threads: usize) {
     } else {
         threads
     };
+    // The learner's matrices (64 wide) are too small for threaded sgemm to pay off: measured
+    // no faster on 2 cores and up to 2× slower under load (crates/nn bench). Envs use rayon.
     if std::env::var_os("MATMUL_NUM_THREADS").is_none() {
-        std::env::set_var("MATMUL_NUM_THREADS", n.to_string());
+        std::env::set_var("MATMUL_NUM_THREADS", "1");
     }
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(n)

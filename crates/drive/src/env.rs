@@ -13,6 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::geometry::RoadPoint;
@@ -494,5 +495,80 @@ impl Env for DriveEnv {
         for (o, v) in out.iter_mut().zip(values) {
             *o = v;
         }
+    }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.bytes(&self.rng.get_seed())
+            .u64(self.rng.get_stream())
+            .u64(self.rng.get_word_pos() as u64)
+            .u64((self.rng.get_word_pos() >> 64) as u64);
+        let c = &self.car;
+        w.f64s(&[c.x, c.y, c.heading, c.speed, c.steering, c.yaw_rate]);
+        let rp = &self.road_point;
+        w.f64(rp.s).f64(rp.t).u64(rp.block as u64);
+        w.f32s(&self.last_action).u64(self.t as u64);
+        let r = &self.record;
+        w.f64s(&[r.r_c, r.r_r, r.r_ms, r.r_speed, r.r_progress, r.r_arrival, r.r_penalty, r.soft]);
+        w.bool(r.crashed).bool(r.out_of_road).bool(r.goal);
+        let st = &self.stats;
+        w.u64(st.steps as u64).f64s(&[st.speed_sum, st.r_r_sum, st.r_c_sum, st.distance]);
+        w.bool(st.crashed).bool(st.out_of_road).bool(st.goal_step.is_some());
+        w.u64(st.goal_step.unwrap_or(0) as u64);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        let seed: [u8; 32] = r.bytes()?.try_into().map_err(|_| "bad generator seed".to_string())?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(r.u64()?);
+        let (lo, hi) = (r.u64()? as u128, r.u64()? as u128);
+        rng.set_word_pos(lo | (hi << 64));
+        self.rng = rng;
+        let c = r.f64s()?;
+        if c.len() != 6 {
+            return Err("bad vehicle state".into());
+        }
+        self.car = VehicleState { x: c[0], y: c[1], heading: c[2], speed: c[3], steering: c[4], yaw_rate: c[5] };
+        self.road_point = RoadPoint { s: r.f64()?, t: r.f64()?, block: r.u64()? as usize };
+        let a = r.f32s()?;
+        self.last_action = [*a.first().ok_or("bad action")?, *a.get(1).ok_or("bad action")?];
+        self.t = r.u64()? as usize;
+        let v = r.f64s()?;
+        if v.len() != 8 {
+            return Err("bad step record".into());
+        }
+        self.record = StepRecord {
+            r_c: v[0],
+            r_r: v[1],
+            r_ms: v[2],
+            r_speed: v[3],
+            r_progress: v[4],
+            r_arrival: v[5],
+            r_penalty: v[6],
+            soft: v[7],
+            crashed: r.bool()?,
+            out_of_road: r.bool()?,
+            goal: r.bool()?,
+        };
+        let steps = r.u64()? as usize;
+        let sums = r.f64s()?;
+        if sums.len() != 4 {
+            return Err("bad episode statistics".into());
+        }
+        let (crashed, out_of_road, has_goal) = (r.bool()?, r.bool()?, r.bool()?);
+        let goal_step = r.u64()? as usize;
+        self.stats = EpisodeStats {
+            steps,
+            speed_sum: sums[0],
+            r_r_sum: sums[1],
+            r_c_sum: sums[2],
+            distance: sums[3],
+            crashed,
+            out_of_road,
+            goal_step: has_goal.then_some(goal_step),
+        };
+        r.finish()
     }
 }

@@ -2,6 +2,9 @@
 //! `drive:<scenario>` for the driving simulator, `gym:<id>` for the Python bridge.
 
 use anyhow::{anyhow, bail, Result};
+use std::sync::Arc;
+
+use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::{parse_weights, Env, NativeVecEnv, Scalarised, VecEnv};
 
 use crate::config::{nearest, RunConfig};
@@ -9,7 +12,7 @@ use crate::config::{nearest, RunConfig};
 /// Every name `make_vec_env` accepts, for help texts and suggestions.
 pub fn known_env_names() -> Vec<String> {
     let mut names: Vec<String> = se_toys::names().iter().map(|s| s.to_string()).collect();
-    names.push("drive:<scenario>".into());
+    names.extend(Scenario::builtin_names().iter().map(|s| format!("drive:{s}")));
     names.push("gym:<id>".into());
     names
 }
@@ -24,8 +27,13 @@ pub fn make_raw_vec_env(
     if !cfg.objectives.is_empty() && !name.starts_with("gym:") {
         bail!("`objectives` renames a Python env's objectives; `{name}` names its own");
     }
-    let env: Box<dyn VecEnv> = if let Some(_scenario) = name.strip_prefix("drive:") {
-        bail!("the driving simulator is not built into this binary yet (env `{name}`)");
+    let env: Box<dyn VecEnv> = if let Some(scenario) = name.strip_prefix("drive:") {
+        let drive_cfg = drive_config(cfg)?;
+        let scenario = Arc::new(Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);
+        let envs = (0..num_envs)
+            .map(|_| Box::new(DriveEnv::new(scenario.clone(), &drive_cfg)) as Box<dyn Env>)
+            .collect();
+        Box::new(NativeVecEnv::new(envs, parallel))
     } else if let Some(_id) = name.strip_prefix("gym:") {
         bail!("the Gymnasium bridge is not built into this binary yet (env `{name}`)");
     } else {
@@ -51,6 +59,13 @@ pub fn make_vec_env(
     let weights =
         parse_weights(&cfg.weights, &env.spec().objectives).map_err(|e| anyhow!("{e}"))?;
     Ok(Box::new(Scalarised::new(env, weights)))
+}
+
+/// The `[env_config]` table read as the driving simulator's settings.
+pub fn drive_config(cfg: &RunConfig) -> Result<DriveConfig> {
+    toml::Value::Table(cfg.env_config.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow!("env_config (drive): {}", e.message().trim()))
 }
 
 fn unknown_env(name: &str) -> anyhow::Error {

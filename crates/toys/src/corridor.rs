@@ -25,6 +25,7 @@
 //! `{−1, 0, 1}`, which the tests enumerate exhaustively.
 
 use se_env::{Env, EnvSpec, Space, Status};
+use se_env::state::{StateReader, StateWriter};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -133,6 +134,21 @@ impl Corridor {
 }
 
 impl Env for Corridor {
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.f64(self.x).u64(self.t as u64).u64(self.hazard_steps as u64).bool(self.far_exit);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        self.x = r.f64()?;
+        self.t = r.u64()? as usize;
+        self.hazard_steps = r.u64()? as usize;
+        self.far_exit = r.bool()?;
+        r.finish()
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -20,6 +20,7 @@
 //! shortest safe path goes up, right along the top row, and down: 7 steps.
 
 use se_env::{Env, EnvSpec, Space, Status};
+use se_env::state::{StateReader, StateWriter};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -134,6 +135,21 @@ impl Grid {
 }
 
 impl Env for Grid {
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.u64(self.x as u64).u64(self.y as u64).u64(self.t as u64).u64(self.hazard_steps as u64);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        self.x = r.u64()? as i32;
+        self.y = r.u64()? as i32;
+        self.t = r.u64()? as usize;
+        self.hazard_steps = r.u64()? as usize;
+        r.finish()
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -44,6 +44,7 @@
 //! unique optimum; lowering either below its threshold loses it (the tests check both).
 
 use se_env::{Env, EnvSpec, Space, Status};
+use se_env::state::{StateReader, StateWriter};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -159,6 +160,23 @@ impl Default for Lane {
 }
 
 impl Env for Lane {
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.u64(self.x as u64).u64(self.lane as u64).u64(self.t as u64);
+        w.u64(self.collision_steps as u64).u64(self.oncoming_steps as u64);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        self.x = r.u64()? as i32;
+        self.lane = r.u64()? as i32;
+        self.t = r.u64()? as usize;
+        self.collision_steps = r.u64()? as usize;
+        self.oncoming_steps = r.u64()? as usize;
+        r.finish()
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

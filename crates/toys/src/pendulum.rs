@@ -20,6 +20,8 @@ use std::f64::consts::PI;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use se_env::{Env, EnvSpec, Space, Status};
+use se_env::state::{StateReader, StateWriter};
+use crate::snapshot::{read_rng, write_rng};
 
 /// Largest angular velocity (rad/s); the velocity is clipped to `±MAX_SPEED`.
 pub const MAX_SPEED: f64 = 8.0;
@@ -107,6 +109,22 @@ impl Default for Pendulum {
 }
 
 impl Env for Pendulum {
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.f64(self.theta).f64(self.theta_dot).u64(self.steps as u64);
+        write_rng(&mut w, &self.rng);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        self.theta = r.f64()?;
+        self.theta_dot = r.f64()?;
+        self.steps = r.u64()? as usize;
+        self.rng = read_rng(&mut r)?;
+        r.finish()
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

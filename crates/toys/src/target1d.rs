@@ -14,6 +14,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use se_env::{Env, EnvSpec, Space, Status};
+use se_env::state::{StateReader, StateWriter};
+use crate::snapshot::{read_rng, write_rng};
 
 /// How far one step can move the point.
 pub const MAX_MOVE: f64 = 0.5;
@@ -75,6 +77,21 @@ impl Default for Target1d {
 }
 
 impl Env for Target1d {
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new();
+        w.f64(self.x).u64(self.t as u64);
+        write_rng(&mut w, &self.rng);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = StateReader::new(bytes);
+        self.x = r.f64()?;
+        self.t = r.u64()? as usize;
+        self.rng = read_rng(&mut r)?;
+        r.finish()
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

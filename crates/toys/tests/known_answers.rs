@@ -166,3 +166,39 @@ fn lane_answers_are_exact() {
     assert_close(&overtake, &[0.0, -4.25, 4.75], "hard-only optimum");
     assert_ne!(hard_only, overtake);
 }
+
+#[test]
+fn every_toy_restores_a_saved_state_exactly() {
+    for name in se_toys::names() {
+        let mut env = se_toys::make(name).unwrap();
+        let spec = env.spec().clone();
+        let (d, m, a) = (spec.obs_dim(), spec.num_objectives(), spec.action_dim());
+        let action = |k: usize| -> Vec<f32> {
+            match spec.action {
+                se_env::Space::Discrete { n } => vec![(k % n) as f32; a],
+                _ => vec![((k * 7) % 5) as f32 / 2.0 - 1.0; a],
+            }
+        };
+        let (mut obs, mut rew) = (vec![0.0; d], vec![0.0; m]);
+        env.reset(Some(3), &mut obs);
+        for k in 0..3 {
+            env.step(&action(k), &mut obs, &mut rew);
+        }
+        let saved = env.save_state().unwrap_or_else(|| panic!("{name} saves its state"));
+        let mut copy = se_toys::make(name).unwrap();
+        let mut obs2 = vec![0.0; d];
+        copy.reset(Some(77), &mut obs2);
+        copy.load_state(&saved).unwrap();
+        for k in 3..300 {
+            let (mut r1, mut r2) = (vec![0.0; m], vec![0.0; m]);
+            let s1 = env.step(&action(k), &mut obs, &mut r1);
+            let s2 = copy.step(&action(k), &mut obs2, &mut r2);
+            assert_eq!((s1, &obs, &r1), (s2, &obs2, &r2), "{name} diverged at step {k}");
+            if s1.done() {
+                env.reset(None, &mut obs);
+                copy.reset(None, &mut obs2);
+                assert_eq!(obs, obs2, "{name}: reset after restore");
+            }
+        }
+    }
+}
