@@ -29,8 +29,26 @@ enum Command {
     Train(TrainArgs),
     /// Evaluate the policy of a run directory.
     Eval(EvalArgs),
-    /// Benchmarks: `bench learner`.
+    /// Benchmarks: `bench learner`, `bench env --env drive:turns`.
     Bench(BenchArgs),
+    /// Draw a driving scenario top-down, with trajectories.
+    Render(RenderArgs),
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Built-in scenario name (turns, turns-wide) or a scenario TOML file.
+    #[arg(long)]
+    scenario: String,
+    /// Trajectory files (JSON lines, as written by `eval --trajectories`); repeatable.
+    #[arg(long = "trajectory")]
+    trajectories: Vec<PathBuf>,
+    /// Also draw the scripted driver's trajectory.
+    #[arg(long)]
+    scripted: bool,
+    /// Output picture: .svg or .png.
+    #[arg(short = 'o', long)]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -97,8 +115,14 @@ struct EvalArgs {
 
 #[derive(Args)]
 struct BenchArgs {
-    /// learner
+    /// learner | env
     what: String,
+    /// The env for `bench env`.
+    #[arg(long, default_value = "drive:turns")]
+    env: String,
+    /// Threads for the vector-env measurement of `bench env`.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
     #[arg(long)]
     json: bool,
     /// Seconds per measurement.
@@ -123,6 +147,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Train(args) => cmd_train(args),
         Command::Eval(args) => cmd_eval(args),
         Command::Bench(args) => cmd_bench(args),
+        Command::Render(args) => cmd_render(args),
     }
 }
 
@@ -309,6 +334,60 @@ fn cmd_bench(args: BenchArgs) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        other => bail!("unknown benchmark `{other}`; available: learner"),
+        "env" => {
+            let Some(scenario) = args.env.strip_prefix("drive:") else {
+                bail!("bench env measures the driving simulator: --env drive:<scenario>");
+            };
+            let scenario = se_drive::Scenario::load(scenario)?;
+            let report = se_drive::bench::bench_env(
+                &scenario,
+                &se_drive::DriveConfig::default(),
+                args.threads,
+                args.seconds,
+            );
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "{} (observation {} values), {:.1} s per measurement",
+                    report.env, report.obs_dim, report.seconds_each
+                );
+                println!(
+                    "  1 thread, random actions:   {:>12.0} steps/s",
+                    report.single_thread_random_steps_per_s
+                );
+                println!(
+                    "  1 thread, scripted driver:  {:>12.0} steps/s",
+                    report.single_thread_scripted_steps_per_s
+                );
+                println!(
+                    "  {} envs on {} threads:      {:>12.0} steps/s",
+                    report.vec_num_envs, report.vec_threads, report.vec_steps_per_s
+                );
+                println!(
+                    "  vs MetaDrive's ~700-1100 steps/s per core headless: {:.0}x (scripted, 1 thread)",
+                    report.single_thread_scripted_steps_per_s / 900.0
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        other => bail!("unknown benchmark `{other}`; available: learner, env"),
     }
+}
+
+fn cmd_render(args: RenderArgs) -> Result<ExitCode> {
+    let scenario = std::sync::Arc::new(se_drive::Scenario::load(&args.scenario)?);
+    let mut trajectories = Vec::new();
+    if args.scripted {
+        let (mut t, _) =
+            se_drive::scripted::drive_episode(&scenario, &se_drive::DriveConfig::default(), 0);
+        t.label = "scripted driver".into();
+        trajectories.push(t);
+    }
+    for file in &args.trajectories {
+        trajectories.extend(se_drive::render::read_trajectory_jsonl(file)?);
+    }
+    se_drive::render::render(&scenario, &trajectories, &args.output)?;
+    println!("wrote {}", args.output.display());
+    Ok(ExitCode::SUCCESS)
 }

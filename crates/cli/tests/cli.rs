@@ -22,32 +22,75 @@ fn stderr(out: &Output) -> String {
 
 /// Runs `train` with extra args; returns the output.
 fn train(args: &[&str]) -> Output {
-    bin().arg("train").args(args).arg("--quiet").output().unwrap()
+    bin()
+        .arg("train")
+        .args(args)
+        .arg("--quiet")
+        .output()
+        .unwrap()
 }
 
 fn assert_clean_error(out: &Output, needle: &str) {
     let err = stderr(out);
-    assert!(!out.status.success(), "expected failure, got success; stderr: {err}");
-    assert!(!err.contains("panicked"), "panic instead of an error: {err}");
-    assert_eq!(err.trim().lines().count(), 1, "one-line error expected: {err}");
-    assert!(err.contains(needle), "error should mention `{needle}`: {err}");
+    assert!(
+        !out.status.success(),
+        "expected failure, got success; stderr: {err}"
+    );
+    assert!(
+        !err.contains("panicked"),
+        "panic instead of an error: {err}"
+    );
+    assert_eq!(
+        err.trim().lines().count(),
+        1,
+        "one-line error expected: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "error should mention `{needle}`: {err}"
+    );
 }
 
 #[test]
 fn bad_input_gets_one_line_errors() {
     let dir = temp_dir("bad");
     let out = dir.to_str().unwrap();
-    assert_clean_error(&train(&["--env", "pendulm", "--out", out]), "did you mean `pendulum`");
-    assert_clean_error(&train(&["--set", "ppo.learning_rat=1e-3", "--out", out]), "ppo.learning_rate");
+    assert_clean_error(
+        &train(&["--env", "pendulm", "--out", out]),
+        "did you mean `pendulum`",
+    );
+    assert_clean_error(
+        &train(&["--set", "ppo.learning_rat=1e-3", "--out", out]),
+        "ppo.learning_rate",
+    );
     assert_clean_error(&train(&["--set", "ppo.gamma=\"x\"", "--out", out]), "gamma");
     assert_clean_error(&train(&["--steps", "-5", "--out", out]), "--steps");
     assert_clean_error(&train(&["--steps", "0", "--out", out]), "steps");
-    assert_clean_error(&train(&["--env", "lex-corridor", "--out", out]), "--weights");
-    assert_clean_error(&train(&["--env", "lex-corridor", "--weights", "speed=1", "--out", out]), "speed");
+    assert_clean_error(
+        &train(&["--env", "lex-corridor", "--out", out]),
+        "--weights",
+    );
+    assert_clean_error(
+        &train(&[
+            "--env",
+            "lex-corridor",
+            "--weights",
+            "speed=1",
+            "--out",
+            out,
+        ]),
+        "speed",
+    );
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, "seed = 1\n[ppo]\ngama = 0.9\n").unwrap();
-    assert_clean_error(&train(&["--config", cfg.to_str().unwrap(), "--out", out]), "ppo.gamma");
-    assert_clean_error(&train(&["--resume", dir.join("nothing").to_str().unwrap()]), "config.toml");
+    assert_clean_error(
+        &train(&["--config", cfg.to_str().unwrap(), "--out", out]),
+        "ppo.gamma",
+    );
+    assert_clean_error(
+        &train(&["--resume", dir.join("nothing").to_str().unwrap()]),
+        "config.toml",
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -56,7 +99,9 @@ fn csv_without_time(path: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| !header[i].starts_with("time/")).collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !header[i].starts_with("time/"))
+        .collect();
     text.lines()
         .map(|l| {
             let cells: Vec<&str> = l.split(',').collect();
@@ -67,8 +112,18 @@ fn csv_without_time(path: &Path) -> Vec<String> {
 
 fn run_dir_of(root: &Path) -> PathBuf {
     // runs/<algo>-<env>/seed-<s>-<stamp>
-    let algo_env = std::fs::read_dir(root).unwrap().next().unwrap().unwrap().path();
-    std::fs::read_dir(algo_env).unwrap().next().unwrap().unwrap().path()
+    let algo_env = std::fs::read_dir(root)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    std::fs::read_dir(algo_env)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path()
 }
 
 #[test]
@@ -77,8 +132,18 @@ fn same_seed_gives_identical_progress_with_one_or_two_threads() {
     for threads in ["1", "2"] {
         let dir = temp_dir(&format!("det{threads}"));
         let out = train(&[
-            "--env", "pendulum", "--steps", "16384", "--seed", "5", "--threads", threads,
-            "--set", "ppo.parallel_envs=true", "--out", dir.to_str().unwrap(),
+            "--env",
+            "pendulum",
+            "--steps",
+            "16384",
+            "--seed",
+            "5",
+            "--threads",
+            threads,
+            "--set",
+            "ppo.parallel_envs=true",
+            "--out",
+            dir.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{}", stderr(&out));
         csvs.push(csv_without_time(&run_dir_of(&dir).join("progress.csv")));
@@ -92,9 +157,18 @@ fn same_seed_gives_identical_progress_with_one_or_two_threads() {
 fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
     let args = |out: &Path| {
         vec![
-            "train".to_string(), "--env".into(), "pendulum".into(), "--steps".into(), "163840".into(),
-            "--seed".into(), "2".into(), "--quiet".into(), "--out".into(), out.to_string_lossy().into_owned(),
-            "--set".into(), "run.tensorboard=false".into(),
+            "train".to_string(),
+            "--env".into(),
+            "pendulum".into(),
+            "--steps".into(),
+            "163840".into(),
+            "--seed".into(),
+            "2".into(),
+            "--quiet".into(),
+            "--out".into(),
+            out.to_string_lossy().into_owned(),
+            "--set".into(),
+            "run.tensorboard=false".into(),
         ]
     };
     // The uninterrupted reference.
@@ -105,7 +179,12 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
 
     // Interrupt a second run once it has written a few rows.
     let part = temp_dir("part");
-    let mut child = bin().args(args(&part)).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = bin()
+        .args(args(&part))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let start = Instant::now();
     loop {
         std::thread::sleep(Duration::from_millis(20));
@@ -118,9 +197,15 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
         if rows >= 4 {
             break;
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "run never produced rows");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "run never produced rows"
+        );
     }
-    Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
     let run_dir = run_dir_of(&part);
@@ -128,7 +213,10 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
     let rows_before = csv_without_time(&run_dir.join("progress.csv")).len();
     assert!(rows_before < reference.len(), "interrupted before the end");
 
-    let resumed = bin().args(["train", "--quiet", "--resume", run_dir.to_str().unwrap()]).output().unwrap();
+    let resumed = bin()
+        .args(["train", "--quiet", "--resume", run_dir.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(resumed.status.success(), "{}", stderr(&resumed));
     assert_eq!(csv_without_time(&run_dir.join("progress.csv")), reference);
     assert!(run_dir.join("summary.json").exists());
@@ -139,15 +227,35 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
 #[test]
 fn eval_reads_a_run_directory_and_prints_json() {
     let dir = temp_dir("eval");
-    let out = train(&["--env", "target1d", "--steps", "4096", "--out", dir.to_str().unwrap()]);
+    let out = train(&[
+        "--env",
+        "target1d",
+        "--steps",
+        "4096",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let run = run_dir_of(&dir);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    for key in ["algo", "env", "seed", "env_steps", "wall_s", "steps_per_s", "objectives", "order", "eval"] {
+    for key in [
+        "algo",
+        "env",
+        "seed",
+        "env_steps",
+        "wall_s",
+        "steps_per_s",
+        "objectives",
+        "order",
+        "eval",
+    ] {
         assert!(summary.get(key).is_some(), "summary.json lacks `{key}`");
     }
-    let out = bin().args(["eval", run.to_str().unwrap(), "--episodes", "7", "--json"]).output().unwrap();
+    let out = bin()
+        .args(["eval", run.to_str().unwrap(), "--episodes", "7", "--json"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(eval["episodes"], 7);
