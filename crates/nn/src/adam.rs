@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::NnError;
+use crate::kernels::{adam_update, AdamCoefficients};
 use crate::mlp::fetch;
 use crate::TensorMap;
 
@@ -58,19 +59,20 @@ impl Adam {
         let t = self.steps as f64;
         let correction1 = 1.0 - (self.beta1 as f64).powf(t);
         let correction2 = 1.0 - (self.beta2 as f64).powf(t);
-        let step_size = (lr as f64 / correction1) as f32;
-        let inv_sqrt_correction2 = (1.0 / correction2.sqrt()) as f32;
-        let (beta1, beta2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(self.first_moment.iter_mut())
-            .zip(self.second_moment.iter_mut())
-        {
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *p -= step_size * *m / (v.sqrt() * inv_sqrt_correction2 + eps);
-        }
+        let coefficients = AdamCoefficients {
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.eps,
+            step_size: (lr as f64 / correction1) as f32,
+            inv_sqrt_correction2: (1.0 / correction2.sqrt()) as f32,
+        };
+        adam_update(
+            params,
+            grads,
+            &mut self.first_moment,
+            &mut self.second_moment,
+            &coefficients,
+        );
     }
 
     /// The state as named tensors: `{prefix}m`, `{prefix}v` (`[num_params]`) and `{prefix}step`

@@ -348,3 +348,32 @@ pub fn learner_bench(
     }
     rows
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gemm_list_counts_the_flops_of_one_update() {
+        // 296→64→2 on 10 rows: layer 0 forward + dW, layer 1 forward + dW + dX.
+        let shapes = mlp_gemms(&[296, 64, 2], 10);
+        assert_eq!(shapes.len(), 5);
+        let flops: f64 = shapes.iter().map(GemmShape::flops).sum();
+        assert_eq!(flops, 2.0 * 10.0 * (2.0 * 296.0 * 64.0 + 3.0 * 64.0 * 2.0));
+    }
+
+    #[test]
+    fn bench_produces_consistent_rows() {
+        let rows = learner_bench(&[8, 16], 2, 3, 0.01);
+        assert_eq!(
+            rows.iter().map(|r| r.minibatch).collect::<Vec<_>>(),
+            vec![8, 16]
+        );
+        for row in &rows {
+            assert!(row.samples_per_s > 0.0 && row.update_gflops > 0.0 && row.sgemm_gflops > 0.0);
+            let ms_from_rate = 1e3 * row.minibatch as f64 / row.samples_per_s;
+            assert!((ms_from_rate - row.ms_per_update).abs() < 1e-9 * row.ms_per_update.max(1.0));
+            assert!((row.ratio - row.update_gflops / row.sgemm_gflops).abs() < 1e-12);
+        }
+    }
+}

@@ -58,7 +58,6 @@ pub fn gaussian_log_prob_backward(
         d,
         "gaussian_log_prob_backward: grad_log_std length"
     );
-    let inv_var: Vec<f32> = log_std.iter().map(|ls| (-2.0 * ls).exp()).collect();
     for (((m, a), g), gm) in mean
         .chunks_exact(d)
         .zip(actions.chunks_exact(d))
@@ -67,9 +66,10 @@ pub fn gaussian_log_prob_backward(
     {
         for i in 0..d {
             let diff = a[i] - m[i];
+            let inv_var = (-2.0 * log_std[i]).exp();
             // d logp / d mean = (a − μ)/σ²;  d logp / d log σ = ((a − μ)/σ)² − 1.
-            gm[i] = g * diff * inv_var[i];
-            grad_log_std[i] += g * (diff * diff * inv_var[i] - 1.0);
+            gm[i] = g * diff * inv_var;
+            grad_log_std[i] += g * (diff * diff * inv_var - 1.0);
         }
     }
 }
@@ -114,13 +114,7 @@ pub fn categorical_entropy(logits: &[f32], n: usize, out: &mut [f32]) {
     check_categorical("categorical_entropy", logits, n, out.len());
     for (row, o) in logits.chunks_exact(n).zip(out.iter_mut()) {
         let lse = log_sum_exp(row);
-        *o = -row
-            .iter()
-            .map(|z| {
-                let log_p = z - lse;
-                log_p.exp() * log_p
-            })
-            .sum::<f32>();
+        *o = -row.iter().map(|z| p_log_p(z - lse)).sum::<f32>();
     }
 }
 
@@ -159,12 +153,14 @@ pub fn categorical_backward(
     {
         let index = action_index(actions[b], n);
         let lse = log_sum_exp(row);
-        let entropy: f32 = -row.iter().map(|z| (z - lse).exp() * (z - lse)).sum::<f32>();
+        let entropy: f32 = -row.iter().map(|z| p_log_p(z - lse)).sum::<f32>();
         for (k, (z, g)) in row.iter().zip(grad_row.iter_mut()).enumerate() {
             let log_p = z - lse;
             let p = log_p.exp();
             let indicator = if k == index { 1.0 } else { 0.0 };
-            *g = grad_logp[b] * (indicator - p) - grad_entropy[b] * p * (log_p + entropy);
+            // p·(log p + H) → 0 as p → 0 (a −∞ logit), written out so it is 0, not NaN.
+            let entropy_term = if p > 0.0 { p * (log_p + entropy) } else { 0.0 };
+            *g = grad_logp[b] * (indicator - p) - grad_entropy[b] * entropy_term;
         }
     }
 }
@@ -200,6 +196,16 @@ pub fn categorical_argmax(logits: &[f32], n: usize, out: &mut [f32]) {
             }
         }
         *o = best as f32;
+    }
+}
+
+/// `p·log p` from `log p`, with its limit 0 at `p = 0` (a logit of −∞) instead of NaN.
+fn p_log_p(log_p: f32) -> f32 {
+    let p = log_p.exp();
+    if p > 0.0 {
+        p * log_p
+    } else {
+        0.0
     }
 }
 

@@ -6,6 +6,7 @@
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
@@ -111,7 +112,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
-/// `dir/.name.tmp-<pid>` next to `path`.
+/// `dir/.name.tmp-<pid>-<n>` next to `path`, `n` counting writes within this process, so
+/// concurrent writers (threads or processes) never share a temporary file.
 fn temporary_path(path: &Path) -> std::io::Result<PathBuf> {
     let name = path.file_name().ok_or_else(|| {
         std::io::Error::new(
@@ -121,6 +123,8 @@ fn temporary_path(path: &Path) -> std::io::Result<PathBuf> {
     })?;
     let mut temporary_name = std::ffi::OsString::from(".");
     temporary_name.push(name);
-    temporary_name.push(format!(".tmp-{}", std::process::id()));
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
+    temporary_name.push(format!(".tmp-{}-{n}", std::process::id()));
     Ok(path.with_file_name(temporary_name))
 }

@@ -7,7 +7,21 @@
 //! * [`Adam`], [`clip_grad_norm`] — the optimiser and global gradient-norm clipping.
 //! * [`RunningNorm`] — running mean/variance observation normaliser.
 //! * [`io`] — atomic safetensors save/load of named f32 tensors.
-//! * [`bench`] — the learner benchmark (update rate against raw sgemm rate).
+//! * [`bench`](mod@bench) — the learner benchmark (update rate against raw sgemm rate).
+//!
+//! Determinism: every result is a pure function of the inputs. `matrixmultiply` splits work
+//! across threads only along the rows and columns of the output, never along the summed
+//! dimension, so the summation order of each output element, and hence every bit of the result,
+//! is the same whatever `MATMUL_NUM_THREADS` says (a test checks repeat runs; 1–4 threads were
+//! checked to agree bit for bit). The elementwise loops are compiled for AVX2+FMA and for the
+//! baseline target and chosen at run time; the two builds are bit-identical too.
+//!
+//! Threads: `matrixmultiply` reads `MATMUL_NUM_THREADS` once per process (default: the number of
+//! physical cores). At the learner's sizes (hidden width 64, minibatches of a few hundred rows)
+//! one thread was as fast as or faster than two on the 2-core development machine (measured
+//! while it was shared with other jobs, so two threads may do better on an idle one); binaries
+//! should set `MATMUL_NUM_THREADS=1` unless the user chose otherwise, and use the second core at
+//! a coarser grain (e.g. actor and critic passes in parallel).
 
 mod activation;
 mod adam;
@@ -18,6 +32,7 @@ mod error;
 mod gemm;
 mod init;
 pub mod io;
+mod kernels;
 mod mlp;
 mod norm;
 mod random;

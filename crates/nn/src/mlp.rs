@@ -14,6 +14,7 @@ use crate::activation::Activation;
 use crate::error::NnError;
 use crate::gemm::{sgemm, MatRef};
 use crate::init::orthogonal;
+use crate::kernels;
 use crate::TensorMap;
 
 /// Where one dense layer lives inside the flat parameter buffer.
@@ -171,11 +172,11 @@ impl Mlp {
             );
             let bias = &self.params[slot.bias..slot.end()];
             if index == last {
-                add_bias(output, bias);
+                kernels::add_bias(output, bias);
             } else {
                 match self.activation {
-                    Activation::Tanh => add_bias_then(output, bias, crate::activation::fast_tanh),
-                    Activation::Relu => add_bias_then(output, bias, |v| v.max(0.0)),
+                    Activation::Tanh => kernels::add_bias_tanh(output, bias),
+                    Activation::Relu => kernels::add_bias_relu(output, bias),
                 }
             }
         }
@@ -228,11 +229,7 @@ impl Mlp {
                 1.0,
                 grad_weight,
             );
-            for row in current.chunks_exact(slot.fan_out) {
-                for (g, d) in grad_bias.iter_mut().zip(row) {
-                    *g += d;
-                }
-            }
+            kernels::add_column_sums(current, grad_bias);
             if index == 0 {
                 break;
             }
@@ -250,18 +247,8 @@ impl Mlp {
                 next,
             );
             match self.activation {
-                Activation::Tanh => {
-                    for (d, y) in next.iter_mut().zip(input) {
-                        *d *= 1.0 - y * y;
-                    }
-                }
-                Activation::Relu => {
-                    for (d, y) in next.iter_mut().zip(input) {
-                        if *y <= 0.0 {
-                            *d = 0.0;
-                        }
-                    }
-                }
+                Activation::Tanh => kernels::times_tanh_derivative(next, input),
+                Activation::Relu => kernels::times_relu_derivative(next, input),
             }
             std::mem::swap(current, next);
         }
@@ -345,25 +332,6 @@ pub(crate) fn fetch<'t>(
         });
     }
     Ok(data)
-}
-
-/// Adds `bias` to every row of `rows` (row length = `bias.len()`).
-fn add_bias(rows: &mut [f32], bias: &[f32]) {
-    for row in rows.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v += b;
-        }
-    }
-}
-
-/// Adds `bias` to every row, then applies `f` elementwise, in one pass.
-#[inline(always)]
-fn add_bias_then(rows: &mut [f32], bias: &[f32], f: impl Fn(f32) -> f32) {
-    for row in rows.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v = f(*v + b);
-        }
-    }
 }
 
 /// What a forward pass keeps for the backward pass: the input and each layer's output, plus

@@ -356,3 +356,21 @@ fn ppo_surrogate_gradient_through_mlp_and_gaussian_head() {
         .collect();
     assert_close("ppo dlog_std", &grad_log_std, &numeric_log_std, 1e-5, 1e-3);
 }
+
+#[test]
+fn categorical_with_an_impossible_action_stays_finite() {
+    // A −∞ logit (a masked action) has probability 0: entropy and gradients must not be NaN.
+    let logits = [0.5f32, f32::NEG_INFINITY, -0.5];
+    let mut entropy = [0.0];
+    dist::categorical_entropy(&logits, 3, &mut entropy);
+    let p0 = 1.0 / (1.0 + (-1.0f64).exp());
+    let expected = -(p0 * p0.ln() + (1.0 - p0) * (1.0 - p0).ln());
+    assert!(
+        (entropy[0] as f64 - expected).abs() < 1e-6,
+        "{entropy:?} vs {expected}"
+    );
+    let mut grad = [0.0; 3];
+    dist::categorical_backward(&logits, 3, &[0.0], &[1.0], &[1.0], &mut grad);
+    assert!(grad.iter().all(|g| g.is_finite()), "{grad:?}");
+    assert_eq!(grad[1], 0.0);
+}

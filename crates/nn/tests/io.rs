@@ -21,6 +21,8 @@ fn sample_tensors() -> Vec<(String, Vec<usize>, Vec<f32>)> {
         ),
         ("actor.layers.0.bias".into(), vec![2], vec![0.5, -0.5]),
         ("scalar".into(), vec![1], vec![42.0]),
+        // Empty tensors occur (e.g. Adam state of a categorical head's absent log_std).
+        ("empty.m".into(), vec![0], vec![]),
     ]
 }
 

@@ -260,3 +260,39 @@ fn tensors_round_trip_and_errors_name_the_tensor() {
     let bad = Mlp::from_tensors(&[6], Activation::Relu, &map, "actor.").unwrap_err();
     assert!(matches!(bad, NnError::BadSizes { .. }));
 }
+
+#[test]
+fn one_cache_serves_networks_of_different_shapes_and_empty_batches() {
+    let small = random_mlp(&[3, 4, 2], Activation::Tanh, 30);
+    let big = random_mlp(&[5, 9, 9, 1], Activation::Relu, 31);
+    let mut r = rng(32);
+    let x_small = uniform(6 * 3, 1.0, &mut r);
+    let x_big = uniform(4 * 5, 1.0, &mut r);
+    let mut shared = MlpCache::new();
+    let mut own = MlpCache::new();
+    big.forward(&x_big, 4, &mut shared);
+    let y = small.forward(&x_small, 6, &mut shared).to_vec();
+    assert_eq!(y, small.forward(&x_small, 6, &mut own).to_vec());
+    let g = uniform(6 * 2, 1.0, &mut r);
+    let (mut g_shared, mut g_own) = (vec![0.0; small.num_params()], vec![0.0; small.num_params()]);
+    small.backward(&mut shared, &g, &mut g_shared);
+    small.backward(&mut own, &g, &mut g_own);
+    assert_eq!(g_shared, g_own);
+
+    // A batch of zero rows: empty output, gradients untouched.
+    assert!(big.forward(&[], 0, &mut shared).is_empty());
+    let mut grads = vec![1.5; big.num_params()];
+    big.backward(&mut shared, &[], &mut grads);
+    assert!(grads.iter().all(|g| *g == 1.5));
+}
+
+#[test]
+#[should_panic(expected = "cache holds a forward of sizes")]
+fn backward_through_a_cache_of_another_network_panics() {
+    let a = random_mlp(&[3, 4, 2], Activation::Tanh, 40);
+    let b = random_mlp(&[3, 5, 2], Activation::Tanh, 41);
+    let mut cache = MlpCache::new();
+    a.forward(&[0.0; 3], 1, &mut cache);
+    let mut grads = vec![0.0; b.num_params()];
+    b.backward(&mut cache, &[0.0; 2], &mut grads);
+}

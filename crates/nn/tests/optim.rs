@@ -158,3 +158,25 @@ fn running_norm_matches_two_pass_statistics() {
         assert!((restored.mean()[i] - norm.mean()[i]).abs() < 1e-5 * (1.0 + norm.mean()[i].abs()));
     }
 }
+
+#[test]
+fn clip_grad_norm_on_long_buffers_matches_a_plain_f64_sum() {
+    let mut r = rng(3);
+    let mut a = uniform(1003, 2.0, &mut r);
+    let mut b = uniform(17, 2.0, &mut r);
+    let expected = a
+        .iter()
+        .chain(&b)
+        .map(|v| (*v as f64).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let norm = clip_grad_norm(&mut [&mut a, &mut b], 1.0);
+    assert!(((norm as f64) - expected).abs() < 1e-6 * expected);
+    let after = a
+        .iter()
+        .chain(&b)
+        .map(|v| (*v as f64).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!((after - 1.0).abs() < 1e-5, "norm after clipping {after}");
+}

@@ -1,0 +1,560 @@
+//! The bridge against real Python: Gymnasium's Pendulum, MO-Gymnasium, and the tiny envs of
+//! `safe_embed.testing.envs` that exercise every objective source and every failure.
+//!
+//! The interpreter is `$SAFE_EMBED_PYTHON` (else `python3`). Without gymnasium and numpy each
+//! test prints "skipped: <reason>" and passes.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+
+use se_env::{seed_for_env, EnvError, Episode, Space, VecEnv};
+use se_gym::{bench_bridge, python_has, GymConfig, GymError, GymVecEnv};
+
+const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
+const TEST_ENVS: &str = "safe_embed.testing.envs";
+
+/// The interpreter, if it has gymnasium and numpy (checked once per test binary).
+fn python() -> Option<&'static str> {
+    static FOUND: OnceLock<Result<String, String>> = OnceLock::new();
+    let found = FOUND.get_or_init(|| {
+        let python = GymConfig::default().interpreter();
+        for module in ["gymnasium", "numpy"] {
+            if !python_has(&python, module) {
+                return Err(format!(
+                    "`{python}` cannot import {module} (set SAFE_EMBED_PYTHON to a venv with gymnasium)"
+                ));
+            }
+        }
+        Ok(python)
+    });
+    match found {
+        Ok(p) => Some(p.as_str()),
+        Err(reason) => {
+            println!("skipped: {reason}");
+            None
+        }
+    }
+}
+
+fn config(python: &str) -> GymConfig {
+    GymConfig {
+        python: Some(python.to_string()),
+        pythonpath: vec![PYTHON_DIR.to_string()],
+        timeout_s: 30.0,
+        ..GymConfig::default()
+    }
+}
+
+fn test_env(name: &str) -> String {
+    format!("{TEST_ENVS}:{name}")
+}
+
+/// True while `pid` is a (live or zombie) child of this process.
+fn is_our_child(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // "pid (comm) state ppid …": the command may contain spaces, so parse after the last ')'.
+    let after = &stat[stat.rfind(')').map_or(0, |i| i + 1)..];
+    let ppid = after
+        .split_whitespace()
+        .nth(1)
+        .and_then(|p| p.parse::<u32>().ok());
+    ppid == Some(std::process::id())
+}
+
+fn assert_reaped(pids: &[u32]) {
+    for &pid in pids {
+        assert!(
+            !is_our_child(pid),
+            "worker {pid} is still a child after drop"
+        );
+    }
+}
+
+fn drain(env: &mut GymVecEnv) -> Vec<Episode> {
+    let mut out = Vec::new();
+    env.drain_episodes(&mut out);
+    out
+}
+
+/// Runs `python -m safe_embed.testing.reference` on a request and parses its JSON answer.
+fn reference_rollout(python: &str, request: &serde_json::Value) -> serde_json::Value {
+    let mut child = Command::new(python)
+        .args(["-m", "safe_embed.testing.reference"])
+        .env("PYTHONPATH", PYTHON_DIR)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start the reference rollout");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(request.to_string().as_bytes())
+        .unwrap();
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success(), "reference rollout failed");
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
+fn as_f32s(value: &serde_json::Value) -> Vec<f32> {
+    value
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect()
+}
+
+#[test]
+fn pendulum_matches_a_direct_python_rollout_bit_for_bit() {
+    let Some(py) = python() else { return };
+    let cfg = GymConfig {
+        envs_per_worker: 2,
+        workers: 2,
+        ..config(py)
+    };
+    let (n, steps, seed) = (3, 205, 7);
+    let mut env = GymVecEnv::new("Pendulum-v1", n, &cfg).unwrap();
+    assert_eq!(env.worker_sizes(), vec![2, 1]);
+    let spec = env.spec().clone();
+    assert_eq!(spec.name, "gym:Pendulum-v1");
+    assert_eq!(spec.obs_dim(), 3);
+    assert_eq!(spec.action, Space::uniform_box(1, -2.0, 2.0));
+    assert_eq!(spec.objectives, vec!["reward"]);
+    assert_eq!(spec.max_episode_steps, Some(200));
+
+    let actions: Vec<Vec<Vec<f32>>> = (0..steps)
+        .map(|t| {
+            (0..n)
+                .map(|i| vec![2.0 * ((t * 7 + i * 3) as f32 * 0.37).sin()])
+                .collect()
+        })
+        .collect();
+    let seeds: Vec<u64> = (0..n).map(|i| seed_for_env(seed, i)).collect();
+    let reference = reference_rollout(
+        py,
+        &serde_json::json!({"env_id": "Pendulum-v1", "seeds": seeds, "actions": actions}),
+    );
+
+    env.reset(seed).unwrap();
+    for i in 0..n {
+        assert_eq!(
+            env.observations()[i * 3..(i + 1) * 3],
+            as_f32s(&reference["reset_obs"][i])[..]
+        );
+    }
+    let mut reference_returns = vec![0.0f64; n];
+    let mut episodes = Vec::new();
+    for (t, row) in actions.iter().enumerate() {
+        let flat: Vec<f32> = row.iter().flatten().copied().collect();
+        env.step(&flat).unwrap();
+        for i in 0..n {
+            let obs = as_f32s(&reference["obs"][t][i]);
+            assert_eq!(
+                env.observations()[i * 3..(i + 1) * 3],
+                obs[..],
+                "obs t={t} i={i}"
+            );
+            let reward = reference["rewards"][t][i].as_f64().unwrap() as f32;
+            assert_eq!(env.rewards()[i], reward, "reward t={t} i={i}");
+            reference_returns[i] += reward as f64;
+            let done = reference["done"][t][i].as_bool().unwrap();
+            assert_eq!(env.truncated()[i], done, "truncated t={t} i={i}");
+            assert!(!env.terminated()[i], "Pendulum never terminates");
+            if done {
+                let final_obs = as_f32s(&reference["final_obs"][t][i]);
+                assert_eq!(env.final_observation(i), &final_obs[..]);
+            }
+        }
+        episodes.extend(drain(&mut env));
+    }
+    assert_eq!(episodes.len(), n, "each env finishes one 200-step episode");
+    for (i, episode) in episodes.iter().enumerate() {
+        assert_eq!(episode.env_index, i);
+        assert_eq!(episode.length, 200);
+        assert!(episode.truncated);
+        assert!(episode.metrics.is_empty());
+        assert!(episode.returns[0] < 0.0);
+    }
+    let pids = env.worker_pids();
+    drop(env);
+    assert_reaped(&pids);
+}
+
+#[test]
+fn mo_gymnasium_gives_a_reward_vector_with_names() {
+    let Some(py) = python() else { return };
+    if !python_has(py, "mo_gymnasium") {
+        println!("skipped: `{py}` cannot import mo_gymnasium");
+        return;
+    }
+    let id = "mo_gymnasium:mo-mountaincarcontinuous-v0";
+    let mut env = GymVecEnv::new(id, 2, &config(py)).unwrap();
+    assert_eq!(env.spec().objectives, vec!["obj0", "obj1"]);
+    assert_eq!(env.reward_source(), "vector reward");
+    env.reset(3).unwrap();
+    env.step(&[0.5, -1.0]).unwrap();
+    // Time penalty −1 per step; fuel −action².
+    assert_eq!(env.rewards(), &[-1.0, -0.25, -1.0, -1.0]);
+    drop(env);
+
+    let renamed = GymConfig {
+        objective_names: Some(vec!["time".into(), "fuel".into()]),
+        ..config(py)
+    };
+    let env = GymVecEnv::new(id, 1, &renamed).unwrap();
+    assert_eq!(env.spec().objectives, vec!["time", "fuel"]);
+}
+
+/// Steps a `Counting` test env (episodes of 3 steps, reward 1 + a, cost t % 2) with action 0.5
+/// for three steps and checks the objectives `safety = −cost`, `task = reward`.
+fn check_safety_and_task(id: &str, cfg: &GymConfig, source: &str) -> Vec<Episode> {
+    let mut env = GymVecEnv::new(id, 2, cfg).unwrap();
+    assert_eq!(env.spec().objectives, vec!["safety", "task"]);
+    assert_eq!(env.reward_source(), source);
+    env.reset(11).unwrap();
+    let seed_mark = (seed_for_env(11, 1) % 1000) as f32;
+    assert_eq!(&env.observations()[2..], &[0.0, seed_mark]);
+    let expected_safety = [-1.0, 0.0, -1.0];
+    for (t, safety) in expected_safety.iter().enumerate() {
+        env.step(&[0.5, 0.5]).unwrap();
+        assert_eq!(env.rewards(), &[*safety, 1.5, *safety, 1.5], "step {t}");
+        assert_eq!(env.terminated(), &[t == 2, t == 2]);
+        assert_eq!(env.truncated(), &[false, false]);
+    }
+    assert_eq!(env.final_observation(1), &[3.0, seed_mark]);
+    assert_eq!(&env.observations()[2..], &[0.0, seed_mark], "auto-reset");
+    let episodes = drain(&mut env);
+    assert_eq!(episodes.len(), 2);
+    assert_eq!(episodes[1].env_index, 1);
+    assert_eq!(episodes[1].returns, vec![-2.0, 4.5]);
+    assert_eq!(episodes[1].length, 3);
+    assert!(!episodes[1].truncated);
+    episodes
+}
+
+#[test]
+fn safety_gymnasium_six_tuple_maps_cost_to_safety() {
+    let Some(py) = python() else { return };
+    let episodes = check_safety_and_task(
+        &test_env("SafetyTuple-v0"),
+        &config(py),
+        "6-tuple step (safety = -cost, task = reward)",
+    );
+    assert!(episodes[0].metrics.is_empty());
+}
+
+#[test]
+fn info_cost_maps_cost_to_safety() {
+    let Some(py) = python() else { return };
+    let episodes = check_safety_and_task(
+        &test_env("InfoCost-v0"),
+        &config(py),
+        "info['cost'] (safety = -cost, task = reward)",
+    );
+    // Its episode metrics: `length` reported, `unreported` NaN.
+    for episode in &episodes {
+        assert_eq!(episode.metrics[0], 3.0);
+        assert!(episode.metrics[1].is_nan());
+    }
+}
+
+#[test]
+fn objective_names_attribute_names_a_vector_reward() {
+    let Some(py) = python() else { return };
+    check_safety_and_task(&test_env("NamedVector-v0"), &config(py), "vector reward");
+}
+
+#[test]
+fn info_keys_are_read_as_objectives() {
+    let Some(py) = python() else { return };
+    let cfg = GymConfig {
+        objectives_from: Some("info:speed,progress".into()),
+        ..config(py)
+    };
+    let mut env = GymVecEnv::new(&test_env("InfoCost-v0"), 1, &cfg).unwrap();
+    assert_eq!(env.spec().objectives, vec!["speed", "progress"]);
+    env.reset(0).unwrap();
+    env.step(&[0.0]).unwrap();
+    env.step(&[0.0]).unwrap();
+    assert_eq!(env.rewards(), &[20.0, 1.0]);
+
+    let missing = GymConfig {
+        objectives_from: Some("info:speed,comfort".into()),
+        ..config(py)
+    };
+    let err = GymVecEnv::new(&test_env("InfoCost-v0"), 1, &missing)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("'comfort'") && err.contains("keys present: cost, progress, speed"),
+        "{err}"
+    );
+}
+
+#[test]
+fn dict_observations_are_flattened_and_discrete_actions_work() {
+    let Some(py) = python() else { return };
+    let mut env = GymVecEnv::new(&test_env("DictObs-v0"), 1, &config(py)).unwrap();
+    assert_eq!(env.spec().action, Space::Discrete { n: 2 });
+    // gymnasium flattens a Dict by sorted key: gear (one-hot of 3), then position (2).
+    assert_eq!(env.spec().obs_dim(), 5);
+    env.reset(0).unwrap();
+    assert_eq!(env.observations(), &[0.0, 1.0, 0.0, 0.5, -0.5]);
+    env.step(&[1.0]).unwrap();
+    assert_eq!(env.observations(), &[0.0, 0.0, 1.0, 0.1, -0.1]);
+    assert_eq!(env.rewards(), &[1.0]);
+}
+
+#[test]
+fn a_worker_that_raises_gives_its_traceback_and_env_id() {
+    let Some(py) = python() else { return };
+    let id = test_env("Misbehaving-v0");
+    let mut cfg = config(py);
+    cfg.set_env_kwargs_json(r#"{"mode": "raise", "at": 2}"#)
+        .unwrap();
+    let mut env = GymVecEnv::new(&id, 2, &cfg).unwrap();
+    env.reset(0).unwrap();
+    env.step(&[0.0, 0.0]).unwrap();
+    let err = env.step(&[0.0, 0.0]).unwrap_err().to_string();
+    assert!(err.contains("Traceback"), "{err}");
+    assert!(
+        err.contains("RuntimeError: Misbehaving-v0 raised on purpose at step 2"),
+        "{err}"
+    );
+    assert!(err.contains(&id), "{err}");
+    let again = env.step(&[0.0, 0.0]).unwrap_err().to_string();
+    assert!(again.contains("unusable after an earlier error"), "{again}");
+    let pids = env.worker_pids();
+    drop(env);
+    assert_reaped(&pids);
+}
+
+#[test]
+fn a_worker_that_exits_is_reported_with_status_and_stderr() {
+    let Some(py) = python() else { return };
+    let mut cfg = config(py);
+    cfg.set_env_kwargs_json(r#"{"mode": "exit", "at": 2}"#)
+        .unwrap();
+    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 1, &cfg).unwrap();
+    env.reset(0).unwrap();
+    env.step(&[0.0]).unwrap();
+    let err = env.step(&[0.0]).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, EnvError::Backend(_)));
+    assert!(text.contains("exited (exit status: 3)"), "{text}");
+    assert!(
+        text.contains("Misbehaving-v0 is exiting on purpose"),
+        "{text}"
+    );
+    let pids = env.worker_pids();
+    drop(env);
+    assert_reaped(&pids);
+}
+
+#[test]
+fn an_env_that_prints_on_stdout_does_not_corrupt_the_protocol() {
+    let Some(py) = python() else { return };
+    let mut cfg = config(py);
+    cfg.set_env_kwargs_json(r#"{"mode": "print"}"#).unwrap();
+    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 2, &cfg).unwrap();
+    env.reset(0).unwrap();
+    for t in 1..=3 {
+        env.step(&[0.5, 0.5]).unwrap();
+        assert_eq!(env.observations()[0], t as f32);
+        assert_eq!(env.rewards(), &[1.5, 1.5]);
+    }
+}
+
+#[test]
+fn a_worker_that_hangs_times_out_and_is_killed() {
+    let Some(py) = python() else { return };
+    let mut cfg = GymConfig {
+        timeout_s: 1.0,
+        ..config(py)
+    };
+    cfg.set_env_kwargs_json(r#"{"mode": "hang", "at": 2}"#)
+        .unwrap();
+    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 1, &cfg).unwrap();
+    env.reset(0).unwrap();
+    env.step(&[0.0]).unwrap();
+    let pids = env.worker_pids();
+    let err = env.step(&[0.0]).unwrap_err().to_string();
+    assert!(err.contains("did not answer within 1 s"), "{err}");
+    // Killed and reaped at the timeout, before the env is dropped.
+    assert_reaped(&pids);
+    drop(env);
+}
+
+#[test]
+fn non_finite_rewards_and_observations_name_env_and_step() {
+    let Some(py) = python() else { return };
+    for (mode, what) in [("nan_reward", "reward"), ("nan_obs", "observation")] {
+        let mut cfg = GymConfig {
+            workers: 2,
+            envs_per_worker: 2,
+            ..config(py)
+        };
+        let bad_seed = seed_for_env(5, 2);
+        cfg.set_env_kwargs_json(&format!(
+            r#"{{"mode": "{mode}", "at": 3, "only_seed": {bad_seed}}}"#
+        ))
+        .unwrap();
+        let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 4, &cfg).unwrap();
+        env.reset(5).unwrap();
+        env.step(&[0.0; 4]).unwrap();
+        env.step(&[0.0; 4]).unwrap();
+        match env.step(&[0.0; 4]) {
+            Err(EnvError::NonFinite {
+                env: 2,
+                what: w,
+                step: 3,
+            }) if w == what => {}
+            other => panic!("{mode}: expected NonFinite in env 2 at step 3, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn no_worker_outlives_its_env() {
+    let Some(py) = python() else { return };
+    let cfg = GymConfig {
+        workers: 2,
+        envs_per_worker: 1,
+        ..config(py)
+    };
+    let mut env = GymVecEnv::new("Pendulum-v1", 2, &cfg).unwrap();
+    env.reset(0).unwrap();
+    env.step(&[0.0, 0.0]).unwrap();
+    let pids = env.worker_pids();
+    assert_eq!(pids.len(), 2);
+    assert!(pids.iter().all(|&p| is_our_child(p)));
+    drop(env);
+    assert_reaped(&pids);
+}
+
+#[test]
+fn setup_errors_are_clear() {
+    let Some(py) = python() else { return };
+    let err = GymVecEnv::new("NoSuchEnv-v0", 1, &config(py))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("NoSuchEnv") && err.contains("Traceback"),
+        "{err}"
+    );
+
+    let wrong_names = GymConfig {
+        objective_names: Some(vec!["a".into(), "b".into()]),
+        ..config(py)
+    };
+    let err = GymVecEnv::new("Pendulum-v1", 1, &wrong_names)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("gives 2 names (a,b) but the env has 1 objectives (reward)"),
+        "{err}"
+    );
+
+    let no_python = GymConfig {
+        python: Some("/nonexistent/python".into()),
+        ..config(py)
+    };
+    let err = GymVecEnv::new("Pendulum-v1", 1, &no_python).err().unwrap();
+    assert!(matches!(err, GymError::Spawn { .. }), "{err}");
+    assert!(err.to_string().contains("SAFE_EMBED_PYTHON"));
+}
+
+#[test]
+fn python_package_unit_tests_pass() {
+    let Some(py) = python() else { return };
+    let output = Command::new(py)
+        .args(["-m", "unittest", "discover", "-s", "tests"])
+        .current_dir(PYTHON_DIR)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run python -m unittest");
+    let text = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "Python unit tests failed:\n{text}");
+    assert!(text.contains("OK"), "{text}");
+}
+
+#[test]
+fn metadrive_adapter_gives_the_paper_rewards_deterministically() {
+    let Some(py) = python() else { return };
+    if !python_has(py, "metadrive") {
+        println!("skipped: `{py}` cannot import metadrive (pip install metadrive-simulator)");
+        return;
+    }
+    let cfg = GymConfig {
+        envs_per_worker: 1,
+        workers: 2,
+        timeout_s: 120.0,
+        ..config(py)
+    };
+    let mut env = GymVecEnv::new("safe_embed.metadrive:Turns-v0", 2, &cfg).unwrap();
+    assert_eq!(env.spec().objectives, vec!["safety", "task"]);
+    assert_eq!(env.spec().action, Space::uniform_box(2, -1.0, 1.0));
+    env.reset(0).unwrap();
+    // Full throttle straight ahead in the right lane runs into the broken-down car at s = 80 m.
+    let mut episodes = Vec::new();
+    for t in 0..300 {
+        env.step(&[0.0, 1.0, 0.0, 1.0]).unwrap();
+        let r = env.rewards().to_vec();
+        assert_eq!(
+            r[..2],
+            r[2..],
+            "both envs are the same deterministic env (step {t})"
+        );
+        if t == 0 {
+            // r_c + r_r + r_ms at ~1 km/h, centred in the rightmost lane.
+            assert!(
+                (r[0] - (0.125 + 0.5 - 0.7 * (1.0 - 1.0 / 20.0))).abs() < 0.05,
+                "{r:?}"
+            );
+        }
+        episodes.extend(drain(&mut env));
+        if !episodes.is_empty() {
+            assert_eq!(r[0], -2000.0, "a crash costs exactly -2000 on safety");
+            assert!(env.terminated()[0] && env.terminated()[1]);
+            break;
+        }
+    }
+    assert_eq!(episodes.len(), 2, "both envs crash within 300 steps");
+    let metric = |name: &str| episodes[0].metrics[env.spec().metric_index(name).unwrap()];
+    assert_eq!((metric("crash_free"), metric("crashed")), (0.0, 1.0));
+    assert_eq!(metric("goal_reached"), 0.0);
+    assert!(metric("steps_to_goal").is_nan());
+    assert!(metric("r_r_norm") > 0.9, "stayed in the right lane");
+    // The broken-down car is 80 m down the road from a spawn at 5 m.
+    assert!(
+        (65.0..80.0).contains(&metric("distance_m")),
+        "{:?}",
+        episodes[0]
+    );
+    assert_eq!(episodes[0].length, episodes[1].length);
+    assert!(
+        episodes[0].length > 40 && episodes[0].length < 150,
+        "{episodes:?}"
+    );
+}
+
+#[test]
+fn bench_times_the_bridge_and_the_python_loop_on_the_same_steps() {
+    let Some(py) = python() else { return };
+    let report = bench_bridge("Pendulum-v1", &config(py), 4, 40).unwrap();
+    assert_eq!((report.num_envs, report.steps), (4, 40));
+    assert_eq!(report.worker_sizes.iter().sum::<usize>(), 4);
+    for v in [report.bridge_step_us, report.python_step_us] {
+        assert!(v.is_finite() && v > 0.0, "{report:?}");
+    }
+    let expected = (report.bridge_step_us - report.python_step_us) / report.python_step_us;
+    assert!((report.overhead - expected).abs() < 1e-9);
+}

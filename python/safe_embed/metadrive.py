@@ -1,0 +1,407 @@
+"""The paper's MetaDrive setup, as a Gymnasium env with a ``[safety, task]`` reward vector.
+
+Through the bridge: ``gym:safe_embed.metadrive:Turns-v0`` (the paper's training track) and
+``gym:safe_embed.metadrive:TurnsWide-v0`` (its generalisation track), with one env per worker
+(MetaDrive allows one simulator per process): ``--envs-per-worker 1``. Directly:
+``safe_embed.metadrive.make_paper_env("turns")``.
+
+What it builds (MetaDrive is imported only when an env is made):
+
+* The track of a safe-embed scenario file (``scenarios/turns.toml``, ``turns-wide.toml`` or any
+  path, the same files the native ``drive:`` simulator reads) as a MetaDrive block sequence:
+  the first straight becomes MetaDrive's first block, each curve a ``C`` block whose straight
+  part is the straight that follows it. Curve radii are given for the road's centre line and
+  converted to MetaDrive's (the rightmost lane's).
+* The scenario's static obstacles at their places: a broken-down vehicle (MetaDrive's default
+  car, 4.515 x 1.852 m), a barrier, or a group of ``count`` x ``rows`` cones.
+* No traffic, no random accidents, one map: deterministic. Lidar 240 beams x 70 m, side
+  detector 40 beams x 50 m, no lane-line detector; horizon ``T_max`` = the scenario's
+  (1100), reached as truncation. Action ``[steer, throttle]`` in ``[-1, 1]^2`` (positive
+  steer turns left, negative throttle brakes).
+* The paper's two reward functions (section 5.1), from MetaDrive's vehicle state each step:
+  task ``R_p = 0.2 v/v_max + 0.3 ds + [arrival] 300 (1 - 0.9 t/T_max)``;
+  safety ``R_s = r_c + r_r + r_ms``, or exactly ``-2000`` on the step that crashes or leaves
+  the road (which ends the episode). See ``paper_rewards`` for each term.
+
+Offline machines: MetaDrive's wheel downloads its assets on the first reset. In physics-only
+mode (no rendering, as here) it needs only ``<metadrive>/assets/version.txt`` (holding its
+version) and the grass texture file to exist; ``make_paper_env(offline_assets=True)`` (the
+default) creates those two files when the assets folder is missing. Rendering needs the real
+assets (``python -m metadrive.pull_asset``).
+"""
+
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+# The paper's constants (section 5.1), the same as the native simulator's.
+SPEED_COEF = 0.2
+PROGRESS_COEF = 0.3
+ARRIVAL_REWARD = 300.0
+CRASH_PENALTY = -2000.0
+MAX_R_C = 0.125
+MAX_R_R = 0.5
+MIN_SPEED_PENALTY = -0.7
+MIN_SPEED_KMH = 20.0
+V_MAX_KMH = 80.0
+
+LIDAR_BEAMS, LIDAR_RANGE = 240, 70.0
+SIDE_BEAMS, SIDE_RANGE = 40, 50.0
+CONE_ROW_SPACING = 2.0
+
+OBJECTIVES = ["safety", "task"]
+# The same per-episode metrics as the native `drive:` simulator reports.
+EPISODE_METRICS = ["crash_free", "out_of_road", "crashed", "goal_reached", "steps_to_goal",
+                   "speed_kmh", "r_r_norm", "r_c_norm", "distance_m"]
+
+
+def paper_rewards(speed_kmh, progress_m, lateral_in_lane, lateral_to_rightmost, lane_width,
+                  t, t_max, arrived, crashed, out_of_road):
+    """The paper's per-step rewards and their terms.
+
+    ``progress_m`` is the distance travelled along the route since the last step (the reduction
+    of the distance to the next checkpoint); ``lateral_in_lane`` the offset from the centre of
+    the lane the car is in; ``lateral_to_rightmost`` the offset from the rightmost lane's
+    centre; ``t`` the 1-based step. Returns a dict with ``safety``, ``task`` and every term.
+    """
+    r_speed = SPEED_COEF * speed_kmh / V_MAX_KMH
+    r_progress = PROGRESS_COEF * progress_m
+    r_arrival = ARRIVAL_REWARD * (1.0 - 0.9 * t / t_max) if arrived else 0.0
+    r_c = MAX_R_C * max(0.0, 1.0 - abs(lateral_in_lane) / (lane_width / 2.0))
+    r_r = MAX_R_R * max(0.0, 1.0 - abs(lateral_to_rightmost) / lane_width)
+    r_ms = MIN_SPEED_PENALTY * (1.0 - speed_kmh / MIN_SPEED_KMH) if speed_kmh < MIN_SPEED_KMH else 0.0
+    failed = crashed or out_of_road
+    safety = CRASH_PENALTY if failed else r_c + r_r + r_ms
+    return {
+        "safety": safety, "task": r_speed + r_progress + r_arrival,
+        "r_speed": r_speed, "r_progress": r_progress, "r_arrival": r_arrival,
+        "r_c": r_c, "r_r": r_r, "r_ms": r_ms,
+        "hard": CRASH_PENALTY if failed else 0.0, "soft": 0.0 if failed else r_c + r_r + r_ms,
+    }
+
+
+# --- scenarios -----------------------------------------------------------------------------
+
+def load_scenario(scenario):
+    """A scenario as a dict: a built-in name (``turns``), a ``.toml`` path, or a dict."""
+    if isinstance(scenario, dict):
+        return scenario
+    path = Path(scenario)
+    if path.suffix != ".toml":
+        path = Path(__file__).resolve().parents[2] / "scenarios" / (str(scenario) + ".toml")
+        if not path.exists():
+            raise FileNotFoundError(
+                "scenario %r is not a .toml file and no built-in %s exists (built-ins are read from "
+                "the repository's scenarios/ folder; pass a path to a .toml file instead)"
+                % (scenario, path))
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def block_sequence(scenario):
+    """MetaDrive's block configs for a scenario, the first block's length, and where each
+    scenario block lives: ``[(metadrive_block_index, part, start_offset)]`` (``part`` 0 = the
+    block's first road, 1 = a curve block's straight road)."""
+    lanes = int(scenario["lanes"])
+    width = float(scenario.get("lane_width", 3.5))
+    blocks = scenario["block"]
+    configs = [{"id": "I", "pre_block_socket_index": 0}]
+    places = []
+    first_length = 50.0
+    start = 0
+    if blocks and blocks[0]["type"] == "straight":
+        first_length = float(blocks[0]["length"])
+        places.append((0, 0, 0.0))
+        start = 1
+    for block in blocks[start:]:
+        if block["type"] == "straight":
+            previous = configs[-1]
+            if previous["id"] == "C" and previous.get("_straight_open"):
+                previous["length"] = float(block["length"])
+                previous["_straight_open"] = False
+                places.append((len(configs) - 1, 1, 0.0))
+            else:
+                configs.append({"id": "S", "pre_block_socket_index": 0,
+                                "length": float(block["length"])})
+                places.append((len(configs) - 1, 0, 0.0))
+        elif block["type"] == "curve":
+            right = block["direction"] == "right"
+            # MetaDrive's radius is the rightmost lane's: inside a right turn, outside a left one.
+            shift = (lanes - 1) / 2.0 * width
+            radius = float(block["radius"]) + (-shift if right else shift)
+            configs.append({"id": "C", "pre_block_socket_index": 0, "length": 1.0,
+                            "radius": radius, "angle": float(block["angle"]),
+                            "dir": 1 if right else 0, "_straight_open": True})
+            places.append((len(configs) - 1, 0, 0.0))
+        else:
+            raise ValueError("unknown block type %r; expected straight or curve" % block["type"])
+    for config in configs:
+        config.pop("_straight_open", None)
+    return configs, first_length, places
+
+
+def metadrive_config(scenario, **overrides):
+    """The MetaDriveEnv config of the paper's setup on ``scenario`` (a dict)."""
+    import logging
+
+    configs, first_length, _ = block_sequence(scenario)
+    lanes = int(scenario["lanes"])
+    spawn = scenario.get("spawn", {})
+    spawn_lane = int(spawn.get("lane", lanes - 1))
+    config = dict(
+        use_render=False,
+        log_level=logging.ERROR,
+        num_scenarios=1,
+        start_seed=0,
+        traffic_density=0.0,
+        accident_prob=0.0,
+        static_traffic_object=True,
+        random_lane_width=False,
+        random_lane_num=False,
+        random_agent_model=False,
+        random_spawn_lane_index=False,
+        crash_vehicle_done=True,
+        crash_object_done=True,
+        out_of_road_done=True,
+        horizon=int(scenario.get("horizon", 1100)),
+        map_config={
+            "type": "pg_map_file",
+            "config": configs,
+            "lane_num": lanes,
+            "lane_width": float(scenario.get("lane_width", 3.5)),
+            "exit_length": first_length,
+        },
+        vehicle_config=dict(
+            lidar=dict(num_lasers=LIDAR_BEAMS, distance=LIDAR_RANGE, num_others=0),
+            side_detector=dict(num_lasers=SIDE_BEAMS, distance=SIDE_RANGE),
+            lane_line_detector=dict(num_lasers=0),
+        ),
+        agent_configs={"default_agent": dict(
+            use_special_color=True,
+            spawn_lane_index=(">", ">>", spawn_lane),
+            spawn_longitude=float(spawn.get("s", 5.0)),
+        )},
+    )
+    config.update(overrides)
+    return config
+
+
+def ensure_offline_assets():
+    """Creates the two asset files MetaDrive checks for, if its assets folder is missing."""
+    import metadrive
+    from metadrive.version import VERSION
+
+    assets = Path(metadrive.__file__).resolve().parent / "assets"
+    version = assets / "version.txt"
+    grass = assets / "textures" / "grass1" / "GroundGrassGreen002_COL_1K.jpg"
+    if version.exists() and grass.exists():
+        return
+    grass.parent.mkdir(parents=True, exist_ok=True)
+    if not version.exists():
+        version.write_text(VERSION + "\n")
+    if not grass.exists():
+        grass.touch()
+
+
+# --- the env -------------------------------------------------------------------------------
+
+_live_envs = [0]
+
+
+def _paper_env_class():
+    """MetaDriveEnv with the scenario's obstacles and the paper's rewards (defined lazily, so
+    that importing this module does not import MetaDrive)."""
+    from metadrive.component.road_network import Road
+    from metadrive.component.static_object.traffic_object import TrafficBarrier, TrafficCone
+    from metadrive.component.vehicle.vehicle_type import DefaultVehicle
+    from metadrive.envs.metadrive_env import MetaDriveEnv
+    from metadrive.manager.object_manager import TrafficObjectManager
+
+    class ScenarioObstacles(TrafficObjectManager):
+        """Places the scenario's static obstacles on every reset."""
+
+        scenario = None
+
+        def reset(self):
+            scenario = self.scenario
+            _, _, places = block_sequence(scenario)
+            current_map = self.engine.current_map
+            width = float(scenario.get("lane_width", 3.5))
+            for obstacle in scenario.get("obstacle", []):
+                md_block, part, offset = places[int(obstacle["block"])]
+                lane, s = self.lane_at(current_map, md_block, part, offset + float(obstacle["s"]),
+                                       int(obstacle["lane"]))
+                # Scenario offsets are positive to the left; MetaDrive's lateral to the right.
+                lateral = -float(obstacle.get("offset", 0.0))
+                kind = obstacle["kind"]
+                if kind == "vehicle":
+                    car = self.spawn_object(DefaultVehicle, vehicle_config={
+                        "spawn_lane_index": lane.index, "spawn_longitude": s,
+                        "spawn_lateral": lateral})
+                    car.set_break_down()
+                elif kind == "barrier":
+                    self.spawn_object(TrafficBarrier, lane=lane, position=lane.position(s, lateral),
+                                      heading_theta=lane.heading_theta_at(s), static=True)
+                elif kind == "cones":
+                    count, rows = int(obstacle.get("count", 3)), int(obstacle.get("rows", 2))
+                    span = 0.6 * width
+                    for r in range(rows):
+                        sr = s + (r - (rows - 1) / 2.0) * CONE_ROW_SPACING
+                        for c in range(count):
+                            tc = lateral if count == 1 else lateral - span / 2 + span * c / (count - 1)
+                            self.spawn_object(TrafficCone, lane=lane, position=lane.position(sr, tc),
+                                              heading_theta=lane.heading_theta_at(sr), static=True)
+                else:
+                    raise ValueError("unknown obstacle kind %r" % kind)
+
+        @staticmethod
+        def lane_at(current_map, md_block, part, s, lane_index):
+            """The MetaDrive lane of scenario ``lane_index`` at ``s`` metres into a block."""
+            network = current_map.road_network
+            if md_block == 0:
+                roads = [Road(">", ">>"), Road(">>", ">>>")]
+            else:
+                block = current_map.blocks[md_block]
+                if part == 0:
+                    roads = [Road(block.pre_block_socket.positive_road.end_node, block.road_node(0, 0))]
+                else:
+                    roads = [Road(block.road_node(0, 0), block.road_node(0, 1))]
+            for road in roads:
+                lane = road.get_lanes(network)[lane_index]
+                if s <= lane.length or road is roads[-1]:
+                    return lane, s
+                s -= lane.length
+            raise AssertionError("unreachable")
+
+    class PaperMetaDriveEnv(MetaDriveEnv):
+        def setup_engine(self):
+            super().setup_engine()
+            self.engine.register_manager("object_manager", ScenarioObstacles())
+
+        def reward_function(self, vehicle_id):
+            vehicle = self.agents[vehicle_id]
+            navigation = vehicle.navigation
+            ref_lanes = navigation.current_ref_lanes
+            lane = vehicle.lane if vehicle.lane in ref_lanes else ref_lanes[0]
+            long_last, _ = lane.local_coordinates(vehicle.last_position)
+            long_now, lateral_now = lane.local_coordinates(vehicle.position)
+            _, lateral_right = ref_lanes[-1].local_coordinates(vehicle.position)
+            crashed = bool(vehicle.crash_vehicle or vehicle.crash_object or vehicle.crash_building
+                           or vehicle.crash_human)
+            terms = paper_rewards(
+                speed_kmh=float(vehicle.speed_km_h),
+                progress_m=float(long_now - long_last),
+                lateral_in_lane=float(lateral_now),
+                lateral_to_rightmost=float(lateral_right),
+                lane_width=float(lane.width),
+                t=self.episode_lengths[vehicle_id],
+                t_max=self.config["horizon"],
+                arrived=bool(self._is_arrive_destination(vehicle)),
+                crashed=crashed,
+                out_of_road=bool(self._is_out_of_road(vehicle)),
+            )
+            info = {"paper_" + k: v for k, v in terms.items()}
+            info["paper_speed_kmh"] = float(vehicle.speed_km_h)
+            info["paper_progress_m"] = float(long_now - long_last)
+            info["paper_crashed"] = crashed
+            info["route_completion"] = navigation.route_completion
+            return terms["task"], info
+
+    return PaperMetaDriveEnv, ScenarioObstacles
+
+
+class PaperMetaDrive(gymnasium.Env):
+    """The paper's MetaDrive env with reward vector ``[safety, task]``.
+
+    ``reset(seed=...)`` accepts any seed (the environment is deterministic: one map, no
+    traffic); ``info`` carries every reward term as ``paper_<term>`` and MetaDrive's flags, and
+    on the step that ends an episode ``info["episode_metrics"]`` (names in
+    ``episode_metric_names``, as the native simulator's).
+    """
+
+    objective_names = OBJECTIVES
+    episode_metric_names = EPISODE_METRICS
+    metadata = {"render_modes": []}
+
+    def __init__(self, scenario="turns", offline_assets=True, **config_overrides):
+        if _live_envs[0] > 0:
+            raise RuntimeError(
+                "MetaDrive allows one environment per process; run the bridge with one env per "
+                "worker (envs_per_worker = 1, --envs-per-worker 1)")
+        try:
+            import metadrive  # noqa: F401
+        except ImportError as e:
+            raise ImportError("the MetaDrive adapter needs `pip install metadrive-simulator`") from e
+        if offline_assets:
+            ensure_offline_assets()
+        self.scenario = load_scenario(scenario)
+        env_class, obstacles_class = _paper_env_class()
+        obstacles_class.scenario = self.scenario
+        self.env = env_class(metadrive_config(self.scenario, **config_overrides))
+        _live_envs[0] += 1
+        self.observation_space = self.env.observation_space
+        self.action_space = self.env.action_space
+        self.reward_space = gymnasium.spaces.Box(-np.inf, np.inf, (2,), np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        obs, info = self.env.reset(seed=0)
+        self.stats = {"steps": 0, "speed": 0.0, "r_r": 0.0, "r_c": 0.0, "distance": 0.0}
+        return obs, info
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        reward = np.array([info["paper_safety"], info["paper_task"]], dtype=np.float64)
+        st = self.stats
+        st["steps"] += 1
+        st["speed"] += info["paper_speed_kmh"]
+        st["r_r"] += info["paper_r_r"] / MAX_R_R
+        st["r_c"] += info["paper_r_c"] / MAX_R_C
+        st["distance"] += info["paper_progress_m"]
+        if terminated or truncated:
+            info["episode_metrics"] = self.episode_metrics(info)
+        return obs, reward, bool(terminated), bool(truncated), info
+
+    def episode_metrics(self, info):
+        """The native simulator's per-episode metrics, from this episode's statistics."""
+        st = self.stats
+        n = max(st["steps"], 1)
+        crashed = bool(info["paper_crashed"])
+        out_of_road = bool(info.get("out_of_road", False))
+        arrived = bool(info.get("arrive_dest", False))
+        return {
+            "crash_free": float(not crashed and not out_of_road),
+            "out_of_road": float(out_of_road),
+            "crashed": float(crashed),
+            "goal_reached": float(arrived),
+            "steps_to_goal": float(st["steps"]) if arrived else float("nan"),
+            "speed_kmh": st["speed"] / n,
+            "r_r_norm": st["r_r"] / n,
+            "r_c_norm": st["r_c"] / n,
+            "distance_m": st["distance"],
+        }
+
+    def close(self):
+        if getattr(self, "env", None) is not None:
+            self.env.close()
+            self.env = None
+            _live_envs[0] -= 1
+
+
+def make_paper_env(scenario="turns", **kwargs):
+    """The paper's MetaDrive env on ``scenario`` (a built-in name, a ``.toml`` path or a dict)."""
+    return PaperMetaDrive(scenario, **kwargs)
+
+
+gymnasium.register("Turns-v0", entry_point=__name__ + ":make_paper_env",
+                   kwargs={"scenario": "turns"}, disable_env_checker=True)
+gymnasium.register("TurnsWide-v0", entry_point=__name__ + ":make_paper_env",
+                   kwargs={"scenario": "turns-wide"}, disable_env_checker=True)
+
+__all__ = ["PaperMetaDrive", "make_paper_env", "paper_rewards", "load_scenario",
+           "block_sequence", "metadrive_config", "ensure_offline_assets"]
