@@ -73,6 +73,18 @@ struct TrainArgs {
     /// Scalarise the env: --weights safety=5.7,task=1
     #[arg(long)]
     weights: Option<String>,
+    /// Rename a Python env's objectives: --objectives safety,task
+    #[arg(long, value_delimiter = ',')]
+    objectives: Vec<String>,
+    /// Python interpreter for gym: envs (default $SAFE_EMBED_PYTHON, else python3).
+    #[arg(long)]
+    python: Option<String>,
+    /// Python worker processes for gym: envs (0 = one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Take the weights from an exported reward.json (instead of --weights).
+    #[arg(long)]
+    weights_from: Option<PathBuf>,
     /// Root directory for the run (default runs/).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -120,6 +132,9 @@ struct BenchArgs {
     /// The env for `bench env`.
     #[arg(long, default_value = "drive:turns")]
     env: String,
+    /// Envs per worker for `bench env --env gym:<id>`.
+    #[arg(long, default_value_t = 8)]
+    envs: usize,
     /// Threads for the vector-env measurement of `bench env`.
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -206,6 +221,24 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
             if let Some(w) = &args.weights {
                 flags.push(("weights".to_string(), s(w)));
             }
+            if let Some(path) = &args.weights_from {
+                flags.push(("weights".to_string(), s(&weights_from_file(path)?)));
+            }
+            if !args.objectives.is_empty() {
+                flags.push((
+                    "objectives".to_string(),
+                    toml::Value::Array(args.objectives.iter().map(|o| s(o)).collect()),
+                ));
+            }
+            if let Some(p) = &args.python {
+                flags.push(("env_config.python".to_string(), s(p)));
+            }
+            if let Some(w) = args.workers {
+                flags.push((
+                    "env_config.workers".to_string(),
+                    toml::Value::Integer(w as i64),
+                ));
+            }
             if let Some(out) = &args.out {
                 flags.push(("run.out".to_string(), s(&out.to_string_lossy())));
             }
@@ -263,6 +296,28 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `safety=5.7,task=1` from a `reward.json` written by `safe-embed export`.
+fn weights_from_file(path: &std::path::Path) -> Result<String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: not JSON: {e}", path.display()))?;
+    let Some(weights) = json.get("weights").and_then(|w| w.as_object()) else {
+        bail!(
+            "{}: no \"weights\" object (expected a reward.json from `safe-embed export`)",
+            path.display()
+        );
+    };
+    let mut pairs = Vec::new();
+    for (name, w) in weights {
+        let Some(w) = w.as_f64() else {
+            bail!("{}: weight of `{name}` is not a number", path.display());
+        };
+        pairs.push(format!("{name}={w}"));
+    }
+    Ok(pairs.join(","))
 }
 
 fn print_eval(eval: &se_lexrl::eval::EvalSummary) {
@@ -335,8 +390,14 @@ fn cmd_bench(args: BenchArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         "env" => {
+            if let Some(id) = args.env.strip_prefix("gym:") {
+                return bench_gym(id, &args);
+            }
             let Some(scenario) = args.env.strip_prefix("drive:") else {
-                bail!("bench env measures the driving simulator: --env drive:<scenario>");
+                bail!(
+                    "bench env measures drive:<scenario> or gym:<id>, not `{}`",
+                    args.env
+                );
             };
             let scenario = se_drive::Scenario::load(scenario)?;
             let report = se_drive::bench::bench_env(
@@ -389,5 +450,34 @@ fn cmd_render(args: RenderArgs) -> Result<ExitCode> {
     }
     se_drive::render::render(&scenario, &trajectories, &args.output)?;
     println!("wrote {}", args.output.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The bridge's steps/s next to a plain Python loop over the same envs, in the same run.
+fn bench_gym(id: &str, args: &BenchArgs) -> Result<ExitCode> {
+    let cfg = se_gym::GymConfig {
+        workers: 1,
+        envs_per_worker: args.envs,
+        ..Default::default()
+    };
+    let steps = (args.seconds * 2000.0).max(200.0) as usize;
+    let report = se_gym::bench_bridge(id, &cfg, args.envs, steps)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("gym:{id}, {} envs in one worker", args.envs);
+        println!(
+            "  bridge:            {:>10.0} env steps/s ({:.1} µs per vector step)",
+            report.bridge_steps_per_s, report.bridge_step_us
+        );
+        println!(
+            "  plain Python loop: {:>10.0} env steps/s ({:.1} µs per vector step)",
+            report.python_steps_per_s, report.python_step_us
+        );
+        println!(
+            "  bridge overhead:   {:>9.1} % of the Python env's own stepping time",
+            report.overhead * 100.0
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -262,3 +262,42 @@ fn eval_reads_a_run_directory_and_prints_json() {
     assert!(eval["return"]["reward"]["mean"].as_f64().unwrap() < 0.0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn trains_a_python_env_through_the_bridge() {
+    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_gym = Command::new(&python)
+        .args(["-c", "import gymnasium"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_gym {
+        println!(
+            "skipped: {python} has no gymnasium (set SAFE_EMBED_PYTHON to an interpreter with it)"
+        );
+        return;
+    }
+    let dir = temp_dir("gym");
+    let out = train(&[
+        "--env",
+        "gym:Pendulum-v1",
+        "--steps",
+        "4096",
+        "--out",
+        dir.to_str().unwrap(),
+        "--python",
+        &python,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let run = run_dir_of(&dir);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["env"], "gym:Pendulum-v1");
+    assert_eq!(summary["eval"]["episodes"], 10);
+    // A Python env cannot save its state: resume continues with freshly reset envs and says so.
+    let resume = bin()
+        .args(["train", "--resume", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(resume.status.success(), "{}", stderr(&resume));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -187,7 +187,8 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
     merge(&mut full, user);
     // Deserialise from text so a type error has a position, which names the key.
     let text = toml::to_string(&full).expect("merged config serialises");
-    let cfg: RunConfig = toml::from_str(&text).map_err(|e| anyhow!("config: {}", key_of_error(&text, &e)))?;
+    let cfg: RunConfig =
+        toml::from_str(&text).map_err(|e| anyhow!("config: {}", key_of_error(&text, &e)))?;
     validate(&cfg)?;
     Ok(cfg)
 }

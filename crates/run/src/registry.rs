@@ -6,13 +6,18 @@ use std::sync::Arc;
 
 use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::{parse_weights, Env, NativeVecEnv, Scalarised, VecEnv};
+use se_gym::{GymConfig, GymVecEnv};
 
 use crate::config::{nearest, RunConfig};
 
 /// Every name `make_vec_env` accepts, for help texts and suggestions.
 pub fn known_env_names() -> Vec<String> {
     let mut names: Vec<String> = se_toys::names().iter().map(|s| s.to_string()).collect();
-    names.extend(Scenario::builtin_names().iter().map(|s| format!("drive:{s}")));
+    names.extend(
+        Scenario::builtin_names()
+            .iter()
+            .map(|s| format!("drive:{s}")),
+    );
     names.push("gym:<id>".into());
     names
 }
@@ -34,8 +39,12 @@ pub fn make_raw_vec_env(
             .map(|_| Box::new(DriveEnv::new(scenario.clone(), &drive_cfg)) as Box<dyn Env>)
             .collect();
         Box::new(NativeVecEnv::new(envs, parallel))
-    } else if let Some(_id) = name.strip_prefix("gym:") {
-        bail!("the Gymnasium bridge is not built into this binary yet (env `{name}`)");
+    } else if let Some(id) = name.strip_prefix("gym:") {
+        let mut gym_cfg = gym_config(cfg)?;
+        if !cfg.objectives.is_empty() {
+            gym_cfg.objective_names = Some(cfg.objectives.clone());
+        }
+        Box::new(GymVecEnv::new(id, num_envs, &gym_cfg).map_err(|e| anyhow!("{e}"))?)
     } else {
         let envs = (0..num_envs)
             .map(|_| se_toys::make(name).ok_or_else(|| unknown_env(name)))
@@ -59,6 +68,13 @@ pub fn make_vec_env(
     let weights =
         parse_weights(&cfg.weights, &env.spec().objectives).map_err(|e| anyhow!("{e}"))?;
     Ok(Box::new(Scalarised::new(env, weights)))
+}
+
+/// The `[env_config]` table read as the Gymnasium bridge's settings.
+pub fn gym_config(cfg: &RunConfig) -> Result<GymConfig> {
+    toml::Value::Table(cfg.env_config.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow!("env_config (gym): {}", e.message().trim()))
 }
 
 /// The `[env_config]` table read as the driving simulator's settings.
