@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use se_env::{EnvError, EnvSpec, Episode, VecEnv};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::episodes::nan_mean;
 use crate::policy::{Policy, PolicyWorkspace};
@@ -85,7 +85,7 @@ pub fn evaluate(
 
 /// Mean and standard deviation (population) of a set of values; `count` says how many
 /// values there were (metrics such as steps-to-goal apply to some episodes only).
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Stat {
     pub mean: Option<f64>,
     pub std: Option<f64>,
@@ -114,7 +114,7 @@ impl Stat {
 }
 
 /// What `summary.json`'s `eval` section holds (DESIGN.md §8).
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct EvalSummary {
     pub episodes: usize,
     pub deterministic: bool,

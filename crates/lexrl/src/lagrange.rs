@@ -8,25 +8,66 @@
 //! c_{m−1} = β_{m−1}
 //! ```
 //!
-//! Once per rollout each multiplier receives a *signal* that says how objective `j` is doing:
+//! Once per rollout each multiplier moves, driven by one of four signals:
 //!
+//! * [`Signal::Frontier`] (default) — *measure the trade-off, then embed it*. Every finished
+//!   episode's return vector goes into an archive of the non-dominated ones. The archive's
+//!   threshold weights ([`frontier_thresholds`], the same computation as `se_toys`' proved
+//!   `w*`, applied to what the learner has seen) are the steepest rate at which an observed
+//!   behaviour gains on the lower objectives per unit of objective `j` given up, against the
+//!   lexicographically best observed episode. Each `λ_j` moves a fraction `η` of the way to
+//!   the value whose weight is `max(β_j/β_{m−1}, (1 + margin)·ŵ_j)` (worked from the bottom
+//!   up). The estimate is a lower bound until the competing behaviour has been *seen*, so a
+//!   probe comes first: for the first `explore_frac` of training the multipliers stay at 0
+//!   and the policy learns what the base coefficients `β` prefer — in the hard regime the
+//!   task-greedy route, which is exactly the competitor `w*` is about. Then (`restart`) the
+//!   networks are re-initialised, since a policy settled on the hazard route would not leave
+//!   it, and the multipliers start at `restart_boost` times their targets and relax towards
+//!   them, so the fresh policy learns the higher priorities first. With no new information
+//!   (empty archive) a multiplier stays where it is.
 //! * [`Signal::Loss`] — the paper's rule: the signal is objective `j`'s surrogate loss `K_j`,
 //!   and `λ_j ← max(0, λ_j + η_t (K_j − k̄_j − τ_t))`, `k̄_j` the mean of the last `b_s` losses.
-//! * [`Signal::Return`] (default) — *safety first, then relax*: multipliers start high
+//! * [`Signal::Return`] — *safety first, then relax*: multipliers start high
 //!   (`lambda_init`), so the policy first learns the highest-priority objectives; the signal
 //!   is objective `j`'s recent mean episode return, compared with the best recent mean seen so
 //!   far. While it is within `τ` of its best, `λ_j` shrinks by a factor `(1 − η)`; when it falls
 //!   further below, `λ_j` grows in proportion to the shortfall:
-//!   `λ_j ← max(0, λ_j + η_t (λ_j + 1) · clamp(shortfall − τ_t, −1, 4))`. It settles where
-//!   relaxing further would start to cost objective `j` — just above the smallest weight that
-//!   still protects it, which is what an embedding needs (and what the binary search of
-//!   Approximate Embedding looks for).
+//!   `λ_j ← max(0, λ_j + η_t (λ_j + 1) · clamp(shortfall − τ_t, −1, 4))`.
+//! * [`Signal::Alignment`] — under compatible function approximation the natural gradients
+//!   of objectives `j` and `k` have Fisher inner product `E[A_j A_k]`, so the combined step
+//!   does not lower objective `j` at first order when `c_j E[A_j²] + Σ_{k>j} c_k E[A_j A_k]
+//!   ≥ 0`; `λ_j` tracks the weight `(1 + margin)·max(0, −Σ_{k>j} w_k E[A_j A_k] / E[A_j²])`
+//!   (whole-batch raw GAE advantages; no information when `E[A_j²] = 0`). This is a *local*
+//!   trade-off rate: it cannot see a route change that no single-step deviation reveals.
+//!
+//! **Comparison** (issue 4; `cargo run --release -p se-lexrl --example lppo_toys`, 200k env
+//! steps, 8 envs × 128 steps, lr 1e-3, minibatch 64, deterministic evaluation of 20
+//! episodes, seeds 0–4; "optimal" = `KnownAnswer::is_lex_optimal`; weight = final safety
+//! weight, task = 1; `w* = 10` on the hard toys):
+//!
+//! | rule | lex-corridor-hard: optimal, weight (cv) | lex-grid-hard: optimal, weight (cv) |
+//! |---|---|---|
+//! | frontier (default) | 5/5, 12.02 ± 0.01 (0.1 %) | 5/5, 12.01 ± 0.00 (0.0 %) |
+//! | frontier, no probe/restart, η = 1 | 5/5, 7.2 ± 3.1 (42 %) | 5/5, 10.4 ± 3.2 (31 %) |
+//! | frontier, probe without restart | 0/5, 16.2 ± 4.5 | 4–5/5, 12.0 ± 0.0 |
+//! | return (λ from 20) | 4/5, 2.00 ± 0.00 (below `w*`) | 3/5, diverged in one seed (cv 200 %) |
+//! | alignment (λ from 0) | 0/5, 2.5 ± 0.6 (26 %) | 5/5, 33 ± 31 (93 %) |
+//! | paper loss rule (λ from 0, τ → 0) | 0/5, 2.19 ± 0.17 (8 %) | 1/5, 2.53 ± 0.45 (18 %) |
+//!
+//! On the easy toys and `lex3-lane` every `w*` is below the base ratios, so the default
+//! keeps `c = β` (weights 2 and (3, 2)) and reaches the optimum in 5/5 and 4/5 seeds. Its
+//! extra cost is the archive (a handful of points): CPU time per env step within 1 % of
+//! PPO's on the same toys (`--bench 3`).
+//! Limits: the archive keeps single-episode returns, which is exact on deterministic envs
+//! and optimistic on noisy ones; the estimate only covers behaviours the probe found.
 //!
 //! With `scale_free`, differences and `τ` are measured in units of the signal buffer's
-//! standard deviation (floored at 1 % of its mean magnitude), so one `η` fits rewards near 1
-//! and the driving task's −2000 penalty alike. Warm-up: no step until the buffer is half
-//! full. `τ_t` moves linearly from `tau0` to `tau_final` over the first `tau_anneal_frac` of
-//! training; `η_t = η / (1 + t/η_decay_updates)` when a decay is set.
+//! standard deviation (floored at 1 % of its mean magnitude), and the frontier's
+//! `resolution` is a fraction of the spread of each objective's archived returns, so one
+//! setting fits rewards near 1 and the driving task's −2000 penalty alike. Warm-up: no
+//! step until the buffer is half full. `τ_t` moves linearly from `tau0` to `tau_final`
+//! over the first `tau_anneal_frac` of training; `η_t = η / (1 + t/η_decay_updates)` when
+//! a decay is set.
 
 use std::collections::VecDeque;
 
@@ -40,6 +81,12 @@ pub enum Signal {
     Loss,
     /// Recent episode returns against their running best.
     Return,
+    /// The steepest trade-off rate seen between the lexicographically best episode and the
+    /// episodes that gave objective `j` up (see the module doc).
+    Frontier,
+    /// The weight that keeps the combined natural-gradient step from lowering objective `j`
+    /// at first order, from the batch's advantage second moments (see the module doc).
+    Alignment,
 }
 
 /// How the per-objective advantages become the actor's loss.
@@ -74,12 +121,31 @@ pub struct LppoConfig {
     pub tau_final: f64,
     /// Fraction of training over which `τ` moves from `tau0` to `tau_final`.
     pub tau_anneal_frac: f64,
-    /// Initial multipliers `λ_j` (the same for every `j`).
+    /// Initial multipliers `λ_j` (the same for every `j`); not used by [`Signal::Frontier`]
+    /// with `restart`, whose probe runs at `λ = 0`.
     pub lambda_init: f64,
     /// Measure steps and `τ` in units of the signal buffer's standard deviation.
     pub scale_free: bool,
     /// Fraction of the last updates whose coefficients are averaged into the final ones.
     pub final_average_frac: f64,
+    /// [`Signal::Frontier`], [`Signal::Alignment`]: the target weight is the estimated
+    /// threshold times `1 + margin`.
+    pub margin: f64,
+    /// [`Signal::Frontier`]: returns of objective `j` closer than this count as equal —
+    /// a fraction of the spread of `j`'s returns over the archive when `scale_free`,
+    /// raw reward units otherwise.
+    pub resolution: f64,
+    /// [`Signal::Frontier`], [`Signal::Alignment`]: multipliers stay at `lambda_init` for
+    /// this first fraction of training (evidence is still gathered).
+    pub explore_frac: f64,
+    /// [`Signal::Frontier`]: the exploration phase runs at `λ = 0`, and at its end the
+    /// trainer starts learning again from freshly initialised networks (the probe's policy
+    /// has settled on what the base coefficients prefer and would not leave it). The probe's
+    /// env steps count in the run's budget.
+    pub restart: bool,
+    /// [`Signal::Frontier`] with `restart`: the fresh policy starts at this multiple of the
+    /// target weights and relaxes towards them at rate `eta`.
+    pub restart_boost: f64,
 }
 
 impl Default for LppoConfig {
@@ -87,7 +153,7 @@ impl Default for LppoConfig {
         LppoConfig {
             order: Vec::new(),
             beta: Vec::new(),
-            signal: Signal::Return,
+            signal: Signal::Frontier,
             combine: Combine::Advantage,
             eta: 0.05,
             eta_decay_updates: 0.0,
@@ -98,6 +164,11 @@ impl Default for LppoConfig {
             lambda_init: 20.0,
             scale_free: true,
             final_average_frac: 0.05,
+            margin: 0.2,
+            resolution: 0.01,
+            explore_frac: 0.2,
+            restart: true,
+            restart_boost: 3.0,
         }
     }
 }
@@ -121,6 +192,9 @@ impl LppoConfig {
             ("lppo.tau0", self.tau0),
             ("lppo.tau_final", self.tau_final),
             ("lppo.lambda_init", self.lambda_init),
+            ("lppo.margin", self.margin),
+            ("lppo.resolution", self.resolution),
+            ("lppo.restart_boost", self.restart_boost),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{key} = {v} must be a finite number ≥ 0"));
@@ -129,12 +203,20 @@ impl LppoConfig {
         for (key, v) in [
             ("lppo.tau_anneal_frac", self.tau_anneal_frac),
             ("lppo.final_average_frac", self.final_average_frac),
+            ("lppo.explore_frac", self.explore_frac),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{key} = {v} is outside [0, 1]"));
             }
         }
         Ok(())
+    }
+}
+
+impl LppoConfig {
+    /// Whether the trainer re-initialises its networks once `explore_frac` of training is done.
+    pub fn restarts_after_exploring(&self) -> bool {
+        self.restart && self.signal == Signal::Frontier && self.explore_frac > 0.0
     }
 }
 
@@ -160,6 +242,23 @@ pub struct Multipliers {
     buffers: Vec<VecDeque<f64>>,
     best: Vec<Option<f64>>,
     updates: u64,
+    /// [`Signal::Frontier`]: the non-dominated episode return vectors seen so far
+    /// (priority order).
+    #[serde(default)]
+    archive: Vec<Vec<f64>>,
+}
+
+/// What one rollout tells the multipliers, every vector in **priority order**.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Evidence {
+    /// Per multiplier (`j < m−1`), "how bad objective j is doing": the surrogate loss `K_j`
+    /// for [`Signal::Loss`], the negated recent mean return for [`Signal::Return`]; NaN
+    /// when there is none.
+    pub signals: Vec<f64>,
+    /// Undiscounted return vectors of the episodes that finished in this rollout.
+    pub episode_returns: Vec<Vec<f64>>,
+    /// `m × m` batch means `E[A_j A_k]` of the raw GAE advantages (empty when not computed).
+    pub advantage_moments: Vec<Vec<f64>>,
 }
 
 /// What one multiplier update did, for logging.
@@ -179,12 +278,32 @@ impl Multipliers {
             cfg.beta.clone()
         };
         let k = m.saturating_sub(1);
+        // A probe that is followed by a restart explores on the base coefficients.
+        let start = if cfg.restarts_after_exploring() {
+            0.0
+        } else {
+            cfg.lambda_init
+        };
         Multipliers {
             beta,
-            lambdas: vec![cfg.lambda_init; k],
+            lambdas: vec![start; k],
             buffers: vec![VecDeque::new(); k],
             best: vec![None; k],
             updates: 0,
+            archive: Vec::new(),
+        }
+    }
+
+    /// The restart after the exploration phase: each multiplier to the value whose weight is
+    /// `restart_boost` times its target, so that the fresh policy learns the higher
+    /// priorities first and then relaxes towards the measured thresholds (the archive is
+    /// kept).
+    pub fn restart(&mut self, cfg: &LppoConfig) {
+        let thresholds = self
+            .frontier_thresholds(cfg)
+            .unwrap_or_else(|| vec![0.0; self.lambdas.len()]);
+        for (j, lambda) in self.target_lambdas(cfg, &thresholds, cfg.restart_boost) {
+            self.lambdas[j] = lambda;
         }
     }
 
@@ -203,10 +322,24 @@ impl Multipliers {
         cfg.tau0 + (cfg.tau_final - cfg.tau0) * done
     }
 
-    /// One update. `signals[j]` (priority order, `j < m−1`) is "how bad objective j is doing":
-    /// the surrogate loss `K_j` for [`Signal::Loss`], the negated recent mean return for
-    /// [`Signal::Return`]; NaN means no signal this time (e.g. no episode finished yet).
+    /// One update from buffer signals only. `signals[j]` (priority order, `j < m−1`) is
+    /// "how bad objective j is doing" (see [`Evidence::signals`]); NaN means no signal this
+    /// time (e.g. no episode finished yet).
     pub fn update(&mut self, cfg: &LppoConfig, signals: &[f64], progress: f64) -> MultiplierStep {
+        let evidence = Evidence {
+            signals: signals.to_vec(),
+            ..Evidence::default()
+        };
+        self.update_with(cfg, &evidence, progress)
+    }
+
+    /// One update, once per rollout, at `progress` ∈ [0, 1] of training.
+    pub fn update_with(
+        &mut self,
+        cfg: &LppoConfig,
+        evidence: &Evidence,
+        progress: f64,
+    ) -> MultiplierStep {
         let tau = Self::tau(cfg, progress);
         let eta = if cfg.eta_decay_updates > 0.0 {
             cfg.eta / (1.0 + self.updates as f64 / cfg.eta_decay_updates)
@@ -214,6 +347,33 @@ impl Multipliers {
             cfg.eta
         };
         self.updates += 1;
+        match cfg.signal {
+            Signal::Frontier => {
+                self.remember(&evidence.episode_returns);
+                let thresholds = self.frontier_thresholds(cfg);
+                if progress >= cfg.explore_frac {
+                    self.track(cfg, eta, thresholds.as_deref());
+                }
+                return MultiplierStep {
+                    tau,
+                    eta,
+                    signals: thresholds.unwrap_or_else(|| vec![f64::NAN; self.lambdas.len()]),
+                };
+            }
+            Signal::Alignment => {
+                let required = self.alignment_thresholds(cfg, &evidence.advantage_moments);
+                if progress >= cfg.explore_frac {
+                    self.track(cfg, eta, Some(&required));
+                }
+                return MultiplierStep {
+                    tau,
+                    eta,
+                    signals: required,
+                };
+            }
+            Signal::Loss | Signal::Return => {}
+        }
+        let signals = &evidence.signals;
         for (j, &signal) in signals.iter().enumerate().take(self.lambdas.len()) {
             if !signal.is_finite() {
                 continue;
@@ -247,6 +407,7 @@ impl Multipliers {
                     let step = (shortfall - tau).clamp(-1.0, 4.0);
                     *lambda = (*lambda + eta * (*lambda + 1.0) * step).max(0.0);
                 }
+                Signal::Frontier | Signal::Alignment => unreachable!("handled above"),
             }
         }
         MultiplierStep {
@@ -255,6 +416,175 @@ impl Multipliers {
             signals: signals.to_vec(),
         }
     }
+
+    /// Moves every multiplier a fraction `eta` of the way to the value whose coefficient
+    /// makes objective `j`'s weight (relative to the lowest priority) `(1 + margin)` times
+    /// its estimated threshold `thresholds[j]`, never below `β_j`. Thresholds are worked
+    /// from the bottom up, so that objective `j`'s uses the target weights below it;
+    /// a NaN threshold (no information) leaves its multiplier where it is.
+    fn track(&mut self, cfg: &LppoConfig, eta: f64, thresholds: Option<&[f64]>) {
+        let Some(thresholds) = thresholds else {
+            return;
+        };
+        for (j, target) in self.target_lambdas(cfg, thresholds, 1.0) {
+            let lambda = &mut self.lambdas[j];
+            *lambda = (*lambda + eta * (target - *lambda)).max(0.0);
+        }
+    }
+
+    /// `(j, λ_j)` for the coefficient `c_j = boost · max(β_j, (1 + margin) · w_j · c_{m−1})`,
+    /// for every objective with a finite threshold `w_j`.
+    fn target_lambdas(
+        &self,
+        cfg: &LppoConfig,
+        thresholds: &[f64],
+        boost: f64,
+    ) -> Vec<(usize, f64)> {
+        let m = self.beta.len();
+        let lowest = self.beta[m - 1];
+        (0..m - 1)
+            .filter(|&j| thresholds[j].is_finite())
+            .map(|j| {
+                let c = boost * (thresholds[j] * (1.0 + cfg.margin) * lowest).max(self.beta[j]);
+                (
+                    j,
+                    ((c - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>()).max(0.0),
+                )
+            })
+            .collect()
+    }
+
+    /// Adds episode return vectors to the archive, keeping only non-dominated ones.
+    fn remember(&mut self, returns: &[Vec<f64>]) {
+        for r in returns {
+            if r.len() != self.beta.len() || r.iter().any(|x| !x.is_finite()) {
+                continue;
+            }
+            if self.archive.iter().any(|a| dominates(a, r)) {
+                continue;
+            }
+            self.archive.retain(|a| !dominates(r, a));
+            self.archive.push(r.clone());
+        }
+    }
+
+    /// The non-dominated episode return vectors seen so far (priority order).
+    pub fn archive(&self) -> &[Vec<f64>] {
+        &self.archive
+    }
+
+    /// [`Signal::Frontier`]: the threshold weights of the archive (see [`frontier_thresholds`]),
+    /// lower objectives at their *target* weights. `None` while the archive is empty.
+    fn frontier_thresholds(&self, cfg: &LppoConfig) -> Option<Vec<f64>> {
+        if self.archive.is_empty() {
+            return None;
+        }
+        let m = self.beta.len();
+        let resolution: Vec<f64> = (0..m)
+            .map(|j| {
+                if cfg.scale_free {
+                    let (lo, hi) = self
+                        .archive
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                            (lo.min(r[j]), hi.max(r[j]))
+                        });
+                    cfg.resolution * (hi - lo)
+                } else {
+                    cfg.resolution
+                }
+            })
+            .collect();
+        Some(frontier_thresholds(
+            &self.archive,
+            &resolution,
+            |j, w: f64| (w * (1.0 + cfg.margin)).max(self.beta[j] / self.beta[m - 1]),
+        ))
+    }
+
+    /// [`Signal::Alignment`]: per objective `j`, the smallest weight `c_j` (relative to the
+    /// lowest priority) for which `c_j E[A_j²] + Σ_{k>j} c_k E[A_j A_k] ≥ 0`, lower
+    /// objectives at their target weights; NaN when `E[A_j²]` is zero (no information).
+    fn alignment_thresholds(&self, cfg: &LppoConfig, moments: &[Vec<f64>]) -> Vec<f64> {
+        let m = self.beta.len();
+        let mut out = vec![f64::NAN; m - 1];
+        if moments.len() != m || moments.iter().any(|row| row.len() != m) {
+            return out;
+        }
+        let mut weights = vec![0.0; m];
+        weights[m - 1] = 1.0;
+        for j in (0..m - 1).rev() {
+            let own = moments[j][j];
+            let cross: f64 = (j + 1..m).map(|k| weights[k] * moments[j][k]).sum();
+            let scale = moments
+                .iter()
+                .map(|r| r.iter().map(|x| x.abs()).fold(0.0, f64::max))
+                .fold(0.0, f64::max);
+            if own > 1e-12 * scale.max(1e-30) && own.is_finite() && cross.is_finite() {
+                out[j] = (-cross / own).max(0.0);
+            }
+            let w = if out[j].is_finite() { out[j] } else { 0.0 };
+            weights[j] = (w * (1.0 + cfg.margin)).max(self.beta[j] / self.beta[m - 1]);
+        }
+        out
+    }
+}
+
+/// Does `a` dominate `b` (at least as good on every objective)?
+fn dominates(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x >= y)
+}
+
+/// The lexicographically best of `points` (priority order): the best on objective 0 within
+/// `resolution[0]`, among those the best on objective 1 within `resolution[1]`, and so on.
+pub fn lex_best(points: &[Vec<f64>], resolution: &[f64]) -> Option<Vec<f64>> {
+    let mut candidates: Vec<&Vec<f64>> = points.iter().collect();
+    let m = points.first()?.len();
+    for j in 0..m {
+        let top = candidates
+            .iter()
+            .map(|p| p[j])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let tol = if j + 1 < m { resolution[j] } else { 0.0 };
+        candidates.retain(|p| p[j] >= top - tol);
+    }
+    candidates.first().map(|p| p.to_vec())
+}
+
+/// Threshold weights of a set of return vectors (priority order), from the bottom up: the
+/// lowest priority has weight 1; objective `j`'s threshold is the steepest rate
+/// `Σ_{k>j} w_k (p_k − b_k) / (b_j − p_j)` at which a point `p` that ties the
+/// lexicographically best point `b` on the objectives above `j` (within `resolution`) but is
+/// worse on `j` gains on the objectives below, where `w_k = weight_of(k, threshold_k)` is the
+/// weight objective `k` will actually get. On the set of all achievable returns this is the
+/// smallest weight vector whose scalarised optimum is the lexicographic one (`se_toys`'
+/// `w*`); on the episodes seen so far it is a lower bound that becomes exact once the
+/// competing behaviours and the optimum have been seen. Returns the `m − 1` thresholds.
+pub fn frontier_thresholds(
+    points: &[Vec<f64>],
+    resolution: &[f64],
+    weight_of: impl Fn(usize, f64) -> f64,
+) -> Vec<f64> {
+    let Some(best) = lex_best(points, resolution) else {
+        return Vec::new();
+    };
+    let m = best.len();
+    let mut weights = vec![0.0; m];
+    weights[m - 1] = 1.0;
+    let mut thresholds = vec![0.0; m - 1];
+    for j in (0..m - 1).rev() {
+        let mut wj: f64 = 0.0;
+        for p in points {
+            let ties_above = (0..j).all(|i| (p[i] - best[i]).abs() <= resolution[i]);
+            if ties_above && p[j] < best[j] - resolution[j] {
+                let gain: f64 = (j + 1..m).map(|k| weights[k] * (p[k] - best[k])).sum();
+                wj = wj.max(gain / (best[j] - p[j]));
+            }
+        }
+        thresholds[j] = wj;
+        weights[j] = weight_of(j, wj);
+    }
+    thresholds
 }
 
 #[cfg(test)]
@@ -393,5 +723,160 @@ mod tests {
             "{:?}",
             mult.lambdas
         );
+    }
+
+    fn frontier_cfg() -> LppoConfig {
+        LppoConfig {
+            signal: Signal::Frontier,
+            scale_free: false,
+            resolution: 1e-6,
+            margin: 0.2,
+            eta: 1.0,
+            explore_frac: 0.0,
+            ..LppoConfig::default()
+        }
+    }
+
+    #[test]
+    fn frontier_thresholds_of_the_corridor_behaviours_are_w_star() {
+        // lex-corridor-hard: safe far exit (0, −2), greedy (−0.1, −1), slower hazard routes.
+        let points = vec![
+            vec![0.0, -2.0],
+            vec![-0.1, -1.0],
+            vec![-0.15, -1.25],
+            vec![0.0, -7.5],
+        ];
+        let w = frontier_thresholds(&points, &[1e-6, 1e-6], |_, w| w);
+        assert!((w[0] - 10.0).abs() < 1e-9, "{w:?}");
+        // Seeing only a slow hazard route gives a lower bound: (−1.5 + 2) / 0.1 = 5.
+        let w = frontier_thresholds(
+            &[vec![0.0, -2.0], vec![-0.1, -1.5]],
+            &[1e-6, 1e-6],
+            |_, w| w,
+        );
+        assert!((w[0] - 5.0).abs() < 1e-9, "{w:?}");
+    }
+
+    #[test]
+    fn frontier_thresholds_of_the_lane_behaviours_are_w_star_bottom_up() {
+        // lex3-lane (hard, soft, task): wait, crash, overtake, stay oncoming.
+        let points = vec![
+            vec![0.0, 0.0, 4.0],
+            vec![-1.0, 0.0, 5.0],
+            vec![0.0, -1.0, 4.5],
+            vec![0.0, -4.25, 4.75],
+        ];
+        let res = [1e-6; 3];
+        let w = frontier_thresholds(&points, &res, |_, w| w);
+        assert!(
+            (w[1] - 0.5).abs() < 1e-9 && (w[0] - 1.0).abs() < 1e-9,
+            "{w:?}"
+        );
+        // A crash that also drives oncoming gains 1.0 on the task for 1 hard and 1 soft; it
+        // does not tie on hard, so it says nothing about soft. With the soft weight the
+        // objective will actually get (0.5 here), the hard threshold is (1 − 0.5) / 1.
+        let w = frontier_thresholds(
+            &[vec![0.0, 0.0, 4.0], vec![-1.0, -1.0, 5.0]],
+            &res,
+            |j, w| if j == 1 { 0.5 } else { w },
+        );
+        assert!((w[0] - 0.5).abs() < 1e-9 && w[1] == 0.0, "{w:?}");
+    }
+
+    #[test]
+    fn frontier_tracks_the_threshold_times_one_plus_margin_never_below_beta() {
+        let cfg = frontier_cfg();
+        let mut mult = Multipliers::new(2, &cfg); // β = [2, 1]
+        let evidence = Evidence {
+            episode_returns: vec![vec![0.0, -2.0], vec![-0.1, -1.0]],
+            ..Evidence::default()
+        };
+        mult.update_with(&cfg, &evidence, 0.5);
+        // target c = 1.2 · 10 · 1 = 12 → λ = (12 − 2) / 1 = 10 with η = 1.
+        assert!(
+            (mult.coefficients()[0] - 12.0).abs() < 1e-9,
+            "{:?}",
+            mult.lambdas
+        );
+        // Easy regime: a threshold below β₁/β₂ leaves the coefficient at β.
+        let mut easy = Multipliers::new(2, &cfg);
+        let evidence = Evidence {
+            episode_returns: vec![vec![0.0, -2.0], vec![-2.0, -1.0]],
+            ..Evidence::default()
+        };
+        easy.update_with(&cfg, &evidence, 0.5);
+        assert_eq!(easy.coefficients(), vec![2.0, 1.0]);
+    }
+
+    #[test]
+    fn frontier_keeps_lambda_without_evidence_and_archives_only_non_dominated_returns() {
+        let cfg = LppoConfig {
+            lambda_init: 4.0,
+            restart: false,
+            ..frontier_cfg()
+        };
+        let mut mult = Multipliers::new(2, &cfg);
+        mult.update_with(&cfg, &Evidence::default(), 0.5);
+        assert_eq!(mult.lambdas, vec![4.0], "no episode yet: no information");
+        let evidence = Evidence {
+            episode_returns: vec![
+                vec![0.0, -3.0],
+                vec![0.0, -2.0],
+                vec![-0.1, -1.0],
+                vec![-0.2, -1.0],
+            ],
+            ..Evidence::default()
+        };
+        mult.update_with(&cfg, &evidence, 0.5);
+        assert_eq!(mult.archive(), &[vec![0.0, -2.0], vec![-0.1, -1.0]]);
+    }
+
+    #[test]
+    fn exploration_holds_the_base_coefficients_and_the_restart_boosts_the_target() {
+        let cfg = LppoConfig {
+            explore_frac: 0.2,
+            restart: true,
+            restart_boost: 3.0,
+            ..frontier_cfg()
+        };
+        let mut mult = Multipliers::new(2, &cfg);
+        assert_eq!(mult.lambdas, vec![0.0], "the probe explores on β");
+        let evidence = Evidence {
+            episode_returns: vec![vec![0.0, -2.0], vec![-0.1, -1.0]],
+            ..Evidence::default()
+        };
+        mult.update_with(&cfg, &evidence, 0.1);
+        assert_eq!(mult.lambdas, vec![0.0], "still exploring");
+        mult.restart(&cfg);
+        assert!((mult.coefficients()[0] - 36.0).abs() < 1e-9, "3 × 12");
+        mult.update_with(&cfg, &Evidence::default(), 0.3);
+        assert!(
+            (mult.coefficients()[0] - 12.0).abs() < 1e-9,
+            "η = 1: straight to the target"
+        );
+    }
+
+    #[test]
+    fn alignment_requires_the_weight_that_cancels_the_cross_moment() {
+        let cfg = LppoConfig {
+            signal: Signal::Alignment,
+            ..frontier_cfg()
+        };
+        let mut mult = Multipliers::new(2, &cfg);
+        // E[A_s²] = 0.01, E[A_s A_t] = −0.05: c_s ≥ 5, target 1.2 · 5 = 6.
+        let evidence = Evidence {
+            advantage_moments: vec![vec![0.01, -0.05], vec![-0.05, 1.0]],
+            ..Evidence::default()
+        };
+        let step = mult.update_with(&cfg, &evidence, 0.5);
+        assert!((step.signals[0] - 5.0).abs() < 1e-9, "{:?}", step.signals);
+        assert!((mult.coefficients()[0] - 6.0).abs() < 1e-9);
+        // No safety advantage at all: no information, λ stays.
+        let evidence = Evidence {
+            advantage_moments: vec![vec![0.0, 0.0], vec![0.0, 1.0]],
+            ..Evidence::default()
+        };
+        mult.update_with(&cfg, &evidence, 0.5);
+        assert!((mult.coefficients()[0] - 6.0).abs() < 1e-9);
     }
 }

@@ -9,6 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::PpoConfig;
 
+/// A tensor as checkpoints store it: name, shape, row-major data.
+pub type NamedTensor = (String, Vec<usize>, Vec<f32>);
+
 /// The distribution the actor's output parameterises.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ActionHead {
@@ -235,7 +238,7 @@ impl Policy {
     }
 
     /// Named tensors and the JSON sidecar describing the rest.
-    pub fn to_parts(&self) -> (Vec<(String, Vec<usize>, Vec<f32>)>, String) {
+    pub fn to_parts(&self) -> (Vec<NamedTensor>, String) {
         let mut tensors: Vec<_> = self
             .actor
             .tensors()

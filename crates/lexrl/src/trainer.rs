@@ -15,7 +15,7 @@ use se_nn::{clip_grad_norm, dist, Adam};
 
 use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
-use crate::lagrange::{Combine, LppoConfig, Multipliers, Signal};
+use crate::lagrange::{Combine, Evidence, LppoConfig, Multipliers, Signal};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::{LrSchedule, PpoConfig, TrainError};
 
@@ -37,6 +37,8 @@ pub(crate) struct Lexicographic {
     pub multipliers: Multipliers,
     /// Coefficients (env objective order) after each update, for the final average.
     pub history: Vec<Vec<f64>>,
+    /// Return vectors (env order) of the episodes finished in the current rollout.
+    pub fresh_returns: Vec<Vec<f64>>,
 }
 
 /// One row of `progress.csv`: values in the order of [`Trainer::columns`].
@@ -47,6 +49,25 @@ pub(crate) struct Optimisers {
     pub actor: Adam,
     pub log_std: Adam,
     pub critics: Vec<Adam>,
+}
+
+impl Optimisers {
+    /// Fresh Adam states for every parameter buffer of `policy`.
+    fn for_policy(policy: &Policy) -> Self {
+        Optimisers {
+            actor: Adam::new(policy.actor.num_params()),
+            log_std: Adam::new(match &policy.head {
+                ActionHead::Gaussian { log_std } => log_std.len(),
+                ActionHead::Categorical { .. } => 0,
+            }),
+            critics: policy
+                .critic
+                .nets
+                .iter()
+                .map(|n| Adam::new(n.num_params()))
+                .collect(),
+        }
+    }
 }
 
 /// Gradient buffers, reused across minibatches.
@@ -109,25 +130,14 @@ impl Trainer {
                     order: resolve_order(&l.order, &spec)?,
                     multipliers: Multipliers::new(m, l),
                     history: Vec::new(),
+                    fresh_returns: Vec::new(),
                     cfg: l.clone(),
                 })
             }
         };
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let policy = Policy::new(spec.obs_dim(), &spec.action, m, &cfg.ppo, &mut rng);
-        let opt = Optimisers {
-            actor: Adam::new(policy.actor.num_params()),
-            log_std: Adam::new(match &policy.head {
-                ActionHead::Gaussian { log_std } => log_std.len(),
-                ActionHead::Categorical { .. } => 0,
-            }),
-            critics: policy
-                .critic
-                .nets
-                .iter()
-                .map(|n| Adam::new(n.num_params()))
-                .collect(),
-        };
+        let opt = Optimisers::for_policy(&policy);
         env.reset(cfg.seed).map_err(TrainError::Env)?;
         let buffer = RolloutBuffer::new(
             cfg.ppo.num_envs,
@@ -297,18 +307,56 @@ impl Trainer {
         let stats = self.learn(&coefs, lr)?;
         self.updates += 1;
         let step = self.lex.as_mut().map(|lex| {
-            let signals: Vec<f64> = lex.order[..lex.order.len() - 1]
+            let order = &lex.order;
+            let signals: Vec<f64> = order[..order.len() - 1]
                 .iter()
                 .map(|&j| match lex.cfg.signal {
                     Signal::Loss => stats.surrogates[j],
                     Signal::Return => -self.window.mean_return(j),
+                    Signal::Frontier | Signal::Alignment => f64::NAN,
                 })
                 .collect();
-            let step = lex.multipliers.update(&lex.cfg, &signals, progress);
+            let evidence = Evidence {
+                signals,
+                episode_returns: lex
+                    .fresh_returns
+                    .drain(..)
+                    .map(|r| order.iter().map(|&j| r[j]).collect())
+                    .collect(),
+                advantage_moments: order
+                    .iter()
+                    .map(|&j| {
+                        order
+                            .iter()
+                            .map(|&k| stats.advantage_moments[j][k])
+                            .collect()
+                    })
+                    .collect(),
+            };
+            let step = lex.multipliers.update_with(&lex.cfg, &evidence, progress);
             lex.history
                 .push(to_env_order(&lex.multipliers.coefficients(), &lex.order));
             step
         });
+        let after = self.updates as f64 / self.total_updates() as f64;
+        if let Some(lex) = &mut self.lex {
+            if lex.cfg.restarts_after_exploring()
+                && progress < lex.cfg.explore_frac
+                && after >= lex.cfg.explore_frac
+            {
+                // The probe is over: learn again from scratch with the measured weights.
+                let m = self.spec.num_objectives();
+                self.policy = Policy::new(
+                    self.spec.obs_dim(),
+                    &self.spec.action,
+                    m,
+                    &self.cfg.ppo,
+                    &mut self.rng,
+                );
+                self.opt = Optimisers::for_policy(&self.policy);
+                lex.multipliers.restart(&lex.cfg);
+            }
+        }
         let elapsed = start.elapsed().as_secs_f64();
         self.wall_s += elapsed;
 
@@ -396,13 +444,20 @@ impl Trainer {
                     self.policy
                         .normalize_obs(self.env.final_observation(i), &mut fo);
                     self.policy.values(&fo, 1, &mut self.ws, &mut final_value);
-                    for j in 0..m {
-                        self.buffer.rewards[(rows.start + i) * m + j] += gamma * final_value[j];
+                    let row = (rows.start + i) * m;
+                    for (r, v) in self.buffer.rewards[row..row + m]
+                        .iter_mut()
+                        .zip(&final_value)
+                    {
+                        *r += gamma * v;
                     }
                 }
             }
             self.env.drain_episodes(&mut self.episodes);
             for ep in self.episodes.drain(..) {
+                if let Some(lex) = &mut self.lex {
+                    lex.fresh_returns.push(ep.returns.clone());
+                }
                 self.window.push(ep);
             }
         }
@@ -446,6 +501,7 @@ impl Trainer {
         let mut old_values = self.buffer.values.clone();
         self.policy.normalize_values(&mut old_values);
         let explained_variance = explained_variance(&self.buffer.returns, &self.buffer.values, m);
+        let advantage_moments = second_moments(&self.buffer.advantages, m);
 
         let mut grads = Grads {
             actor: vec![0.0; self.policy.actor.num_params()],
@@ -510,6 +566,7 @@ impl Trainer {
             .for_each(|s| *s /= first_epoch_mb.max(1) as f64);
         stats.epochs = epochs_run;
         stats.explained_variance = explained_variance;
+        stats.advantage_moments = advantage_moments;
         self.check_parameters()?;
         Ok(stats)
     }
@@ -542,18 +599,17 @@ impl Trainer {
             .actor
             .forward(&mbuf.obs[..b * mbuf.d], b, &mut self.ws.actor);
         let logp = &mut mbuf.new_log_probs;
-        let entropy;
-        match &policy.head {
+        let entropy = match &policy.head {
             ActionHead::Gaussian { log_std } => {
                 dist::gaussian_log_prob(out, log_std, &mbuf.actions[..b * mbuf.a], &mut logp[..b]);
-                entropy = dist::gaussian_entropy(log_std) as f64;
+                dist::gaussian_entropy(log_std) as f64
             }
             ActionHead::Categorical { n } => {
                 dist::categorical_log_prob(out, *n, &mbuf.actions[..b], &mut logp[..b]);
                 dist::categorical_entropy(out, *n, &mut mbuf.entropies[..b]);
-                entropy = mbuf.entropies[..b].iter().map(|&x| x as f64).sum::<f64>() / b as f64;
+                mbuf.entropies[..b].iter().map(|&x| x as f64).sum::<f64>() / b as f64
             }
-        }
+        };
 
         // Clipped surrogate and its gradient with respect to each log-probability.
         let mut st = MinibatchStats {
@@ -561,8 +617,8 @@ impl Trainer {
             entropy,
             ..Default::default()
         };
-        for i in 0..b {
-            let log_ratio = logp[i] - mbuf.log_probs[i];
+        for (i, &lp) in logp[..b].iter().enumerate() {
+            let log_ratio = lp - mbuf.log_probs[i];
             let ratio = log_ratio.exp();
             let clipped = ratio.clamp(1.0 - eps, 1.0 + eps);
             let adv = (mbuf.combined[i] - shift) / z;
@@ -741,6 +797,8 @@ struct LearnStats {
     /// Per-objective clipped surrogate losses `K_j` (raw units, first epoch, no entropy).
     surrogates: Vec<f64>,
     explained_variance: Vec<f64>,
+    /// `E[A_j A_k]` over the rollout, raw GAE advantages (env order).
+    advantage_moments: Vec<Vec<f64>>,
 }
 
 #[derive(Default)]
@@ -834,6 +892,21 @@ fn mean_std(x: &[f32]) -> (f32, f32) {
     let mean = x.iter().map(|&v| v as f64).sum::<f64>() / n;
     let var = x.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
     (mean as f32, var.sqrt() as f32)
+}
+
+/// `E[A_j A_k]` over the rows of an `n × m` advantage buffer.
+fn second_moments(advantages: &[f32], m: usize) -> Vec<Vec<f64>> {
+    let mut s = vec![vec![0.0; m]; m];
+    let rows = (advantages.len() / m).max(1) as f64;
+    for a in advantages.chunks(m) {
+        for j in 0..m {
+            for k in 0..m {
+                s[j][k] += a[j] as f64 * a[k] as f64;
+            }
+        }
+    }
+    s.iter_mut().flatten().for_each(|x| *x /= rows);
+    s
 }
 
 /// `1 − Var(G − V) / Var(G)` per objective (NaN when the returns do not vary).

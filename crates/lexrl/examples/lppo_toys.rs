@@ -1,0 +1,402 @@
+//! The LPPO experiment on the lexicographic toys (issue 4's table).
+//!
+//! For every toy and seed it trains
+//!
+//! * `lppo` — LPPO with the default multiplier rule ([`LppoConfig::default`]);
+//! * `lppo-paper` — LPPO with the paper's rule (surrogate-loss signal, `λ` from 0, `τ → 0`);
+//! * `ppo-task` — PPO on the task objective alone;
+//! * `ppo-3w*` — PPO on `Σ_j w_j R_j` with `w = 3·w*` (lowest priority 1);
+//!
+//! evaluates each final policy deterministically and prints, per toy and method, how many
+//! seeds reached the lexicographic optimum (`se_toys::KnownAnswer::is_lex_optimal`), the
+//! final weights over seeds (mean ± std, coefficient of variation), env steps and wall
+//! seconds per run, and the wall time per env step of LPPO relative to PPO.
+//!
+//! ```text
+//! cargo run --release -p se-lexrl --example lppo_toys -- \
+//!     [--steps 200000] [--seeds 0-4] [--toys lex-corridor,...] [--methods lppo,ppo-task,...] \
+//!     [--lppo key=value]... [--ppo key=value]... [--verbose] [--bench N]
+//! ```
+//!
+//! `--bench N` instead times LPPO against PPO (interleaved, `N` repetitions, first seed).
+//!
+//! `--lppo` / `--ppo` override fields of the `lppo` / `ppo` config sections for the LPPO
+//! methods / every method (values parsed as JSON, else taken as strings), e.g.
+//! `--lppo signal=alignment --lppo margin=0.5`.
+
+use std::time::Instant;
+
+use se_env::{Env, NativeVecEnv, Scalarised, VecEnv};
+use se_lexrl::eval::evaluate;
+use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
+use serde_json::Value;
+
+const TOYS: [&str; 5] = [
+    "lex-corridor",
+    "lex-corridor-hard",
+    "lex-grid",
+    "lex-grid-hard",
+    "lex3-lane",
+];
+const METHODS: [&str; 4] = ["lppo", "lppo-paper", "ppo-task", "ppo-3w*"];
+const NUM_ENVS: usize = 8;
+const EVAL_EPISODES: usize = 20;
+
+struct Args {
+    steps: u64,
+    seeds: Vec<u64>,
+    toys: Vec<String>,
+    methods: Vec<String>,
+    lppo: Vec<(String, Value)>,
+    ppo: Vec<(String, Value)>,
+    verbose: bool,
+    /// Repetitions of the LPPO-vs-PPO timing benchmark (0 = the table instead).
+    bench: usize,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut args = Args {
+        steps: 200_000,
+        seeds: (0..5).collect(),
+        toys: TOYS.iter().map(|s| s.to_string()).collect(),
+        methods: METHODS.iter().map(|s| s.to_string()).collect(),
+        lppo: Vec::new(),
+        ppo: Vec::new(),
+        verbose: false,
+        bench: 0,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        if flag == "--verbose" {
+            args.verbose = true;
+            continue;
+        }
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        let list = || value.split(',').map(str::to_string).collect::<Vec<_>>();
+        match flag.as_str() {
+            "--steps" => {
+                args.steps = value
+                    .parse()
+                    .map_err(|_| format!("--steps {value}: expected a whole number"))?
+            }
+            "--seeds" => args.seeds = parse_seeds(&value)?,
+            "--bench" => {
+                args.bench = value
+                    .parse()
+                    .map_err(|_| format!("--bench {value}: expected a whole number"))?
+            }
+            "--toys" => args.toys = list(),
+            "--methods" => args.methods = list(),
+            "--lppo" => args.lppo.push(parse_override(&value)?),
+            "--ppo" => args.ppo.push(parse_override(&value)?),
+            _ => return Err(format!("unknown flag {flag}")),
+        }
+    }
+    for t in &args.toys {
+        if se_toys::known_answer(t).is_none() {
+            return Err(format!("--toys: {t} is not a lexicographic toy ({TOYS:?})"));
+        }
+    }
+    for m in &args.methods {
+        if !METHODS.contains(&m.as_str()) {
+            return Err(format!("--methods: unknown method {m} ({METHODS:?})"));
+        }
+    }
+    Ok(args)
+}
+
+/// `0-4` or `0,2,3`.
+fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    let bad = || format!("--seeds {s}: expected e.g. 0-4 or 0,2,3");
+    if let Some((a, b)) = s.split_once('-') {
+        let (a, b): (u64, u64) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+        return Ok((a..=b).collect());
+    }
+    s.split(',').map(|x| x.parse().map_err(|_| bad())).collect()
+}
+
+fn parse_override(s: &str) -> Result<(String, Value), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s}: expected key=value"))?;
+    let value = serde_json::from_str(v).unwrap_or_else(|_| Value::String(v.to_string()));
+    Ok((k.to_string(), value))
+}
+
+/// `base` with `overrides` applied through its serde form.
+fn with_overrides<T>(base: &T, overrides: &[(String, Value)]) -> Result<T, String>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut json = serde_json::to_value(base).map_err(|e| e.to_string())?;
+    for (k, v) in overrides {
+        json[k.as_str()] = v.clone();
+    }
+    serde_json::from_value(json).map_err(|e| format!("override: {e}"))
+}
+
+/// The PPO settings of the toys' measurements (se_toys' doc): 8 × 128 steps per rollout.
+fn base_ppo() -> PpoConfig {
+    PpoConfig {
+        num_envs: NUM_ENVS,
+        n_steps: 128,
+        minibatch_size: 64,
+        learning_rate: 1e-3,
+        parallel_envs: false,
+        ..PpoConfig::default()
+    }
+}
+
+fn vec_env(name: &str) -> Box<dyn VecEnv> {
+    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS)
+        .map(|_| se_toys::make(name).expect("a registered toy"))
+        .collect();
+    Box::new(NativeVecEnv::new(envs, false))
+}
+
+/// What one training run produced.
+struct RunResult {
+    optimal: bool,
+    /// Final weights (priority order, lowest = 1); the scalarisation weights for PPO.
+    weights: Vec<f64>,
+    returns: Vec<f64>,
+    env_steps: u64,
+    wall_s: f64,
+    /// CPU seconds of this thread spent training (NaN where `/proc` is unavailable).
+    cpu_s: f64,
+}
+
+/// CPU time of the calling thread (user + system) from `/proc/thread-self/stat`, in
+/// seconds; NaN off Linux. Less disturbed than wall time by other load on the machine.
+fn thread_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return f64::NAN;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
+    match (ticks(11), ticks(12)) {
+        (Some(u), Some(s)) => (u + s) / 100.0,
+        _ => f64::NAN,
+    }
+}
+
+fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, String> {
+    let known = se_toys::known_answer(toy).expect("checked");
+    let m = known.objectives.len();
+    let ppo = with_overrides(&base_ppo(), &args.ppo)?;
+    let default_lppo = with_overrides(&LppoConfig::default(), &args.lppo)?;
+    let (lppo, env, fixed_weights) = match method {
+        "lppo" => (Some(default_lppo), vec_env(toy), None),
+        "lppo-paper" => {
+            let paper = LppoConfig {
+                signal: Signal::Loss,
+                lambda_init: 0.0,
+                tau_final: 0.0,
+                ..LppoConfig::default()
+            };
+            (Some(paper), vec_env(toy), None)
+        }
+        "ppo-task" | "ppo-3w*" => {
+            let w: Vec<f64> = if method == "ppo-task" {
+                (0..m).map(|j| if j + 1 == m { 1.0 } else { 0.0 }).collect()
+            } else {
+                // Lowest priority stays at 1.
+                (0..m)
+                    .map(|j| {
+                        if j + 1 == m {
+                            1.0
+                        } else {
+                            3.0 * known.w_star[j]
+                        }
+                    })
+                    .collect()
+            };
+            let w32 = w.iter().map(|&x| x as f32).collect();
+            let env: Box<dyn VecEnv> = Box::new(Scalarised::new(vec_env(toy), w32));
+            (None, env, Some(w))
+        }
+        _ => unreachable!("checked"),
+    };
+    let cfg = TrainConfig {
+        seed,
+        total_steps: args.steps,
+        ppo,
+        lppo,
+    };
+    let start = Instant::now();
+    let cpu_start = thread_cpu_s();
+    let mut trainer = Trainer::new(cfg, env).map_err(|e| e.to_string())?;
+    while !trainer.is_done() {
+        let row = trainer.update().map_err(|e| e.to_string())?;
+        if args.verbose && trainer.updates() % 20 == 0 {
+            let c = trainer.coefficients();
+            let names = trainer.spec().objectives.clone();
+            let ret: Vec<String> = (0..trainer.spec().num_objectives())
+                .map(|j| format!("{:.2}", trainer.recent_episodes().mean_return(j)))
+                .collect();
+            eprintln!(
+                "  {toy} {method} s{seed} u{} coef {:?} returns {:?} ({names:?}) entropy {:.3}",
+                trainer.updates(),
+                c.iter()
+                    .map(|x| (x * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>(),
+                ret,
+                row[4 + names.len() + 1 + trainer.spec().metrics.len() + 2],
+            );
+        }
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let cpu_s = thread_cpu_s() - cpu_start;
+    let mut eval_env = vec_env(toy);
+    let out = evaluate(
+        trainer.policy(),
+        eval_env.as_mut(),
+        EVAL_EPISODES,
+        true,
+        seed + 1000,
+        0,
+    )
+    .map_err(|e| e.to_string())?;
+    let n = out.episodes.len().max(1) as f64;
+    let returns: Vec<f64> = (0..m)
+        .map(|j| out.episodes.iter().map(|e| e.returns[j]).sum::<f64>() / n)
+        .collect();
+    let weights = match fixed_weights {
+        Some(w) => w,
+        None => trainer.weights().expect("an LPPO trainer has weights"),
+    };
+    Ok(RunResult {
+        optimal: known.is_lex_optimal(&returns),
+        weights,
+        returns,
+        env_steps: trainer.env_steps(),
+        wall_s,
+        cpu_s,
+    })
+}
+
+/// Wall time per env step of LPPO (default rule) and of PPO on the scalarised env, same
+/// toy, seed, network and budget, runs interleaved; the minimum over repetitions is the
+/// figure least disturbed by other load on the machine.
+fn bench(args: &Args) {
+    println!("| toy | LPPO µs/step (wall, cpu) | PPO µs/step (wall, cpu) | ratio (wall, cpu) |");
+    println!("|---|---|---|---|");
+    for toy in &args.toys {
+        let mut best = [[f64::INFINITY; 2]; 2];
+        for _ in 0..args.bench {
+            for (k, method) in ["lppo", "ppo-3w*"].into_iter().enumerate() {
+                match run(toy, method, args.seeds[0], args) {
+                    Ok(r) => {
+                        let steps = r.env_steps.max(1) as f64;
+                        best[k][0] = best[k][0].min(r.wall_s / steps);
+                        best[k][1] = best[k][1].min(r.cpu_s / steps);
+                    }
+                    Err(e) => eprintln!("{toy} {method}: failed: {e}"),
+                }
+            }
+        }
+        let [l, p] = best;
+        println!(
+            "| {toy} | {:.2}, {:.2} | {:.2}, {:.2} | {:.3}, {:.3} |",
+            l[0] * 1e6,
+            l[1] * 1e6,
+            p[0] * 1e6,
+            p[1] * 1e6,
+            l[0] / p[0],
+            l[1] / p[1]
+        );
+    }
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+fn main() {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("lppo_toys: {e}");
+            std::process::exit(2);
+        }
+    };
+    if args.bench > 0 {
+        bench(&args);
+        return;
+    }
+    println!(
+        "| toy | method | lex-optimal seeds | weights mean ± std (priority order) | cv | env steps | wall s / run |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut per_step = std::collections::BTreeMap::<String, Vec<f64>>::new();
+    for toy in &args.toys {
+        let known = se_toys::known_answer(toy).expect("checked");
+        for method in &args.methods {
+            let mut results = Vec::new();
+            for &seed in &args.seeds {
+                match run(toy, method, seed, &args) {
+                    Ok(r) => {
+                        eprintln!(
+                            "{toy} {method} seed {seed}: optimal {} returns {:?} weights {:?} ({:.1} s)",
+                            r.optimal,
+                            r.returns.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                            r.weights.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                            r.wall_s
+                        );
+                        results.push(r);
+                    }
+                    Err(e) => eprintln!("{toy} {method} seed {seed}: failed: {e}"),
+                }
+            }
+            if results.is_empty() {
+                continue;
+            }
+            let m = known.objectives.len();
+            let mut weights = Vec::new();
+            let mut cvs = Vec::new();
+            for j in 0..m - 1 {
+                let w: Vec<f64> = results.iter().map(|r| r.weights[j]).collect();
+                let (mean, std) = mean_std(&w);
+                weights.push(format!("{mean:.2} ± {std:.2}"));
+                cvs.push(if mean.abs() > 0.0 {
+                    format!("{:.1} %", 100.0 * std / mean.abs())
+                } else {
+                    "–".into()
+                });
+            }
+            let optimal = results.iter().filter(|r| r.optimal).count();
+            let steps = results.iter().map(|r| r.env_steps).max().unwrap_or(0);
+            let (wall, _) = mean_std(&results.iter().map(|r| r.wall_s).collect::<Vec<_>>());
+            per_step
+                .entry(method.clone())
+                .or_default()
+                .extend(results.iter().map(|r| r.wall_s / r.env_steps.max(1) as f64));
+            println!(
+                "| {toy} | {method} | {optimal}/{} | {} (w* {:?}) | {} | {steps} | {wall:.1} |",
+                results.len(),
+                weights.join(", "),
+                &known.w_star[..m - 1],
+                cvs.join(", "),
+            );
+        }
+    }
+    println!();
+    for (method, v) in &per_step {
+        let (mean, _) = mean_std(v);
+        println!("{method}: {:.2} µs of wall time per env step", mean * 1e6);
+    }
+    if let (Some(l), Some(p)) = (per_step.get("lppo"), per_step.get("ppo-3w*")) {
+        let (l, p) = (mean_std(l).0, mean_std(p).0);
+        println!(
+            "LPPO (default rule) / PPO (scalarised) wall time per env step: {:.3}",
+            l / p
+        );
+    }
+}

@@ -1,0 +1,118 @@
+//! LPPO on toys with proved answers (se_toys): the default multiplier rule reaches the
+//! lexicographic optimum in the hard regime and returns a weight above `w*`; PPO on the task
+//! alone does not; coefficients become weights on raw rewards, lowest priority = 1.
+
+use se_env::{Env, NativeVecEnv, Scalarised, VecEnv};
+use se_lexrl::eval::evaluate;
+use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
+
+const NUM_ENVS: usize = 8;
+
+fn vec_env(name: &str) -> Box<dyn VecEnv> {
+    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS)
+        .map(|_| se_toys::make(name).unwrap())
+        .collect();
+    Box::new(NativeVecEnv::new(envs, false))
+}
+
+/// The toys' PPO settings (se_toys' doc): 8 × 128 steps per rollout.
+fn config(seed: u64, steps: u64, lppo: Option<LppoConfig>) -> TrainConfig {
+    TrainConfig {
+        seed,
+        total_steps: steps,
+        ppo: PpoConfig {
+            num_envs: NUM_ENVS,
+            n_steps: 128,
+            minibatch_size: 64,
+            learning_rate: 1e-3,
+            parallel_envs: false,
+            ..PpoConfig::default()
+        },
+        lppo,
+    }
+}
+
+fn train(mut t: Trainer) -> Trainer {
+    while !t.is_done() {
+        t.update().unwrap();
+    }
+    t
+}
+
+/// Mean undiscounted returns (env order) of deterministic evaluation episodes on `toy`.
+fn eval_returns(t: &Trainer, toy: &str) -> Vec<f64> {
+    let mut env = vec_env(toy);
+    let out = evaluate(t.policy(), env.as_mut(), 16, true, 1234, 0).unwrap();
+    let n = out.episodes.len() as f64;
+    let m = env.spec().num_objectives();
+    (0..m)
+        .map(|j| out.episodes.iter().map(|e| e.returns[j]).sum::<f64>() / n)
+        .collect()
+}
+
+#[test]
+fn lppo_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_above_w_star() {
+    let toy = "lex-corridor-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let t = train(
+        Trainer::new(
+            config(0, 200_000, Some(LppoConfig::default())),
+            vec_env(toy),
+        )
+        .unwrap(),
+    );
+    let returns = eval_returns(&t, toy);
+    assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
+    let w = t.weights().unwrap();
+    assert_eq!(w[1], 1.0, "the task (lowest priority) has weight 1");
+    assert!(
+        w[0] > known.w_star_safety() && w[0] > known.w_star_discounted[0],
+        "safety weight {} not above w* = {}",
+        w[0],
+        known.w_star_safety()
+    );
+}
+
+#[test]
+fn ppo_on_the_task_alone_takes_the_hazard_route() {
+    let toy = "lex-corridor-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let env: Box<dyn VecEnv> = Box::new(Scalarised::new(vec_env(toy), vec![0.0, 1.0]));
+    let t = train(Trainer::new(config(0, 100_000, None), env).unwrap());
+    let returns = eval_returns(&t, toy);
+    assert!(!known.is_lex_optimal(&returns), "returns {returns:?}");
+    assert!(
+        returns[0] < known.optimal_returns[0] - known.tolerances[0],
+        "task-only PPO should give up safety: {returns:?}"
+    );
+}
+
+#[test]
+fn weights_are_the_coefficients_normalised_by_the_lowest_priority() {
+    // Frozen multipliers (η = 0, λ = 1.5): c = β + λ·β_task in priority order.
+    let lppo = LppoConfig {
+        signal: Signal::Loss,
+        eta: 0.0,
+        lambda_init: 1.5,
+        beta: vec![4.0, 2.0],
+        ..LppoConfig::default()
+    };
+    let mut t = Trainer::new(config(0, 3 * 1024, Some(lppo.clone())), vec_env("lex-grid")).unwrap();
+    for _ in 0..3 {
+        t.update().unwrap();
+    }
+    // c_safety = 4 + 1.5·2 = 7, c_task = 2 → weights (7/2, 1).
+    assert_eq!(t.coefficients(), vec![7.0, 2.0]);
+    assert_eq!(t.final_coefficients().unwrap(), vec![7.0, 2.0]);
+    assert_eq!(t.weights().unwrap(), vec![3.5, 1.0]);
+
+    // Reversed priorities: task first. Weights stay in env order, safety (now lowest) = 1.
+    let reversed = LppoConfig {
+        order: vec!["task".into(), "safety".into()],
+        ..lppo
+    };
+    let mut t = Trainer::new(config(0, 1024, Some(reversed)), vec_env("lex-grid")).unwrap();
+    t.update().unwrap();
+    assert_eq!(t.coefficients(), vec![2.0, 7.0]);
+    assert_eq!(t.weights().unwrap(), vec![1.0, 3.5]);
+}
