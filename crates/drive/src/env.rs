@@ -78,6 +78,47 @@ pub struct Jitter {
     pub speed_kmh: f64,
 }
 
+/// Exploring starts: a share of episodes begins at a random point of the track instead of the
+/// scenario's spawn (off by default).
+///
+/// A training aid, not part of the task: from the fixed spawn a young policy rarely survives
+/// long enough to see the far half of the track, or the lane next to an obstacle, so it learns
+/// to stop. Starting some episodes anywhere — uniform arc length `s` between the spawn and
+/// [`ExploringStarts::GOAL_MARGIN_M`] before the goal, a uniform lane, a uniform lateral
+/// offset from the lane centre in `±lateral_m` (kept on the road), the road's heading `±
+/// heading_rad`, a uniform speed in `[0, max_speed_kmh]` — shows it every part of the task,
+/// including the half-done lane changes a young policy never reaches (Sutton & Barto's
+/// "exploring starts"). A start is redrawn while an obstacle lies within reach of the car
+/// (its footprint plus the distance it needs to brake, [`ExploringStarts::clearance_m`]);
+/// after [`ExploringStarts::MAX_DRAWS`] failed draws the episode uses the normal spawn.
+/// Evaluate with `fraction = 0`: the metrics of an episode with an exploring start are not
+/// the task's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExploringStarts {
+    /// Share of episodes, in `[0, 1]`, that start at a random point (0 = off).
+    pub fraction: f64,
+    /// The initial speed is uniform in `[0, max_speed_kmh]`.
+    pub max_speed_kmh: f64,
+    /// Uniform lateral offset from the lane centre, `±` this (m); the car stays on the road.
+    pub lateral_m: f64,
+    /// Uniform heading offset from the road's, `±` this (radians).
+    pub heading_rad: f64,
+}
+
+impl ExploringStarts {
+    /// Exploring starts keep this far from the goal (m).
+    pub const GOAL_MARGIN_M: f64 = 20.0;
+    /// Draws before falling back to the scenario's spawn.
+    pub const MAX_DRAWS: usize = 20;
+
+    /// Free road needed ahead of the car's front bumper at `speed_kmh`: 5 m plus the distance
+    /// covered in 1.5 s.
+    pub fn clearance_m(speed_kmh: f64) -> f64 {
+        5.0 + 1.5 * speed_kmh / 3.6
+    }
+}
+
 /// Configuration of a [`DriveEnv`].
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -85,6 +126,8 @@ pub struct DriveConfig {
     pub objectives: ObjectiveSet,
     pub soft_terms: SoftTerms,
     pub jitter: Jitter,
+    /// Training aid: start a share of episodes anywhere on the track (off by default).
+    pub exploring_starts: ExploringStarts,
     /// Overrides the scenario's `T_max`.
     pub horizon: Option<usize>,
 }
@@ -162,6 +205,7 @@ pub struct DriveEnv {
     objectives: ObjectiveSet,
     soft_terms: SoftTerms,
     jitter: Jitter,
+    exploring_starts: ExploringStarts,
     horizon: usize,
     rng: ChaCha8Rng,
     car: VehicleState,
@@ -196,6 +240,7 @@ impl DriveEnv {
             objectives: cfg.objectives,
             soft_terms: cfg.soft_terms,
             jitter: cfg.jitter,
+            exploring_starts: cfg.exploring_starts,
             horizon,
             rng: ChaCha8Rng::seed_from_u64(0),
             car: VehicleState::default(),
@@ -254,6 +299,15 @@ impl DriveEnv {
     }
 
     fn place_car(&mut self) {
+        let x = self.exploring_starts;
+        if x.fraction > 0.0 && self.rng.random::<f64>() < x.fraction {
+            if let Some(car) = self.exploring_start(x) {
+                self.car = car;
+                self.road_point = self.scenario.road.project(car.position());
+                self.reset_episode();
+                return;
+            }
+        }
         let j = self.jitter;
         let mut draw = |a: f64| {
             if a.is_finite() && a > 0.0 {
@@ -279,10 +333,74 @@ impl DriveEnv {
             yaw_rate: 0.0,
         };
         self.road_point = rp;
+        self.reset_episode();
+    }
+
+    /// Clears what an episode accumulates (the car is already placed).
+    fn reset_episode(&mut self) {
         self.last_action = [0.0; 2];
         self.t = 0;
         self.record = StepRecord::default();
         self.stats = EpisodeStats::default();
+    }
+
+    /// A random pose along the track with free road ahead (see [`ExploringStarts`]), or
+    /// `None` when [`ExploringStarts::MAX_DRAWS`] draws all had an obstacle in reach.
+    fn exploring_start(&mut self, x: ExploringStarts) -> Option<VehicleState> {
+        let road = &self.scenario.road;
+        let spawn = self.scenario.spawn;
+        let (s_lo, s_hi) = (spawn.s, road.length - ExploringStarts::GOAL_MARGIN_M);
+        if s_hi <= s_lo {
+            return None;
+        }
+        let bound = |a: f64, hi: f64| if a.is_finite() { a.clamp(0.0, hi) } else { 0.0 };
+        let (v_max, lat, dh) = (
+            bound(x.max_speed_kmh, 80.0),
+            bound(x.lateral_m, road.lane_width * road.lanes as f64),
+            bound(x.heading_rad, std::f64::consts::FRAC_PI_2),
+        );
+        let rng = &mut self.rng;
+        let mut draw = |a: f64| {
+            if a > 0.0 {
+                rng.random_range(-a..=a)
+            } else {
+                0.0
+            }
+        };
+        // Lateral positions whose corners stay on the carriageway (with 0.2 m to spare).
+        let half_road = road.lane_width * road.lanes as f64 / 2.0;
+        let room = (half_road - CAR_WIDTH / 2.0 - 0.2).max(0.0);
+        let centre_t = (road.lane_centre(0) + road.lane_centre(road.lanes - 1)) / 2.0;
+        for _ in 0..ExploringStarts::MAX_DRAWS {
+            let s = s_lo + (s_hi - s_lo) * (draw(0.5) + 0.5);
+            let lane = ((draw(0.5) + 0.5) * road.lanes as f64) as usize;
+            let lane = lane.min(road.lanes - 1);
+            let speed_kmh = v_max * (draw(0.5) + 0.5);
+            let t = (road.lane_centre(lane) + draw(lat)).clamp(centre_t - room, centre_t + room);
+            let p = road.point(s, t);
+            let heading = road.heading(s) + draw(dh);
+            // The footprint stretched forward along the road by the clearance.
+            let f = crate::geometry::Vec2::from_angle(road.heading(s));
+            let reach = ExploringStarts::clearance_m(speed_kmh);
+            let (hl, hw) = ((CAR_LENGTH + reach) / 2.0, CAR_WIDTH / 2.0 + 0.3);
+            let centre = p + f.scale(reach / 2.0);
+            let grid = &self.scenario.grid;
+            let mut blocked = false;
+            grid.for_each_near(centre, hl.hypot(hw), |i| {
+                blocked = blocked || grid.shapes[i].overlaps_rect(centre, f, hl, hw);
+            });
+            if !blocked {
+                return Some(VehicleState {
+                    x: p.x,
+                    y: p.y,
+                    heading,
+                    speed: speed_kmh / 3.6,
+                    steering: 0.0,
+                    yaw_rate: 0.0,
+                });
+            }
+        }
+        None
     }
 
     /// Writes the current observation.
@@ -509,18 +627,33 @@ impl Env for DriveEnv {
         w.f64(rp.s).f64(rp.t).u64(rp.block as u64);
         w.f32s(&self.last_action).u64(self.t as u64);
         let r = &self.record;
-        w.f64s(&[r.r_c, r.r_r, r.r_ms, r.r_speed, r.r_progress, r.r_arrival, r.r_penalty, r.soft]);
+        w.f64s(&[
+            r.r_c,
+            r.r_r,
+            r.r_ms,
+            r.r_speed,
+            r.r_progress,
+            r.r_arrival,
+            r.r_penalty,
+            r.soft,
+        ]);
         w.bool(r.crashed).bool(r.out_of_road).bool(r.goal);
         let st = &self.stats;
-        w.u64(st.steps as u64).f64s(&[st.speed_sum, st.r_r_sum, st.r_c_sum, st.distance]);
-        w.bool(st.crashed).bool(st.out_of_road).bool(st.goal_step.is_some());
+        w.u64(st.steps as u64)
+            .f64s(&[st.speed_sum, st.r_r_sum, st.r_c_sum, st.distance]);
+        w.bool(st.crashed)
+            .bool(st.out_of_road)
+            .bool(st.goal_step.is_some());
         w.u64(st.goal_step.unwrap_or(0) as u64);
         Some(w.finish())
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let mut r = StateReader::new(bytes);
-        let seed: [u8; 32] = r.bytes()?.try_into().map_err(|_| "bad generator seed".to_string())?;
+        let seed: [u8; 32] = r
+            .bytes()?
+            .try_into()
+            .map_err(|_| "bad generator seed".to_string())?;
         let mut rng = ChaCha8Rng::from_seed(seed);
         rng.set_stream(r.u64()?);
         let (lo, hi) = (r.u64()? as u128, r.u64()? as u128);
@@ -530,10 +663,24 @@ impl Env for DriveEnv {
         if c.len() != 6 {
             return Err("bad vehicle state".into());
         }
-        self.car = VehicleState { x: c[0], y: c[1], heading: c[2], speed: c[3], steering: c[4], yaw_rate: c[5] };
-        self.road_point = RoadPoint { s: r.f64()?, t: r.f64()?, block: r.u64()? as usize };
+        self.car = VehicleState {
+            x: c[0],
+            y: c[1],
+            heading: c[2],
+            speed: c[3],
+            steering: c[4],
+            yaw_rate: c[5],
+        };
+        self.road_point = RoadPoint {
+            s: r.f64()?,
+            t: r.f64()?,
+            block: r.u64()? as usize,
+        };
         let a = r.f32s()?;
-        self.last_action = [*a.first().ok_or("bad action")?, *a.get(1).ok_or("bad action")?];
+        self.last_action = [
+            *a.first().ok_or("bad action")?,
+            *a.get(1).ok_or("bad action")?,
+        ];
         self.t = r.u64()? as usize;
         let v = r.f64s()?;
         if v.len() != 8 {

@@ -25,6 +25,8 @@ pub mod scripted;
 pub mod sensors;
 pub mod vehicle;
 
-pub use env::{DriveConfig, DriveEnv, Jitter, ObjectiveSet, SoftTerms, StepRecord};
+pub use env::{
+    DriveConfig, DriveEnv, ExploringStarts, Jitter, ObjectiveSet, SoftTerms, StepRecord,
+};
 pub use scenario::{Obstacle, ObstacleKind, Scenario, ScenarioError, Spawn};
 pub use vehicle::VehicleState;

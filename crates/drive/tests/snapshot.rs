@@ -6,13 +6,23 @@ use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::Env;
 
 fn actions(k: usize) -> [f32; 2] {
-    [((k * 37) % 11) as f32 / 10.0 - 0.5, ((k * 13) % 7) as f32 / 6.0]
+    [
+        ((k * 37) % 11) as f32 / 10.0 - 0.5,
+        ((k * 13) % 7) as f32 / 6.0,
+    ]
 }
 
 #[test]
 fn restored_state_continues_bit_for_bit() {
     let scenario = Arc::new(Scenario::builtin("turns").unwrap());
-    let cfg = DriveConfig { jitter: se_drive::Jitter { position_m: 0.5, heading_rad: 0.05, speed_kmh: 3.0 }, ..Default::default() };
+    let cfg = DriveConfig {
+        jitter: se_drive::Jitter {
+            position_m: 0.5,
+            heading_rad: 0.05,
+            speed_kmh: 3.0,
+        },
+        ..Default::default()
+    };
     let mut env = DriveEnv::new(scenario.clone(), &cfg);
     let (mut obs, mut rew) = (vec![0.0f32; 296], vec![0.0f32; 2]);
     env.reset(Some(11), &mut obs);
@@ -24,7 +34,10 @@ fn restored_state_continues_bit_for_bit() {
     let mut obs2 = vec![0.0f32; 296];
     copy.reset(Some(999), &mut obs2);
     copy.load_state(&saved).unwrap();
-    let (mut m1, mut m2) = (vec![0.0; env.spec().metrics.len()], vec![0.0; env.spec().metrics.len()]);
+    let (mut m1, mut m2) = (
+        vec![0.0; env.spec().metrics.len()],
+        vec![0.0; env.spec().metrics.len()],
+    );
     for k in 40..400 {
         let (mut r1, mut r2) = (vec![0.0f32; 2], vec![0.0f32; 2]);
         let s1 = env.step(&actions(k), &mut obs, &mut r1);
@@ -33,10 +46,16 @@ fn restored_state_continues_bit_for_bit() {
         if s1.done() {
             env.episode_metrics(&mut m1);
             copy.episode_metrics(&mut m2);
-            assert_eq!(m1.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), m2.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(
+                m1.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                m2.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
             env.reset(None, &mut obs);
             copy.reset(None, &mut obs2);
-            assert_eq!(obs, obs2, "the generator continues identically after a reset");
+            assert_eq!(
+                obs, obs2,
+                "the generator continues identically after a reset"
+            );
         }
     }
     assert!(copy.load_state(&saved[..saved.len() - 3]).is_err());
