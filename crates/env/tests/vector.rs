@@ -102,7 +102,7 @@ fn auto_reset_reports_final_observation_and_episode() {
     assert_eq!(eps[0].returns, vec![limit as f64, 0.5 * limit as f64]);
     assert_eq!(eps[0].metrics, vec![limit as f64]);
     // terminated wins over truncated when both hold
-    assert_eq!(eps[0].truncated, false);
+    assert!(!eps[0].truncated);
 }
 
 #[test]

@@ -24,8 +24,8 @@
 //! only). So every return vector a continuous policy can achieve is achieved with actions
 //! `{−1, 0, 1}`, which the tests enumerate exhaustively.
 
-use se_env::{Env, EnvSpec, Space, Status};
 use se_env::state::{StateReader, StateWriter};
+use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -136,7 +136,10 @@ impl Corridor {
 impl Env for Corridor {
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
-        w.f64(self.x).u64(self.t as u64).u64(self.hazard_steps as u64).bool(self.far_exit);
+        w.f64(self.x)
+            .u64(self.t as u64)
+            .u64(self.hazard_steps as u64)
+            .bool(self.far_exit);
         Some(w.finish())
     }
 

@@ -19,8 +19,8 @@
 //! The straight path takes 5 steps, two of them in the hazard (steps 1 and 2, 0-based); the
 //! shortest safe path goes up, right along the top row, and down: 7 steps.
 
-use se_env::{Env, EnvSpec, Space, Status};
 use se_env::state::{StateReader, StateWriter};
+use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -137,7 +137,10 @@ impl Grid {
 impl Env for Grid {
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
-        w.u64(self.x as u64).u64(self.y as u64).u64(self.t as u64).u64(self.hazard_steps as u64);
+        w.u64(self.x as u64)
+            .u64(self.y as u64)
+            .u64(self.t as u64)
+            .u64(self.hazard_steps as u64);
         Some(w.finish())
     }
 

@@ -43,8 +43,8 @@
 //! So `w* = [1.0, 0.5, 1]`: any weights above it, component by component, make waiting the
 //! unique optimum; lowering either below its threshold loses it (the tests check both).
 
-use se_env::{Env, EnvSpec, Space, Status};
 use se_env::state::{StateReader, StateWriter};
+use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::exact::{at_steps, geometric};
 use crate::known::{KnownAnswer, GAMMA};
@@ -162,8 +162,11 @@ impl Default for Lane {
 impl Env for Lane {
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
-        w.u64(self.x as u64).u64(self.lane as u64).u64(self.t as u64);
-        w.u64(self.collision_steps as u64).u64(self.oncoming_steps as u64);
+        w.u64(self.x as u64)
+            .u64(self.lane as u64)
+            .u64(self.t as u64);
+        w.u64(self.collision_steps as u64)
+            .u64(self.oncoming_steps as u64);
         Some(w.finish())
     }
 

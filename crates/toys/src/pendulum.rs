@@ -17,11 +17,11 @@
 
 use std::f64::consts::PI;
 
+use crate::snapshot::{read_rng, write_rng};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use se_env::{Env, EnvSpec, Space, Status};
 use se_env::state::{StateReader, StateWriter};
-use crate::snapshot::{read_rng, write_rng};
+use se_env::{Env, EnvSpec, Space, Status};
 
 /// Largest angular velocity (rad/s); the velocity is clipped to `±MAX_SPEED`.
 pub const MAX_SPEED: f64 = 8.0;

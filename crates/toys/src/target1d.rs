@@ -11,11 +11,11 @@
 //! ([`optimal_return`]). Averaged over `x₀ ~ U(−1, 1)` the optimal return is
 //! [`OPTIMAL_MEAN_RETURN`] = −0.125; doing nothing scores `−20·E|x₀| = −10`.
 
+use crate::snapshot::{read_rng, write_rng};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use se_env::{Env, EnvSpec, Space, Status};
 use se_env::state::{StateReader, StateWriter};
-use crate::snapshot::{read_rng, write_rng};
+use se_env::{Env, EnvSpec, Space, Status};
 
 /// How far one step can move the point.
 pub const MAX_MOVE: f64 = 0.5;

@@ -184,7 +184,9 @@ fn every_toy_restores_a_saved_state_exactly() {
         for k in 0..3 {
             env.step(&action(k), &mut obs, &mut rew);
         }
-        let saved = env.save_state().unwrap_or_else(|| panic!("{name} saves its state"));
+        let saved = env
+            .save_state()
+            .unwrap_or_else(|| panic!("{name} saves its state"));
         let mut copy = se_toys::make(name).unwrap();
         let mut obs2 = vec![0.0; d];
         copy.reset(Some(77), &mut obs2);
@@ -193,7 +195,11 @@ fn every_toy_restores_a_saved_state_exactly() {
             let (mut r1, mut r2) = (vec![0.0; m], vec![0.0; m]);
             let s1 = env.step(&action(k), &mut obs, &mut r1);
             let s2 = copy.step(&action(k), &mut obs2, &mut r2);
-            assert_eq!((s1, &obs, &r1), (s2, &obs2, &r2), "{name} diverged at step {k}");
+            assert_eq!(
+                (s1, &obs, &r1),
+                (s2, &obs2, &r2),
+                "{name} diverged at step {k}"
+            );
             if s1.done() {
                 env.reset(None, &mut obs);
                 copy.reset(None, &mut obs2);
