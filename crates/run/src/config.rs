@@ -193,6 +193,35 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
     Ok(cfg)
 }
 
+/// Resolves a config given as one TOML table (the user's layers already merged), as
+/// [`resolve`] does after reading its layers; `origin` names it in errors.
+pub fn resolve_table(user: Table, origin: &str) -> Result<RunConfig> {
+    check_keys(&user, &default_table(), "", origin)?;
+    let env = user
+        .get("env")
+        .and_then(Value::as_str)
+        .map(str::to_string)
+        .unwrap_or_else(|| RunConfig::default().env);
+    let mut full = default_table();
+    if let Some(preset) = env_preset(&env) {
+        merge(
+            &mut full,
+            toml::from_str(preset).expect("built-in presets parse"),
+        );
+    }
+    merge(&mut full, user);
+    let text = toml::to_string(&full).expect("merged config serialises");
+    let cfg: RunConfig =
+        toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
+    validate(&cfg)?;
+    Ok(cfg)
+}
+
+/// Deep merge of TOML tables: tables merge key by key, everything else is replaced.
+pub fn merge_tables(base: &mut Table, over: Table) {
+    merge(base, over)
+}
+
 /// Parses a saved `config.toml` (a run directory's) exactly, without presets.
 pub fn load_resolved(path: &Path) -> Result<RunConfig> {
     let text =

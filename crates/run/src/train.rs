@@ -8,12 +8,12 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use se_lexrl::checkpoint::{latest_checkpoint, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{TrainConfig, Trainer};
 use se_runlog::{new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
 use crate::registry::{make_raw_vec_env, make_vec_env};
@@ -28,10 +28,14 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// Set by the Ctrl-C handler: checkpoint after the current update, then stop.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Draw the progress bar inside this multi-bar display (a pipeline's), with this prefix.
+    pub multi: Option<(MultiProgress, String)>,
+    /// A pipeline-wide bar advanced by every env step this run takes.
+    pub overall: Option<ProgressBar>,
 }
 
 /// `summary.json` (DESIGN.md §8).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
     pub algo: String,
     pub env: String,
@@ -109,7 +113,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     };
     let mut log = ProgressLog::open(&run_dir, trainer.columns(), cfg.run.tensorboard, append)
         .with_context(|| format!("cannot write logs in {}", run_dir.display()))?;
-    let bar = progress_bar(cfg, &trainer, opts.quiet);
+    let bar = progress_bar(cfg, &trainer, opts);
     let return_col = trainer
         .columns()
         .iter()
@@ -120,6 +124,9 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             .map_err(|e| anyhow!("{e} (run directory {})", run_dir.display()))?;
         log.write(&row)?;
         bar.set_position(trainer.env_steps());
+        if let Some(overall) = &opts.overall {
+            overall.inc(trainer.steps_per_update());
+        }
         if let Some(k) = return_col {
             if row[k].is_finite() {
                 bar.set_message(format!("return {:.1}", row[k]));
@@ -148,11 +155,14 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     })
 }
 
-fn progress_bar(cfg: &RunConfig, trainer: &Trainer, quiet: bool) -> ProgressBar {
-    if quiet {
+fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> ProgressBar {
+    if opts.quiet {
         return ProgressBar::hidden();
     }
-    let bar = ProgressBar::new(trainer.total_updates() * trainer.steps_per_update());
+    let mut bar = ProgressBar::new(trainer.total_updates() * trainer.steps_per_update());
+    if let Some((multi, _)) = &opts.multi {
+        bar = multi.add(bar);
+    }
     bar.set_style(
         ProgressStyle::with_template(
             "{prefix} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}  {msg}",
@@ -160,7 +170,10 @@ fn progress_bar(cfg: &RunConfig, trainer: &Trainer, quiet: bool) -> ProgressBar 
         .expect("valid template")
         .progress_chars("=> "),
     );
-    bar.set_prefix(format!("{} {} seed {}", cfg.algo.name(), cfg.env, cfg.seed));
+    match &opts.multi {
+        Some((_, prefix)) => bar.set_prefix(prefix.clone()),
+        None => bar.set_prefix(format!("{} {} seed {}", cfg.algo.name(), cfg.env, cfg.seed)),
+    }
     bar.set_position(trainer.env_steps());
     bar
 }
