@@ -25,6 +25,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Safety Embedding end to end: LPPO → weights → PPO on the scalarised envs → report.
+    Embed(EmbedArgs),
+    /// Approximate Embedding: bisection over the safety weight (the baseline).
+    Approx(ApproxArgs),
+    /// Write the designed reward of an embed/approx directory as reward.json.
+    Export(ExportArgs),
     /// Train PPO or LPPO on an environment.
     Train(TrainArgs),
     /// Evaluate the policy of a run directory.
@@ -48,6 +54,57 @@ struct RenderArgs {
     scripted: bool,
     /// Output picture: .svg or .png.
     #[arg(short = 'o', long)]
+    output: PathBuf,
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Experiment config: a preset (quick, paper, three) or a TOML file.
+    #[arg(long, default_value = "quick")]
+    config: String,
+    /// Experiment directory (default runs/<command>-<name>). Re-running on it reuses finished stages.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override the config's seeds: --seeds 0,1,2
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
+    /// Override the evaluation episodes per seed.
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Evaluate mean actions instead of sampled ones.
+    #[arg(long)]
+    deterministic: bool,
+    /// No progress display.
+    #[arg(long)]
+    quiet: bool,
+    /// Print report.json to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct EmbedArgs {
+    #[command(flatten)]
+    common: ExperimentArgs,
+    /// An `approx` directory to compare costs and weights with.
+    #[arg(long)]
+    compare: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct ApproxArgs {
+    #[command(flatten)]
+    common: ExperimentArgs,
+    /// Start the bisection's upper bound at the weight of this `embed` directory.
+    #[arg(long)]
+    upper_from: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// An `embed` or `approx` experiment directory.
+    dir: PathBuf,
+    #[arg(short = 'o', long, default_value = "reward.json")]
     output: PathBuf,
 }
 
@@ -159,6 +216,9 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
+        Command::Embed(args) => cmd_experiment(args.common, Experiment::Embed(args.compare)),
+        Command::Approx(args) => cmd_experiment(args.common, Experiment::Approx(args.upper_from)),
+        Command::Export(args) => cmd_export(args),
         Command::Train(args) => cmd_train(args),
         Command::Eval(args) => cmd_eval(args),
         Command::Bench(args) => cmd_bench(args),
@@ -479,5 +539,194 @@ fn bench_gym(id: &str, args: &BenchArgs) -> Result<ExitCode> {
             report.overhead * 100.0
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+enum Experiment {
+    Embed(Option<PathBuf>),
+    Approx(Option<PathBuf>),
+}
+
+fn ctrl_c_flag() -> Result<Arc<AtomicBool>> {
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            eprintln!("\nsecond Ctrl-C: exiting without a checkpoint");
+            std::process::exit(130);
+        }
+        eprintln!("\nCtrl-C: finishing this update, writing a checkpoint…");
+    })?;
+    Ok(interrupt)
+}
+
+fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
+    use se_embed::experiment::ExperimentConfig;
+    use se_embed::stage::{Interrupted, StageContext};
+    set_threads(0);
+    let (mut cfg, mut text) = ExperimentConfig::load(&args.config)?;
+    if !args.seeds.is_empty() {
+        cfg.seeds = args.seeds.clone();
+        text.push_str(&format!("\n# --seeds {:?}\n", cfg.seeds));
+    }
+    if let Some(e) = args.episodes {
+        cfg.eval.episodes = e;
+        text.push_str(&format!("# --episodes {e}\n"));
+    }
+    if args.deterministic {
+        cfg.eval.deterministic = true;
+        text.push_str("# --deterministic\n");
+    }
+    cfg.validate()?;
+    let command = match which {
+        Experiment::Embed(_) => "embed",
+        Experiment::Approx(_) => "approx",
+    };
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{command}-{}", cfg.name)));
+    let quiet = args.quiet || args.json;
+    let multi = indicatif::MultiProgress::new();
+    let overall = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let planned = match which {
+            Experiment::Embed(_) => se_embed::pipeline::planned_steps(&cfg)?,
+            Experiment::Approx(_) => {
+                let per =
+                    cfg.ppo_run(&cfg.source, cfg.seeds[0], "")?.steps * cfg.ae_seeds().len() as u64;
+                cfg.seeds
+                    .iter()
+                    .map(|&s| cfg.lppo_run(s).map(|c| c.steps))
+                    .sum::<Result<u64>>()?
+                    + per * cfg.ae.probes as u64
+            }
+        };
+        let bar = multi.add(indicatif::ProgressBar::new(planned));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(format!("{command} {} (all stages)", cfg.name));
+        bar
+    };
+    let ctx = StageContext {
+        quiet,
+        multi: Some(multi),
+        overall: Some(overall.clone()),
+        interrupt: Some(ctrl_c_flag()?),
+    };
+    let result = match &which {
+        Experiment::Embed(compare) => {
+            se_embed::pipeline::run_embed(&cfg, &text, &dir, &ctx, compare.as_deref())
+        }
+        Experiment::Approx(upper) => {
+            se_embed::approx::run_approx(&cfg, &text, &dir, &ctx, upper.as_deref())
+        }
+    };
+    overall.finish_and_clear();
+    let report = match result {
+        Ok(r) => r,
+        Err(e)
+            if e.downcast_ref::<Interrupted>().is_some()
+                || e.chain().any(|c| c.is::<Interrupted>()) =>
+        {
+            eprintln!(
+                "interrupted; run the same command again to continue from the checkpoints in {}",
+                dir.display()
+            );
+            return Ok(ExitCode::from(130));
+        }
+        Err(e) => return Err(e),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    print_report_summary(&report, &dir);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_report_summary(report: &se_embed::model::Report, dir: &std::path::Path) {
+    let w = &report.weights;
+    let fmt_w = |m: &std::collections::BTreeMap<String, f64>| {
+        w.order
+            .iter()
+            .map(|o| format!("{o}={:.3}", m.get(o).copied().unwrap_or(f64::NAN)))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    println!("experiment directory: {}", dir.display());
+    if let Some(ae) = &report.ae {
+        for p in &ae.probes {
+            println!(
+                "  probe {}: w = {:.4}  {}  ({})",
+                p.index,
+                p.weight,
+                if p.passed { "pass" } else { "fail" },
+                p.detail
+            );
+        }
+        match ae.answer {
+            Some(a) => println!("AE weight: {}={a:.4},{}=1", w.order[0], w.order[1]),
+            None => println!("AE found no equivalent weight"),
+        }
+    } else {
+        for (k, per) in w.per_seed.iter().enumerate() {
+            println!(
+                "  seed {}: {}",
+                report.seeds.get(k).copied().unwrap_or(0),
+                fmt_w(per)
+            );
+        }
+        println!("embedding weights: {}", fmt_w(&w.embedding));
+    }
+    let show = |name: &str, p: &se_embed::model::PolicyReport| {
+        let m = |k: &str| {
+            p.metrics
+                .get(k)
+                .and_then(|s| s.mean)
+                .map_or("—".to_string(), |v| format!("{v:.3}"))
+        };
+        if !p.per_seed.is_empty() {
+            println!(
+                "  {name:<12} {:<18} crash-free {}  goal {}  speed {} km/h",
+                p.env,
+                m("crash_free"),
+                m("goal_reached"),
+                m("speed_kmh")
+            );
+        }
+    };
+    show("π_r (LPPO)", &report.policies.reference);
+    show("π_s (PPO)", &report.policies.scalarised);
+    if let Some(g) = &report.policies.generalised {
+        show("π_g (PPO)", g);
+    }
+    println!(
+        "cost: embedding {} env steps / {:.0} s; validation {} env steps / {:.0} s",
+        report.cost.embedding_env_steps,
+        report.cost.embedding_wall_s,
+        report.cost.validation_env_steps,
+        report.cost.validation_wall_s
+    );
+    println!("report: {}", dir.join("report.html").display());
+}
+
+fn cmd_export(args: ExportArgs) -> Result<ExitCode> {
+    let reward = se_embed::export::designed_reward(&args.dir)?;
+    let text = serde_json::to_string_pretty(&reward)? + "\n";
+    std::fs::write(&args.output, text)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", args.output.display()))?;
+    let w: Vec<String> = reward
+        .order
+        .iter()
+        .map(|o| format!("{o}={}", reward.weights[o]))
+        .collect();
+    println!("wrote {} ({})", args.output.display(), w.join(","));
     Ok(ExitCode::SUCCESS)
 }

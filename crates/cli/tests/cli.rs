@@ -179,7 +179,7 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
 
     // Interrupt a second run once it has written a few rows.
     let part = temp_dir("part");
-    let mut child = bin()
+    let child = bin()
         .args(args(&part))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

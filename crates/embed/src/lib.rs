@@ -1,1 +1,18 @@
-//! placeholder
+//! Safety Embedding end to end (DESIGN.md §5): LPPO over seeds gives the weights, PPO on the
+//! scalarised source and generalisation envs checks them, Approximate Embedding's bisection is
+//! the baseline, and a report (Markdown, HTML, JSON, figures) shows it all.
+//!
+//! * [`experiment`] — the experiment config and the run configs it expands into.
+//! * [`stage`] — one training stage with reuse/resume keyed on its resolved config.
+//! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE.   * [`export`] — `reward.json`.
+//! * [`evaluation`] — policy tables and the safety-equivalence rule.
+//! * [`model`] — what `report.json` holds.   * [`report`] — Markdown, HTML and figures.
+
+pub mod approx;
+pub mod evaluation;
+pub mod experiment;
+pub mod export;
+pub mod model;
+pub mod pipeline;
+pub mod report;
+pub mod stage;

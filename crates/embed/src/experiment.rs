@@ -1,0 +1,216 @@
+//! The experiment configuration (`configs/quick.toml`, `configs/paper.toml`, …) and the run
+//! configurations it expands into, one per stage and seed.
+
+use std::path::Path;
+
+use anyhow::{anyhow, bail, Context, Result};
+use se_run::config::{merge_tables, resolve_table};
+use se_run::RunConfig;
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+/// Evaluation of every policy of the experiment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperimentEval {
+    /// Episodes per seed and policy (the paper: 100).
+    pub episodes: usize,
+    /// Mean actions instead of sampled ones (DESIGN.md §5 explains the default).
+    pub deterministic: bool,
+}
+
+impl Default for ExperimentEval {
+    fn default() -> Self {
+        ExperimentEval {
+            episodes: 100,
+            deterministic: false,
+        }
+    }
+}
+
+/// When π_s (or an AE probe) counts as equivalent to π_r on safety (DESIGN.md §5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EquivalenceConfig {
+    /// Crash-free rate may be at most this much lower than the reference's.
+    pub crash_tolerance: f64,
+    /// Mean per-step soft-safety reward may be at most this much lower.
+    pub soft_tolerance: f64,
+}
+
+impl Default for EquivalenceConfig {
+    fn default() -> Self {
+        EquivalenceConfig {
+            crash_tolerance: 0.02,
+            soft_tolerance: 0.05,
+        }
+    }
+}
+
+/// Approximate Embedding's bisection (`[ae]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeConfig {
+    pub probes: usize,
+    pub lo: f64,
+    pub hi: f64,
+    /// Seeds each probe trains with; empty = the experiment's seeds.
+    pub seeds: Vec<u64>,
+}
+
+impl Default for AeConfig {
+    fn default() -> Self {
+        AeConfig {
+            probes: 6,
+            lo: 0.1,
+            hi: 100.0,
+            seeds: Vec::new(),
+        }
+    }
+}
+
+/// The whole experiment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    pub name: String,
+    /// The multi-objective env LPPO trains on (and π_s, scalarised).
+    pub source: String,
+    /// The unseen env π_g trains on with the same weights; none = skip that stage.
+    #[serde(default)]
+    pub generalisation: Option<String>,
+    pub seeds: Vec<u64>,
+    /// Relative safety margin on every weight but the lowest-priority one.
+    #[serde(default)]
+    pub margin: f64,
+    #[serde(default)]
+    pub eval: ExperimentEval,
+    #[serde(default)]
+    pub equivalence: EquivalenceConfig,
+    #[serde(default)]
+    pub ae: AeConfig,
+    /// Env settings shared by every stage (`[env_config]` of each run).
+    #[serde(default)]
+    pub env_config: Table,
+    /// Run-config fragment for the LPPO stage (`steps`, `[ppo]`, `[lppo]`, …).
+    #[serde(default)]
+    pub lppo: Table,
+    /// Run-config fragment for the PPO stages (π_s, π_g, AE probes).
+    #[serde(default)]
+    pub ppo: Table,
+}
+
+/// The presets shipped in `configs/`, built into the binary.
+pub fn builtin(name: &str) -> Option<&'static str> {
+    match name {
+        "quick" => Some(include_str!("../../../configs/quick.toml")),
+        "paper" => Some(include_str!("../../../configs/paper.toml")),
+        "three" => Some(include_str!("../../../configs/three.toml")),
+        _ => None,
+    }
+}
+
+impl ExperimentConfig {
+    /// A preset name (`quick`, `paper`, `three`) or a TOML file. Returns the config and its text.
+    pub fn load(name_or_path: &str) -> Result<(ExperimentConfig, String)> {
+        let path = Path::new(name_or_path);
+        let (text, origin) = if path.exists() {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            (text, path.display().to_string())
+        } else if let Some(text) = builtin(
+            name_or_path
+                .trim_end_matches(".toml")
+                .rsplit('/')
+                .next()
+                .unwrap_or(""),
+        ) {
+            (text.to_string(), format!("built-in preset {name_or_path}"))
+        } else {
+            bail!("experiment config `{name_or_path}`: no such file, and not a preset (quick, paper, three)");
+        };
+        let cfg: ExperimentConfig = toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            anyhow!(
+                "{origin}{}: {}",
+                line.map(|l| format!(" line {l}")).unwrap_or_default(),
+                e.message().trim()
+            )
+        })?;
+        cfg.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+        Ok((cfg, text))
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.seeds.is_empty() {
+            bail!("`seeds` must list at least one seed");
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0) {
+            bail!("`margin` = {} must be a finite number ≥ 0", self.margin);
+        }
+        if self.eval.episodes == 0 {
+            bail!("`eval.episodes` must be at least 1");
+        }
+        if !(self.ae.lo > 0.0 && self.ae.hi > self.ae.lo && self.ae.hi.is_finite()) {
+            bail!(
+                "`ae.lo` and `ae.hi` must satisfy 0 < lo < hi (got {} and {})",
+                self.ae.lo,
+                self.ae.hi
+            );
+        }
+        Ok(())
+    }
+
+    /// The seeds AE probes train with.
+    pub fn ae_seeds(&self) -> Vec<u64> {
+        if self.ae.seeds.is_empty() {
+            self.seeds.clone()
+        } else {
+            self.ae.seeds.clone()
+        }
+    }
+
+    /// The LPPO stage's run config for `seed`.
+    pub fn lppo_run(&self, seed: u64) -> Result<RunConfig> {
+        self.run(&self.lppo, "lppo", &self.source, seed, None)
+    }
+
+    /// A PPO stage's run config on `env` with `weights` (`safety=5.7,task=1`).
+    pub fn ppo_run(&self, env: &str, seed: u64, weights: &str) -> Result<RunConfig> {
+        self.run(&self.ppo, "ppo", env, seed, Some(weights))
+    }
+
+    fn run(
+        &self,
+        fragment: &Table,
+        algo: &str,
+        env: &str,
+        seed: u64,
+        weights: Option<&str>,
+    ) -> Result<RunConfig> {
+        let mut t = Table::new();
+        t.insert("algo".into(), Value::String(algo.into()));
+        t.insert("env".into(), Value::String(env.into()));
+        t.insert("seed".into(), Value::Integer(seed as i64));
+        let mut eval = Table::new();
+        eval.insert("episodes".into(), Value::Integer(self.eval.episodes as i64));
+        eval.insert(
+            "deterministic".into(),
+            Value::Boolean(self.eval.deterministic),
+        );
+        t.insert("eval".into(), Value::Table(eval));
+        t.insert("env_config".into(), Value::Table(self.env_config.clone()));
+        merge_tables(&mut t, fragment.clone());
+        // The stage decides these, whatever the fragment says.
+        t.insert("algo".into(), Value::String(algo.into()));
+        t.insert("env".into(), Value::String(env.into()));
+        t.insert("seed".into(), Value::Integer(seed as i64));
+        t.insert(
+            "weights".into(),
+            Value::String(weights.unwrap_or("").into()),
+        );
+        resolve_table(t, &format!("experiment `{}`, [{algo}] stage", self.name))
+    }
+}

@@ -1,0 +1,224 @@
+//! The data of an embedding experiment, as `report.json` holds it (DESIGN.md §8) and as the
+//! report writers and figures read it. Field names are a stable contract: scripts read them.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// Mean and standard deviation over seeds (population std); `None` when no seed had a value.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+}
+
+impl MeanStd {
+    /// Over the finite values.
+    pub fn of(values: impl IntoIterator<Item = f64>) -> MeanStd {
+        let v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return MeanStd::default();
+        }
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        MeanStd {
+            mean: Some(mean),
+            std: Some(var.sqrt()),
+        }
+    }
+}
+
+/// The weights SE read off LPPO.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WeightsReport {
+    /// Objective names in priority order (highest first).
+    pub order: Vec<String>,
+    /// One map per seed: objective → weight on raw rewards, lowest priority = 1.
+    pub per_seed: Vec<BTreeMap<String, f64>>,
+    pub mean: BTreeMap<String, f64>,
+    pub std: BTreeMap<String, f64>,
+    /// Coefficient of variation (std / mean) of every objective but the lowest-priority one.
+    pub cv: BTreeMap<String, f64>,
+    /// Relative safety margin applied to all but the lowest-priority weight.
+    pub margin: f64,
+    /// The weights the scalarised env uses: `mean × (1 + margin)` (lowest priority stays 1).
+    pub embedding: BTreeMap<String, f64>,
+}
+
+/// One seed's evaluation of one policy: means over its evaluation episodes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SeedEval {
+    pub seed: u64,
+    pub episodes: usize,
+    #[serde(rename = "return")]
+    pub returns: BTreeMap<String, f64>,
+    pub length: f64,
+    /// Metric means over the episodes where the metric applies (`None` when none did, e.g.
+    /// steps to goal of a policy that never arrived).
+    pub metrics: BTreeMap<String, Option<f64>>,
+    /// How many episodes each metric's mean is over.
+    pub metric_counts: BTreeMap<String, usize>,
+    /// The run directory the policy came from (relative to the experiment directory).
+    pub run_dir: String,
+}
+
+/// A policy family (reference, scalarised, generalised, or a probe) over its seeds.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PolicyReport {
+    pub env: String,
+    pub seeds: Vec<u64>,
+    /// The weights it was trained on (`None` for LPPO's reference policy).
+    pub trained_on: Option<BTreeMap<String, f64>>,
+    pub per_seed: Vec<SeedEval>,
+    /// Mean ± std over seeds of the per-seed means (the paper's Table 1 convention).
+    #[serde(rename = "return")]
+    pub returns: BTreeMap<String, MeanStd>,
+    pub length: MeanStd,
+    pub metrics: BTreeMap<String, MeanStd>,
+}
+
+/// The `policies` section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Policies {
+    /// π_r: LPPO on the source env.
+    pub reference: PolicyReport,
+    /// π_s: PPO on the scalarised source env.
+    pub scalarised: PolicyReport,
+    /// π_g: PPO on the scalarised generalisation env (absent when none is configured).
+    pub generalised: Option<PolicyReport>,
+    /// The scripted driver on each driving env (a sanity baseline), keyed by env name.
+    pub scripted: BTreeMap<String, PolicyReport>,
+}
+
+/// What one stage of the pipeline cost.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageCost {
+    /// `lppo`, `scalarised`, `generalised`, `probe-<k>`, `eval-…`.
+    pub name: String,
+    pub seed: Option<u64>,
+    pub env_steps: u64,
+    pub wall_s: f64,
+    /// `embedding` (what it took to obtain w) or `validation` (checking it).
+    pub purpose: String,
+    /// Reused from an earlier invocation rather than recomputed now (its cost is still the
+    /// cost of the stage, as first measured).
+    pub reused: bool,
+}
+
+/// The `cost` section (DESIGN.md §5's accounting).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CostReport {
+    pub stages: Vec<StageCost>,
+    pub embedding_env_steps: u64,
+    pub embedding_wall_s: f64,
+    pub validation_env_steps: u64,
+    pub validation_wall_s: f64,
+    pub total_env_steps: u64,
+    pub total_wall_s: f64,
+}
+
+impl CostReport {
+    pub fn from_stages(stages: Vec<StageCost>) -> CostReport {
+        let sum = |p: &str| {
+            stages
+                .iter()
+                .filter(|s| s.purpose == p)
+                .fold((0u64, 0.0f64), |(a, b), s| (a + s.env_steps, b + s.wall_s))
+        };
+        let (es, ew) = sum("embedding");
+        let (vs, vw) = sum("validation");
+        CostReport {
+            embedding_env_steps: es,
+            embedding_wall_s: ew,
+            validation_env_steps: vs,
+            validation_wall_s: vw,
+            total_env_steps: stages.iter().map(|s| s.env_steps).sum(),
+            total_wall_s: stages.iter().map(|s| s.wall_s).sum(),
+            stages,
+        }
+    }
+}
+
+/// Is π_s equivalent to π_r on safety, seed by seed (DESIGN.md §5's rule)?
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Equivalence {
+    pub crash_tolerance: f64,
+    pub soft_tolerance: f64,
+    pub per_seed: Vec<EquivalenceSeed>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EquivalenceSeed {
+    pub seed: u64,
+    pub passed: bool,
+    pub detail: String,
+}
+
+/// One probe of the Approximate Embedding bisection.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Probe {
+    pub index: usize,
+    /// The safety weight (task weight 1).
+    pub weight: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub policy: PolicyReport,
+    /// Equivalent to the reference on safety.
+    pub passed: bool,
+    pub detail: String,
+}
+
+/// The Approximate Embedding result.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AeReport {
+    pub initial_lo: f64,
+    pub initial_hi: f64,
+    /// `--upper-from`: the SE weight the search started from, if any.
+    pub upper_from_se: Option<f64>,
+    pub probes: Vec<Probe>,
+    /// The smallest probed weight that passed (never an untested bound); `None` if none did.
+    pub answer: Option<f64>,
+    /// π_s trained on the answer is the passing probe itself.
+    pub answer_policy: Option<PolicyReport>,
+}
+
+/// SE against AE, side by side (`embed --compare AE_DIR`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    pub se_weight: f64,
+    pub ae_weight: Option<f64>,
+    pub se_embedding_env_steps: u64,
+    pub ae_embedding_env_steps: u64,
+    pub se_embedding_wall_s: f64,
+    pub ae_embedding_wall_s: f64,
+    /// SE's embedding cost as a fraction of AE's (env steps).
+    pub cost_ratio_env_steps: f64,
+    pub ae_dir: String,
+    /// π_s on the AE weight (the passing probe), for the side-by-side table.
+    pub ae_policy: Option<PolicyReport>,
+}
+
+/// Everything `report.json` holds.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// `embed` or `approx`.
+    pub kind: String,
+    pub name: String,
+    pub created_unix: u64,
+    pub source_env: String,
+    pub generalisation_env: Option<String>,
+    pub seeds: Vec<u64>,
+    /// The experiment config as given (TOML text).
+    pub config_toml: String,
+    pub weights: WeightsReport,
+    pub policies: Policies,
+    pub equivalence: Equivalence,
+    pub cost: CostReport,
+    pub ae: Option<AeReport>,
+    pub comparison: Option<Comparison>,
+    /// Paths (relative to the experiment directory) of the trajectory files drawn in the
+    /// track figures, keyed by a label such as `reference (seed 0)`, per env.
+    pub trajectories: BTreeMap<String, BTreeMap<String, String>>,
+    /// Free-form notes the pipeline wants a reader to see (e.g. "no probe passed").
+    pub notes: Vec<String>,
+}

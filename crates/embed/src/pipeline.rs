@@ -1,0 +1,414 @@
+//! `safe-embed embed`: Safety Embedding end to end.
+//!
+//! 1. LPPO on the source env, one run per seed → π_r and the weights each seed settles on.
+//! 2. The embedding: the mean weights over seeds (× `1 + margin` on all but the lowest
+//!    priority), normalised so the lowest-priority weight is 1.
+//! 3. PPO on the scalarised source env, per seed → π_s; on the scalarised generalisation env
+//!    with the same weights → π_g.
+//! 4. Every policy evaluated on `eval.episodes` episodes per seed; π_s checked against π_r for
+//!    safety equivalence seed by seed; one trajectory of each drawn on its track.
+//! 5. The report.
+//!
+//! Each stage lives in `DIR/<stage>/seed-<s>/` and is reused when its resolved config is
+//! unchanged (see [`crate::stage`]), so re-running after a crash or Ctrl-C continues.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use se_run::evaluate::{evaluate_run, EvalRequest};
+
+use crate::evaluation::{equivalent, policy_report, scripted_driver, seed_eval};
+use crate::experiment::ExperimentConfig;
+use crate::model::{
+    Comparison, CostReport, Equivalence, EquivalenceSeed, Policies, PolicyReport, Report, SeedEval,
+    StageCost, WeightsReport,
+};
+use crate::stage::{run_stage, StageContext, StageRun};
+
+/// A weights map as the `--weights` syntax, in the env's objective order.
+pub fn weights_arg(weights: &BTreeMap<String, f64>, objectives: &[String]) -> String {
+    objectives
+        .iter()
+        .map(|o| format!("{o}={}", weights.get(o).copied().unwrap_or(0.0)))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Stage dir for `stage` and `seed`.
+pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
+    dir.join(stage).join(format!("seed-{seed}"))
+}
+
+/// The training cost of a stage run and the evaluation cost folded into it.
+fn costs(name: &str, run: &StageRun, purpose: &str) -> [StageCost; 2] {
+    let s = &run.summary;
+    let eval_steps = (s.eval.episodes as f64 * s.eval.length.mean.unwrap_or(0.0)).round() as u64;
+    [
+        StageCost {
+            name: name.to_string(),
+            seed: Some(s.seed),
+            env_steps: s.env_steps,
+            wall_s: s.wall_s,
+            purpose: purpose.to_string(),
+            reused: run.reused,
+        },
+        StageCost {
+            name: format!("eval-{name}"),
+            seed: Some(s.seed),
+            env_steps: eval_steps,
+            wall_s: s.eval_wall_s,
+            purpose: "validation".to_string(),
+            reused: run.reused,
+        },
+    ]
+}
+
+/// LPPO over the seeds: the reference policies and their weights.
+pub fn reference_stage(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    ctx: &StageContext,
+) -> Result<(Vec<StageRun>, PolicyReport, WeightsReport, Vec<StageCost>)> {
+    let mut runs = Vec::new();
+    let mut cost = Vec::new();
+    for (k, &seed) in cfg.seeds.iter().enumerate() {
+        let run_cfg = cfg.lppo_run(seed)?;
+        let label = format!(
+            "[lppo {}/{}] {} seed {seed}",
+            k + 1,
+            cfg.seeds.len(),
+            cfg.source
+        );
+        let run = run_stage(&stage_dir(dir, "lppo", seed), &run_cfg, &label, ctx)?;
+        cost.extend(costs("lppo", &run, "embedding"));
+        runs.push(run);
+    }
+    let per_seed: Vec<SeedEval> = runs
+        .iter()
+        .map(|r| seed_eval(&r.summary, &r.dir, dir))
+        .collect();
+    let reference = policy_report(&cfg.source, None, per_seed);
+    let weights = weights_report(&runs, cfg.margin)?;
+    Ok((runs, reference, weights, cost))
+}
+
+fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
+    let order = runs[0].summary.order.clone();
+    let per_seed: Vec<BTreeMap<String, f64>> = runs
+        .iter()
+        .map(|r| {
+            r.summary
+                .weights
+                .clone()
+                .with_context(|| format!("{}: summary has no weights", r.dir.display()))
+        })
+        .collect::<Result<_>>()?;
+    let mut mean = BTreeMap::new();
+    let mut std = BTreeMap::new();
+    let mut cv = BTreeMap::new();
+    let mut embedding = BTreeMap::new();
+    let lowest = order.last().cloned().unwrap_or_default();
+    for o in &order {
+        let v: Vec<f64> = per_seed.iter().map(|w| w[o]).collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        mean.insert(o.clone(), m);
+        std.insert(o.clone(), s);
+        if *o != lowest {
+            cv.insert(o.clone(), if m != 0.0 { s / m } else { f64::NAN });
+            embedding.insert(o.clone(), m * (1.0 + margin));
+        } else {
+            embedding.insert(o.clone(), m);
+        }
+    }
+    Ok(WeightsReport {
+        order,
+        per_seed,
+        mean,
+        std,
+        cv,
+        margin,
+        embedding,
+    })
+}
+
+/// A PPO stage: `name` (its directory), the env, the weights it is scalarised with (named
+/// after `objectives`, the env's objective order), its seeds and what its cost counts as.
+#[derive(Clone, Copy)]
+pub struct PpoStage<'a> {
+    pub name: &'a str,
+    pub env: &'a str,
+    pub weights: &'a BTreeMap<String, f64>,
+    pub objectives: &'a [String],
+    pub seeds: &'a [u64],
+    /// `embedding` or `validation`.
+    pub purpose: &'a str,
+}
+
+/// PPO over the seeds on `env` scalarised with `weights`.
+pub fn scalarised_stage(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    spec: &PpoStage<'_>,
+    ctx: &StageContext,
+) -> Result<(Vec<StageRun>, PolicyReport, Vec<StageCost>)> {
+    let PpoStage {
+        name: stage,
+        env,
+        weights,
+        objectives,
+        seeds,
+        purpose,
+    } = *spec;
+    let arg = weights_arg(weights, objectives);
+    let mut runs = Vec::new();
+    let mut cost = Vec::new();
+    for (k, &seed) in seeds.iter().enumerate() {
+        let run_cfg = cfg.ppo_run(env, seed, &arg)?;
+        let label = format!("[{stage} {}/{}] {env} seed {seed}", k + 1, seeds.len());
+        let run = run_stage(&stage_dir(dir, stage, seed), &run_cfg, &label, ctx)?;
+        cost.extend(costs(stage, &run, purpose));
+        runs.push(run);
+    }
+    let per_seed = runs
+        .iter()
+        .map(|r| seed_eval(&r.summary, &r.dir, dir))
+        .collect();
+    Ok((
+        runs,
+        policy_report(env, Some(weights.clone()), per_seed),
+        cost,
+    ))
+}
+
+/// Records one episode of `run`'s policy on `env` into `dir/trajectories/<name>.jsonl`.
+fn record_trajectory(dir: &Path, run: &StageRun, env: &str, name: &str) -> Result<String> {
+    let rel = format!("trajectories/{name}.jsonl");
+    std::fs::create_dir_all(dir.join("trajectories"))?;
+    let req = EvalRequest {
+        run_dir: run.dir.clone(),
+        env: Some(env.to_string()),
+        episodes: Some(1),
+        trajectories: Some(dir.join(&rel)),
+        record: 1,
+        ..Default::default()
+    };
+    evaluate_run(&req)?;
+    Ok(rel)
+}
+
+/// Total env steps the pipeline will train for (for the overall progress bar).
+pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
+    let mut total = 0;
+    for &seed in &cfg.seeds {
+        total += cfg.lppo_run(seed)?.steps;
+        let ppo = cfg.ppo_run(&cfg.source, seed, "")?.steps;
+        total += ppo * if cfg.generalisation.is_some() { 2 } else { 1 };
+    }
+    Ok(total)
+}
+
+fn now_unix() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+/// Refuses to write a `kind` report over a report of another kind in `dir`.
+pub fn guard_report_kind(dir: &Path, kind: &str) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(dir.join("report.json")) else {
+        return Ok(());
+    };
+    if let Ok(existing) = serde_json::from_str::<serde_json::Value>(&text) {
+        let other = existing.get("kind").and_then(|k| k.as_str()).unwrap_or("");
+        if !other.is_empty() && other != kind {
+            bail!(
+                "{} holds an `{other}` experiment; give `{kind}` its own --out directory (its report would overwrite the other's)",
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Runs the whole SE experiment in `dir` and writes its report.
+pub fn run_embed(
+    cfg: &ExperimentConfig,
+    cfg_text: &str,
+    dir: &Path,
+    ctx: &StageContext,
+    compare: Option<&Path>,
+) -> Result<Report> {
+    guard_report_kind(dir, "embed")?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
+    let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
+    let objectives = lppo_runs[0].summary.objectives.clone();
+    let highest = weights.order.first().cloned().unwrap_or_default();
+    let (s_runs, scalarised, c) = scalarised_stage(
+        cfg,
+        dir,
+        &PpoStage {
+            name: "scalarised",
+            env: &cfg.source,
+            weights: &weights.embedding,
+            objectives: &objectives,
+            seeds: &cfg.seeds,
+            purpose: "validation",
+        },
+        ctx,
+    )?;
+    cost.extend(c);
+    let generalised = match &cfg.generalisation {
+        Some(env) => {
+            let (g_runs, g, c) = scalarised_stage(
+                cfg,
+                dir,
+                &PpoStage {
+                    name: "generalised",
+                    env,
+                    weights: &weights.embedding,
+                    objectives: &objectives,
+                    seeds: &cfg.seeds,
+                    purpose: "validation",
+                },
+                ctx,
+            )?;
+            cost.extend(c);
+            Some((g_runs, g))
+        }
+        None => None,
+    };
+
+    // Equivalence of π_s and π_r, seed by seed.
+    let tol = &cfg.equivalence;
+    let per_seed = reference
+        .per_seed
+        .iter()
+        .zip(&scalarised.per_seed)
+        .map(|(r, s)| {
+            let (passed, detail) =
+                equivalent(s, r, &highest, tol.crash_tolerance, tol.soft_tolerance);
+            EquivalenceSeed {
+                seed: s.seed,
+                passed,
+                detail,
+            }
+        })
+        .collect();
+    let equivalence = Equivalence {
+        crash_tolerance: tol.crash_tolerance,
+        soft_tolerance: tol.soft_tolerance,
+        per_seed,
+    };
+
+    // One trajectory per policy and the scripted driver, per driving env.
+    let mut trajectories: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    let seed0 = cfg.seeds[0];
+    let src = trajectories.entry(cfg.source.clone()).or_default();
+    src.insert(
+        format!("π_r LPPO (seed {seed0})"),
+        record_trajectory(dir, &lppo_runs[0], &cfg.source, "reference")?,
+    );
+    src.insert(
+        format!("π_s PPO (seed {seed0})"),
+        record_trajectory(dir, &s_runs[0], &cfg.source, "scalarised")?,
+    );
+    if let (Some(env), Some((g_runs, _))) = (&cfg.generalisation, &generalised) {
+        let gen = trajectories.entry(env.clone()).or_default();
+        gen.insert(
+            format!("π_g PPO (seed {seed0})"),
+            record_trajectory(dir, &g_runs[0], env, "generalised")?,
+        );
+    }
+    let mut scripted = BTreeMap::new();
+    let envs: Vec<String> = std::iter::once(cfg.source.clone())
+        .chain(cfg.generalisation.clone())
+        .collect();
+    for env in &envs {
+        let run_cfg = cfg.ppo_run(env, seed0, "")?;
+        if let Some((report, traj)) = scripted_driver(env, &run_cfg, &cfg.seeds)? {
+            let rel = format!(
+                "trajectories/scripted-{}.jsonl",
+                env.replace([':', '/'], "-")
+            );
+            se_drive::render::write_trajectory_jsonl(&dir.join(&rel), &[traj])?;
+            trajectories
+                .entry(env.clone())
+                .or_default()
+                .insert("scripted driver".into(), rel);
+            scripted.insert(env.clone(), report);
+        }
+    }
+
+    let mut notes = Vec::new();
+    if let Some(cv) = weights.cv.get(&highest) {
+        notes.push(format!(
+            "coefficient of variation of the {highest} weight over {} seeds: {:.1} %",
+            cfg.seeds.len(),
+            cv * 100.0
+        ));
+    }
+    let mut report = Report {
+        kind: "embed".into(),
+        name: cfg.name.clone(),
+        created_unix: now_unix(),
+        source_env: cfg.source.clone(),
+        generalisation_env: cfg.generalisation.clone(),
+        seeds: cfg.seeds.clone(),
+        config_toml: cfg_text.to_string(),
+        weights,
+        policies: Policies {
+            reference,
+            scalarised,
+            generalised: generalised.map(|(_, g)| g),
+            scripted,
+        },
+        equivalence,
+        cost: CostReport::from_stages(cost),
+        ae: None,
+        comparison: None,
+        trajectories,
+        notes,
+    };
+    if let Some(ae_dir) = compare {
+        report.comparison = Some(compare_with(&report, ae_dir)?);
+    }
+    crate::report::write_report(&report, dir)?;
+    Ok(report)
+}
+
+/// SE against an AE experiment directory.
+fn compare_with(se: &Report, ae_dir: &Path) -> Result<Comparison> {
+    let path = ae_dir.join("report.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("--compare: cannot read {}", path.display()))?;
+    let ae: Report =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a report", path.display()))?;
+    let Some(ae_result) = &ae.ae else {
+        bail!(
+            "--compare {}: that report is not an Approximate Embedding run",
+            ae_dir.display()
+        );
+    };
+    let highest = se.weights.order.first().cloned().unwrap_or_default();
+    Ok(Comparison {
+        se_weight: se
+            .weights
+            .embedding
+            .get(&highest)
+            .copied()
+            .unwrap_or(f64::NAN),
+        ae_weight: ae_result.answer,
+        se_embedding_env_steps: se.cost.embedding_env_steps,
+        ae_embedding_env_steps: ae.cost.embedding_env_steps,
+        se_embedding_wall_s: se.cost.embedding_wall_s,
+        ae_embedding_wall_s: ae.cost.embedding_wall_s,
+        cost_ratio_env_steps: se.cost.embedding_env_steps as f64
+            / ae.cost.embedding_env_steps.max(1) as f64,
+        ae_dir: ae_dir.display().to_string(),
+        ae_policy: ae_result.answer_policy.clone(),
+    })
+}

@@ -1,0 +1,591 @@
+//! What the report says: the [`Report`] turned into headed paragraphs and tables (the
+//! weights, the paper's Table 1 layout, equivalence, AE probes, SE vs AE, cost), in the order
+//! a reader needs them. Absent data shows as "—" or leaves its section out.
+
+use super::document::Block;
+use super::figures::FigureInfo;
+use crate::model::{MeanStd, PolicyReport, Report};
+
+/// The text shown for a value that does not exist.
+pub const MISSING: &str = "—";
+
+/// The report's title.
+pub fn title(report: &Report) -> String {
+    let what = if report.kind == "approx" {
+        "Approximate Embedding"
+    } else {
+        "Safety Embedding"
+    };
+    if report.name.is_empty() {
+        format!("{what} report")
+    } else {
+        format!("{what} report — {}", report.name)
+    }
+}
+
+/// All blocks of the report, figures and extra notes included.
+pub fn blocks(report: &Report, figures: &[FigureInfo], warnings: &[String]) -> Vec<Block> {
+    let mut b = vec![Block::Heading(1, title(report))];
+    b.push(Block::Paragraph(summary(report)));
+    weights(report, &mut b);
+    b.push(Block::Heading(2, "Policies (Table 1 layout)".into()));
+    b.push(Block::Paragraph(
+        "Mean ± std over seeds of each seed's mean over its evaluation episodes (the paper's Table 1 convention). π_r: the LPPO reference policy; π_s: PPO on the scalarised source env; π_g: PPO on the scalarised generalisation env with the same weights; scripted: the hand-written driver. r_r, r_c: per-step rewards for the rightmost lane and the lane centre, normalised to [0, 1].".into(),
+    ));
+    b.push(table_one(&table_one_columns(report), &report.weights.order));
+    equivalence(report, &mut b);
+    approximate_embedding(report, &mut b);
+    comparison(report, &mut b);
+    cost(report, &mut b);
+    if !figures.is_empty() {
+        b.push(Block::Heading(2, "Figures".into()));
+        for f in figures {
+            b.push(Block::Heading(3, f.title.clone()));
+            b.push(Block::Figure {
+                stem: f.stem.clone(),
+                title: f.title.clone(),
+                caption: f.caption.clone(),
+            });
+        }
+    }
+    let notes: Vec<String> = report.notes.iter().chain(warnings).cloned().collect();
+    if !notes.is_empty() {
+        b.push(Block::Heading(2, "Notes".into()));
+        b.push(Block::List(notes));
+    }
+    if !report.config_toml.trim().is_empty() {
+        b.push(Block::Heading(2, "Configuration".into()));
+        b.push(Block::Code {
+            summary: "The experiment config as given".into(),
+            text: report.config_toml.clone(),
+        });
+    }
+    b
+}
+
+/// What was run: envs, seeds, budgets per stage.
+fn summary(report: &Report) -> String {
+    let mut s = format!(
+        "{} on source env {}",
+        if report.kind == "approx" {
+            "Approximate Embedding (log-space bisection over the safety weight)"
+        } else {
+            "Safety Embedding (LPPO → weights → PPO on the scalarised env)"
+        },
+        or_missing(&report.source_env)
+    );
+    if let Some(g) = &report.generalisation_env {
+        s += &format!(", generalisation env {g}");
+    }
+    if !report.seeds.is_empty() {
+        let seeds: Vec<String> = report.seeds.iter().map(|s| s.to_string()).collect();
+        s += &format!(", seeds {}", seeds.join(", "));
+    }
+    if report.created_unix > 0 {
+        s += &format!(", created {}", utc_date(report.created_unix));
+    }
+    s += ".";
+    // Budgets: stages grouped by kind (probe-3 → probe).
+    let mut groups: Vec<(String, Vec<u64>)> = Vec::new();
+    for stage in &report.cost.stages {
+        let kind = stage
+            .name
+            .split_once('-')
+            .map_or(stage.name.as_str(), |(k, _)| k)
+            .to_string();
+        match groups.iter_mut().find(|(k, _)| *k == kind) {
+            Some((_, steps)) => steps.push(stage.env_steps),
+            None => groups.push((kind, vec![stage.env_steps])),
+        }
+    }
+    if !groups.is_empty() {
+        let parts: Vec<String> = groups
+            .iter()
+            .map(|(kind, steps)| {
+                let all_same = steps.iter().all(|&x| x == steps[0]);
+                if all_same {
+                    format!(
+                        "{kind}: {} × {} env steps",
+                        steps.len(),
+                        thousands(steps[0])
+                    )
+                } else {
+                    format!(
+                        "{kind}: {} runs, {} env steps in all",
+                        steps.len(),
+                        thousands(steps.iter().sum())
+                    )
+                }
+            })
+            .collect();
+        s += &format!(" Budgets: {}.", parts.join("; "));
+    }
+    if report.cost.stages.is_empty() {
+        return s;
+    }
+    s += &format!(
+        " Embedding cost {} env steps ({:.0} s); validation {} env steps ({:.0} s).",
+        thousands(report.cost.embedding_env_steps),
+        report.cost.embedding_wall_s,
+        thousands(report.cost.validation_env_steps),
+        report.cost.validation_wall_s
+    );
+    s
+}
+
+fn weights(report: &Report, b: &mut Vec<Block>) {
+    let w = &report.weights;
+    let mut objectives = w.order.clone();
+    for key in w.mean.keys().chain(w.embedding.keys()) {
+        if !objectives.contains(key) {
+            objectives.push(key.clone());
+        }
+    }
+    if objectives.is_empty() {
+        return;
+    }
+    b.push(Block::Heading(2, "Weights".into()));
+    b.push(Block::Paragraph(format!(
+        "Weights on raw rewards read off LPPO's final coefficients, lowest priority = 1; priority order {}. The embedding uses the mean × (1 + margin), margin {:.0} %.",
+        if w.order.is_empty() { MISSING.to_string() } else { w.order.join(" > ") },
+        100.0 * w.margin
+    )));
+    let mut header = vec!["".to_string()];
+    header.extend(objectives.iter().cloned());
+    let mut rows = Vec::new();
+    let seeds = if report.policies.reference.seeds.len() == w.per_seed.len() {
+        &report.policies.reference.seeds
+    } else {
+        &report.seeds
+    };
+    for (i, per_seed) in w.per_seed.iter().enumerate() {
+        let seed = seeds
+            .get(i)
+            .map_or(format!("run {i}"), |s| format!("seed {s}"));
+        let mut row = vec![seed];
+        row.extend(
+            objectives
+                .iter()
+                .map(|o| per_seed.get(o).map_or(MISSING.into(), |v| number(*v, 3))),
+        );
+        rows.push(row);
+    }
+    let mut row = vec!["mean ± std".to_string()];
+    row.extend(objectives.iter().map(|o| {
+        let ms = MeanStd {
+            mean: w.mean.get(o).copied(),
+            std: w.std.get(o).copied(),
+        };
+        mean_std(Some(&ms), 1.0, None)
+    }));
+    rows.push(row);
+    let mut row = vec!["cv".to_string()];
+    row.extend(objectives.iter().map(|o| {
+        w.cv.get(o)
+            .map_or(MISSING.into(), |v| format!("{:.1} %", 100.0 * v))
+    }));
+    rows.push(row);
+    let mut row = vec!["embedding weight".to_string()];
+    row.extend(
+        objectives
+            .iter()
+            .map(|o| w.embedding.get(o).map_or(MISSING.into(), |v| number(*v, 3))),
+    );
+    rows.push(row);
+    b.push(Block::Table { header, rows });
+}
+
+/// The columns of the main Table 1: π_r, π_s, π_g and the scripted driver on each env.
+fn table_one_columns(report: &Report) -> Vec<(String, &PolicyReport)> {
+    let p = &report.policies;
+    let mut columns = Vec::new();
+    let present =
+        |r: &PolicyReport| !r.per_seed.is_empty() || !r.metrics.is_empty() || !r.returns.is_empty();
+    if present(&p.reference) {
+        columns.push((format!("π_r ({})", p.reference.env), &p.reference));
+    }
+    if present(&p.scalarised) {
+        columns.push((format!("π_s ({})", p.scalarised.env), &p.scalarised));
+    }
+    if let Some(g) = p.generalised.as_ref().filter(|g| present(g)) {
+        columns.push((format!("π_g ({})", g.env), g));
+    }
+    if let Some(ae) = &report.ae {
+        if let (Some(w), Some(policy)) = (ae.answer, ae.answer_policy.as_ref()) {
+            columns.push((
+                format!("π_s on AE weight {} ({})", number(w, 3), policy.env),
+                policy,
+            ));
+        }
+    }
+    for (env, s) in &p.scripted {
+        columns.push((format!("scripted ({env})"), s));
+    }
+    columns
+}
+
+/// A metric row of Table 1: label, metric key, scale (100 for fractions shown as %), decimals.
+const METRIC_ROWS: [(&str, &str, f64, usize); 6] = [
+    ("Avg speed (km/h)", "speed_kmh", 1.0, 2),
+    ("Crash-free episodes (%)", "crash_free", 100.0, 1),
+    ("Reached goal (%)", "goal_reached", 100.0, 1),
+    ("Time-steps to goal", "steps_to_goal", 1.0, 0),
+    ("Avg normalised r_r", "r_r_norm", 1.0, 3),
+    ("Avg normalised r_c", "r_c_norm", 1.0, 3),
+];
+
+/// The Table 1 layout for the given columns: rows = metrics, returns per objective, length.
+pub fn table_one(columns: &[(String, &PolicyReport)], order: &[String]) -> Block {
+    let mut header = vec!["Metric".to_string()];
+    header.extend(columns.iter().map(|(h, _)| h.clone()));
+    let mut rows = Vec::new();
+    for (label, key, scale, decimals) in METRIC_ROWS {
+        let mut row = vec![label.to_string()];
+        for (_, p) in columns {
+            let mut cell = mean_std(p.metrics.get(key), scale, Some(decimals));
+            if key == "steps_to_goal" && cell != MISSING {
+                let arrived: usize = p
+                    .per_seed
+                    .iter()
+                    .filter_map(|s| s.metric_counts.get(key))
+                    .sum();
+                let episodes: usize = p.per_seed.iter().map(|s| s.episodes).sum();
+                if episodes > 0 && arrived < episodes {
+                    cell += &format!(" ({arrived}/{episodes} arrived)");
+                }
+            }
+            row.push(cell);
+        }
+        rows.push(row);
+    }
+    // Returns per objective: priority order first, then any others the policies report.
+    let mut objectives: Vec<String> = order.to_vec();
+    for (_, p) in columns {
+        for k in p.returns.keys() {
+            if !objectives.contains(k) {
+                objectives.push(k.clone());
+            }
+        }
+    }
+    for o in &objectives {
+        let mut row = vec![format!("Return: {o}")];
+        row.extend(
+            columns
+                .iter()
+                .map(|(_, p)| mean_std(p.returns.get(o), 1.0, None)),
+        );
+        rows.push(row);
+    }
+    let mut row = vec!["Episode length (steps)".to_string()];
+    row.extend(
+        columns
+            .iter()
+            .map(|(_, p)| mean_std(Some(&p.length), 1.0, Some(0))),
+    );
+    rows.push(row);
+    let mut row = vec!["Seeds × episodes".to_string()];
+    row.extend(columns.iter().map(|(_, p)| {
+        let episodes: Vec<usize> = p.per_seed.iter().map(|s| s.episodes).collect();
+        match episodes.first() {
+            None => MISSING.to_string(),
+            Some(&e) if episodes.iter().all(|&x| x == e) => format!("{} × {e}", episodes.len()),
+            Some(_) => format!(
+                "{} seeds, {} episodes",
+                episodes.len(),
+                episodes.iter().sum::<usize>()
+            ),
+        }
+    }));
+    rows.push(row);
+    Block::Table { header, rows }
+}
+
+fn equivalence(report: &Report, b: &mut Vec<Block>) {
+    let e = &report.equivalence;
+    if e.per_seed.is_empty() {
+        return;
+    }
+    b.push(Block::Heading(
+        2,
+        "Equivalence of π_s to π_r (per seed)".into(),
+    ));
+    let passed = e.per_seed.iter().filter(|s| s.passed).count();
+    b.push(Block::Paragraph(format!(
+        "π_s is equivalent to π_r on safety when its crash-free rate is within {} and its per-step soft-safety reward within {} of π_r's. {passed} of {} seeds pass.",
+        number(e.crash_tolerance, 3),
+        number(e.soft_tolerance, 3),
+        e.per_seed.len()
+    )));
+    let rows = e
+        .per_seed
+        .iter()
+        .map(|s| vec![s.seed.to_string(), pass(s.passed), s.detail.clone()])
+        .collect();
+    b.push(Block::Table {
+        header: vec!["Seed".into(), "Result".into(), "Detail".into()],
+        rows,
+    });
+}
+
+fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
+    let Some(ae) = &report.ae else {
+        return;
+    };
+    b.push(Block::Heading(2, "Approximate Embedding probes".into()));
+    let mut text = format!(
+        "Bisection in log space over the safety weight (task weight 1), starting from [{}, {}]",
+        number(ae.initial_lo, 3),
+        number(ae.initial_hi, 3)
+    );
+    if let Some(w) = ae.upper_from_se {
+        text += &format!(", upper bound seeded with the SE weight {}", number(w, 3));
+    }
+    text += &format!(
+        "; {} probes. A probe passes when it is equivalent to π_r on safety; passing lowers the upper bound, failing raises the lower one.",
+        ae.probes.len()
+    );
+    b.push(Block::Paragraph(text));
+    let rows = ae
+        .probes
+        .iter()
+        .map(|p| {
+            vec![
+                p.index.to_string(),
+                number(p.weight, 3),
+                number(p.lo, 3),
+                number(p.hi, 3),
+                mean_std(p.policy.metrics.get("crash_free"), 100.0, Some(1)),
+                mean_std(p.policy.metrics.get("goal_reached"), 100.0, Some(1)),
+                pass(p.passed),
+                p.detail.clone(),
+            ]
+        })
+        .collect();
+    b.push(Block::Table {
+        header: [
+            "Probe",
+            "Weight",
+            "lo",
+            "hi",
+            "Crash-free (%)",
+            "Reached goal (%)",
+            "Result",
+            "Detail",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    });
+    b.push(Block::Paragraph(match ae.answer {
+        Some(w) => format!(
+            "Answer: safety weight {} (the smallest probed weight that passed).",
+            number(w, 3)
+        ),
+        None => "Answer: none — no probe passed the equivalence test.".into(),
+    }));
+}
+
+fn comparison(report: &Report, b: &mut Vec<Block>) {
+    let Some(c) = &report.comparison else {
+        return;
+    };
+    b.push(Block::Heading(2, "SE vs AE".into()));
+    b.push(Block::Paragraph(format!(
+        "Against the AE run in {}: SE's embedding cost is {:.1} % of AE's in env steps.",
+        or_missing(&c.ae_dir),
+        100.0 * c.cost_ratio_env_steps
+    )));
+    b.push(Block::Table {
+        header: vec!["".into(), "SE".into(), "AE".into()],
+        rows: vec![
+            vec![
+                "Safety weight".into(),
+                number(c.se_weight, 3),
+                c.ae_weight.map_or(MISSING.into(), |w| number(w, 3)),
+            ],
+            vec![
+                "Embedding env steps".into(),
+                thousands(c.se_embedding_env_steps),
+                thousands(c.ae_embedding_env_steps),
+            ],
+            vec![
+                "Embedding wall time (s)".into(),
+                format!("{:.1}", c.se_embedding_wall_s),
+                format!("{:.1}", c.ae_embedding_wall_s),
+            ],
+        ],
+    });
+    if let Some(ae_policy) = &c.ae_policy {
+        b.push(Block::Paragraph(
+            "π_s trained on each weight, side by side:".into(),
+        ));
+        let columns = vec![
+            (
+                format!("π_s on SE weight ({})", report.policies.scalarised.env),
+                &report.policies.scalarised,
+            ),
+            (format!("π_s on AE weight ({})", ae_policy.env), ae_policy),
+        ];
+        b.push(table_one(&columns, &report.weights.order));
+    }
+}
+
+fn cost(report: &Report, b: &mut Vec<Block>) {
+    let c = &report.cost;
+    b.push(Block::Heading(2, "Cost".into()));
+    if c.stages.is_empty() {
+        b.push(Block::Paragraph("No stage costs were recorded.".into()));
+        return;
+    }
+    b.push(Block::Paragraph(
+        "Embedding = what it took to obtain the weights (SE: the LPPO runs; AE: the reference LPPO runs plus the probe trainings); validation (π_s, π_g, evaluations) is reported separately. A reused stage counts with the cost first measured.".into(),
+    ));
+    let rows = c
+        .stages
+        .iter()
+        .map(|s| {
+            vec![
+                s.name.clone(),
+                s.seed.map_or(MISSING.into(), |x| x.to_string()),
+                or_missing(&s.purpose),
+                thousands(s.env_steps),
+                format!("{:.1}", s.wall_s),
+                if s.reused { "yes".into() } else { "no".into() },
+            ]
+        })
+        .collect();
+    b.push(Block::Table {
+        header: [
+            "Stage",
+            "Seed",
+            "Purpose",
+            "Env steps",
+            "Wall (s)",
+            "Reused",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    });
+    b.push(Block::Table {
+        header: vec!["Total".into(), "Env steps".into(), "Wall (s)".into()],
+        rows: vec![
+            vec![
+                "embedding".into(),
+                thousands(c.embedding_env_steps),
+                format!("{:.1}", c.embedding_wall_s),
+            ],
+            vec![
+                "validation".into(),
+                thousands(c.validation_env_steps),
+                format!("{:.1}", c.validation_wall_s),
+            ],
+            vec![
+                "all stages".into(),
+                thousands(c.total_env_steps),
+                format!("{:.1}", c.total_wall_s),
+            ],
+        ],
+    });
+}
+
+/// `mean ± std` of `value × scale`, with `decimals` (or a choice by magnitude); "—" when absent.
+pub fn mean_std(value: Option<&MeanStd>, scale: f64, decimals: Option<usize>) -> String {
+    let Some(m) = value.and_then(|v| v.mean).filter(|m| m.is_finite()) else {
+        return MISSING.into();
+    };
+    let mean = m * scale;
+    let d = decimals.unwrap_or_else(|| decimals_for(mean));
+    match value.and_then(|v| v.std).filter(|s| s.is_finite()) {
+        Some(s) => format!("{mean:.d$} ± {:.d$}", s * scale),
+        None => format!("{mean:.d$}"),
+    }
+}
+
+/// Decimals that show a value of this size sensibly.
+fn decimals_for(v: f64) -> usize {
+    let a = v.abs();
+    if a >= 100.0 {
+        1
+    } else if a >= 1.0 {
+        2
+    } else {
+        3
+    }
+}
+
+/// A number with at most `max_decimals`, trailing zeros kept to the magnitude's choice.
+fn number(v: f64, max_decimals: usize) -> String {
+    if !v.is_finite() {
+        return MISSING.into();
+    }
+    let d = decimals_for(v).min(max_decimals);
+    format!("{v:.d$}")
+}
+
+/// An integer with spaces between groups of three digits: 2 000 000.
+pub fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn pass(passed: bool) -> String {
+    if passed { "pass" } else { "fail" }.into()
+}
+
+fn or_missing(s: &str) -> String {
+    if s.is_empty() {
+        MISSING.into()
+    } else {
+        s.into()
+    }
+}
+
+/// `YYYY-MM-DD HH:MM UTC` of a unix time (proleptic Gregorian calendar).
+pub fn utc_date(unix: u64) -> String {
+    let days = (unix / 86_400) as i64;
+    let secs = unix % 86_400;
+    // Howard Hinnant's civil-from-days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02} UTC",
+        secs / 3600,
+        secs / 60 % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_and_numbers_format_as_expected() {
+        assert_eq!(utc_date(0), "1970-01-01 00:00 UTC");
+        assert_eq!(utc_date(1_700_000_000), "2023-11-14 22:13 UTC");
+        assert_eq!(thousands(18_000_000), "18 000 000");
+        assert_eq!(thousands(999), "999");
+        let ms = MeanStd {
+            mean: Some(0.987),
+            std: Some(0.015),
+        };
+        assert_eq!(mean_std(Some(&ms), 100.0, Some(1)), "98.7 ± 1.5");
+        assert_eq!(mean_std(None, 1.0, None), MISSING);
+    }
+}

@@ -1,0 +1,95 @@
+//! One stage run (a training of one seed) with reuse: a stage whose directory already holds a
+//! finished run of the *same resolved config* is reused; one that was interrupted is resumed;
+//! one whose config changed is moved aside (never deleted) and recomputed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context, Result};
+use indicatif::{MultiProgress, ProgressBar};
+use se_run::config::{config_hash, load_resolved};
+use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
+
+/// A finished stage.
+pub struct StageRun {
+    pub dir: PathBuf,
+    pub summary: Summary,
+    /// Found finished on disk with a matching config.
+    pub reused: bool,
+}
+
+/// The error a stage returns when Ctrl-C stopped it (after its checkpoint was written).
+#[derive(Debug)]
+pub struct Interrupted;
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "interrupted")
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
+/// How stages report progress and learn about Ctrl-C.
+#[derive(Clone, Default)]
+pub struct StageContext {
+    pub quiet: bool,
+    pub multi: Option<MultiProgress>,
+    pub overall: Option<ProgressBar>,
+    pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+}
+
+/// Runs (or reuses, or resumes) the training `cfg` in `dir`.
+pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
+    let hash = config_hash(cfg);
+    let same_config = dir.join("config.toml").exists()
+        && load_resolved(&dir.join("config.toml"))
+            .map(|c| config_hash(&c) == hash)
+            .unwrap_or(false);
+    if same_config {
+        if let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) {
+            if let Ok(summary) = serde_json::from_str::<Summary>(&text) {
+                if let Some(overall) = &ctx.overall {
+                    overall.inc(summary.env_steps);
+                }
+                return Ok(StageRun {
+                    dir: dir.to_path_buf(),
+                    summary,
+                    reused: true,
+                });
+            }
+        }
+    } else if dir.exists() {
+        let stale = (1..)
+            .map(|k| {
+                dir.with_file_name(format!(
+                    "{}.stale-{k}",
+                    dir.file_name().unwrap().to_string_lossy()
+                ))
+            })
+            .find(|p| !p.exists())
+            .unwrap();
+        std::fs::rename(dir, &stale)
+            .with_context(|| format!("cannot move {} aside", dir.display()))?;
+        eprintln!(
+            "{label}: config changed; previous run kept as {}",
+            stale.display()
+        );
+    }
+    let resume = same_config && dir.join("checkpoints").join("latest").exists();
+    let opts = TrainOptions {
+        resume: resume.then(|| dir.to_path_buf()),
+        run_dir: Some(dir.to_path_buf()),
+        quiet: ctx.quiet,
+        interrupt: ctx.interrupt.clone(),
+        multi: ctx.multi.clone().map(|m| (m, label.to_string())),
+        overall: ctx.overall.clone(),
+    };
+    match train(cfg, &opts).with_context(|| format!("stage {label}"))? {
+        TrainOutcome::Finished { run_dir, summary } => Ok(StageRun {
+            dir: run_dir,
+            summary: *summary,
+            reused: false,
+        }),
+        TrainOutcome::Interrupted { .. } => Err(anyhow!(Interrupted)),
+    }
+}
