@@ -48,6 +48,9 @@ struct TrainerState {
     multipliers: Option<Multipliers>,
     coefficient_history: Vec<Vec<f64>>,
     env_state_saved: bool,
+    /// Held exploration noise (`ppo.noise_repeat > 1`).
+    #[serde(default)]
+    noise: crate::trainer::HeldNoise,
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
@@ -147,6 +150,7 @@ impl Trainer {
                 .map(|l| l.history.clone())
                 .unwrap_or_default(),
             env_state_saved: env_state.is_some(),
+            noise: self.noise.clone(),
         };
         let p = tmp.join("trainer.json");
         let json = serde_json::to_vec_pretty(&state).map_err(|e| io_err(&p, e))?;
@@ -249,6 +253,11 @@ impl Trainer {
                 .ok_or_else(|| io_err(dir, "checkpoint has no multipliers (was it a PPO run?)"))?;
             lex.history = state.coefficient_history;
         }
+        if state.noise.values.len() == t.noise.values.len()
+            && state.noise.age.len() == t.noise.age.len()
+        {
+            t.noise = state.noise;
+        }
         let mut exact = false;
         if state.env_state_saved {
             let p = dir.join("env.bin");
@@ -259,6 +268,8 @@ impl Trainer {
             t.env
                 .reset(t.cfg.seed.wrapping_add(t.updates))
                 .map_err(TrainError::Env)?;
+            // Fresh episodes draw fresh noise.
+            t.noise.age.iter_mut().for_each(|a| *a = 0);
         }
         Ok((t, exact))
     }

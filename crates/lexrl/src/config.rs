@@ -44,6 +44,13 @@ pub struct PpoConfig {
     pub activation: Activation,
     /// Initial log standard deviation of the Gaussian policy.
     pub log_std_init: f32,
+    /// Gaussian policies: each env's standard-normal exploration noise is redrawn every
+    /// `noise_repeat` steps and at every episode start, and held in between (1 = a fresh draw
+    /// every step, ordinary PPO). The action is still `μ(s) + σ·ε`, and PPO's ratios use the
+    /// per-step Gaussian, as in gSDE with constant features (Raffin et al. 2022,
+    /// `sde_sample_freq`): exploration becomes temporally coherent (a steer held for a
+    /// second, not a second of jitter that averages out).
+    pub noise_repeat: usize,
     /// Normalise observations with running statistics (saved with the policy).
     pub normalize_obs: bool,
     pub obs_clip: f32,
@@ -80,6 +87,7 @@ impl Default for PpoConfig {
             hidden: vec![64, 64],
             activation: Activation::Tanh,
             log_std_init: 0.0,
+            noise_repeat: 1,
             normalize_obs: true,
             obs_clip: 10.0,
             center_advantage: true,
@@ -99,6 +107,7 @@ impl PpoConfig {
             ("ppo.n_steps", self.n_steps),
             ("ppo.epochs", self.epochs),
             ("ppo.minibatch_size", self.minibatch_size),
+            ("ppo.noise_repeat", self.noise_repeat),
         ];
         for (key, v) in positive {
             if v == 0 {

@@ -201,6 +201,27 @@ impl Policy {
         }
     }
 
+    /// Like [`Policy::act`] with sampling, but the Gaussian noise is given: actions are
+    /// `μ + σ·noise` (`noise` standard normal, `batch × action_dim`). Returns `false` (and
+    /// writes nothing) for a categorical policy, which has no such noise.
+    pub fn act_with_noise(
+        &self,
+        obs: &[f32],
+        batch: usize,
+        ws: &mut PolicyWorkspace,
+        noise: &[f32],
+        actions: &mut [f32],
+        log_probs: &mut [f32],
+    ) -> bool {
+        let ActionHead::Gaussian { log_std } = &self.head else {
+            return false;
+        };
+        let out = self.actor.forward(obs, batch, &mut ws.actor);
+        dist::gaussian_from_noise(out, log_std, noise, actions);
+        dist::gaussian_log_prob(out, log_std, actions, log_probs);
+        true
+    }
+
     /// Value estimates in raw reward units (`batch × m`).
     pub fn values(&self, obs: &[f32], batch: usize, ws: &mut PolicyWorkspace, out: &mut [f32]) {
         self.critic.forward(obs, batch, &mut ws.critics, out);

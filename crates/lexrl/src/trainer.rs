@@ -90,9 +90,47 @@ pub struct Trainer {
     pub(crate) updates: u64,
     pub(crate) window: EpisodeWindow,
     pub(crate) wall_s: f64,
+    /// Held exploration noise (`num_envs × action_dim`) when `ppo.noise_repeat > 1`.
+    pub(crate) noise: HeldNoise,
     buffer: RolloutBuffer,
     ws: PolicyWorkspace,
     episodes: Vec<Episode>,
+}
+
+/// Each env's standard-normal exploration noise and how many steps it has been held
+/// (see `PpoConfig::noise_repeat`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct HeldNoise {
+    pub values: Vec<f32>,
+    pub age: Vec<usize>,
+}
+
+impl HeldNoise {
+    fn new(num_envs: usize, action_dim: usize) -> Self {
+        HeldNoise {
+            values: vec![0.0; num_envs * action_dim],
+            age: vec![0; num_envs],
+        }
+    }
+
+    /// Redraws the noise of every env whose draw is `repeat` steps old (or new).
+    fn refresh(&mut self, repeat: usize, rng: &mut ChaCha8Rng) {
+        let a = self.values.len() / self.age.len().max(1);
+        for (i, age) in self.age.iter().enumerate() {
+            if age % repeat == 0 {
+                for e in &mut self.values[i * a..(i + 1) * a] {
+                    *e = se_nn::standard_normal(rng) as f32;
+                }
+            }
+        }
+    }
+
+    /// One step later; an env whose episode ended draws afresh next step.
+    fn advance(&mut self, dones: impl Iterator<Item = bool>) {
+        for (age, done) in self.age.iter_mut().zip(dones) {
+            *age = if done { 0 } else { *age + 1 };
+        }
+    }
 }
 
 impl Trainer {
@@ -138,6 +176,7 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let policy = Policy::new(spec.obs_dim(), &spec.action, m, &cfg.ppo, &mut rng);
         let opt = Optimisers::for_policy(&policy);
+        let noise = HeldNoise::new(cfg.ppo.num_envs, policy.action_dim());
         env.reset(cfg.seed).map_err(TrainError::Env)?;
         let buffer = RolloutBuffer::new(
             cfg.ppo.num_envs,
@@ -158,6 +197,7 @@ impl Trainer {
             updates: 0,
             window: EpisodeWindow::new(20),
             wall_s: 0.0,
+            noise,
             buffer,
             ws: PolicyWorkspace::default(),
             episodes: Vec::new(),
@@ -285,6 +325,13 @@ impl Trainer {
             );
             c.push("tau".into());
             c.extend(obj.iter().map(|o| format!("surrogate/{o}")));
+            // What the multiplier rule saw (frontier: the threshold estimate ŵ_j).
+            c.extend(
+                self.priority_names()
+                    .iter()
+                    .take(obj.len() - 1)
+                    .map(|o| format!("signal/{o}")),
+            );
         }
         c.extend(
             ["time/steps_per_s", "time/wall_s"]
@@ -385,6 +432,7 @@ impl Trainer {
             row.extend(lex.multipliers.lambdas.iter().copied());
             row.push(step.tau);
             row.extend(stats.surrogates.iter().copied());
+            row.extend(step.signals.iter().copied());
         }
         row.push(self.steps_per_update() as f64 / elapsed);
         row.push(self.wall_s);
@@ -412,14 +460,20 @@ impl Trainer {
             self.policy.normalize_obs(raw, &mut norm_obs);
             let rows = t * n..(t + 1) * n;
             self.buffer.obs[rows.start * d..rows.end * d].copy_from_slice(&norm_obs);
-            self.policy.act(
-                &norm_obs,
-                n,
-                &mut self.ws,
-                Some(&mut self.rng),
-                &mut self.buffer.actions[rows.start * a..rows.end * a],
-                &mut self.buffer.log_probs[rows.clone()],
-            );
+            let repeat = self.cfg.ppo.noise_repeat;
+            let actions = &mut self.buffer.actions[rows.start * a..rows.end * a];
+            let log_probs = &mut self.buffer.log_probs[rows.clone()];
+            let held = repeat > 1 && {
+                self.noise.refresh(repeat, &mut self.rng);
+                let noise = &self.noise.values;
+                self.policy
+                    .act_with_noise(&norm_obs, n, &mut self.ws, noise, actions, log_probs)
+            };
+            if !held {
+                let rng = Some(&mut self.rng);
+                self.policy
+                    .act(&norm_obs, n, &mut self.ws, rng, actions, log_probs);
+            }
             self.policy.values(
                 &norm_obs,
                 n,
@@ -452,6 +506,10 @@ impl Trainer {
                         *r += gamma * v;
                     }
                 }
+            }
+            if repeat > 1 {
+                let (term, trunc) = (self.env.terminated(), self.env.truncated());
+                self.noise.advance((0..n).map(|i| term[i] || trunc[i]));
             }
             self.env.drain_episodes(&mut self.episodes);
             for ep in self.episodes.drain(..) {
@@ -981,4 +1039,33 @@ fn to_env_order(prio: &[f64], order: &[usize]) -> Vec<f64> {
         out[j] = prio[k];
     }
     out
+}
+
+#[cfg(test)]
+mod held_noise_tests {
+    use super::*;
+
+    #[test]
+    fn noise_is_held_for_repeat_steps_and_redrawn_after_an_episode_ends() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut noise = HeldNoise::new(2, 3);
+        let mut seen = Vec::new();
+        for t in 0..7 {
+            noise.refresh(3, &mut rng);
+            seen.push(noise.values.clone());
+            // Env 1's episode ends after step 1.
+            noise.advance([false, t == 1].into_iter());
+        }
+        let env = |k: usize, t: usize| seen[t][k * 3..(k + 1) * 3].to_vec();
+        // Env 0: draws at steps 0, 3, 6.
+        assert_eq!(env(0, 0), env(0, 2));
+        assert_ne!(env(0, 2), env(0, 3));
+        assert_eq!(env(0, 3), env(0, 5));
+        assert_ne!(env(0, 5), env(0, 6));
+        // Env 1: draws at 0, then at 2 (new episode), then at 5.
+        assert_eq!(env(1, 0), env(1, 1));
+        assert_ne!(env(1, 1), env(1, 2));
+        assert_eq!(env(1, 2), env(1, 4));
+        assert_ne!(env(1, 4), env(1, 5));
+    }
 }

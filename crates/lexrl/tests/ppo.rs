@@ -54,11 +54,11 @@ fn same_seed_same_rows_different_seed_different_rows() {
     assert_ne!(deterministic_part(&a), deterministic_part(&c));
 }
 
-#[test]
-fn resume_from_a_checkpoint_continues_bit_for_bit() {
-    let dir = std::env::temp_dir().join(format!("se-resume-{}", std::process::id()));
+/// Trains 3 updates, checkpoints, and checks that 3 more updates after a resume equal 3 more
+/// without one.
+fn check_resume_is_exact(name: &str, cfg: TrainConfig) {
+    let dir = std::env::temp_dir().join(format!("se-resume-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let cfg = config(7, 6 * 512);
     let mut t = Trainer::new(cfg.clone(), vec_env("pendulum", 8)).unwrap();
     for _ in 0..3 {
         t.update().unwrap();
@@ -70,6 +70,31 @@ fn resume_from_a_checkpoint_continues_bit_for_bit() {
     let resumed: Vec<_> = (0..3).map(|_| r.update().unwrap()).collect();
     assert_eq!(deterministic_part(&straight), deterministic_part(&resumed));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn resume_from_a_checkpoint_continues_bit_for_bit() {
+    check_resume_is_exact("plain", config(7, 6 * 512));
+}
+
+#[test]
+fn resume_with_held_exploration_noise_continues_bit_for_bit() {
+    let mut cfg = config(7, 6 * 512);
+    // 64 steps per env per rollout: a held draw straddles the checkpoint.
+    cfg.ppo.noise_repeat = 5;
+    check_resume_is_exact("held", cfg);
+}
+
+#[test]
+fn held_noise_is_deterministic_and_explores_differently() {
+    let run = |repeat: usize| {
+        let mut cfg = config(3, 2 * 512);
+        cfg.ppo.noise_repeat = repeat;
+        let mut t = Trainer::new(cfg, vec_env("pendulum", 8)).unwrap();
+        deterministic_part(&[t.update().unwrap(), t.update().unwrap()])
+    };
+    assert_eq!(run(4), run(4));
+    assert_ne!(run(1), run(4), "holding the noise explores differently");
 }
 
 #[test]

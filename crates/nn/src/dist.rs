@@ -95,6 +95,24 @@ pub fn sample_gaussian(mean: &[f32], log_std: &[f32], rng: &mut impl rand::Rng, 
     }
 }
 
+/// `mean + exp(log_std) · noise`, row by row (`noise` is standard normal, `batch × d`).
+pub fn gaussian_from_noise(mean: &[f32], log_std: &[f32], noise: &[f32], out: &mut [f32]) {
+    let d = log_std.len();
+    assert!(
+        out.len() == mean.len() && noise.len() == mean.len(),
+        "gaussian_from_noise: lengths"
+    );
+    for ((m, e), o) in mean
+        .chunks_exact(d)
+        .zip(noise.chunks_exact(d))
+        .zip(out.chunks_exact_mut(d))
+    {
+        for i in 0..d {
+            o[i] = m[i] + log_std[i].exp() * e[i];
+        }
+    }
+}
+
 /// `log softmax(logits)[action]` per row (`n` logits per row; the action is its index as f32).
 pub fn categorical_log_prob(logits: &[f32], n: usize, actions: &[f32], out: &mut [f32]) {
     check_categorical("categorical_log_prob", logits, n, out.len());

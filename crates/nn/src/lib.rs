@@ -44,6 +44,7 @@ pub use error::NnError;
 pub use init::orthogonal;
 pub use mlp::{Mlp, MlpCache};
 pub use norm::RunningNorm;
+pub use random::standard_normal;
 
 /// Named tensors: name → (shape, row-major f32 data).
 pub type TensorMap = std::collections::BTreeMap<String, (Vec<usize>, Vec<f32>)>;

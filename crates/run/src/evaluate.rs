@@ -9,7 +9,7 @@ use se_lexrl::eval::{evaluate, EvalOutcome, EvalSummary};
 use se_lexrl::Policy;
 
 use crate::config::{load_resolved, RunConfig};
-use crate::registry::make_raw_vec_env;
+use crate::registry::make_eval_vec_env;
 
 /// What to evaluate and how.
 #[derive(Clone, Debug, Default)]
@@ -47,7 +47,7 @@ pub fn evaluate_run(req: &EvalRequest) -> Result<(RunConfig, EvalSummary, EvalOu
         .with_context(|| format!("{} is not a run directory", req.run_dir.display()))?;
     let policy = load_run_policy(&req.run_dir)?;
     let env_name = req.env.clone().unwrap_or_else(|| cfg.env.clone());
-    let mut env = make_raw_vec_env(&env_name, cfg.eval.num_envs, &cfg, true)?;
+    let mut env = make_eval_vec_env(&env_name, cfg.eval.num_envs, &cfg)?;
     let spec = env.spec().clone();
     if spec.obs_dim() != policy.obs_dim() || spec.action != policy.action_space {
         bail!(

@@ -54,6 +54,16 @@ pub fn make_raw_vec_env(
     Ok(env)
 }
 
+/// The env a policy is *evaluated* on: `name` as configured, minus training aids (the driving
+/// simulator's exploring starts), so that evaluation measures the task itself.
+pub fn make_eval_vec_env(name: &str, num_envs: usize, cfg: &RunConfig) -> Result<Box<dyn VecEnv>> {
+    let mut cfg = cfg.clone();
+    if name.starts_with("drive:") {
+        cfg.env_config.remove("exploring_starts");
+    }
+    make_raw_vec_env(name, num_envs, &cfg, true)
+}
+
 /// The training env: the raw env, scalarised when `cfg.weights` is set.
 pub fn make_vec_env(
     name: &str,
@@ -93,4 +103,37 @@ fn unknown_env(name: &str) -> anyhow::Error {
         "unknown env `{name}`{hint}; known: {}, drive:<scenario>, gym:<gymnasium id>",
         names.join(", ")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn first_observation(env: &mut dyn VecEnv) -> Vec<f32> {
+        env.reset(3).unwrap();
+        env.observations().to_vec()
+    }
+
+    #[test]
+    fn evaluation_envs_start_at_the_spawn_even_with_exploring_starts() {
+        let mut cfg = RunConfig::default();
+        let plain = first_observation(
+            make_raw_vec_env("drive:turns", 4, &cfg, false)
+                .unwrap()
+                .as_mut(),
+        );
+        cfg.env_config =
+            toml::from_str("[exploring_starts]\nfraction = 1.0\nmax_speed_kmh = 30.0").unwrap();
+        let training = first_observation(
+            make_raw_vec_env("drive:turns", 4, &cfg, false)
+                .unwrap()
+                .as_mut(),
+        );
+        assert_ne!(
+            plain, training,
+            "exploring starts move the training env's start"
+        );
+        let eval = first_observation(make_eval_vec_env("drive:turns", 4, &cfg).unwrap().as_mut());
+        assert_eq!(plain, eval, "evaluation starts where the task does");
+    }
 }

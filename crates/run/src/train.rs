@@ -16,7 +16,7 @@ use se_runlog::{new_run_dir, truncate_rows, write_json_atomic, write_text_atomic
 use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
-use crate::registry::{make_raw_vec_env, make_vec_env};
+use crate::registry::{make_eval_vec_env, make_vec_env};
 
 /// How a run is driven (not part of its config).
 #[derive(Clone, Default)]
@@ -181,7 +181,7 @@ fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> Prog
 /// Evaluates the final policy on the raw (unscalarised) env and assembles the summary.
 fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
     let start = Instant::now();
-    let mut env = make_raw_vec_env(&cfg.env, cfg.eval.num_envs, cfg, true)?;
+    let mut env = make_eval_vec_env(&cfg.env, cfg.eval.num_envs, cfg)?;
     let outcome = evaluate(
         trainer.policy(),
         env.as_mut(),
