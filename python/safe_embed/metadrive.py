@@ -2,7 +2,9 @@
 
 Through the bridge: ``gym:safe_embed.metadrive:Turns-v0`` (the paper's training track) and
 ``gym:safe_embed.metadrive:TurnsWide-v0`` (its generalisation track), with one env per worker
-(MetaDrive allows one simulator per process): ``--envs-per-worker 1``. Directly:
+(MetaDrive allows one simulator per process): ``--envs-per-worker 1``, and no more envs
+(``ppo.num_envs``, ``eval.num_envs``) than workers — safe-embed's built-in preset for these ids
+does that (2 envs, one per worker). Directly:
 ``safe_embed.metadrive.make_paper_env("turns")``.
 
 What it builds (MetaDrive is imported only when an env is made):
@@ -26,8 +28,9 @@ What it builds (MetaDrive is imported only when an env is made):
 Offline machines: MetaDrive's wheel downloads its assets on the first reset. In physics-only
 mode (no rendering, as here) it needs only ``<metadrive>/assets/version.txt`` (holding its
 version) and the grass texture file to exist; ``make_paper_env(offline_assets=True)`` (the
-default) creates those two files when the assets folder is missing. Rendering needs the real
-assets (``python -m metadrive.pull_asset``).
+default) creates whichever of those two files is missing. Rendering needs the real assets:
+``python -m metadrive.pull_asset --update`` (without ``--update`` it refuses once the two stub
+files exist).
 """
 
 from pathlib import Path
@@ -192,7 +195,7 @@ def metadrive_config(scenario, **overrides):
 
 
 def ensure_offline_assets():
-    """Creates the two asset files MetaDrive checks for, if its assets folder is missing."""
+    """Creates whichever of the two asset files MetaDrive checks for is missing."""
     import metadrive
     from metadrive.version import VERSION
 
@@ -331,8 +334,10 @@ class PaperMetaDrive(gymnasium.Env):
     def __init__(self, scenario="turns", offline_assets=True, **config_overrides):
         if _live_envs[0] > 0:
             raise RuntimeError(
-                "MetaDrive allows one environment per process; run the bridge with one env per "
-                "worker (envs_per_worker = 1, --envs-per-worker 1)")
+                "MetaDrive allows one environment per process, and this worker was given more: use "
+                "one env per worker (--envs-per-worker 1) and no more envs than workers "
+                "(ppo.num_envs and eval.num_envs <= --workers; the built-in preset for this env "
+                "uses 2 of each)")
         try:
             import metadrive  # noqa: F401
         except ImportError as e:

@@ -139,6 +139,12 @@ struct TrainArgs {
     /// Python worker processes for gym: envs (0 = one per core).
     #[arg(long)]
     workers: Option<usize>,
+    /// Envs one Python worker hosts (when there are enough workers; MetaDrive needs 1).
+    #[arg(long)]
+    envs_per_worker: Option<usize>,
+    /// Where a gym: env's objectives come from: auto, array, cost, info:key1,key2
+    #[arg(long)]
+    objectives_from: Option<String>,
     /// Take the weights from an exported reward.json (instead of --weights).
     #[arg(long)]
     weights_from: Option<PathBuf>,
@@ -197,7 +203,8 @@ struct BenchArgs {
     threads: usize,
     #[arg(long)]
     json: bool,
-    /// Seconds per measurement.
+    /// Seconds per measurement (for gym: envs, whose speed is not known in advance, it sets the
+    /// length instead: 2000 vector steps per second asked for, each timed twice).
     #[arg(long, default_value_t = 2.0)]
     seconds: f64,
 }
@@ -298,6 +305,15 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
                     "env_config.workers".to_string(),
                     toml::Value::Integer(w as i64),
                 ));
+            }
+            if let Some(n) = args.envs_per_worker {
+                flags.push((
+                    "env_config.envs_per_worker".to_string(),
+                    toml::Value::Integer(n as i64),
+                ));
+            }
+            if let Some(from) = &args.objectives_from {
+                flags.push(("env_config.objectives_from".to_string(), s(from)));
             }
             if let Some(out) = &args.out {
                 flags.push(("run.out".to_string(), s(&out.to_string_lossy())));

@@ -29,11 +29,14 @@ impl Space {
         }
     }
 
-    /// Clips `x` into the box in place; a discrete space is left as it is.
+    /// Clips `x` — one element or a batch of them, row after row — into the box in place; a
+    /// discrete space is left as it is.
     pub fn clip(&self, x: &mut [f32]) {
         if let Space::Box { low, high } = self {
-            for ((v, lo), hi) in x.iter_mut().zip(low).zip(high) {
-                *v = v.clamp(*lo, *hi);
+            for row in x.chunks_mut(low.len().max(1)) {
+                for ((v, lo), hi) in row.iter_mut().zip(low).zip(high) {
+                    *v = v.clamp(*lo, *hi);
+                }
             }
         }
     }
@@ -58,5 +61,16 @@ mod tests {
         assert_eq!(x, [1.0, 0.0]);
         assert_eq!(s.flat_dim(), 2);
         assert_eq!(Space::Discrete { n: 4 }.flat_dim(), 1);
+    }
+
+    #[test]
+    fn clip_treats_a_batch_row_by_row() {
+        let s = Space::Box {
+            low: vec![-1.0, 0.0],
+            high: vec![1.0, 2.0],
+        };
+        let mut batch = [3.0, -5.0, -4.0, 7.0, 0.5, 1.5];
+        s.clip(&mut batch);
+        assert_eq!(batch, [1.0, 0.0, -1.0, 2.0, 0.5, 1.5]);
     }
 }

@@ -128,6 +128,12 @@ pub fn env_preset(env: &str) -> Option<&'static str> {
             "[ppo]\nnum_envs = 4\nn_steps = 1024\ngamma = 0.9\ngae_lambda = 0.95\nlearning_rate = 1e-3\n\
              minibatch_size = 256\nepochs = 10\nent_coef = 0.0\nparallel_envs = false\n",
         ),
+        // MetaDrive allows one simulator per process: one env per worker, as many envs as a
+        // 2-core machine has cores (raise ppo.num_envs together with --workers).
+        _ if env.starts_with("gym:safe_embed.metadrive:") => Some(
+            "[ppo]\nnum_envs = 2\nn_steps = 1024\n[eval]\nnum_envs = 2\n\
+             [env_config]\nenvs_per_worker = 1\n",
+        ),
         _ => None,
     }
 }
