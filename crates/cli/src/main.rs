@@ -32,7 +32,7 @@ enum Command {
     /// Write the designed reward of an embed/approx directory as reward.json.
     Export(ExportArgs),
     /// Train PPO or LPPO on an environment.
-    Train(TrainArgs),
+    Train(Box<TrainArgs>),
     /// Evaluate the policy of a run directory.
     Eval(EvalArgs),
     /// Benchmarks: `bench learner`, `bench env --env drive:turns`.
@@ -226,7 +226,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Embed(args) => cmd_experiment(args.common, Experiment::Embed(args.compare)),
         Command::Approx(args) => cmd_experiment(args.common, Experiment::Approx(args.upper_from)),
         Command::Export(args) => cmd_export(args),
-        Command::Train(args) => cmd_train(args),
+        Command::Train(args) => cmd_train(*args),
         Command::Eval(args) => cmd_eval(args),
         Command::Bench(args) => cmd_bench(args),
         Command::Render(args) => cmd_render(args),
