@@ -1,4 +1,5 @@
-//! The scalarising wrapper: an `m`-objective vector env seen as a 1-objective one.
+//! The scalarising wrapper: an `m`-objective vector env seen as a 1-objective one, optionally
+//! with a warm-up of its weights.
 
 use crate::{EnvError, EnvSpec, Episode, VecEnv};
 
@@ -7,9 +8,25 @@ use crate::{EnvError, EnvSpec, Episode, VecEnv};
 /// The wrapped env's per-objective episode returns are kept: they are appended to each
 /// episode's metrics as `return/<objective>`, so an evaluation of an agent trained on the
 /// scalarised env still reports every objective.
+///
+/// **Weight warm-up** ([`Scalarised::with_warmup`]): for the first `hold` env steps of training
+/// the weight of every objective but the last (in a ranked env, the task) is 0, over the next
+/// `ramp` steps it grows linearly to its value, and from then on the reward is `Σ_j w_j R_j`
+/// exactly. A continuation
+/// method for rewards whose penalties are so large that a young, noisy policy learns to do
+/// nothing (the driving env's −2000 crash term): the policy first becomes competent at the
+/// task, then the penalties reach their designed size. Episode returns are always reported
+/// with the designed weights, so logs measure the designed reward. The schedule follows the
+/// trainer's step count ([`VecEnv::set_training_progress`], told before every rollout), so it
+/// survives a resume.
 pub struct Scalarised {
     inner: Box<dyn VecEnv>,
     weights: Vec<f32>,
+    /// The weights in force now (equal to `weights` unless warming up).
+    current: Vec<f32>,
+    /// Warm-up: env steps at weight 0, then env steps of linear growth.
+    hold: u64,
+    ramp: u64,
     spec: EnvSpec,
     rewards: Vec<f32>,
     episodes: Vec<Episode>,
@@ -31,15 +48,33 @@ impl Scalarised {
         let n = inner.num_envs();
         Scalarised {
             inner,
+            current: weights.clone(),
             weights,
+            hold: 0,
+            ramp: 0,
             spec,
             rewards: vec![0.0; n],
             episodes: Vec::new(),
         }
     }
 
+    /// Holds every weight but the last at 0 for `hold` env steps, then grows them linearly to
+    /// their values over `ramp` env steps (see the type's doc).
+    pub fn with_warmup(mut self, hold: u64, ramp: u64) -> Self {
+        self.hold = hold;
+        self.ramp = ramp;
+        self.set_training_progress(0);
+        self
+    }
+
+    /// The designed weights.
     pub fn weights(&self) -> &[f32] {
         &self.weights
+    }
+
+    /// The weights in force now.
+    pub fn current_weights(&self) -> &[f32] {
+        &self.current
     }
 }
 
@@ -60,7 +95,7 @@ impl VecEnv for Scalarised {
         self.inner.step(actions)?;
         let m = self.weights.len();
         for (r, raw) in self.rewards.iter_mut().zip(self.inner.rewards().chunks(m)) {
-            *r = raw.iter().zip(&self.weights).map(|(x, w)| x * w).sum();
+            *r = raw.iter().zip(&self.current).map(|(x, w)| x * w).sum();
         }
         Ok(())
     }
@@ -112,6 +147,21 @@ impl VecEnv for Scalarised {
 
     fn save_state(&self) -> Option<Vec<u8>> {
         self.inner.save_state()
+    }
+
+    fn set_training_progress(&mut self, env_steps: u64) {
+        self.inner.set_training_progress(env_steps);
+        let ramp = if env_steps < self.hold {
+            0.0
+        } else if self.ramp == 0 {
+            1.0
+        } else {
+            ((env_steps - self.hold) as f64 / self.ramp as f64).min(1.0) as f32
+        };
+        let last = self.weights.len().saturating_sub(1);
+        for (j, (c, w)) in self.current.iter_mut().zip(&self.weights).enumerate() {
+            *c = if j == last { *w } else { w * ramp };
+        }
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), EnvError> {

@@ -42,6 +42,10 @@ pub trait VecEnv: Send {
         None
     }
 
+    /// The trainer's env steps so far, told before every rollout, for wrappers whose reward
+    /// follows a schedule (the scalarising wrapper's weight warm-up). Ignored by default.
+    fn set_training_progress(&mut self, _env_steps: u64) {}
+
     /// Restores what [`VecEnv::save_state`] wrote.
     fn load_state(&mut self, _bytes: &[u8]) -> Result<(), EnvError> {
         Err(EnvError::Backend(format!(

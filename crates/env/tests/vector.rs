@@ -134,3 +134,50 @@ fn scalarised_reward_and_returns_are_weighted_sums() {
         assert_eq!(gs, ep.length as f64);
     }
 }
+
+#[test]
+fn warm_up_ramps_every_weight_but_the_last_and_reports_designed_returns() {
+    // Rewards are [1, action]; weights (4, 1) held at (0, 1) for 50 env steps, then ramped
+    // over 100.
+    let mut env = Scalarised::new(Box::new(make(3, false)), vec![4.0, 1.0]).with_warmup(50, 100);
+    env.reset(1).unwrap();
+    let mut reward_at = |env: &mut Scalarised, progress: u64| {
+        env.set_training_progress(progress);
+        env.step(&[0.5, 0.5, 0.5]).unwrap();
+        env.rewards()[0]
+    };
+    assert_eq!(
+        reward_at(&mut env, 0),
+        0.5,
+        "at the start only the last objective counts"
+    );
+    assert_eq!(reward_at(&mut env, 49), 0.5, "still holding");
+    assert_eq!(
+        reward_at(&mut env, 75),
+        1.5,
+        "a quarter of the ramp: safety weight 1"
+    );
+    assert_eq!(env.current_weights(), &[1.0, 1.0]);
+    assert_eq!(
+        reward_at(&mut env, 150),
+        4.5,
+        "the designed reward once warmed up"
+    );
+    assert_eq!(reward_at(&mut env, 5000), 4.5);
+    // Episodes are scored with the designed weights whatever the schedule.
+    env.set_training_progress(0);
+    let (_, eps) = run(&mut env, 12);
+    for ep in eps {
+        let (gs, gt) = (ep.metrics[1], ep.metrics[2]);
+        assert!((ep.returns[0] - (4.0 * gs + gt)).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn without_warm_up_progress_changes_nothing() {
+    let mut env = Scalarised::new(Box::new(make(3, false)), vec![2.0, 1.0]);
+    env.reset(1).unwrap();
+    env.set_training_progress(0);
+    env.step(&[0.5, -1.0, 0.0]).unwrap();
+    assert_eq!(env.rewards(), &[2.5, 1.0, 2.0]);
+}

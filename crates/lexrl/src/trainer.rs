@@ -441,6 +441,7 @@ impl Trainer {
 
     /// Runs the policy in the envs for `n_steps`, filling the rollout buffer.
     fn collect_rollout(&mut self) -> Result<(), TrainError> {
+        self.env.set_training_progress(self.env_steps);
         let (n, d, a, m) = (
             self.cfg.ppo.num_envs,
             self.spec.obs_dim(),

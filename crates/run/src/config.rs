@@ -91,6 +91,9 @@ pub struct RunConfig {
     /// Rename the env's objectives (`["safety", "task"]`); empty = the env's names.
     #[serde(default)]
     pub objectives: Vec<String>,
+    /// Weight warm-up of the scalarised env (off by default; see `se_env::Scalarised`).
+    #[serde(default)]
+    pub weight_warmup: WeightWarmup,
     pub ppo: PpoConfig,
     pub lppo: LppoConfig,
     pub eval: EvalConfig,
@@ -109,6 +112,7 @@ impl Default for RunConfig {
             steps: 200_000,
             threads: 0,
             weights: String::new(),
+            weight_warmup: WeightWarmup::default(),
             objectives: Vec::new(),
             ppo: PpoConfig::default(),
             lppo: LppoConfig::default(),
@@ -117,6 +121,15 @@ impl Default for RunConfig {
             env_config: Table::new(),
         }
     }
+}
+
+/// The scalarised env's weight warm-up, in fractions of `steps`: every weight but the last
+/// objective's is 0 for the first `hold`, then grows linearly to its value over `ramp`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WeightWarmup {
+    pub hold: f64,
+    pub ramp: f64,
 }
 
 /// Tuned hyperparameters an env ships (applied between the defaults and the user's layers).
@@ -253,6 +266,26 @@ pub fn validate(cfg: &RunConfig) -> Result<()> {
     }
     if cfg.run.checkpoint_every == 0 {
         bail!("config: run.checkpoint_every must be at least 1");
+    }
+    let w = &cfg.weight_warmup;
+    for (key, v) in [
+        ("weight_warmup.hold", w.hold),
+        ("weight_warmup.ramp", w.ramp),
+    ] {
+        if !(0.0..=1.0).contains(&v) {
+            bail!("config: {key} = {v} must be a fraction of training in [0, 1]");
+        }
+    }
+    if w.hold + w.ramp > 1.0 {
+        bail!(
+            "config: weight_warmup.hold + weight_warmup.ramp = {} leaves no training at the designed weights (must be ≤ 1)",
+            w.hold + w.ramp
+        );
+    }
+    if (w.hold > 0.0 || w.ramp > 0.0) && cfg.weights.trim().is_empty() {
+        bail!(
+            "config: weight_warmup needs weights to warm up (set `weights`, e.g. safety=2,task=1)"
+        );
     }
     Ok(())
 }

@@ -77,7 +77,11 @@ pub fn make_vec_env(
     }
     let weights =
         parse_weights(&cfg.weights, &env.spec().objectives).map_err(|e| anyhow!("{e}"))?;
-    Ok(Box::new(Scalarised::new(env, weights)))
+    let steps = |frac: f64| (frac * cfg.steps as f64) as u64;
+    let (hold, ramp) = (steps(cfg.weight_warmup.hold), steps(cfg.weight_warmup.ramp));
+    Ok(Box::new(
+        Scalarised::new(env, weights).with_warmup(hold, ramp),
+    ))
 }
 
 /// The `[env_config]` table read as the Gymnasium bridge's settings.
