@@ -141,7 +141,7 @@ fn warm_up_ramps_every_weight_but_the_last_and_reports_designed_returns() {
     // over 100.
     let mut env = Scalarised::new(Box::new(make(3, false)), vec![4.0, 1.0]).with_warmup(50, 100);
     env.reset(1).unwrap();
-    let mut reward_at = |env: &mut Scalarised, progress: u64| {
+    let reward_at = |env: &mut Scalarised, progress: u64| {
         env.set_training_progress(progress);
         env.step(&[0.5, 0.5, 0.5]).unwrap();
         env.rewards()[0]
