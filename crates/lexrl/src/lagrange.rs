@@ -146,6 +146,14 @@ pub struct LppoConfig {
     /// [`Signal::Frontier`] with `restart`: the fresh policy starts at this multiple of the
     /// target weights and relaxes towards them at rate `eta`.
     pub restart_boost: f64,
+    /// Coefficient warm-up, in fractions of training: the actor learns with every coefficient
+    /// but the lowest priority's scaled by 0 for the first `warmup_hold`, then by a factor
+    /// growing linearly to 1 over `warmup_ramp` (the multipliers, their logs and the final
+    /// weights are not scaled). The lexicographic counterpart of `[weight_warmup]`: a policy
+    /// first competent at the task keeps that competence while the higher priorities take
+    /// over, where one trained on large penalties from the start may learn to do nothing.
+    pub warmup_hold: f64,
+    pub warmup_ramp: f64,
 }
 
 impl Default for LppoConfig {
@@ -169,6 +177,8 @@ impl Default for LppoConfig {
             explore_frac: 0.2,
             restart: true,
             restart_boost: 3.0,
+            warmup_hold: 0.0,
+            warmup_ramp: 0.0,
         }
     }
 }
@@ -204,6 +214,8 @@ impl LppoConfig {
             ("lppo.tau_anneal_frac", self.tau_anneal_frac),
             ("lppo.final_average_frac", self.final_average_frac),
             ("lppo.explore_frac", self.explore_frac),
+            ("lppo.warmup_hold", self.warmup_hold),
+            ("lppo.warmup_ramp", self.warmup_ramp),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{key} = {v} is outside [0, 1]"));
@@ -214,6 +226,17 @@ impl LppoConfig {
 }
 
 impl LppoConfig {
+    /// The warm-up factor on the higher-priority coefficients at `progress` ∈ [0, 1].
+    pub fn warmup_factor(&self, progress: f64) -> f64 {
+        if progress < self.warmup_hold {
+            0.0
+        } else if self.warmup_ramp <= 0.0 {
+            1.0
+        } else {
+            ((progress - self.warmup_hold) / self.warmup_ramp).min(1.0)
+        }
+    }
+
     /// Whether the trainer re-initialises its networks once `explore_frac` of training is done.
     pub fn restarts_after_exploring(&self) -> bool {
         self.restart && self.signal == Signal::Frontier && self.explore_frac > 0.0
@@ -590,6 +613,21 @@ pub fn frontier_thresholds(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn warmup_factor_holds_at_zero_then_ramps_to_one() {
+        let cfg = LppoConfig {
+            warmup_hold: 0.2,
+            warmup_ramp: 0.4,
+            ..LppoConfig::default()
+        };
+        assert_eq!(cfg.warmup_factor(0.0), 0.0);
+        assert_eq!(cfg.warmup_factor(0.19), 0.0);
+        assert!((cfg.warmup_factor(0.3) - 0.25).abs() < 1e-12);
+        assert_eq!(cfg.warmup_factor(0.61), 1.0);
+        assert_eq!(cfg.warmup_factor(1.0), 1.0);
+        assert_eq!(LppoConfig::default().warmup_factor(0.0), 1.0, "off by default");
+    }
 
     #[test]
     fn coefficient_formula_matches_hand_values() {

@@ -254,6 +254,19 @@ impl Trainer {
         }
     }
 
+    /// The coefficients the actor learns with at `progress`: [`Trainer::coefficients`] with
+    /// the warm-up factor (`LppoConfig::warmup_factor`) on every priority but the lowest.
+    fn learning_coefficients(&self, progress: f64) -> Vec<f64> {
+        let mut coefs = self.coefficients();
+        if let Some(lex) = &self.lex {
+            let factor = lex.cfg.warmup_factor(progress);
+            for &j in &lex.order[..lex.order.len() - 1] {
+                coefs[j] *= factor;
+            }
+        }
+        coefs
+    }
+
     /// The coefficients averaged over the last `final_average_frac` of updates (env order).
     pub fn final_coefficients(&self) -> Option<Vec<f64>> {
         let lex = self.lex.as_ref()?;
@@ -324,6 +337,7 @@ impl Trainer {
                     .map(|o| format!("lambda/{o}")),
             );
             c.push("tau".into());
+            c.push("warmup".into());
             c.extend(obj.iter().map(|o| format!("surrogate/{o}")));
             // What the multiplier rule saw (frontier: the threshold estimate ŵ_j).
             c.extend(
@@ -344,9 +358,9 @@ impl Trainer {
     /// Collects one rollout and learns from it. Returns the progress row.
     pub fn update(&mut self) -> Result<ProgressRow, TrainError> {
         let start = Instant::now();
-        let coefs = self.coefficients();
-        self.collect_rollout()?;
         let progress = self.updates as f64 / self.total_updates() as f64;
+        let coefs = self.learning_coefficients(progress);
+        self.collect_rollout()?;
         let lr = match self.cfg.ppo.lr_schedule {
             LrSchedule::Constant => self.cfg.ppo.learning_rate,
             LrSchedule::Linear => self.cfg.ppo.learning_rate * (1.0 - progress) as f32,
@@ -431,6 +445,7 @@ impl Trainer {
             row.extend(to_env_order(&lex.multipliers.coefficients(), &lex.order));
             row.extend(lex.multipliers.lambdas.iter().copied());
             row.push(step.tau);
+            row.push(lex.cfg.warmup_factor(progress));
             row.extend(stats.surrogates.iter().copied());
             row.extend(step.signals.iter().copied());
         }
