@@ -83,6 +83,11 @@ pub struct ExperimentConfig {
     /// Relative safety margin on every weight but the lowest-priority one.
     #[serde(default)]
     pub margin: f64,
+    /// Seeds trained side by side (0 = one per core). Each training is deterministic on its
+    /// own, so this changes wall time only; stage wall times in the cost table are each
+    /// run's own.
+    #[serde(default)]
+    pub jobs: usize,
     #[serde(default)]
     pub eval: ExperimentEval,
     #[serde(default)]
@@ -161,6 +166,15 @@ impl ExperimentConfig {
             );
         }
         Ok(())
+    }
+
+    /// Trainings run side by side.
+    pub fn jobs(&self) -> usize {
+        if self.jobs == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            self.jobs
+        }
     }
 
     /// The seeds AE probes train with.

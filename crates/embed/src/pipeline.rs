@@ -25,7 +25,7 @@ use crate::model::{
     Comparison, CostReport, Equivalence, EquivalenceSeed, Policies, PolicyReport, Report, SeedEval,
     StageCost, WeightsReport,
 };
-use crate::stage::{run_stage, StageContext, StageRun};
+use crate::stage::{for_each_seed, run_stage, StageContext, StageRun};
 
 /// A weights map as the `--weights` syntax, in the env's objective order.
 pub fn weights_arg(weights: &BTreeMap<String, f64>, objectives: &[String]) -> String {
@@ -71,9 +71,7 @@ pub fn reference_stage(
     dir: &Path,
     ctx: &StageContext,
 ) -> Result<(Vec<StageRun>, PolicyReport, WeightsReport, Vec<StageCost>)> {
-    let mut runs = Vec::new();
-    let mut cost = Vec::new();
-    for (k, &seed) in cfg.seeds.iter().enumerate() {
+    let runs = for_each_seed(&cfg.seeds, cfg.jobs(), ctx, |k, seed| {
         let run_cfg = cfg.lppo_run(seed)?;
         let label = format!(
             "[lppo {}/{}] {} seed {seed}",
@@ -81,10 +79,12 @@ pub fn reference_stage(
             cfg.seeds.len(),
             cfg.source
         );
-        let run = run_stage(&stage_dir(dir, "lppo", seed), &run_cfg, &label, ctx)?;
-        cost.extend(costs("lppo", &run, "embedding"));
-        runs.push(run);
-    }
+        run_stage(&stage_dir(dir, "lppo", seed), &run_cfg, &label, ctx)
+    })?;
+    let cost = runs
+        .iter()
+        .flat_map(|run| costs("lppo", run, "embedding"))
+        .collect();
     let per_seed: Vec<SeedEval> = runs
         .iter()
         .map(|r| seed_eval(&r.summary, &r.dir, dir))
@@ -163,15 +163,15 @@ pub fn scalarised_stage(
         purpose,
     } = *spec;
     let arg = weights_arg(weights, objectives);
-    let mut runs = Vec::new();
-    let mut cost = Vec::new();
-    for (k, &seed) in seeds.iter().enumerate() {
+    let runs = for_each_seed(seeds, cfg.jobs(), ctx, |k, seed| {
         let run_cfg = cfg.ppo_run(env, seed, &arg)?;
         let label = format!("[{stage} {}/{}] {env} seed {seed}", k + 1, seeds.len());
-        let run = run_stage(&stage_dir(dir, stage, seed), &run_cfg, &label, ctx)?;
-        cost.extend(costs(stage, &run, purpose));
-        runs.push(run);
-    }
+        run_stage(&stage_dir(dir, stage, seed), &run_cfg, &label, ctx)
+    })?;
+    let cost = runs
+        .iter()
+        .flat_map(|run| costs(stage, run, purpose))
+        .collect();
     let per_seed = runs
         .iter()
         .map(|r| seed_eval(&r.summary, &r.dir, dir))

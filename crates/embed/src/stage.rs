@@ -38,6 +38,61 @@ pub struct StageContext {
     pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
+/// Runs `job(k, seeds[k])` for every seed, at most `jobs` at a time on their own threads,
+/// and returns the results in seed order. Each training is deterministic on its own, so
+/// running seeds side by side changes wall time, not results. Once Ctrl-C is seen, seeds not
+/// yet started are not started.
+pub fn for_each_seed<F>(
+    seeds: &[u64],
+    jobs: usize,
+    ctx: &StageContext,
+    job: F,
+) -> Result<Vec<StageRun>>
+where
+    F: Fn(usize, u64) -> Result<StageRun> + Sync,
+{
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let interrupted = || {
+        ctx.interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+    };
+    let jobs = jobs.clamp(1, seeds.len().max(1));
+    let next = AtomicUsize::new(0);
+    let results: Vec<Mutex<Option<Result<StageRun>>>> =
+        seeds.iter().map(|_| Mutex::new(None)).collect();
+    let worker = || loop {
+        let k = next.fetch_add(1, Ordering::SeqCst);
+        if k >= seeds.len() {
+            break;
+        }
+        let result = if interrupted() {
+            Err(anyhow!(Interrupted))
+        } else {
+            job(k, seeds[k])
+        };
+        *results[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
+    };
+    if jobs == 1 {
+        worker();
+    } else {
+        std::thread::scope(|scope| {
+            for _ in 0..jobs {
+                scope.spawn(worker);
+            }
+        });
+    }
+    results
+        .into_iter()
+        .map(|slot| {
+            slot.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .unwrap_or_else(|| Err(anyhow!(Interrupted)))
+        })
+        .collect()
+}
+
 /// Runs (or reuses, or resumes) the training `cfg` in `dir`.
 pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
     let hash = config_hash(cfg);

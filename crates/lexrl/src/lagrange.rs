@@ -626,7 +626,11 @@ mod tests {
         assert!((cfg.warmup_factor(0.3) - 0.25).abs() < 1e-12);
         assert_eq!(cfg.warmup_factor(0.61), 1.0);
         assert_eq!(cfg.warmup_factor(1.0), 1.0);
-        assert_eq!(LppoConfig::default().warmup_factor(0.0), 1.0, "off by default");
+        assert_eq!(
+            LppoConfig::default().warmup_factor(0.0),
+            1.0,
+            "off by default"
+        );
     }
 
     #[test]

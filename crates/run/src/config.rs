@@ -125,6 +125,7 @@ impl Default for RunConfig {
 
 /// The scalarised env's weight warm-up, in fractions of `steps`: every weight but the last
 /// objective's is 0 for the first `hold`, then grows linearly to its value over `ramp`.
+/// Without `weights` (an unscalarised env) there is nothing to warm up and it has no effect.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WeightWarmup {
@@ -280,11 +281,6 @@ pub fn validate(cfg: &RunConfig) -> Result<()> {
         bail!(
             "config: weight_warmup.hold + weight_warmup.ramp = {} leaves no training at the designed weights (must be ≤ 1)",
             w.hold + w.ramp
-        );
-    }
-    if (w.hold > 0.0 || w.ramp > 0.0) && cfg.weights.trim().is_empty() {
-        bail!(
-            "config: weight_warmup needs weights to warm up (set `weights`, e.g. safety=2,task=1)"
         );
     }
     Ok(())
