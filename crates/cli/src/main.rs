@@ -329,17 +329,7 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
         }
     };
     set_threads(args.threads.unwrap_or(cfg.threads));
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupt.clone();
-        ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                eprintln!("\nsecond Ctrl-C: exiting without a checkpoint");
-                std::process::exit(130);
-            }
-            eprintln!("\nCtrl-C: finishing this update, writing a checkpoint…");
-        })?;
-    }
+    let interrupt = ctrl_c_flag()?;
     let opts = TrainOptions {
         resume: args.resume.clone(),
         quiet: args.quiet || args.json,
@@ -563,6 +553,7 @@ enum Experiment {
     Approx(Option<PathBuf>),
 }
 
+/// A flag Ctrl-C raises (a second Ctrl-C exits at once, without a checkpoint).
 fn ctrl_c_flag() -> Result<Arc<AtomicBool>> {
     let interrupt = Arc::new(AtomicBool::new(false));
     let flag = interrupt.clone();

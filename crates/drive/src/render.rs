@@ -78,11 +78,13 @@ pub enum RenderError {
     Draw { path: String, reason: String },
 }
 
-/// The font family name text is drawn with.
-const FONT: &str = "sans-serif";
+/// The font family name text is drawn with (the embedded DejaVu Sans, once
+/// [`register_font`] ran); the report's charts use it too.
+pub const FONT: &str = "sans-serif";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-fn register_font() {
+/// Registers the embedded font under [`FONT`] (once per process).
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is valid; a failure would only mean text is not drawn.
@@ -90,8 +92,8 @@ fn register_font() {
     });
 }
 
-/// Distinct trajectory colours (Tableau 10).
-const PALETTE: [RGBColor; 10] = [
+/// Distinct colours for trajectories and chart series (Tableau 10).
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),

@@ -191,6 +191,12 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
         insert_path(&mut t, key, value.clone())?;
         merge(&mut user, t);
     }
+    finish(user, "config")
+}
+
+/// Defaults → the env's preset → `user`, deserialised and checked; `origin` names the source
+/// in errors.
+fn finish(user: Table, origin: &str) -> Result<RunConfig> {
     // The env decides the preset, so it is read from the user's layers first.
     let env = user
         .get("env")
@@ -208,7 +214,7 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
     // Deserialise from text so a type error has a position, which names the key.
     let text = toml::to_string(&full).expect("merged config serialises");
     let cfg: RunConfig =
-        toml::from_str(&text).map_err(|e| anyhow!("config: {}", key_of_error(&text, &e)))?;
+        toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
     validate(&cfg)?;
     Ok(cfg)
 }
@@ -217,24 +223,7 @@ pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
 /// [`resolve`] does after reading its layers; `origin` names it in errors.
 pub fn resolve_table(user: Table, origin: &str) -> Result<RunConfig> {
     check_keys(&user, &default_table(), "", origin)?;
-    let env = user
-        .get("env")
-        .and_then(Value::as_str)
-        .map(str::to_string)
-        .unwrap_or_else(|| RunConfig::default().env);
-    let mut full = default_table();
-    if let Some(preset) = env_preset(&env) {
-        merge(
-            &mut full,
-            toml::from_str(preset).expect("built-in presets parse"),
-        );
-    }
-    merge(&mut full, user);
-    let text = toml::to_string(&full).expect("merged config serialises");
-    let cfg: RunConfig =
-        toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
-    validate(&cfg)?;
-    Ok(cfg)
+    finish(user, origin)
 }
 
 /// Deep merge of TOML tables: tables merge key by key, everything else is replaced.

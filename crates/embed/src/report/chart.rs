@@ -8,7 +8,6 @@
 //! never hides a curve. Text uses the DejaVu Sans font embedded in the binary.
 
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use anyhow::{anyhow, Result};
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
@@ -16,32 +15,8 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-
-/// The font family text is drawn with (registered from the embedded DejaVu Sans).
-const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../../../drive/assets/DejaVuSans.ttf");
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // The embedded font is valid; a failure would only mean text is not drawn.
-        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
-    });
-}
-
-/// Distinct colours (Tableau 10); [`colour`] cycles through them.
-const PALETTE: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
+// Text and colours are the track pictures' (se_drive::render): one embedded font, one palette.
+use se_drive::render::{register_font, FONT, PALETTE};
 
 /// The `i`-th palette colour.
 pub fn colour(i: usize) -> RGBColor {
