@@ -479,7 +479,8 @@ impl Trainer {
             let repeat = self.cfg.ppo.noise_repeat;
             let actions = &mut self.buffer.actions[rows.start * a..rows.end * a];
             let log_probs = &mut self.buffer.log_probs[rows.clone()];
-            let held = repeat > 1 && {
+            let gaussian = matches!(self.policy.head, ActionHead::Gaussian { .. });
+            let held = repeat > 1 && gaussian && {
                 self.noise.refresh(repeat, &mut self.rng);
                 let noise = &self.noise.values;
                 self.policy
