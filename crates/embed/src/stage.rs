@@ -42,14 +42,10 @@ pub struct StageContext {
 /// and returns the results in seed order. Each training is deterministic on its own, so
 /// running seeds side by side changes wall time, not results. Once Ctrl-C is seen, seeds not
 /// yet started are not started.
-pub fn for_each_seed<F>(
-    seeds: &[u64],
-    jobs: usize,
-    ctx: &StageContext,
-    job: F,
-) -> Result<Vec<StageRun>>
+pub fn for_each_seed<T, F>(seeds: &[u64], jobs: usize, ctx: &StageContext, job: F) -> Result<Vec<T>>
 where
-    F: Fn(usize, u64) -> Result<StageRun> + Sync,
+    T: Send,
+    F: Fn(usize, u64) -> Result<T> + Sync,
 {
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Mutex;
@@ -60,8 +56,7 @@ where
     };
     let jobs = jobs.clamp(1, seeds.len().max(1));
     let next = AtomicUsize::new(0);
-    let results: Vec<Mutex<Option<Result<StageRun>>>> =
-        seeds.iter().map(|_| Mutex::new(None)).collect();
+    let results: Vec<Mutex<Option<Result<T>>>> = seeds.iter().map(|_| Mutex::new(None)).collect();
     let worker = || loop {
         let k = next.fetch_add(1, Ordering::SeqCst);
         if k >= seeds.len() {
@@ -146,5 +141,57 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
             reused: false,
         }),
         TrainOutcome::Interrupted { .. } => Err(anyhow!(Interrupted)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::Arc;
+
+    #[test]
+    fn seeds_side_by_side_come_back_in_seed_order() {
+        let seeds = [7, 3, 9, 1, 4];
+        let ctx = StageContext::default();
+        let out = for_each_seed(&seeds, 2, &ctx, |k, seed| {
+            // Later seeds finish first.
+            std::thread::sleep(std::time::Duration::from_millis(20 * (5 - k as u64)));
+            Ok((k, seed))
+        })
+        .unwrap();
+        assert_eq!(out, vec![(0, 7), (1, 3), (2, 9), (3, 1), (4, 4)]);
+    }
+
+    #[test]
+    fn after_ctrl_c_no_new_seed_starts_and_errors_are_kept() {
+        let flag = Arc::new(AtomicBool::new(false));
+        let ctx = StageContext {
+            interrupt: Some(flag.clone()),
+            ..StageContext::default()
+        };
+        let started = AtomicUsize::new(0);
+        let out = for_each_seed(&[0, 1, 2, 3], 1, &ctx, |k, _| {
+            started.fetch_add(1, Ordering::SeqCst);
+            if k == 1 {
+                flag.store(true, Ordering::SeqCst);
+            }
+            Ok(k)
+        });
+        assert_eq!(
+            started.load(Ordering::SeqCst),
+            2,
+            "seeds 2 and 3 never start"
+        );
+        assert!(out.unwrap_err().downcast_ref::<Interrupted>().is_some());
+        let err = for_each_seed(&[0, 1], 2, &StageContext::default(), |k, _| {
+            if k == 1 {
+                Err(anyhow!("seed one failed"))
+            } else {
+                Ok(k)
+            }
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("seed one failed"), "{err}");
     }
 }
