@@ -25,11 +25,9 @@ pub fn new_run_dir(root: &Path, algo: &str, env: &str, seed: u64) -> std::io::Re
     unreachable!()
 }
 
-/// UTC `YYYYmmdd-HHMMSS` without a date library (civil-from-days, Howard Hinnant's algorithm).
-fn timestamp() -> String {
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs()) as i64;
+/// A unix time as UTC `(year, month, day, hour, minute, second)`, without a date library
+/// (proleptic Gregorian calendar; Howard Hinnant's civil-from-days).
+pub fn civil_from_unix(secs: i64) -> (i64, i64, i64, i64, i64, i64) {
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
@@ -40,12 +38,16 @@ fn timestamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
+    (y, m, d, rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// UTC `YYYYmmdd-HHMMSS` of now.
+fn timestamp() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (y, m, d, hh, mm, ss) = civil_from_unix(secs);
+    format!("{y:04}{m:02}{d:02}-{hh:02}{mm:02}{ss:02}")
 }
 
 /// Writes `text` to `path` through a temporary file and a rename.
