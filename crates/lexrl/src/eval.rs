@@ -21,13 +21,16 @@ pub struct RecordedEpisode {
 #[derive(Clone, Debug, Default)]
 pub struct EvalOutcome {
     pub episodes: Vec<Episode>,
-    /// The first episode of each of the first `record` envs (when recording was asked for).
+    /// The first `record` episodes in slot order (when recording was asked for): episode `j`
+    /// of env `i` has slot `i + j·n`, so which episodes are kept does not depend on how they
+    /// went (recording the first to *finish* would favour short, failed episodes).
     pub recorded: Vec<RecordedEpisode>,
 }
 
 /// Runs `episodes` episodes of `policy` on `env` (reset with `seed`). Actions are sampled
 /// unless `deterministic`. Each env contributes a fixed share of episodes, so short episodes
-/// are not over-represented. Step info of the first episode of envs `0..record` is kept.
+/// are not over-represented. Step info of the first `record` episodes in slot order is kept
+/// (see [`EvalOutcome::recorded`]).
 pub fn evaluate(
     policy: &Policy,
     env: &mut dyn VecEnv,
@@ -43,22 +46,18 @@ pub fn evaluate(
         .map(|i| episodes / n + usize::from(i < episodes % n))
         .collect();
     let mut got = vec![0usize; n];
-    let record = record.min(n);
+    let record = record.min(episodes);
+    let slot = |env_index: usize, ordinal: usize| env_index + ordinal * n;
     env.record_step_info(record > 0);
     env.reset(seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_E7A1);
     let mut ws = PolicyWorkspace::default();
     let (mut norm, mut actions, mut env_actions, mut logp) =
         (Vec::new(), vec![0.0; n * a], vec![0.0; n * a], vec![0.0; n]);
-    let mut outcome = EvalOutcome {
-        episodes: Vec::new(),
-        recorded: (0..record)
-            .map(|i| RecordedEpisode {
-                env_index: i,
-                steps: Vec::new(),
-            })
-            .collect(),
-    };
+    let mut outcome = EvalOutcome::default();
+    // The running episode of each env, while its slot is one to keep.
+    let mut running: Vec<Vec<Vec<f64>>> = vec![Vec::new(); n];
+    let mut recorded: Vec<(usize, RecordedEpisode)> = Vec::new();
     let mut finished = Vec::new();
     while got.iter().zip(&quota).any(|(g, q)| g < q) {
         policy.normalize_obs(env.observations(), &mut norm);
@@ -66,19 +65,35 @@ pub fn evaluate(
         policy.act(&norm, n, &mut ws, rng_opt, &mut actions, &mut logp);
         policy.env_action(&actions, &mut env_actions);
         env.step(&env_actions)?;
-        for (i, rec) in outcome.recorded.iter_mut().enumerate() {
-            if got[i] == 0 {
-                rec.steps.push(env.step_info()[i * k..(i + 1) * k].to_vec());
+        if record > 0 {
+            let info = env.step_info();
+            for (i, steps) in running.iter_mut().enumerate() {
+                if got[i] < quota[i] && slot(i, got[i]) < record {
+                    steps.push(info[i * k..(i + 1) * k].to_vec());
+                }
             }
         }
         env.drain_episodes(&mut finished);
         for ep in finished.drain(..) {
-            if got[ep.env_index] < quota[ep.env_index] {
-                got[ep.env_index] += 1;
+            let i = ep.env_index;
+            if got[i] < quota[i] {
+                if slot(i, got[i]) < record {
+                    let steps = std::mem::take(&mut running[i]);
+                    recorded.push((
+                        slot(i, got[i]),
+                        RecordedEpisode {
+                            env_index: i,
+                            steps,
+                        },
+                    ));
+                }
+                got[i] += 1;
                 outcome.episodes.push(ep);
             }
         }
     }
+    recorded.sort_by_key(|(s, _)| *s);
+    outcome.recorded = recorded.into_iter().map(|(_, r)| r).collect();
     env.record_step_info(false);
     Ok(outcome)
 }
