@@ -13,7 +13,7 @@ pub use se_nn::Activation;
 #[serde(rename_all = "lowercase")]
 pub enum LrSchedule {
     Constant,
-    /// Linear decay to 0 at the end of training.
+    /// Linear decay to 0 at the end of training (starting at `anneal_start`).
     Linear,
 }
 
@@ -34,10 +34,17 @@ pub struct PpoConfig {
     /// Clip value predictions around the old ones by this much (in normalised units); off if absent.
     pub clip_range_vf: Option<f32>,
     pub ent_coef: f32,
+    /// When set, the entropy coefficient moves linearly from `ent_coef` to this value, over
+    /// the part of training after `anneal_start`.
+    pub ent_coef_final: Option<f32>,
     pub vf_coef: f32,
     pub max_grad_norm: f32,
     pub learning_rate: f32,
     pub lr_schedule: LrSchedule,
+    /// Fraction of training after which the annealed settings (a `linear` learning rate,
+    /// `ent_coef_final`) move linearly to their final values; before it they stay at their
+    /// initial ones. 0 = anneal over all of training (CleanRL's learning-rate anneal).
+    pub anneal_start: f64,
     /// Stop the epochs of an update early once the approximate KL exceeds this.
     pub target_kl: Option<f32>,
     pub hidden: Vec<usize>,
@@ -79,10 +86,12 @@ impl Default for PpoConfig {
             clip_range: 0.2,
             clip_range_vf: None,
             ent_coef: 0.0,
+            ent_coef_final: None,
             vf_coef: 0.5,
             max_grad_norm: 0.5,
             learning_rate: 3e-4,
             lr_schedule: LrSchedule::Linear,
+            anneal_start: 0.0,
             target_kl: None,
             hidden: vec![64, 64],
             activation: Activation::Tanh,
@@ -100,6 +109,33 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// How far the annealed settings have moved at training `progress` (0 → 1): 0 until
+    /// `anneal_start`, then linearly to 1 at the end.
+    pub fn anneal_fraction(&self, progress: f64) -> f64 {
+        ((progress - self.anneal_start) / (1.0 - self.anneal_start)).clamp(0.0, 1.0)
+    }
+
+    /// The learning rate at training `progress`.
+    pub fn learning_rate_at(&self, progress: f64) -> f32 {
+        match self.lr_schedule {
+            LrSchedule::Constant => self.learning_rate,
+            LrSchedule::Linear => {
+                self.learning_rate * (1.0 - self.anneal_fraction(progress)) as f32
+            }
+        }
+    }
+
+    /// The entropy coefficient at training `progress`.
+    pub fn ent_coef_at(&self, progress: f64) -> f32 {
+        match self.ent_coef_final {
+            None => self.ent_coef,
+            Some(end) => {
+                let f = self.anneal_fraction(progress) as f32;
+                self.ent_coef + (end - self.ent_coef) * f
+            }
+        }
+    }
+
     /// Checks values that would make training meaningless, naming the key.
     pub fn validate(&self) -> Result<(), String> {
         let positive = [
@@ -123,9 +159,16 @@ impl PpoConfig {
         };
         unit("ppo.gamma", self.gamma)?;
         unit("ppo.gae_lambda", self.gae_lambda)?;
+        if !(0.0..1.0).contains(&self.anneal_start) {
+            return Err(format!(
+                "ppo.anneal_start = {} must be in [0, 1) (the fraction of training before annealing starts)",
+                self.anneal_start
+            ));
+        }
         let nonneg = [
             ("ppo.clip_range", self.clip_range),
             ("ppo.ent_coef", self.ent_coef),
+            ("ppo.ent_coef_final", self.ent_coef_final.unwrap_or(0.0)),
             ("ppo.vf_coef", self.vf_coef),
             ("ppo.max_grad_norm", self.max_grad_norm),
             ("ppo.learning_rate", self.learning_rate),
@@ -140,5 +183,60 @@ impl PpoConfig {
             return Err("ppo.hidden must list at least one layer size, each ≥ 1".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn annealing_waits_for_anneal_start_then_is_linear_to_the_end() {
+        let cfg = PpoConfig {
+            learning_rate: 1e-3,
+            lr_schedule: LrSchedule::Linear,
+            ent_coef: 0.01,
+            ent_coef_final: Some(0.002),
+            anneal_start: 0.6,
+            ..PpoConfig::default()
+        };
+        let close = |a: f32, b: f32| (a - b).abs() < 1e-9;
+        for p in [0.0, 0.3, 0.6] {
+            assert!(close(cfg.learning_rate_at(p), 1e-3));
+            assert!(close(cfg.ent_coef_at(p), 0.01));
+        }
+        // Halfway through the annealed part (0.6 → 1.0).
+        assert!(close(cfg.learning_rate_at(0.8), 5e-4));
+        assert!(close(cfg.ent_coef_at(0.8), 0.006));
+        assert!(close(cfg.learning_rate_at(1.0), 0.0));
+        assert!(close(cfg.ent_coef_at(1.0), 0.002));
+    }
+
+    #[test]
+    fn defaults_anneal_the_learning_rate_from_the_start_and_keep_the_entropy_coefficient() {
+        let cfg = PpoConfig {
+            ent_coef: 0.01,
+            ..PpoConfig::default()
+        };
+        assert!((cfg.learning_rate_at(0.25) - 0.75 * cfg.learning_rate).abs() < 1e-9);
+        assert_eq!(cfg.ent_coef_at(0.9), 0.01);
+        let constant = PpoConfig {
+            lr_schedule: LrSchedule::Constant,
+            anneal_start: 0.5,
+            ..cfg
+        };
+        assert_eq!(constant.learning_rate_at(0.99), constant.learning_rate);
+    }
+
+    #[test]
+    fn anneal_start_outside_zero_one_is_rejected_by_name() {
+        for bad in [-0.1, 1.0, f64::NAN] {
+            let cfg = PpoConfig {
+                anneal_start: bad,
+                ..PpoConfig::default()
+            };
+            let err = cfg.validate().unwrap_err();
+            assert!(err.contains("ppo.anneal_start"), "{err}");
+        }
     }
 }

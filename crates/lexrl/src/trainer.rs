@@ -17,7 +17,7 @@ use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
 use crate::lagrange::{Combine, Evidence, LppoConfig, Multipliers, Signal};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
-use crate::{LrSchedule, PpoConfig, TrainError};
+use crate::{PpoConfig, TrainError};
 
 /// Everything that decides a training run.
 #[derive(Clone, Debug, PartialEq)]
@@ -361,11 +361,9 @@ impl Trainer {
         let progress = self.updates as f64 / self.total_updates() as f64;
         let coefs = self.learning_coefficients(progress);
         self.collect_rollout()?;
-        let lr = match self.cfg.ppo.lr_schedule {
-            LrSchedule::Constant => self.cfg.ppo.learning_rate,
-            LrSchedule::Linear => self.cfg.ppo.learning_rate * (1.0 - progress) as f32,
-        };
-        let stats = self.learn(&coefs, lr)?;
+        let lr = self.cfg.ppo.learning_rate_at(progress);
+        let ent_coef = self.cfg.ppo.ent_coef_at(progress);
+        let stats = self.learn(&coefs, lr, ent_coef)?;
         self.updates += 1;
         let step = self.lex.as_mut().map(|lex| {
             let order = &lex.order;
@@ -550,8 +548,11 @@ impl Trainer {
     }
 
     /// `epochs` passes of minibatch gradient steps over the rollout buffer.
-    fn learn(&mut self, coefs: &[f64], lr: f32) -> Result<LearnStats, TrainError> {
-        let cfg = self.cfg.ppo.clone();
+    fn learn(&mut self, coefs: &[f64], lr: f32, ent_coef: f32) -> Result<LearnStats, TrainError> {
+        let cfg = PpoConfig {
+            ent_coef,
+            ..self.cfg.ppo.clone()
+        };
         let (d, a, m) = (
             self.spec.obs_dim(),
             self.spec.action_dim(),

@@ -301,7 +301,7 @@ fn default_table() -> Table {
 /// (optional values), per section.
 fn optional_keys(section: &str) -> &'static [&'static str] {
     match section {
-        "ppo" => &["clip_range_vf", "target_kl"],
+        "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
         _ => &[],
     }
 }
