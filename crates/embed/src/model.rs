@@ -43,6 +43,10 @@ pub struct WeightsReport {
     pub margin: f64,
     /// The weights the scalarised env uses: `mean × (1 + margin)` (lowest priority stays 1).
     pub embedding: BTreeMap<String, f64>,
+    /// The lowest weight LPPO can report for each objective, `β_j / β_lowest` (empty when
+    /// the runs did not record it).
+    #[serde(default)]
+    pub floor: BTreeMap<String, f64>,
 }
 
 /// One seed's evaluation of one policy: means over its evaluation episodes.

@@ -131,6 +131,7 @@ fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
         cv,
         margin,
         embedding,
+        floor: runs[0].summary.weight_floor.clone().unwrap_or_default(),
     })
 }
 

@@ -312,6 +312,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
             cv: [("safety".to_string(), 0.0143)].into(),
             margin: 0.0,
             embedding: [("safety".to_string(), 5.7), ("task".to_string(), 1.0)].into(),
+            floor: [("safety".to_string(), 2.0), ("task".to_string(), 1.0)].into(),
         },
         policies: Policies {
             reference,
@@ -388,6 +389,9 @@ fn full_report_has_every_file_table_one_and_figure() {
     let dir = temp_dir("full");
     let report = synthetic_experiment(&dir, true);
     let written = write_report(&report, &dir).unwrap();
+    // Weights 5.6–5.8 are above the floor 2: no floor note.
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(!md.contains("cannot fall below the floor"));
     for p in &written {
         assert_non_empty(p);
     }
@@ -572,6 +576,8 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
             cv: [("hard".to_string(), 0.0476), ("soft".to_string(), 0.0)].into(),
             margin: 0.1,
             embedding: weights(11.55, 3.3),
+            // β = (3, 3, 1): the soft weights sit at their floor, the hard ones above it.
+            floor: weights(3.0, 3.0),
         },
         policies: Policies {
             reference: PolicyReport {
@@ -602,6 +608,9 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
     assert!(md.contains("margin 10 %"));
     assert!(md_row(&md, "mean ± std").contains("| 10.50 ± 0.50 | 3.00 ± 0.00 | 1.00 ± 0.00 |"));
     assert!(md.contains("No stage costs were recorded."));
+    // The soft weights equal their floor and the report says so; the hard ones do not.
+    assert!(md.contains("(soft: 2 of 2 seeds at 3.00)"), "{md}");
+    assert!(!md.contains("hard: "));
     if std::env::var_os("SE_REPORT_KEEP").is_none() {
         std::fs::remove_dir_all(&dir).ok();
     }

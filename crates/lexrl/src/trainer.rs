@@ -292,6 +292,20 @@ impl Trainer {
         Some(c.iter().map(|x| x / c[lowest]).collect())
     }
 
+    /// The lowest weights LPPO can report (env order): `λ ≥ 0` keeps `c_j ≥ β_j`, so objective
+    /// `j`'s weight is at least `β_j / β_lowest`. A weight at this floor was set by the priority
+    /// order, not by a trade-off the multiplier rule measured.
+    pub fn weight_floor(&self) -> Option<Vec<f64>> {
+        let lex = self.lex.as_ref()?;
+        let beta = &lex.multipliers.beta;
+        let lowest = *beta.last()?;
+        let mut floor = vec![0.0; self.spec.num_objectives()];
+        for (k, &j) in lex.order.iter().enumerate() {
+            floor[j] = beta[k] / lowest;
+        }
+        Some(floor)
+    }
+
     /// Objective names in priority order (env order for PPO).
     pub fn priority_names(&self) -> Vec<String> {
         match &self.lex {

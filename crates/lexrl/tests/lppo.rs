@@ -105,6 +105,8 @@ fn weights_are_the_coefficients_normalised_by_the_lowest_priority() {
     assert_eq!(t.coefficients(), vec![7.0, 2.0]);
     assert_eq!(t.final_coefficients().unwrap(), vec![7.0, 2.0]);
     assert_eq!(t.weights().unwrap(), vec![3.5, 1.0]);
+    // With λ = 0 the weight could fall to β_safety / β_task = 2, never below.
+    assert_eq!(t.weight_floor().unwrap(), vec![2.0, 1.0]);
 
     // Reversed priorities: task first. Weights stay in env order, safety (now lowest) = 1.
     let reversed = LppoConfig {
@@ -115,4 +117,5 @@ fn weights_are_the_coefficients_normalised_by_the_lowest_priority() {
     t.update().unwrap();
     assert_eq!(t.coefficients(), vec![2.0, 7.0]);
     assert_eq!(t.weights().unwrap(), vec![1.0, 3.5]);
+    assert_eq!(t.weight_floor().unwrap(), vec![1.0, 2.0]);
 }

@@ -49,6 +49,9 @@ pub struct Summary {
     pub final_coefficients: Option<BTreeMap<String, f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub weights: Option<BTreeMap<String, f64>>,
+    /// LPPO: the lowest weights it can report, `β_j / β_lowest` (see `Trainer::weight_floor`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_floor: Option<BTreeMap<String, f64>>,
     /// The scalarisation the run trained on, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trained_on_weights: Option<String>,
@@ -204,6 +207,7 @@ fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
         order: trainer.priority_names(),
         final_coefficients: trainer.final_coefficients().map(named),
         weights: trainer.weights().map(named),
+        weight_floor: trainer.weight_floor().map(named),
         trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.clone()),
         updates: trainer.updates(),
         config_hash: config_hash(cfg),

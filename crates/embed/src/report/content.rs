@@ -4,7 +4,7 @@
 
 use super::document::Block;
 use super::figures::FigureInfo;
-use crate::model::{MeanStd, PolicyReport, Report};
+use crate::model::{MeanStd, PolicyReport, Report, WeightsReport};
 
 /// The text shown for a value that does not exist.
 pub const MISSING: &str = "—";
@@ -193,6 +193,37 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     );
     rows.push(row);
     b.push(Block::Table { header, rows });
+    if let Some(text) = floor_note(w) {
+        b.push(Block::Paragraph(text));
+    }
+}
+
+/// Which weights sit at LPPO's floor `β_j / β_lowest`, where the priority order set the
+/// weight rather than a measured trade-off (`None` when no seed's does, or the floor is unknown).
+fn floor_note(w: &WeightsReport) -> Option<String> {
+    let lowest = w.order.last()?;
+    let n = w.per_seed.len();
+    let parts: Vec<String> = w
+        .order
+        .iter()
+        .filter(|o| *o != lowest)
+        .filter_map(|o| {
+            let floor = *w.floor.get(o)?;
+            let at = w
+                .per_seed
+                .iter()
+                .filter(|s| s.get(o).is_some_and(|v| *v <= floor * (1.0 + 1e-3)))
+                .count();
+            (at > 0).then(|| format!("{o}: {at} of {n} seeds at {}", number(floor, 3)))
+        })
+        .collect();
+    if parts.is_empty() {
+        return None;
+    }
+    Some(format!(
+        "LPPO's weights cannot fall below the floor β_j / β_lowest set by the priority order ({}). A seed at the floor is one where the multiplier rule measured no trade-off that needed more weight: that weight, and its cv, come from β, not from a measured threshold; the threshold estimates are the `signal/*` columns of each LPPO run's progress.csv.",
+        parts.join("; ")
+    ))
 }
 
 /// The columns of the main Table 1: π_r, π_s, π_g and the scripted driver on each env.
