@@ -60,7 +60,7 @@ fn costs(name: &str, run: &StageRun, purpose: &str) -> [StageCost; 2] {
             env_steps: eval_steps,
             wall_s: s.eval_wall_s,
             purpose: "validation".to_string(),
-            reused: run.reused,
+            reused: run.reused && !run.reevaluated,
         },
     ]
 }

@@ -1,20 +1,25 @@
 //! One stage run (a training of one seed) with reuse: a stage whose directory already holds a
-//! finished run of the *same resolved config* is reused; one that was interrupted is resumed;
-//! one whose config changed is moved aside (never deleted) and recomputed.
+//! finished run of the *same resolved config* is reused; one whose config differs only in
+//! `[eval]` keeps its training and is evaluated again; one that was interrupted is resumed;
+//! one whose config changed otherwise is moved aside (never deleted) and recomputed.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
 use se_run::config::{config_hash, load_resolved};
+use se_run::train::{reevaluate, same_training};
 use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
 
 /// A finished stage.
 pub struct StageRun {
     pub dir: PathBuf,
     pub summary: Summary,
-    /// Found finished on disk with a matching config.
+    /// Found finished on disk with the same training config (its evaluation may have been
+    /// redone for new `[eval]` settings).
     pub reused: bool,
+    /// Its evaluation was run again because only `[eval]` changed.
+    pub reevaluated: bool,
 }
 
 /// The error a stage returns when Ctrl-C stopped it (after its checkpoint was written).
@@ -91,10 +96,27 @@ where
 /// Runs (or reuses, or resumes) the training `cfg` in `dir`.
 pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
     let hash = config_hash(cfg);
-    let same_config = dir.join("config.toml").exists()
-        && load_resolved(&dir.join("config.toml"))
-            .map(|c| config_hash(&c) == hash)
-            .unwrap_or(false);
+    let stored = dir
+        .join("config.toml")
+        .exists()
+        .then(|| load_resolved(&dir.join("config.toml")).ok())
+        .flatten();
+    let same_config = stored.as_ref().is_some_and(|c| config_hash(c) == hash);
+    // Only `[eval]` changed (`--deterministic`, `--episodes`) on a finished stage: evaluate
+    // its policy again instead of training it again.
+    let finished = dir.join("summary.json").exists() && dir.join("policy").exists();
+    if !same_config && finished && stored.as_ref().is_some_and(|c| same_training(c, cfg)) {
+        let summary = reevaluate(dir, cfg).with_context(|| format!("stage {label}"))?;
+        if let Some(overall) = &ctx.overall {
+            overall.inc(summary.env_steps);
+        }
+        return Ok(StageRun {
+            dir: dir.to_path_buf(),
+            summary,
+            reused: true,
+            reevaluated: true,
+        });
+    }
     if same_config {
         if let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) {
             if let Ok(summary) = serde_json::from_str::<Summary>(&text) {
@@ -105,6 +127,7 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
                     dir: dir.to_path_buf(),
                     summary,
                     reused: true,
+                    reevaluated: false,
                 });
             }
         }
@@ -139,6 +162,7 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
             dir: run_dir,
             summary: *summary,
             reused: false,
+            reevaluated: false,
         }),
         TrainOutcome::Interrupted { .. } => Err(anyhow!(Interrupted)),
     }
@@ -149,6 +173,73 @@ mod tests {
     use super::*;
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     use std::sync::Arc;
+
+    /// A small LPPO run on a toy, quiet, in its own temporary directory.
+    fn toy_stage(name: &str) -> (PathBuf, RunConfig) {
+        let root = std::env::temp_dir().join(format!("se-stage-{name}-{}", std::process::id()));
+        std::fs::remove_dir_all(&root).ok();
+        let mut cfg = RunConfig {
+            algo: se_run::Algo::Lppo,
+            env: "lex-grid".into(),
+            steps: 2 * 8 * 64,
+            threads: 1,
+            ..RunConfig::default()
+        };
+        cfg.ppo.n_steps = 64;
+        cfg.ppo.minibatch_size = 128;
+        cfg.eval.episodes = 4;
+        cfg.run.tensorboard = false;
+        (root, cfg)
+    }
+
+    #[test]
+    fn a_stage_is_reused_reevaluated_or_recomputed_by_what_changed() {
+        let (root, cfg) = toy_stage("reuse");
+        let dir = root.join("lppo").join("seed-0");
+        let ctx = StageContext {
+            quiet: true,
+            ..StageContext::default()
+        };
+        let first = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        assert!(!first.reused);
+        let progress = std::fs::read(dir.join("progress.csv")).unwrap();
+
+        // Same config: nothing runs.
+        let again = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        assert!(again.reused && !again.reevaluated);
+        assert_eq!(again.summary.eval, first.summary.eval);
+
+        // Only [eval] changed: the same training, evaluated again with the new settings.
+        let mut det = cfg.clone();
+        det.eval.deterministic = true;
+        det.eval.episodes = 6;
+        let re = run_stage(&dir, &det, "toy", &ctx).unwrap();
+        assert!(re.reused && re.reevaluated);
+        assert!(re.summary.eval.deterministic);
+        assert_eq!(re.summary.eval.episodes, 6);
+        assert_eq!(re.summary.env_steps, first.summary.env_steps);
+        assert_eq!(std::fs::read(dir.join("progress.csv")).unwrap(), progress);
+        assert!(!dir.with_file_name("seed-0.stale-1").exists());
+        // …and the directory now records the new settings: a second call just reuses it.
+        let stored: se_run::Summary =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(stored.eval.episodes, 6);
+        let reused = run_stage(&dir, &det, "toy", &ctx).unwrap();
+        assert!(reused.reused && !reused.reevaluated);
+
+        // A training setting changed: the old run is moved aside and the stage recomputed.
+        let mut longer = det.clone();
+        longer.steps *= 2;
+        let fresh = run_stage(&dir, &longer, "toy", &ctx).unwrap();
+        assert!(!fresh.reused);
+        assert!(dir
+            .with_file_name("seed-0.stale-1")
+            .join("summary.json")
+            .exists());
+        assert!(fresh.summary.env_steps > first.summary.env_steps);
+        std::fs::remove_dir_all(&root).ok();
+    }
 
     #[test]
     fn seeds_side_by_side_come_back_in_seed_order() {

@@ -9,9 +9,9 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use se_lexrl::checkpoint::{latest_checkpoint, save_policy};
+use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
-use se_lexrl::{TrainConfig, Trainer};
+use se_lexrl::{Policy, TrainConfig, Trainer};
 use se_runlog::{new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog};
 use serde::{Deserialize, Serialize};
 
@@ -181,19 +181,56 @@ fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> Prog
     bar
 }
 
-/// Evaluates the final policy on the raw (unscalarised) env and assembles the summary.
-fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
-    let start = Instant::now();
+/// The final evaluation of `policy` as `cfg.eval` asks, on the raw (unscalarised) env; with
+/// that env's objective names.
+fn final_evaluation(cfg: &RunConfig, policy: &Policy) -> Result<(EvalSummary, Vec<String>)> {
     let mut env = make_eval_vec_env(&cfg.env, cfg.eval.num_envs, cfg)?;
     let outcome = evaluate(
-        trainer.policy(),
+        policy,
         env.as_mut(),
         cfg.eval.episodes,
         cfg.eval.deterministic,
         cfg.seed.wrapping_add(cfg.eval.seed_offset),
         0,
     )?;
-    let eval = EvalSummary::new(env.spec(), &outcome.episodes, cfg.eval.deterministic);
+    let summary = EvalSummary::new(env.spec(), &outcome.episodes, cfg.eval.deterministic);
+    Ok((summary, env.spec().objectives.clone()))
+}
+
+/// Do `a` and `b` describe the same training, whatever their `[eval]` sections say?
+pub fn same_training(a: &RunConfig, b: &RunConfig) -> bool {
+    let strip = |c: &RunConfig| RunConfig {
+        eval: Default::default(),
+        ..c.clone()
+    };
+    config_hash(&strip(a)) == config_hash(&strip(b))
+}
+
+/// A finished run evaluated again with `cfg`'s `[eval]` settings (`cfg` must describe the
+/// same training, see [`same_training`]): the final policy is evaluated, and `summary.json`,
+/// then `config.toml`, are rewritten atomically (interrupted in between, the directory still
+/// reads as "evaluated the old way" and a second call redoes it). Training is not touched.
+pub fn reevaluate(run_dir: &Path, cfg: &RunConfig) -> Result<Summary> {
+    let summary_path = run_dir.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path)
+        .with_context(|| format!("cannot read {}", summary_path.display()))?;
+    let mut summary: Summary = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a run summary", summary_path.display()))?;
+    let policy = load_policy(&run_dir.join("policy"))
+        .with_context(|| format!("{}: no final policy to evaluate", run_dir.display()))?;
+    let start = Instant::now();
+    summary.eval = final_evaluation(cfg, &policy)?.0;
+    summary.eval_wall_s = start.elapsed().as_secs_f64();
+    summary.config_hash = config_hash(cfg);
+    write_json_atomic(&summary_path, &summary)?;
+    write_text_atomic(&run_dir.join("config.toml"), &to_toml(cfg))?;
+    Ok(summary)
+}
+
+/// Evaluates the final policy on the raw (unscalarised) env and assembles the summary.
+fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
+    let start = Instant::now();
+    let (eval, objectives) = final_evaluation(cfg, trainer.policy())?;
     let names = &trainer.spec().objectives;
     let named = |v: Vec<f64>| names.iter().cloned().zip(v).collect::<BTreeMap<_, _>>();
     Ok(Summary {
@@ -203,7 +240,7 @@ fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
         env_steps: trainer.env_steps(),
         wall_s: trainer.wall_s(),
         steps_per_s: trainer.env_steps() as f64 / trainer.wall_s().max(1e-9),
-        objectives: env.spec().objectives.clone(),
+        objectives,
         order: trainer.priority_names(),
         final_coefficients: trainer.final_coefficients().map(named),
         weights: trainer.weights().map(named),
