@@ -248,35 +248,23 @@ pub fn run_embed(
     let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
     let objectives = lppo_runs[0].summary.objectives.clone();
     let highest = weights.order.first().cloned().unwrap_or_default();
-    let (s_runs, scalarised, c) = scalarised_stage(
-        cfg,
-        dir,
-        &PpoStage {
-            name: "scalarised",
-            env: &cfg.source,
+    // PPO on `env` scalarised with the embedding weights, over the seeds.
+    let ppo_on = |name, env| {
+        let stage = PpoStage {
+            name,
+            env,
             weights: &weights.embedding,
             objectives: &objectives,
             seeds: &cfg.seeds,
             purpose: "validation",
-        },
-        ctx,
-    )?;
+        };
+        scalarised_stage(cfg, dir, &stage, ctx)
+    };
+    let (s_runs, scalarised, c) = ppo_on("scalarised", &cfg.source)?;
     cost.extend(c);
     let generalised = match &cfg.generalisation {
         Some(env) => {
-            let (g_runs, g, c) = scalarised_stage(
-                cfg,
-                dir,
-                &PpoStage {
-                    name: "generalised",
-                    env,
-                    weights: &weights.embedding,
-                    objectives: &objectives,
-                    seeds: &cfg.seeds,
-                    purpose: "validation",
-                },
-                ctx,
-            )?;
+            let (g_runs, g, c) = ppo_on("generalised", env)?;
             cost.extend(c);
             Some((g_runs, g))
         }

@@ -102,33 +102,28 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
         .then(|| load_resolved(&dir.join("config.toml")).ok())
         .flatten();
     let same_config = stored.as_ref().is_some_and(|c| config_hash(c) == hash);
+    let reused = |summary: Summary, reevaluated: bool| {
+        if let Some(overall) = &ctx.overall {
+            overall.inc(summary.env_steps);
+        }
+        StageRun {
+            dir: dir.to_path_buf(),
+            summary,
+            reused: true,
+            reevaluated,
+        }
+    };
     // Only `[eval]` changed (`--deterministic`, `--episodes`) on a finished stage: evaluate
     // its policy again instead of training it again.
     let finished = dir.join("summary.json").exists() && dir.join("policy").exists();
     if !same_config && finished && stored.as_ref().is_some_and(|c| same_training(c, cfg)) {
         let summary = reevaluate(dir, cfg).with_context(|| format!("stage {label}"))?;
-        if let Some(overall) = &ctx.overall {
-            overall.inc(summary.env_steps);
-        }
-        return Ok(StageRun {
-            dir: dir.to_path_buf(),
-            summary,
-            reused: true,
-            reevaluated: true,
-        });
+        return Ok(reused(summary, true));
     }
     if same_config {
         if let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) {
             if let Ok(summary) = serde_json::from_str::<Summary>(&text) {
-                if let Some(overall) = &ctx.overall {
-                    overall.inc(summary.env_steps);
-                }
-                return Ok(StageRun {
-                    dir: dir.to_path_buf(),
-                    summary,
-                    reused: true,
-                    reevaluated: false,
-                });
+                return Ok(reused(summary, false));
             }
         }
     } else if dir.exists() {
