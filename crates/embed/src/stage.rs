@@ -113,20 +113,25 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
             reevaluated,
         }
     };
+    let summary = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|text| serde_json::from_str::<Summary>(&text).ok());
+    // Reused only when the summary is of this very config (it records the hash it was made
+    // with): a re-evaluation cut short between its two writes leaves them disagreeing.
+    if let Some(summary) = summary
+        .clone()
+        .filter(|s| same_config && s.config_hash == hash)
+    {
+        return Ok(reused(summary, false));
+    }
     // Only `[eval]` changed (`--deterministic`, `--episodes`) on a finished stage: evaluate
     // its policy again instead of training it again.
-    let finished = dir.join("summary.json").exists() && dir.join("policy").exists();
-    if !same_config && finished && stored.as_ref().is_some_and(|c| same_training(c, cfg)) {
+    let finished = summary.is_some() && dir.join("policy").exists();
+    if finished && stored.as_ref().is_some_and(|c| same_training(c, cfg)) {
         let summary = reevaluate(dir, cfg).with_context(|| format!("stage {label}"))?;
         return Ok(reused(summary, true));
     }
-    if same_config {
-        if let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) {
-            if let Ok(summary) = serde_json::from_str::<Summary>(&text) {
-                return Ok(reused(summary, false));
-            }
-        }
-    } else if dir.exists() {
+    if !same_config && dir.exists() {
         let stale = (1..)
             .map(|k| {
                 dir.with_file_name(format!(
@@ -222,6 +227,13 @@ mod tests {
         assert_eq!(stored.eval.episodes, 6);
         let reused = run_stage(&dir, &det, "toy", &ctx).unwrap();
         assert!(reused.reused && !reused.reevaluated);
+        // A summary that disagrees with config.toml (a re-evaluation cut short between its
+        // two writes) is evaluated again, not trusted.
+        se_runlog::write_text_atomic(&dir.join("config.toml"), &se_run::config::to_toml(&cfg))
+            .unwrap();
+        let back = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        assert!(back.reevaluated && !back.summary.eval.deterministic);
+        assert_eq!(back.summary.eval, first.summary.eval);
 
         // A training setting changed: the old run is moved aside and the stage recomputed.
         let mut longer = det.clone();
