@@ -47,6 +47,10 @@ pub struct WeightsReport {
     /// the runs did not record it).
     #[serde(default)]
     pub floor: BTreeMap<String, f64>,
+    /// Per seed, the frontier rule's final threshold estimates `ŵ_j` (empty maps when the
+    /// runs used another rule or did not record them).
+    #[serde(default)]
+    pub threshold_estimates: Vec<BTreeMap<String, f64>>,
 }
 
 /// One seed's evaluation of one policy: means over its evaluation episodes.

@@ -132,6 +132,10 @@ fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
         margin,
         embedding,
         floor: runs[0].summary.weight_floor.clone().unwrap_or_default(),
+        threshold_estimates: runs
+            .iter()
+            .map(|r| r.summary.threshold_estimates.clone().unwrap_or_default())
+            .collect(),
     })
 }
 

@@ -313,6 +313,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
             margin: 0.0,
             embedding: [("safety".to_string(), 5.7), ("task".to_string(), 1.0)].into(),
             floor: [("safety".to_string(), 2.0), ("task".to_string(), 1.0)].into(),
+            threshold_estimates: Vec::new(),
         },
         policies: Policies {
             reference,
@@ -392,6 +393,7 @@ fn full_report_has_every_file_table_one_and_figure() {
     // Weights 5.6–5.8 are above the floor 2: no floor note.
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(!md.contains("cannot fall below the floor"));
+    assert!(!md.contains("Threshold estimates"));
     for p in &written {
         assert_non_empty(p);
     }
@@ -578,6 +580,10 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
             embedding: weights(11.55, 3.3),
             // β = (3, 3, 1): the soft weights sit at their floor, the hard ones above it.
             floor: weights(3.0, 3.0),
+            threshold_estimates: vec![
+                [("hard".into(), 8.5), ("soft".into(), 1.2)].into(),
+                [("hard".into(), 9.1)].into(),
+            ],
         },
         policies: Policies {
             reference: PolicyReport {
@@ -610,6 +616,10 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
     assert!(md.contains("No stage costs were recorded."));
     // The soft weights equal their floor and the report says so; the hard ones do not.
     assert!(md.contains("(soft: 2 of 2 seeds at 3.00)"), "{md}");
+    assert!(
+        md.contains("hard 8.50 / 9.10; soft 1.20 / — (seeds 0, 1)"),
+        "{md}"
+    );
     assert!(!md.contains("hard: "));
     if std::env::var_os("SE_REPORT_KEEP").is_none() {
         std::fs::remove_dir_all(&dir).ok();

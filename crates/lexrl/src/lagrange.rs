@@ -496,6 +496,16 @@ impl Multipliers {
         &self.archive
     }
 
+    /// [`Signal::Frontier`]: the threshold estimates `ŵ_j` the archive gives now (priority
+    /// order, one per multiplier; what `signal/*` logs). `None` for the other signals or while
+    /// the archive is empty.
+    pub fn threshold_estimates(&self, cfg: &LppoConfig) -> Option<Vec<f64>> {
+        if cfg.signal != Signal::Frontier {
+            return None;
+        }
+        self.frontier_thresholds(cfg)
+    }
+
     /// [`Signal::Frontier`]: the threshold weights of the archive (see [`frontier_thresholds`]),
     /// lower objectives at their *target* weights. `None` while the archive is empty.
     fn frontier_thresholds(&self, cfg: &LppoConfig) -> Option<Vec<f64>> {

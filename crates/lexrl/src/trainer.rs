@@ -306,6 +306,15 @@ impl Trainer {
         Some(floor)
     }
 
+    /// The frontier rule's threshold estimates `ŵ_j` now, as `(objective index, ŵ_j)` for
+    /// every priority but the lowest (see `Multipliers::threshold_estimates`); `None` for
+    /// PPO, other multiplier rules, or before any episode has finished.
+    pub fn threshold_estimates(&self) -> Option<Vec<(usize, f64)>> {
+        let lex = self.lex.as_ref()?;
+        let w = lex.multipliers.threshold_estimates(&lex.cfg)?;
+        Some(lex.order.iter().copied().zip(w).collect())
+    }
+
     /// Objective names in priority order (env order for PPO).
     pub fn priority_names(&self) -> Vec<String> {
         match &self.lex {

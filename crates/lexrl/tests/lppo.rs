@@ -71,6 +71,16 @@ fn lppo_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_above_w_star(
         w[0],
         known.w_star_safety()
     );
+    // The frontier rule's final estimate of the threshold, for safety (objective 0).
+    let estimates = t.threshold_estimates().unwrap();
+    assert_eq!(estimates.len(), 1);
+    let (j, w_hat) = estimates[0];
+    assert_eq!(j, 0);
+    assert!(
+        (w_hat - known.w_star_safety()).abs() < 0.1 * known.w_star_safety(),
+        "estimate {w_hat} vs w* = {}",
+        known.w_star_safety()
+    );
 }
 
 #[test]

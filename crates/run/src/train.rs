@@ -52,6 +52,10 @@ pub struct Summary {
     /// LPPO: the lowest weights it can report, `β_j / β_lowest` (see `Trainer::weight_floor`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weight_floor: Option<BTreeMap<String, f64>>,
+    /// LPPO with the frontier rule: its final threshold estimates `ŵ_j` (the last `signal/*`),
+    /// for every objective but the lowest priority.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold_estimates: Option<BTreeMap<String, f64>>,
     /// The scalarisation the run trained on, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trained_on_weights: Option<String>,
@@ -245,6 +249,9 @@ fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
         final_coefficients: trainer.final_coefficients().map(named),
         weights: trainer.weights().map(named),
         weight_floor: trainer.weight_floor().map(named),
+        threshold_estimates: trainer
+            .threshold_estimates()
+            .map(|w| w.into_iter().map(|(j, v)| (names[j].clone(), v)).collect()),
         trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.clone()),
         updates: trainer.updates(),
         config_hash: config_hash(cfg),

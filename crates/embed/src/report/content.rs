@@ -193,9 +193,38 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     );
     rows.push(row);
     b.push(Block::Table { header, rows });
+    if let Some(text) = estimates_note(w, seeds) {
+        b.push(Block::Paragraph(text));
+    }
     if let Some(text) = floor_note(w) {
         b.push(Block::Paragraph(text));
     }
+}
+
+/// The frontier rule's final threshold estimates per seed, when the runs recorded them.
+fn estimates_note(w: &WeightsReport, seeds: &[u64]) -> Option<String> {
+    let parts: Vec<String> = w
+        .order
+        .iter()
+        .filter_map(|o| {
+            let values: Vec<String> = w
+                .threshold_estimates
+                .iter()
+                .map(|e| e.get(o).map_or(MISSING.into(), |v| number(*v, 3)))
+                .collect();
+            let any = w.threshold_estimates.iter().any(|e| e.contains_key(o));
+            any.then(|| format!("{o} {}", values.join(" / ")))
+        })
+        .collect();
+    if parts.is_empty() {
+        return None;
+    }
+    let seeds: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
+    Some(format!(
+        "Threshold estimates ŵ of LPPO's frontier rule at the end of training (the weight, relative to the lowest priority, that the episodes it saw call for; the last `signal/*` of progress.csv): {} (seeds {}).",
+        parts.join("; "),
+        seeds.join(", ")
+    ))
 }
 
 /// Which weights sit at LPPO's floor `β_j / β_lowest`, where the priority order set the
