@@ -59,7 +59,10 @@
 //! extra cost is the archive (a handful of points): CPU time per env step within 1 % of
 //! PPO's on the same toys (`--bench 3`).
 //! Limits: the archive keeps single-episode returns, which is exact on deterministic envs
-//! and optimistic on noisy ones; the estimate only covers behaviours the probe found.
+//! and optimistic on noisy ones; the estimate only covers behaviours the probe found; and a
+//! trade-off between a policy's *probability* of a bad outcome and its gains elsewhere (on
+//! the driving env: a 1–3 % crash risk against keep-right reward, docs/drive-learning.md)
+//! shows in no single episode, so the estimate misses it.
 //!
 //! With `scale_free`, differences and `τ` are measured in units of the signal buffer's
 //! standard deviation (floored at 1 % of its mean magnitude), and the frontier's
