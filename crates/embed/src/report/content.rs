@@ -250,7 +250,7 @@ fn floor_note(w: &WeightsReport) -> Option<String> {
         return None;
     }
     Some(format!(
-        "LPPO's weights cannot fall below the floor β_j / β_lowest set by the priority order ({}). A seed at the floor is one where the multiplier rule measured no trade-off that needed more weight: that weight, and its cv, come from β, not from a measured threshold; the threshold estimates are the `signal/*` columns of each LPPO run's progress.csv.",
+        "LPPO's weights cannot fall below the floor β_j / β_lowest set by the priority order ({}). A seed at the floor is one where the multiplier rule measured no trade-off that needed more weight: that weight, and its cv, come from β, not from a measured threshold.",
         parts.join("; ")
     ))
 }
