@@ -96,11 +96,7 @@ where
 /// Runs (or reuses, or resumes) the training `cfg` in `dir`.
 pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
     let hash = config_hash(cfg);
-    let stored = dir
-        .join("config.toml")
-        .exists()
-        .then(|| load_resolved(&dir.join("config.toml")).ok())
-        .flatten();
+    let stored = load_resolved(&dir.join("config.toml")).ok();
     let same_config = stored.as_ref().is_some_and(|c| config_hash(c) == hash);
     let reused = |summary: Summary, reevaluated: bool| {
         if let Some(overall) = &ctx.overall {
