@@ -301,3 +301,86 @@ fn trains_a_python_env_through_the_bridge() {
     assert!(resume.status.success(), "{}", stderr(&resume));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn validation_leaves_training_alone_and_reports_the_best_candidate() {
+    let run = |name: &str, extra: &[&str]| {
+        let dir = temp_dir(name);
+        let mut args = vec![
+            "--env",
+            "pendulum",
+            "--steps",
+            "16384",
+            "--seed",
+            "3",
+            "--set",
+            "run.tensorboard=false",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = train(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        (dir.clone(), run_dir_of(&dir))
+    };
+    let (plain_root, plain) = run("val-off", &[]);
+    let (root, dir) = run(
+        "val-on",
+        &[
+            "--set",
+            "validation.every=2",
+            "--set",
+            "validation.start=0.25",
+            "--set",
+            "validation.episodes=3",
+        ],
+    );
+    // Validation only reads the policy: training is bit for bit the same.
+    assert_eq!(
+        csv_without_time(&plain.join("progress.csv")),
+        csv_without_time(&dir.join("progress.csv"))
+    );
+    // 4 updates, first validation at update 1, every 2, and the last: updates 1, 3, 4.
+    let mut scores = Vec::new();
+    for update in [1, 3, 4] {
+        let cand = dir.join(format!("validation/update-{update:06}"));
+        let rec: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cand.join("returns.json")).unwrap())
+                .unwrap();
+        assert_eq!(rec["episodes"], 3);
+        scores.push((update, rec["returns"]["reward"].as_f64().unwrap()));
+    }
+    assert_eq!(
+        std::fs::read_dir(dir.join("validation")).unwrap().count(),
+        3
+    );
+    let best = scores
+        .iter()
+        .fold(scores[0], |b, &s| if s.1 >= b.1 { s } else { b });
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let sel = &summary["selected"];
+    assert_eq!(sel["update"], best.0, "{sel}");
+    assert_eq!(sel["candidates"], 3);
+    assert!((sel["score"].as_f64().unwrap() - best.1).abs() < 1e-9);
+    assert!((sel["last_score"].as_f64().unwrap() - scores[2].1).abs() < 1e-9);
+    let bytes = |p: PathBuf| std::fs::read(p).unwrap();
+    assert_eq!(
+        bytes(dir.join("policy/policy.safetensors")),
+        bytes(dir.join(format!(
+            "validation/update-{:06}/policy.safetensors",
+            best.0
+        )))
+    );
+    // The last update's policy is kept, and is what a run without validation reports.
+    assert_eq!(
+        bytes(dir.join("policy-last/policy.safetensors")),
+        bytes(plain.join("policy/policy.safetensors"))
+    );
+    let plain_summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(plain.join("summary.json")).unwrap())
+            .unwrap();
+    assert!(plain_summary.get("selected").is_none());
+    std::fs::remove_dir_all(&plain_root).unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
+}

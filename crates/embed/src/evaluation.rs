@@ -33,6 +33,8 @@ pub fn seed_eval(summary: &Summary, run_dir: &Path, experiment_dir: &Path) -> Se
             .unwrap_or(run_dir)
             .display()
             .to_string(),
+        updates: summary.updates,
+        selected: summary.selected.clone(),
     }
 }
 
@@ -176,7 +178,7 @@ pub fn scripted_driver(
                     .map(|(k, v)| (k.clone(), usize::from(v.is_some())))
                     .collect(),
                 metrics,
-                run_dir: String::new(),
+                ..SeedEval::default()
             }
         })
         .collect();

@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use se_run::validation::Selection;
 use serde::{Deserialize, Serialize};
 
 /// Mean and standard deviation over seeds (population std); `None` when no seed had a value.
@@ -68,6 +69,12 @@ pub struct SeedEval {
     pub metric_counts: BTreeMap<String, usize>,
     /// The run directory the policy came from (relative to the experiment directory).
     pub run_dir: String,
+    /// Updates the run trained for.
+    #[serde(default)]
+    pub updates: u64,
+    /// When the run chose its policy by validation: which update's it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selected: Option<Selection>,
 }
 
 /// A policy family (reference, scalarised, generalised, or a probe) over its seeds.

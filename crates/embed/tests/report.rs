@@ -10,6 +10,7 @@ use se_drive::render::{write_trajectory_jsonl, Trajectory};
 use se_drive::Scenario;
 use se_embed::model::*;
 use se_embed::report::write_report;
+use se_run::validation::Selection;
 
 /// A fresh, empty directory under the system temp dir.
 fn temp_dir(name: &str) -> PathBuf {
@@ -109,6 +110,7 @@ fn seed_eval(seed: u64, run_dir: &str, goal: Option<f64>) -> SeedEval {
         metrics,
         metric_counts,
         run_dir: run_dir.into(),
+        ..SeedEval::default()
     }
 }
 
@@ -394,6 +396,7 @@ fn full_report_has_every_file_table_one_and_figure() {
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(!md.contains("cannot fall below the floor"));
     assert!(!md.contains("Threshold estimates"));
+    assert!(!md.contains("chosen by validation"));
     for p in &written {
         assert_non_empty(p);
     }
@@ -589,10 +592,20 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
             reference: PolicyReport {
                 env: "drive:turns".into(),
                 seeds: vec![0, 1],
+                // Seed 1's policy was chosen by validation, seed 0's is its last.
                 per_seed: (0..2)
                     .map(|s| SeedEval {
                         seed: s,
                         run_dir: format!("lppo/seed-{s}"),
+                        updates: 300,
+                        selected: (s == 1).then(|| Selection {
+                            update: 240,
+                            env_steps: 240_000,
+                            score: 1.0,
+                            weights: weights(10.0, 3.0),
+                            candidates: 13,
+                            last_score: 0.5,
+                        }),
                         ..SeedEval::default()
                     })
                     .collect(),
@@ -621,6 +634,10 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
         "{md}"
     );
     assert!(!md.contains("hard: "));
+    assert!(
+        md.contains("best of its 13 candidates") && md.contains("π_r: updates last, 240 of 300"),
+        "{md}"
+    );
     if std::env::var_os("SE_REPORT_KEEP").is_none() {
         std::fs::remove_dir_all(&dir).ok();
     }

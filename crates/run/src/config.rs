@@ -12,6 +12,8 @@ use se_lexrl::{LppoConfig, PpoConfig};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
+use crate::validation::ValidationConfig;
+
 /// Which algorithm trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -97,6 +99,10 @@ pub struct RunConfig {
     pub ppo: PpoConfig,
     pub lppo: LppoConfig,
     pub eval: EvalConfig,
+    /// Validation evaluations during training and the choice of the reported policy (off by
+    /// default; left out of `config.toml` while off, so older runs keep their config hash).
+    #[serde(default, skip_serializing_if = "ValidationConfig::is_off")]
+    pub validation: ValidationConfig,
     pub run: RunSettings,
     /// Env-family settings (`[env_config]`), checked by the env that reads them.
     #[serde(default)]
@@ -117,6 +123,7 @@ impl Default for RunConfig {
             ppo: PpoConfig::default(),
             lppo: LppoConfig::default(),
             eval: EvalConfig::default(),
+            validation: ValidationConfig::default(),
             run: RunSettings::default(),
             env_config: Table::new(),
         }
@@ -257,6 +264,7 @@ pub fn validate(cfg: &RunConfig) -> Result<()> {
     if cfg.run.checkpoint_every == 0 {
         bail!("config: run.checkpoint_every must be at least 1");
     }
+    cfg.validation.validate()?;
     let w = &cfg.weight_warmup;
     for (key, v) in [
         ("weight_warmup.hold", w.hold),
@@ -291,10 +299,14 @@ pub fn config_hash(cfg: &RunConfig) -> String {
 }
 
 fn default_table() -> Table {
-    match Value::try_from(RunConfig::default()).expect("defaults serialise") {
-        Value::Table(t) => t,
-        _ => unreachable!(),
-    }
+    let Value::Table(mut t) = Value::try_from(RunConfig::default()).expect("defaults serialise")
+    else {
+        unreachable!()
+    };
+    // Serialised only when on, but always a valid section.
+    let validation = Value::try_from(ValidationConfig::default()).expect("defaults serialise");
+    t.insert("validation".into(), validation);
+    t
 }
 
 /// Keys that are valid although their default is absent from the serialised defaults
@@ -490,6 +502,30 @@ mod tests {
         assert!(resolve_sets(&["steps=0"]).is_err());
         assert!(resolve_sets(&["steps=-5"]).is_err());
         assert!(resolve_sets(&["ppo.gamma=1.5"]).is_err());
+        let err = resolve_sets(&["validation.every=5", "validation.start=1.5"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("validation.start = 1.5"), "{err}");
+        let err = resolve_sets(&["validation.every=5", "validation.episodes=0"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("validation.episodes"), "{err}");
+    }
+
+    #[test]
+    fn validation_is_a_section_that_stays_out_of_config_toml_while_off() {
+        let off = resolve_sets(&[]).unwrap();
+        assert!(!to_toml(&off).contains("[validation]"));
+        let err = resolve_sets(&["validation.evry=5"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("did you mean `validation.every`"), "{err}");
+        let on = resolve_sets(&["validation.every=5"]).unwrap();
+        assert_eq!(on.validation.every, 5);
+        assert!(to_toml(&on).contains("[validation]"));
+        assert_ne!(config_hash(&on), config_hash(&off));
+        let back: RunConfig = toml::from_str(&to_toml(&on)).unwrap();
+        assert_eq!(back, on);
     }
 
     #[test]

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
 use crate::registry::{make_eval_vec_env, make_vec_env};
+use crate::validation::{choose, scoring_weights, Selection, Validator};
 
 /// How a run is driven (not part of its config).
 #[derive(Clone, Default)]
@@ -61,6 +62,9 @@ pub struct Summary {
     pub trained_on_weights: Option<String>,
     pub updates: u64,
     pub config_hash: String,
+    /// With `[validation]` on: which candidate `policy/` is (the evaluation below is of it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selected: Option<Selection>,
     pub eval: EvalSummary,
     pub eval_wall_s: f64,
 }
@@ -114,6 +118,13 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 }
                 None => new_run_dir(Path::new(&cfg.run.out), cfg.algo.name(), &cfg.env, cfg.seed)?,
             };
+            if !cfg.validation.is_off() && dir.join("validation").exists() {
+                bail!(
+                    "{}: holds validation candidates of an earlier run; use a new directory \
+                     (or --resume it)",
+                    dir.display()
+                );
+            }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
             (Trainer::new(train_config(cfg), env)?, dir, false)
         }
@@ -121,6 +132,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     let mut log = ProgressLog::open(&run_dir, trainer.columns(), cfg.run.tensorboard, append)
         .with_context(|| format!("cannot write logs in {}", run_dir.display()))?;
     let bar = progress_bar(cfg, &trainer, opts);
+    let mut validator = Validator::new(cfg, &run_dir, &trainer)?;
     let return_col = trainer
         .columns()
         .iter()
@@ -130,6 +142,9 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             .update()
             .map_err(|e| anyhow!("{e} (run directory {})", run_dir.display()))?;
         log.write(&row)?;
+        if let Some(v) = validator.as_mut() {
+            v.after_update(&trainer, trainer.is_done())?;
+        }
         bar.set_position(trainer.env_steps());
         if let Some(overall) = &opts.overall {
             overall.inc(trainer.steps_per_update());
@@ -152,9 +167,18 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
     }
     trainer.save_checkpoint(&run_dir)?;
-    save_policy(trainer.policy(), &run_dir.join("policy"))?;
+    let (policy, selected) = match &validator {
+        None => (trainer.policy().clone(), None),
+        Some(v) => {
+            save_policy(trainer.policy(), &run_dir.join("policy-last"))?;
+            let weights = scoring_weights(cfg, &trainer, v.objectives())?;
+            let (policy, selection) = choose(&run_dir, v.objectives(), &weights)?;
+            (policy, Some(selection))
+        }
+    };
+    save_policy(&policy, &run_dir.join("policy"))?;
     bar.finish_and_clear();
-    let summary = summarise(cfg, &trainer)?;
+    let summary = summarise(cfg, &trainer, &policy, selected)?;
     write_json_atomic(&run_dir.join("summary.json"), &summary)?;
     Ok(TrainOutcome::Finished {
         run_dir,
@@ -231,10 +255,16 @@ pub fn reevaluate(run_dir: &Path, cfg: &RunConfig) -> Result<Summary> {
     Ok(summary)
 }
 
-/// Evaluates the final policy on the raw (unscalarised) env and assembles the summary.
-fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
+/// Evaluates the reported policy (the last one, or validation's choice) on the raw
+/// (unscalarised) env and assembles the summary.
+fn summarise(
+    cfg: &RunConfig,
+    trainer: &Trainer,
+    policy: &Policy,
+    selected: Option<Selection>,
+) -> Result<Summary> {
     let start = Instant::now();
-    let (eval, objectives) = final_evaluation(cfg, trainer.policy())?;
+    let (eval, objectives) = final_evaluation(cfg, policy)?;
     let names = &trainer.spec().objectives;
     let named = |v: Vec<f64>| names.iter().cloned().zip(v).collect::<BTreeMap<_, _>>();
     Ok(Summary {
@@ -255,6 +285,7 @@ fn summarise(cfg: &RunConfig, trainer: &Trainer) -> Result<Summary> {
         trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.clone()),
         updates: trainer.updates(),
         config_hash: config_hash(cfg),
+        selected,
         eval,
         eval_wall_s: start.elapsed().as_secs_f64(),
     })

@@ -32,7 +32,11 @@ pub fn blocks(report: &Report, figures: &[FigureInfo], warnings: &[String]) -> V
     b.push(Block::Paragraph(
         "Mean ± std over seeds of each seed's mean over its evaluation episodes (the paper's Table 1 convention). π_r: the LPPO reference policy; π_s: PPO on the scalarised source env; π_g: PPO on the scalarised generalisation env with the same weights; scripted: the hand-written driver. r_r, r_c: per-step rewards for the rightmost lane and the lane centre, normalised to [0, 1].".into(),
     ));
-    b.push(table_one(&table_one_columns(report), &report.weights.order));
+    let columns = table_one_columns(report);
+    b.push(table_one(&columns, &report.weights.order));
+    if let Some(text) = selection_note(&columns) {
+        b.push(Block::Paragraph(text));
+    }
     equivalence(report, &mut b);
     approximate_embedding(report, &mut b);
     comparison(report, &mut b);
@@ -282,6 +286,47 @@ fn table_one_columns(report: &Report) -> Vec<(String, &PolicyReport)> {
         columns.push((format!("scripted ({env})"), s));
     }
     columns
+}
+
+/// Which policies of Table 1 were chosen by validation, and from which update (`None` when
+/// every column is its run's last policy).
+fn selection_note(columns: &[(String, &PolicyReport)]) -> Option<String> {
+    let mut parts = Vec::new();
+    let mut candidates = Vec::new();
+    for (label, p) in columns {
+        if p.per_seed.iter().all(|s| s.selected.is_none()) {
+            continue;
+        }
+        let picks: Vec<String> = p
+            .per_seed
+            .iter()
+            .map(|s| match &s.selected {
+                Some(sel) => {
+                    candidates.push(sel.candidates);
+                    format!("{} of {}", sel.update, s.updates)
+                }
+                None => "last".into(),
+            })
+            .collect();
+        let name = label.split(" (").next().unwrap_or(label);
+        parts.push(format!("{name}: updates {}", picks.join(", ")));
+    }
+    if parts.is_empty() {
+        return None;
+    }
+    let (lo, hi) = (
+        candidates.iter().min().copied().unwrap_or(0),
+        candidates.iter().max().copied().unwrap_or(0),
+    );
+    let count = if lo == hi {
+        lo.to_string()
+    } else {
+        format!("{lo}–{hi}")
+    };
+    Some(format!(
+        "Policies chosen by validation (`[validation]`): each run evaluated its policy every few updates on validation episodes of its own (seeded apart from the evaluation above) and reports the best of its {count} candidates under the reward it learned; the evaluation above is of that policy, on fresh episodes. {} (per seed).",
+        parts.join("; ")
+    ))
 }
 
 /// A metric row of Table 1: label, metric key, scale (100 for fractions shown as %), decimals.

@@ -1,0 +1,282 @@
+//! Choosing the policy a run reports: validation evaluations during training, and the best of
+//! them (`[validation]`, off by default).
+//!
+//! PPO's policy does not settle: on the driving task its crash rate drifts between updates by
+//! more than the differences the experiment is about (training-episode crash-free per tenth of
+//! training swings 0.85–0.997, and the final policy's rate is whichever phase the run ended
+//! in; docs/drive-learning.md). The standard remedy (Stable-Baselines3's `EvalCallback` and
+//! its `best_model`) is to evaluate the policy every few updates on separate episodes and keep
+//! the best. Here every `every` updates from `start` (a fraction of training) on, and once more
+//! after the last update, the current policy runs `episodes` episodes on the raw env with
+//! their own seeds (never the final evaluation's); it is saved with its mean return per
+//! objective as a *candidate* in `validation/update-<n>/`. After training the candidate with
+//! the highest score — the mean return under the reward the run learns: the scalarisation's
+//! weights, LPPO's final weights, or the single objective — becomes `policy/`; the last
+//! update's policy is kept in `policy-last/`. Candidates are files, so a resumed run chooses
+//! among all of them, and the final evaluation, on its own seeds, measures the chosen policy
+//! without the selection's optimism.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use se_env::{parse_weights, VecEnv};
+use se_lexrl::checkpoint::{load_policy, save_policy};
+use se_lexrl::eval::evaluate;
+use se_lexrl::{Policy, Trainer};
+use se_runlog::write_json_atomic;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Algo, RunConfig};
+use crate::registry::make_eval_vec_env;
+
+/// The `[validation]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ValidationConfig {
+    /// Updates between validation evaluations; 0 = off (the run reports its last policy).
+    pub every: u64,
+    /// Fraction of training before the first validation (e.g. the end of a weight warm-up,
+    /// before which the policy learns a different reward).
+    pub start: f64,
+    /// Episodes per validation.
+    pub episodes: usize,
+    /// Evaluate the mean action instead of sampling.
+    pub deterministic: bool,
+    /// Validation envs are seeded with `seed + seed_offset` (away from training seeds and from
+    /// the final evaluation's `eval.seed_offset`).
+    pub seed_offset: u64,
+    /// Parallel validation envs.
+    pub num_envs: usize,
+}
+
+impl Default for ValidationConfig {
+    fn default() -> Self {
+        ValidationConfig {
+            every: 0,
+            start: 0.0,
+            episodes: 50,
+            deterministic: false,
+            seed_offset: 2_000_000,
+            num_envs: 10,
+        }
+    }
+}
+
+impl ValidationConfig {
+    pub fn is_off(&self) -> bool {
+        self.every == 0
+    }
+
+    /// Checks the values the types cannot.
+    pub fn validate(&self) -> Result<()> {
+        if self.is_off() {
+            return Ok(());
+        }
+        if !(0.0..=1.0).contains(&self.start) {
+            bail!(
+                "config: validation.start = {} must be a fraction of training in [0, 1]",
+                self.start
+            );
+        }
+        if self.episodes == 0 || self.num_envs == 0 {
+            bail!("config: validation.episodes and validation.num_envs must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// `validation/update-<n>/returns.json`: what one candidate did.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Candidate {
+    pub update: u64,
+    pub env_steps: u64,
+    pub episodes: usize,
+    /// Mean return per objective of the raw env.
+    pub returns: BTreeMap<String, f64>,
+}
+
+/// Which candidate a run reports (`summary.json`'s `selected`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    pub update: u64,
+    pub env_steps: u64,
+    /// Its validation score (mean return under the scoring weights).
+    pub score: f64,
+    /// The weights the score used, per objective.
+    pub weights: BTreeMap<String, f64>,
+    /// How many candidates there were.
+    pub candidates: usize,
+    /// The last update's candidate score, for comparison.
+    pub last_score: f64,
+}
+
+/// Runs the validation evaluations of one training run.
+pub struct Validator {
+    cfg: RunConfig,
+    dir: PathBuf,
+    env: Box<dyn VecEnv>,
+    first: u64,
+}
+
+impl Validator {
+    /// `None` when validation is off.
+    pub fn new(cfg: &RunConfig, run_dir: &Path, trainer: &Trainer) -> Result<Option<Self>> {
+        let v = &cfg.validation;
+        if v.is_off() {
+            return Ok(None);
+        }
+        let env = make_eval_vec_env(&cfg.env, v.num_envs, cfg)?;
+        let first = (v.start * trainer.total_updates() as f64).ceil() as u64;
+        Ok(Some(Validator {
+            cfg: cfg.clone(),
+            dir: run_dir.join("validation"),
+            env,
+            first,
+        }))
+    }
+
+    /// The raw env's objectives (what candidates record returns of).
+    pub fn objectives(&self) -> &[String] {
+        &self.env.spec().objectives
+    }
+
+    /// Validates the trainer's policy if this update is one to validate (or `last`).
+    pub fn after_update(&mut self, trainer: &Trainer, last: bool) -> Result<()> {
+        let n = trainer.updates();
+        let due = n >= self.first && (n - self.first).is_multiple_of(self.cfg.validation.every);
+        if !(due || last) {
+            return Ok(());
+        }
+        let v = &self.cfg.validation;
+        let outcome = evaluate(
+            trainer.policy(),
+            self.env.as_mut(),
+            v.episodes,
+            v.deterministic,
+            self.cfg.seed.wrapping_add(v.seed_offset),
+            0,
+        )?;
+        let names = &self.env.spec().objectives;
+        let count = outcome.episodes.len().max(1) as f64;
+        let returns = names
+            .iter()
+            .enumerate()
+            .map(|(j, name)| {
+                let sum: f64 = outcome.episodes.iter().map(|e| e.returns[j]).sum();
+                (name.clone(), sum / count)
+            })
+            .collect();
+        let candidate = Candidate {
+            update: n,
+            env_steps: trainer.env_steps(),
+            episodes: outcome.episodes.len(),
+            returns,
+        };
+        let dir = self.dir.join(format!("update-{n:06}"));
+        save_policy(trainer.policy(), &dir)?;
+        write_json_atomic(&dir.join("returns.json"), &candidate)?;
+        Ok(())
+    }
+}
+
+/// Every candidate saved in `run_dir/validation/`, by update.
+pub fn candidates(run_dir: &Path) -> Result<Vec<(PathBuf, Candidate)>> {
+    let dir = run_dir.join("validation");
+    let mut found = Vec::new();
+    let entries =
+        std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?;
+    for entry in entries {
+        let path = entry?.path();
+        let file = path.join("returns.json");
+        if !file.exists() {
+            continue; // not a candidate (or one whose write was cut short)
+        }
+        let text = std::fs::read_to_string(&file)
+            .with_context(|| format!("cannot read {}", file.display()))?;
+        let c: Candidate = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a validation record", file.display()))?;
+        found.push((path, c));
+    }
+    found.sort_by_key(|(_, c)| c.update);
+    Ok(found)
+}
+
+/// The weights validation scores with: the run's scalarisation, LPPO's final weights, or 1
+/// for a single-objective run (env objective order).
+/// `objectives` are the raw env's (candidates are scored on it; a scalarised run's trainer
+/// sees one objective).
+pub fn scoring_weights(
+    cfg: &RunConfig,
+    trainer: &Trainer,
+    objectives: &[String],
+) -> Result<Vec<f64>> {
+    if !cfg.weights.trim().is_empty() {
+        let w = parse_weights(&cfg.weights, objectives).map_err(|e| anyhow!("{e}"))?;
+        return Ok(w.into_iter().map(f64::from).collect());
+    }
+    if cfg.algo == Algo::Lppo {
+        return trainer
+            .weights()
+            .ok_or_else(|| anyhow!("LPPO run without final weights"));
+    }
+    if objectives.len() == 1 {
+        return Ok(vec![1.0]);
+    }
+    bail!(
+        "validation: a PPO run on the {}-objective env {} has no single reward to score \
+         candidates with; set `weights` or turn validation off",
+        objectives.len(),
+        cfg.env
+    )
+}
+
+/// Chooses the best candidate under `weights` (objective names as the raw env has them, in
+/// `objectives` order); ties go to the later update. Returns its policy and the record.
+pub fn choose(
+    run_dir: &Path,
+    objectives: &[String],
+    weights: &[f64],
+) -> Result<(Policy, Selection)> {
+    let all = candidates(run_dir)?;
+    let score = |c: &Candidate| -> Result<f64> {
+        objectives
+            .iter()
+            .zip(weights)
+            .map(|(name, w)| {
+                c.returns.get(name).map(|r| w * r).ok_or_else(|| {
+                    anyhow!("validation record of update {} lacks `{name}`", c.update)
+                })
+            })
+            .sum()
+    };
+    let mut best: Option<(usize, f64)> = None;
+    for (i, (_, c)) in all.iter().enumerate() {
+        let s = score(c)?;
+        if !s.is_finite() {
+            bail!("validation score of update {} is {s}", c.update);
+        }
+        if best.is_none_or(|(_, b)| s >= b) {
+            best = Some((i, s));
+        }
+    }
+    let (i, s) = best.ok_or_else(|| anyhow!("{}: no validation candidates", run_dir.display()))?;
+    let (dir, c) = &all[i];
+    let policy = load_policy(dir)?;
+    let last = &all[all.len() - 1].1;
+    Ok((
+        policy,
+        Selection {
+            update: c.update,
+            env_steps: c.env_steps,
+            score: s,
+            weights: objectives
+                .iter()
+                .cloned()
+                .zip(weights.iter().copied())
+                .collect(),
+            candidates: all.len(),
+            last_score: score(last)?,
+        },
+    ))
+}
