@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
@@ -118,12 +118,16 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 }
                 None => new_run_dir(Path::new(&cfg.run.out), cfg.algo.name(), &cfg.env, cfg.seed)?,
             };
-            if !cfg.validation.is_off() && dir.join("validation").exists() {
-                bail!(
-                    "{}: holds validation candidates of an earlier run; use a new directory \
-                     (or --resume it)",
-                    dir.display()
-                );
+            // Candidates of an earlier attempt that left no checkpoint must not be chosen
+            // from: they are kept, under another name.
+            let old = dir.join("validation");
+            if old.exists() {
+                let aside = (1..)
+                    .map(|k| dir.join(format!("validation.stale-{k}")))
+                    .find(|p| !p.exists())
+                    .expect("a free name");
+                std::fs::rename(&old, &aside)
+                    .with_context(|| format!("cannot move {} aside", old.display()))?;
             }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
             (Trainer::new(train_config(cfg), env)?, dir, false)

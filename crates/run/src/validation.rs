@@ -13,8 +13,9 @@
 //! the highest score — the mean return under the reward the run learns: the scalarisation's
 //! weights, LPPO's final weights, or the single objective — becomes `policy/`; the last
 //! update's policy is kept in `policy-last/`. Candidates are files, so a resumed run chooses
-//! among all of them, and the final evaluation, on its own seeds, measures the chosen policy
-//! without the selection's optimism.
+//! among all of them (a fresh run moves any it finds aside, as `validation.stale-<k>/`), and
+//! the final evaluation, on its own seeds, measures the chosen policy without the selection's
+//! optimism.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
