@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use se_env::{parse_weights, VecEnv};
 use se_lexrl::checkpoint::{load_policy, save_policy};
-use se_lexrl::eval::evaluate;
+use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{Policy, Trainer};
 use se_runlog::write_json_atomic;
 use serde::{Deserialize, Serialize};
@@ -158,15 +158,11 @@ impl Validator {
             self.cfg.seed.wrapping_add(v.seed_offset),
             0,
         )?;
-        let names = &self.env.spec().objectives;
-        let count = outcome.episodes.len().max(1) as f64;
-        let returns = names
-            .iter()
-            .enumerate()
-            .map(|(j, name)| {
-                let sum: f64 = outcome.episodes.iter().map(|e| e.returns[j]).sum();
-                (name.clone(), sum / count)
-            })
+        let summary = EvalSummary::new(self.env.spec(), &outcome.episodes, v.deterministic);
+        let returns = summary
+            .returns
+            .into_iter()
+            .map(|(name, stat)| (name, stat.mean.unwrap_or(f64::NAN)))
             .collect();
         let candidate = Candidate {
             update: n,
