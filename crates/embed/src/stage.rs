@@ -10,6 +10,7 @@ use indicatif::{MultiProgress, ProgressBar};
 use se_run::config::{config_hash, load_resolved};
 use se_run::train::{reevaluate, same_training};
 use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
+use se_runlog::move_aside;
 
 /// A finished stage.
 pub struct StageRun {
@@ -128,17 +129,8 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
         return Ok(reused(summary, true));
     }
     if !same_config && dir.exists() {
-        let stale = (1..)
-            .map(|k| {
-                dir.with_file_name(format!(
-                    "{}.stale-{k}",
-                    dir.file_name().unwrap().to_string_lossy()
-                ))
-            })
-            .find(|p| !p.exists())
-            .unwrap();
-        std::fs::rename(dir, &stale)
-            .with_context(|| format!("cannot move {} aside", dir.display()))?;
+        let stale =
+            move_aside(dir).with_context(|| format!("cannot move {} aside", dir.display()))?;
         eprintln!(
             "{label}: config changed; previous run kept as {}",
             stale.display()

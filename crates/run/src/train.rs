@@ -12,7 +12,9 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{Policy, TrainConfig, Trainer};
-use se_runlog::{new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog};
+use se_runlog::{
+    move_aside, new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
@@ -122,12 +124,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             // from: they are kept, under another name.
             let old = dir.join("validation");
             if old.exists() {
-                let aside = (1..)
-                    .map(|k| dir.join(format!("validation.stale-{k}")))
-                    .find(|p| !p.exists())
-                    .expect("a free name");
-                std::fs::rename(&old, &aside)
-                    .with_context(|| format!("cannot move {} aside", old.display()))?;
+                move_aside(&old).with_context(|| format!("cannot move {} aside", old.display()))?;
             }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
             (Trainer::new(train_config(cfg), env)?, dir, false)

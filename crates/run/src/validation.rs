@@ -199,10 +199,9 @@ pub fn candidates(run_dir: &Path) -> Result<Vec<(PathBuf, Candidate)>> {
     Ok(found)
 }
 
-/// The weights validation scores with: the run's scalarisation, LPPO's final weights, or 1
-/// for a single-objective run (env objective order).
-/// `objectives` are the raw env's (candidates are scored on it; a scalarised run's trainer
-/// sees one objective).
+/// The weights validation scores with, in the order of `objectives` (the raw env's, on which
+/// candidates are evaluated; a scalarised run's trainer sees one objective): the run's
+/// scalarisation, LPPO's final weights, or 1 for a single-objective run.
 pub fn scoring_weights(
     cfg: &RunConfig,
     trainer: &Trainer,

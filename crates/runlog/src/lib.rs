@@ -6,7 +6,7 @@ mod rundir;
 pub mod tensorboard;
 
 pub use csv::{truncate_rows, ProgressCsv};
-pub use rundir::{civil_from_unix, new_run_dir, write_json_atomic, write_text_atomic};
+pub use rundir::{civil_from_unix, move_aside, new_run_dir, write_json_atomic, write_text_atomic};
 pub use tensorboard::EventWriter;
 
 /// Writes every progress row to both `progress.csv` and TensorBoard.

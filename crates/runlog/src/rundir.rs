@@ -51,6 +51,21 @@ fn timestamp() -> String {
 }
 
 /// Writes `text` to `path` through a temporary file and a rename.
+/// Moves `path` aside to the first free `<name>.stale-<k>` beside it (k = 1, 2, …) and returns
+/// the new path: superseded work is kept, never deleted.
+pub fn move_aside(path: &Path) -> std::io::Result<PathBuf> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let aside = (1..)
+        .map(|k| path.with_file_name(format!("{name}.stale-{k}")))
+        .find(|p| !p.exists())
+        .expect("a free name");
+    std::fs::rename(path, &aside)?;
+    Ok(aside)
+}
+
 pub fn write_text_atomic(path: &Path, text: &str) -> std::io::Result<()> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
