@@ -1,4 +1,4 @@
-//! `safe-embed approx`: Approximate Embedding, the binary-search baseline (DESIGN.md §5).
+//! `safe-embed approx`: Approximate Embedding, the binary-search baseline (docs/design.md §5).
 //!
 //! After the reference LPPO runs (π_r, shared with SE: the same stage directories), bisect the
 //! safety weight `w` (task weight 1) in log space over `[lo, hi]` for `k` probes. Each probe

@@ -98,7 +98,7 @@ pub fn soft_per_step(s: &SeedEval, highest: &str) -> f64 {
     }
 }
 
-/// DESIGN.md §5's rule: `candidate` is equivalent to `reference` when its crash-free rate is
+/// docs/design.md §5's rule: `candidate` is equivalent to `reference` when its crash-free rate is
 /// within `crash_tol` below the reference's and its per-step soft safety within `soft_tol`.
 pub fn equivalent(
     candidate: &SeedEval,

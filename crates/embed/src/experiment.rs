@@ -15,7 +15,7 @@ use toml::{Table, Value};
 pub struct ExperimentEval {
     /// Episodes per seed and policy (the paper: 100).
     pub episodes: usize,
-    /// Mean actions instead of sampled ones (DESIGN.md §5 explains the default).
+    /// Mean actions instead of sampled ones (docs/design.md §5 explains the default).
     pub deterministic: bool,
 }
 
@@ -28,7 +28,7 @@ impl Default for ExperimentEval {
     }
 }
 
-/// When π_s (or an AE probe) counts as equivalent to π_r on safety (DESIGN.md §5).
+/// When π_s (or an AE probe) counts as equivalent to π_r on safety (docs/design.md §5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EquivalenceConfig {

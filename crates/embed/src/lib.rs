@@ -1,4 +1,4 @@
-//! Safety Embedding end to end (DESIGN.md §5): LPPO over seeds gives the weights, PPO on the
+//! Safety Embedding end to end (docs/design.md §5): LPPO over seeds gives the weights, PPO on the
 //! scalarised source and generalisation envs checks them, Approximate Embedding's bisection is
 //! the baseline, and a report (Markdown, HTML, JSON, figures) shows it all.
 //!

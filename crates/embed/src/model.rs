@@ -1,4 +1,4 @@
-//! The data of an embedding experiment, as `report.json` holds it (DESIGN.md §8) and as the
+//! The data of an embedding experiment, as `report.json` holds it (docs/design.md §8) and as the
 //! report writers and figures read it. Field names are a stable contract: scripts read them.
 
 use std::collections::BTreeMap;
@@ -120,7 +120,7 @@ pub struct StageCost {
     pub reused: bool,
 }
 
-/// The `cost` section (DESIGN.md §5's accounting).
+/// The `cost` section (docs/design.md §5's accounting).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CostReport {
     pub stages: Vec<StageCost>,
@@ -154,7 +154,7 @@ impl CostReport {
     }
 }
 
-/// Is π_s equivalent to π_r on safety, seed by seed (DESIGN.md §5's rule)?
+/// Is π_s equivalent to π_r on safety, seed by seed (docs/design.md §5's rule)?
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Equivalence {
     pub crash_tolerance: f64,

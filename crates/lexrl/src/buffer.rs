@@ -168,7 +168,7 @@ mod tests {
 
     #[test]
     fn gae_is_linear_in_rewards_across_objectives() {
-        // Σ c_j A_j equals the advantage of the scalarised reward Σ c_j R_j (DESIGN.md §4).
+        // Σ c_j A_j equals the advantage of the scalarised reward Σ c_j R_j (docs/design.md §4).
         let (n, t, m) = (2, 5, 2);
         let rewards: Vec<f32> = (0..n * t * m).map(|k| ((k * 7) % 5) as f32 - 2.0).collect();
         let values: Vec<f32> = (0..n * t * m).map(|k| ((k * 3) % 4) as f32 * 0.5).collect();

@@ -128,7 +128,7 @@ impl Stat {
     }
 }
 
-/// What `summary.json`'s `eval` section holds (DESIGN.md §8).
+/// What `summary.json`'s `eval` section holds (docs/design.md §8).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct EvalSummary {
     pub episodes: usize,

@@ -1,4 +1,4 @@
-//! Lexicographic coefficients and the Lagrange multipliers that move them (DESIGN.md §4).
+//! Lexicographic coefficients and the Lagrange multipliers that move them (docs/design.md §4).
 //!
 //! Objectives are indexed here in **priority order** (0 = highest). With `m` objectives,
 //! multipliers `λ_j ≥ 0` for `j < m−1` and base weights `β` (default `β_j = m − j`):

@@ -2,7 +2,7 @@
 //! policy-gradient steps on the combined advantage, move the multipliers.
 //!
 //! PPO is this loop with one objective and `c = [1]`. With `m ≥ 2` objectives the actor's
-//! advantage is `Â = Σ_j c_j A_j / Z` (DESIGN.md §4), `Z` one shared scale, so an LPPO update
+//! advantage is `Â = Σ_j c_j A_j / Z` (docs/design.md §4), `Z` one shared scale, so an LPPO update
 //! *is* a PPO update on the reward `Σ_j c_j R_j` — which is why the final `c` can be read as
 //! reward weights.
 

@@ -1,5 +1,5 @@
 //! Times one actor+critic forward+backward (296→64→64→2 each, tanh) at a given batch, the
-//! measurement DESIGN.md §2 quotes, run one after the other and with actor and critic on two
+//! measurement docs/design.md §2 quotes, run one after the other and with actor and critic on two
 //! threads. Reports the fastest of 30 rounds of 20 passes (robust on a shared machine).
 //!
 //! Run: `MATMUL_NUM_THREADS=1 cargo run --release -p se-nn --example actor_critic_pass [batch]`

@@ -36,7 +36,7 @@ impl Algo {
 #[serde(deny_unknown_fields, default)]
 pub struct EvalConfig {
     pub episodes: usize,
-    /// Evaluate the mean action instead of sampling (DESIGN.md §5).
+    /// Evaluate the mean action instead of sampling (docs/design.md §5).
     pub deterministic: bool,
     /// Evaluation envs are seeded with `seed + seed_offset`, away from training seeds.
     pub seed_offset: u64,

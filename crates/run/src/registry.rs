@@ -1,4 +1,4 @@
-//! Environment names → vector environments (DESIGN.md §3): native toys by name,
+//! Environment names → vector environments (docs/design.md §3): native toys by name,
 //! `drive:<scenario>` for the driving simulator, `gym:<id>` for the Python bridge.
 
 use anyhow::{anyhow, bail, Result};

@@ -37,7 +37,7 @@ pub struct TrainOptions {
     pub overall: Option<ProgressBar>,
 }
 
-/// `summary.json` (DESIGN.md §8).
+/// `summary.json` (docs/design.md §8).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
     pub algo: String,

@@ -1,4 +1,4 @@
-//! What a training run leaves on disk (DESIGN.md §8): the run directory, `progress.csv` (one
+//! What a training run leaves on disk (docs/design.md §8): the run directory, `progress.csv` (one
 //! row per update), TensorBoard event files with the same scalars, and atomic JSON writes.
 
 mod csv;
