@@ -2,9 +2,12 @@
 
 ``safe-embed export`` writes the weights it designed as ``reward.json``::
 
-    {"objectives": ["safety", "task"],
+    {"order": ["safety", "task"],
      "weights": {"safety": 5.7, "task": 1.0},
-     "provenance": {"env": "...", "order": [...], "seeds": [...], "config_hash": "..."}}
+     "provenance": {"method": "embed", "env": "...", "seeds": [...], "config_hash": "...", ...}}
+
+Only ``weights`` is read; a hand-written file may add ``"objectives": [...]``, the names the
+weights must come from (default: the weights' own names).
 
 ``DesignedReward(env, "reward.json")`` turns a multi-objective env into a single-reward one with
 ``R = sum_j weights[j] * R_j`` (an objective without a weight counts 0), so an agent from any
