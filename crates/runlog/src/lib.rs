@@ -1,13 +1,26 @@
 //! What a training run leaves on disk (docs/design.md §8): the run directory, `progress.csv` (one
-//! row per update), TensorBoard event files with the same scalars, and atomic JSON writes.
+//! row per update), TensorBoard event files with the same scalars, atomic writes, and the lock
+//! that keeps a second process out of a run directory.
+//!
+//! Every I/O error these functions return names the file or directory it is about.
 
 mod csv;
+mod lock;
 mod rundir;
 pub mod tensorboard;
 
+use std::path::Path;
+
 pub use csv::{truncate_rows, ProgressCsv};
+pub use lock::{RunLock, LOCK_FILE};
 pub use rundir::{civil_from_unix, move_aside, new_run_dir, write_json_atomic, write_text_atomic};
 pub use tensorboard::EventWriter;
+
+/// `error` with `path` in front of its message (its kind kept), so that "No space left on
+/// device" says where.
+pub fn with_path(path: &Path, error: std::io::Error) -> std::io::Error {
+    std::io::Error::new(error.kind(), format!("{}: {error}", path.display()))
+}
 
 /// Writes every progress row to both `progress.csv` and TensorBoard.
 pub struct ProgressLog {

@@ -7,25 +7,30 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
+
+use crate::with_path;
 
 /// Appends scalar summaries to `events.out.tfevents.<time>.safe-embed`.
 pub struct EventWriter {
     out: BufWriter<File>,
+    path: PathBuf,
 }
 
 impl EventWriter {
     pub fn create(dir: &Path) -> std::io::Result<Self> {
         let secs = now();
         let path = dir.join(format!("events.out.tfevents.{}.safe-embed", secs as u64));
+        let file = File::create(&path).map_err(|e| with_path(&path, e))?;
         let mut w = EventWriter {
-            out: BufWriter::new(File::create(path)?),
+            out: BufWriter::new(file),
+            path,
         };
         let mut event = Vec::new();
         put_double(&mut event, 1, secs);
         put_bytes(&mut event, 3, b"brain.Event:2");
-        w.record(&event)?;
+        w.record(&event).map_err(|e| with_path(&w.path, e))?;
         Ok(w)
     }
 
@@ -48,8 +53,9 @@ impl EventWriter {
         put_key(&mut event, 2, 0);
         put_varint(&mut event, step as u64);
         put_bytes(&mut event, 5, &summary);
-        self.record(&event)?;
-        self.out.flush()
+        self.record(&event)
+            .and_then(|()| self.out.flush())
+            .map_err(|e| with_path(&self.path, e))
     }
 
     fn record(&mut self, data: &[u8]) -> std::io::Result<()> {
