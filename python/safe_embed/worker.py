@@ -11,10 +11,13 @@ protocol version) and talks to it over stdin/stdout. The full protocol is docume
 * Replies: SPEC (spaces and objective names), OBS (``f32`` rows), STEPPED (observations, final
   observations, reward vectors, ``u8`` flags), BENCHED (seconds, env steps), ERROR (traceback).
 
-The worker ignores SIGINT (the bridge decides when it ends: it exits at end of input) and
-never writes anything but frames to the protocol stream: file descriptor 1 is
+The worker ignores SIGINT and SIGTERM (the bridge decides when it ends: it exits at end of
+input) and never writes anything but frames to the protocol stream: file descriptor 1 is
 redirected to stderr before any environment is made, so an env that prints cannot corrupt it.
-Only gymnasium and numpy (and the standard library) are imported at top level.
+It cannot outlive the bridge: on Linux the bridge has the kernel kill it when the bridge dies
+(``PR_SET_PDEATHSIG``); as a second line, when started with ``SAFE_EMBED_PARENT_PID`` it exits
+at once if its parent is already another process, and a watcher thread ends it when the parent
+goes away. Only gymnasium and numpy (and the standard library) are imported at top level.
 """
 
 import importlib
@@ -23,6 +26,7 @@ import os
 import signal
 import struct
 import sys
+import threading
 import time
 import traceback
 
@@ -407,10 +411,27 @@ class Worker:
                 self.send(ERROR, message.encode("utf-8", "replace"))
 
 
+def watch_parent(parent, interval=0.5):
+    """Ends the process as soon as its parent is no longer ``parent`` (it died: the worker was
+    handed to another process). Runs in a daemon thread."""
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(interval)
+
+
 def main():
     # The bridge owns the worker's lifetime: Ctrl-C in a terminal reaches the whole process
-    # group, and the worker must not die before the bridge has saved its run and closed it.
+    # group, and a batch system's SIGTERM often reaches every process of the job; the worker
+    # must not die before the bridge has finished its update, saved its run and closed it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    parent = os.environ.get("SAFE_EMBED_PARENT_PID")
+    if parent:
+        if os.getppid() != int(parent):
+            sys.stderr.write("safe-embed worker: the bridge (pid %s) is gone; exiting\n" % parent)
+            return 1
+        threading.Thread(target=watch_parent, args=(int(parent),), daemon=True).start()
     # The protocol gets the original stdout; everything printed later goes to stderr.
     out_fd = os.dup(1)
     os.dup2(2, 1)

@@ -41,6 +41,17 @@ pub enum GymError {
         seconds: f64,
         stderr: String,
     },
+    #[error(
+        "gym:{env_id}: worker {worker} had still not answered {seconds} s after the program was \
+         asked to stop, while {during}, and was killed; its stderr ended with:\n{stderr}"
+    )]
+    Interrupted {
+        env_id: String,
+        worker: usize,
+        during: String,
+        seconds: f64,
+        stderr: String,
+    },
     #[error("gym:{env_id}: worker {worker} broke the protocol while {during}: {detail}")]
     Protocol {
         env_id: String,

@@ -19,19 +19,25 @@
 //! * Failures: a worker that raises, dies or stops answering for [`GymConfig::timeout_s`] is a
 //!   [`GymError`] carrying its traceback or stderr and the env id; NaN/inf observations or
 //!   rewards are [`se_env::EnvError::NonFinite`] with the env index and step. Workers never
-//!   outlive their [`GymVecEnv`].
+//!   outlive their [`GymVecEnv`], nor this process however it ends (`kill -9` included: see
+//!   [`spawn`]). After [`set_interrupt_flag`]'s flag goes up, a worker that does not answer
+//!   within [`INTERRUPT_GRACE`] is killed ([`GymError::Interrupted`]), so Ctrl-C or SIGTERM
+//!   during a hang ends the program promptly.
 //! * State: a Python env cannot be checkpointed; resuming a run means freshly reset envs.
 //! * [`bench_bridge`] measures the bridge against a plain Python loop over the same envs.
 
 mod bench;
 mod config;
 mod error;
+mod interrupt;
 pub mod protocol;
+pub mod spawn;
 mod vec_env;
 mod worker;
 
 pub use bench::{bench_bridge, BridgeBenchReport};
 pub use config::{python_has, GymConfig};
 pub use error::GymError;
+pub use interrupt::{set_interrupt_flag, INTERRUPT_GRACE};
 pub use vec_env::GymVecEnv;
 pub use worker::WORKER_SOURCE;

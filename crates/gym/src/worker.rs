@@ -4,7 +4,10 @@
 //! is an error after the timeout rather than a hang. Its stderr is drained by a thread into a
 //! bounded tail buffer (a chatty env can never block on a full pipe), and that tail goes into
 //! every error about the worker. Dropping a [`Worker`] closes its stdin, waits briefly for it to
-//! exit, then kills it, and always reaps it: no zombie processes on any path.
+//! exit, then kills it, and always reaps it: no zombie processes on any path. Workers are
+//! started by [`crate::spawn::spawn_tied`], so they die with this process however it ends, and
+//! a wait gives up early on a hanging worker once the program is asked to stop
+//! ([`crate::interrupt`]).
 
 use std::io::{Read, Write};
 use std::os::unix::io::AsRawFd;
@@ -13,7 +16,9 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
+use crate::interrupt::{interrupt_flag, raised, INTERRUPT_GRACE};
 use crate::protocol::{self, ERROR};
+use crate::spawn::spawn_tied;
 use crate::GymError;
 
 /// The worker's Python source, compiled into the binary so the worker always speaks this
@@ -24,6 +29,16 @@ pub const WORKER_SOURCE: &str = include_str!("../../../python/safe_embed/worker.
 const STDERR_TAIL_BYTES: usize = 8 * 1024;
 /// How long a dropped worker gets to exit on its own before it is killed.
 const EXIT_GRACE: Duration = Duration::from_millis(1000);
+/// How often a wait looks at the stop flag.
+const INTERRUPT_POLL: Duration = Duration::from_millis(50);
+
+/// How a wait for the worker's output ended.
+enum Wait {
+    Readable,
+    TimedOut,
+    /// The stop flag was up and the worker still had not answered after [`INTERRUPT_GRACE`].
+    Interrupted,
+}
 
 /// The last bytes a worker wrote to stderr, and whether the stream has ended.
 #[derive(Default)]
@@ -74,7 +89,7 @@ impl Worker {
             }
             command.env("PYTHONPATH", paths.join(":"));
         }
-        let mut child = command.spawn().map_err(|source| GymError::Spawn {
+        let mut child = spawn_tied(command).map_err(|source| GymError::Spawn {
             env_id: env_id.to_string(),
             python: python.to_string(),
             source,
@@ -200,15 +215,28 @@ impl Worker {
         during: &str,
     ) -> Result<(), GymError> {
         while self.inbox.len() < want {
-            if !self.wait_readable(deadline)? {
-                self.kill_and_reap();
-                return Err(GymError::Timeout {
-                    env_id: self.env_id.clone(),
-                    worker: self.index,
-                    during: during.to_string(),
-                    seconds: timeout_s,
-                    stderr: self.stderr_tail(),
-                });
+            match self.wait_readable(deadline)? {
+                Wait::Readable => {}
+                Wait::TimedOut => {
+                    self.kill_and_reap();
+                    return Err(GymError::Timeout {
+                        env_id: self.env_id.clone(),
+                        worker: self.index,
+                        during: during.to_string(),
+                        seconds: timeout_s,
+                        stderr: self.stderr_tail(),
+                    });
+                }
+                Wait::Interrupted => {
+                    self.kill_and_reap();
+                    return Err(GymError::Interrupted {
+                        env_id: self.env_id.clone(),
+                        worker: self.index,
+                        during: during.to_string(),
+                        seconds: INTERRUPT_GRACE.as_secs_f64(),
+                        stderr: self.stderr_tail(),
+                    });
+                }
             }
             let start = self.inbox.len();
             let room = (want - start).max(64 * 1024);
@@ -238,23 +266,38 @@ impl Worker {
         Ok(())
     }
 
-    /// Blocks until stdout is readable (true) or the deadline passes (false).
-    fn wait_readable(&self, deadline: Instant) -> Result<bool, GymError> {
+    /// Blocks until stdout is readable, the deadline passes, or — once the stop flag is up —
+    /// [`INTERRUPT_GRACE`] has passed without an answer.
+    fn wait_readable(&self, deadline: Instant) -> Result<Wait, GymError> {
         let mut poll_fd = libc::pollfd {
             fd: self.stdout.as_raw_fd(),
             events: libc::POLLIN,
             revents: 0,
         };
+        let flag = interrupt_flag();
+        let mut give_up_at: Option<Instant> = None;
         loop {
             let now = Instant::now();
-            if now >= deadline {
-                return Ok(false);
+            if flag.as_deref().is_some_and(raised) {
+                let cut = *give_up_at.get_or_insert(now + INTERRUPT_GRACE);
+                if now >= cut {
+                    return Ok(Wait::Interrupted);
+                }
             }
-            let millis = (deadline - now).as_millis().clamp(1, i32::MAX as u128) as i32;
+            if now >= deadline {
+                return Ok(Wait::TimedOut);
+            }
+            // With a stop flag to watch, wake up regularly to look at it.
+            let until = match (&flag, give_up_at) {
+                (None, _) => deadline,
+                (Some(_), None) => deadline.min(now + INTERRUPT_POLL),
+                (Some(_), Some(cut)) => deadline.min(cut),
+            };
+            let millis = (until - now).as_millis().clamp(1, i32::MAX as u128) as i32;
             // SAFETY: `poll_fd` is a valid pollfd for the duration of the call, count 1.
             let ready = unsafe { libc::poll(&mut poll_fd, 1, millis) };
             if ready > 0 {
-                return Ok(true);
+                return Ok(Wait::Readable);
             }
             if ready < 0 {
                 let error = std::io::Error::last_os_error();

@@ -6,7 +6,8 @@ them, so the bridge can make them as ``gym:safe_embed.testing.envs:<Id>``.
   episode metrics.
 * ``NamedVector-v0`` — array reward with an ``objective_names`` attribute.
 * ``DictObs-v0`` — Dict observations and a Discrete action.
-* ``Misbehaving-v0`` — raises, exits, hangs, returns NaN or prints to stdout (kwarg ``mode``).
+* ``Misbehaving-v0`` — raises, exits, hangs, returns NaN or prints to stdout (kwarg ``mode``;
+  a hanging one first writes its pid to the file ``marker``, when given).
 
 All are deterministic: the observation is ``[t, seed % 1000]`` where ``t`` counts the steps of
 the episode, and episodes end after ``length`` steps (terminated) or hit ``limit`` (truncated).
@@ -100,13 +101,15 @@ class DictObs(gymnasium.Env):
 class Misbehaving(Counting):
     """``mode``: ``raise`` / ``exit`` / ``hang`` / ``nan_reward`` / ``nan_obs`` at step
     ``at`` of the first episode, only in the env reset with seed ``only_seed`` (any if None);
-    ``print`` writes to stdout on every step and otherwise behaves."""
+    ``print`` writes to stdout on every step and otherwise behaves. With ``marker``, ``hang``
+    writes the process id to that file just before it hangs (tests wait for it)."""
 
-    def __init__(self, mode="raise", at=3, only_seed=None):
+    def __init__(self, mode="raise", at=3, only_seed=None, marker=None):
         super().__init__(length=100)
         self.mode = mode
         self.at = at
         self.only_seed = only_seed
+        self.marker = marker
 
     def step(self, action):
         reward, cost, terminated, truncated = self.advance(action)
@@ -122,6 +125,10 @@ class Misbehaving(Counting):
                 sys.stderr.flush()
                 os._exit(3)
             if self.mode == "hang":
+                if self.marker is not None:
+                    with open(self.marker + ".tmp", "w") as f:
+                        f.write("%d\n" % os.getpid())
+                    os.replace(self.marker + ".tmp", self.marker)
                 time.sleep(3600)
             if self.mode == "nan_reward":
                 reward = float("nan")
