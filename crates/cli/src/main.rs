@@ -8,9 +8,9 @@ use std::sync::Arc;
 
 use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
-use se_run::config::{self, ConfigLayers};
 use se_run::evaluate::{evaluate_run, EvalRequest};
-use se_run::{train, TrainOptions, TrainOutcome};
+use se_run::layers::load_resolved;
+use se_run::{train, RunFlags, TrainOptions, TrainOutcome};
 
 #[derive(Parser)]
 #[command(
@@ -110,53 +110,11 @@ struct ExportArgs {
 
 #[derive(Args)]
 struct TrainArgs {
-    /// ppo | lppo
-    #[arg(long)]
-    algo: Option<String>,
-    /// Environment: pendulum, a toy, drive:<scenario>, gym:<id>
-    #[arg(long)]
-    env: Option<String>,
-    /// Total environment steps.
-    #[arg(long, allow_hyphen_values = true)]
-    steps: Option<String>,
-    #[arg(long)]
-    seed: Option<u64>,
-    /// TOML config file.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override one config key: --set ppo.learning_rate=1e-3 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
-    /// Scalarise the env: --weights safety=5.7,task=1
-    #[arg(long)]
-    weights: Option<String>,
-    /// Rename a Python env's objectives: --objectives safety,task
-    #[arg(long, value_delimiter = ',')]
-    objectives: Vec<String>,
-    /// Python interpreter for gym: envs (default $SAFE_EMBED_PYTHON, else python3).
-    #[arg(long)]
-    python: Option<String>,
-    /// Python worker processes for gym: envs (0 = one per core).
-    #[arg(long)]
-    workers: Option<usize>,
-    /// Envs one Python worker hosts (when there are enough workers; MetaDrive needs 1).
-    #[arg(long)]
-    envs_per_worker: Option<usize>,
-    /// Where a gym: env's objectives come from: auto, array, cost, info:key1,key2
-    #[arg(long)]
-    objectives_from: Option<String>,
-    /// Take the weights from an exported reward.json (instead of --weights).
-    #[arg(long)]
-    weights_from: Option<PathBuf>,
-    /// Root directory for the run (default runs/).
-    #[arg(long)]
-    out: Option<PathBuf>,
+    #[command(flatten)]
+    flags: RunFlags,
     /// Continue the run in this directory from its latest checkpoint.
     #[arg(long)]
     resume: Option<PathBuf>,
-    /// Threads for envs and matrix products (0 = all cores).
-    #[arg(long)]
-    threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -253,82 +211,18 @@ fn set_threads(threads: usize) {
 fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
     let cfg = match &args.resume {
         Some(dir) => {
-            if args.config.is_some()
-                || !args.sets.is_empty()
-                || args.env.is_some()
-                || args.algo.is_some()
-            {
-                bail!("--resume continues a run with its saved config.toml; drop --config/--set/--env/--algo");
+            let refused = args.flags.config_changing();
+            if !refused.is_empty() {
+                bail!(
+                    "--resume continues a run with its saved config.toml; drop {}",
+                    refused.join(", ")
+                );
             }
-            config::load_resolved(&dir.join("config.toml"))?
+            load_resolved(&dir.join("config.toml"))?
         }
-        None => {
-            let mut flags = Vec::new();
-            let s = |v: &str| toml::Value::String(v.to_string());
-            if let Some(a) = &args.algo {
-                flags.push(("algo".to_string(), s(a)));
-            }
-            if let Some(e) = &args.env {
-                flags.push(("env".to_string(), s(e)));
-            }
-            if let Some(steps) = &args.steps {
-                let n: u64 = steps.trim().parse().map_err(|_| {
-                    anyhow::anyhow!(
-                        "--steps {steps}: expected a positive whole number of env steps"
-                    )
-                })?;
-                flags.push((
-                    "steps".to_string(),
-                    toml::Value::Integer(n.min(i64::MAX as u64) as i64),
-                ));
-            }
-            if let Some(seed) = args.seed {
-                flags.push(("seed".to_string(), toml::Value::Integer(seed as i64)));
-            }
-            if let Some(w) = &args.weights {
-                flags.push(("weights".to_string(), s(w)));
-            }
-            if let Some(path) = &args.weights_from {
-                flags.push(("weights".to_string(), s(&weights_from_file(path)?)));
-            }
-            if !args.objectives.is_empty() {
-                flags.push((
-                    "objectives".to_string(),
-                    toml::Value::Array(args.objectives.iter().map(|o| s(o)).collect()),
-                ));
-            }
-            if let Some(p) = &args.python {
-                flags.push(("env_config.python".to_string(), s(p)));
-            }
-            if let Some(w) = args.workers {
-                flags.push((
-                    "env_config.workers".to_string(),
-                    toml::Value::Integer(w as i64),
-                ));
-            }
-            if let Some(n) = args.envs_per_worker {
-                flags.push((
-                    "env_config.envs_per_worker".to_string(),
-                    toml::Value::Integer(n as i64),
-                ));
-            }
-            if let Some(from) = &args.objectives_from {
-                flags.push(("env_config.objectives_from".to_string(), s(from)));
-            }
-            if let Some(out) = &args.out {
-                flags.push(("run.out".to_string(), s(&out.to_string_lossy())));
-            }
-            if let Some(t) = args.threads {
-                flags.push(("threads".to_string(), toml::Value::Integer(t as i64)));
-            }
-            config::resolve(&ConfigLayers {
-                file: args.config.as_deref(),
-                sets: &args.sets,
-                flags,
-            })?
-        }
+        None => args.flags.resolve()?,
     };
-    set_threads(args.threads.unwrap_or(cfg.threads));
+    set_threads(args.flags.threads.unwrap_or(cfg.threads));
     let interrupt = ctrl_c_flag()?;
     let opts = TrainOptions {
         resume: args.resume.clone(),
@@ -362,28 +256,6 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
-}
-
-/// `safety=5.7,task=1` from a `reward.json` written by `safe-embed export`.
-fn weights_from_file(path: &std::path::Path) -> Result<String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
-    let json: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: not JSON: {e}", path.display()))?;
-    let Some(weights) = json.get("weights").and_then(|w| w.as_object()) else {
-        bail!(
-            "{}: no \"weights\" object (expected a reward.json from `safe-embed export`)",
-            path.display()
-        );
-    };
-    let mut pairs = Vec::new();
-    for (name, w) in weights {
-        let Some(w) = w.as_f64() else {
-            bail!("{}: weight of `{name}` is not a number", path.display());
-        };
-        pairs.push(format!("{name}={w}"));
-    }
-    Ok(pairs.join(","))
 }
 
 fn print_eval(eval: &se_lexrl::eval::EvalSummary) {
@@ -568,23 +440,15 @@ fn ctrl_c_flag() -> Result<Arc<AtomicBool>> {
 }
 
 fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
-    use se_embed::experiment::ExperimentConfig;
+    use se_embed::experiment::{ExperimentConfig, Overrides};
     use se_embed::stage::{Interrupted, StageContext};
     set_threads(0);
-    let (mut cfg, mut text) = ExperimentConfig::load(&args.config)?;
-    if !args.seeds.is_empty() {
-        cfg.seeds = args.seeds.clone();
-        text.push_str(&format!("\n# --seeds {:?}\n", cfg.seeds));
-    }
-    if let Some(e) = args.episodes {
-        cfg.eval.episodes = e;
-        text.push_str(&format!("# --episodes {e}\n"));
-    }
-    if args.deterministic {
-        cfg.eval.deterministic = true;
-        text.push_str("# --deterministic\n");
-    }
-    cfg.validate()?;
+    let overrides = Overrides {
+        seeds: args.seeds.clone(),
+        episodes: args.episodes,
+        deterministic: args.deterministic,
+    };
+    let (cfg, text) = ExperimentConfig::load_with(&args.config, &overrides)?;
     let command = match which {
         Experiment::Embed(_) => "embed",
         Experiment::Approx(_) => "approx",
@@ -600,15 +464,7 @@ fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
     } else {
         let planned = match which {
             Experiment::Embed(_) => se_embed::pipeline::planned_steps(&cfg)?,
-            Experiment::Approx(_) => {
-                let per =
-                    cfg.ppo_run(&cfg.source, cfg.seeds[0], "")?.steps * cfg.ae_seeds().len() as u64;
-                cfg.seeds
-                    .iter()
-                    .map(|&s| cfg.lppo_run(s).map(|c| c.steps))
-                    .sum::<Result<u64>>()?
-                    + per * cfg.ae.probes as u64
-            }
+            Experiment::Approx(_) => se_embed::approx::planned_steps(&cfg)?,
         };
         let bar = multi.add(indicatif::ProgressBar::new(planned));
         bar.set_style(

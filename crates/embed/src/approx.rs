@@ -40,6 +40,18 @@ pub fn se_weight(se_dir: &Path) -> Result<f64> {
         .context("the report has no embedding weight")
 }
 
+/// Total env steps the search will train for (for the overall progress bar).
+pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
+    let probe = cfg.ppo_run(&cfg.source, cfg.seeds[0], &se_run::Weights::default())?;
+    let per_probe = probe.steps * cfg.ae_seeds().len() as u64;
+    let reference = cfg
+        .seeds
+        .iter()
+        .map(|&s| cfg.lppo_run(s).map(|c| c.steps))
+        .sum::<Result<u64>>()?;
+    Ok(reference + per_probe * cfg.ae.probes as u64)
+}
+
 /// Runs AE in `dir` and writes its report.
 pub fn run_approx(
     cfg: &ExperimentConfig,

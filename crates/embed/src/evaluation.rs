@@ -150,7 +150,8 @@ pub fn scripted_driver(
     let Some(scenario) = env.strip_prefix("drive:") else {
         return Ok(None);
     };
-    let drive_cfg = se_run::registry::drive_config(cfg)?;
+    let drive_cfg: se_drive::DriveConfig =
+        se_run::families::read_env_config(&cfg.env_config, "drive")?;
     let scenario = Arc::new(se_drive::Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);
     let names = se_drive::DriveEnv::new(scenario.clone(), &drive_cfg)
         .spec()

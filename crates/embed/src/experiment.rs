@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
-use se_run::config::{merge_tables, resolve_table};
-use se_run::RunConfig;
+use se_run::layers::{merge_tables, resolve_table};
+use se_run::{RunConfig, Weights};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
@@ -115,7 +115,40 @@ pub fn builtin(name: &str) -> Option<&'static str> {
     }
 }
 
+/// Command-line overrides of an experiment config (`--seeds`, `--episodes`, `--deterministic`).
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    /// Replace the config's seeds (empty = keep them).
+    pub seeds: Vec<u64>,
+    pub episodes: Option<usize>,
+    /// Evaluate mean actions (false = keep the config's choice).
+    pub deterministic: bool,
+}
+
 impl ExperimentConfig {
+    /// [`load`](Self::load) with `overrides` applied; each override is appended to the text as a
+    /// comment, so the experiment directory's `experiment.toml` records it.
+    pub fn load_with(
+        name_or_path: &str,
+        overrides: &Overrides,
+    ) -> Result<(ExperimentConfig, String)> {
+        let (mut cfg, mut text) = Self::load(name_or_path)?;
+        if !overrides.seeds.is_empty() {
+            cfg.seeds = overrides.seeds.clone();
+            text.push_str(&format!("\n# --seeds {:?}\n", cfg.seeds));
+        }
+        if let Some(e) = overrides.episodes {
+            cfg.eval.episodes = e;
+            text.push_str(&format!("# --episodes {e}\n"));
+        }
+        if overrides.deterministic {
+            cfg.eval.deterministic = true;
+            text.push_str("# --deterministic\n");
+        }
+        cfg.validate()?;
+        Ok((cfg, text))
+    }
+
     /// A preset name (`quick`, `paper`, `three`) or a TOML file. Returns the config and its text.
     pub fn load(name_or_path: &str) -> Result<(ExperimentConfig, String)> {
         let path = Path::new(name_or_path);
@@ -191,8 +224,8 @@ impl ExperimentConfig {
         self.run(&self.lppo, "lppo", &self.source, seed, None)
     }
 
-    /// A PPO stage's run config on `env` with `weights` (`safety=5.7,task=1`).
-    pub fn ppo_run(&self, env: &str, seed: u64, weights: &str) -> Result<RunConfig> {
+    /// A PPO stage's run config on `env` scalarised with `weights` (none: unscalarised).
+    pub fn ppo_run(&self, env: &str, seed: u64, weights: &Weights) -> Result<RunConfig> {
         self.run(&self.ppo, "ppo", env, seed, Some(weights))
     }
 
@@ -202,7 +235,7 @@ impl ExperimentConfig {
         algo: &str,
         env: &str,
         seed: u64,
-        weights: Option<&str>,
+        weights: Option<&Weights>,
     ) -> Result<RunConfig> {
         let mut t = Table::new();
         t.insert("algo".into(), Value::String(algo.into()));
@@ -223,7 +256,7 @@ impl ExperimentConfig {
         t.insert("seed".into(), Value::Integer(seed as i64));
         t.insert(
             "weights".into(),
-            Value::String(weights.unwrap_or("").into()),
+            Value::String(weights.map_or("", Weights::as_text).into()),
         );
         resolve_table(t, &format!("experiment `{}`, [{algo}] stage", self.name))
     }

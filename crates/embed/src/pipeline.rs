@@ -18,6 +18,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context, Result};
 use se_run::evaluate::{evaluate_run, EvalRequest};
+use se_run::Weights;
 
 use crate::evaluation::{equivalent, policy_report, scripted_driver, seed_eval};
 use crate::experiment::ExperimentConfig;
@@ -26,15 +27,6 @@ use crate::model::{
     StageCost, WeightsReport,
 };
 use crate::stage::{for_each_seed, run_stage, StageContext, StageRun};
-
-/// A weights map as the `--weights` syntax, in the env's objective order.
-pub fn weights_arg(weights: &BTreeMap<String, f64>, objectives: &[String]) -> String {
-    objectives
-        .iter()
-        .map(|o| format!("{o}={}", weights.get(o).copied().unwrap_or(0.0)))
-        .collect::<Vec<_>>()
-        .join(",")
-}
 
 /// Stage dir for `stage` and `seed`.
 pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
@@ -167,9 +159,9 @@ pub fn scalarised_stage(
         seeds,
         purpose,
     } = *spec;
-    let arg = weights_arg(weights, objectives);
+    let weights_in_order = Weights::from_map(weights, objectives);
     let runs = for_each_seed(seeds, cfg.jobs(), ctx, |k, seed| {
-        let run_cfg = cfg.ppo_run(env, seed, &arg)?;
+        let run_cfg = cfg.ppo_run(env, seed, &weights_in_order)?;
         let label = format!("[{stage} {}/{}] {env} seed {seed}", k + 1, seeds.len());
         run_stage(&stage_dir(dir, stage, seed), &run_cfg, &label, ctx)
     })?;
@@ -209,7 +201,7 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
     let mut total = 0;
     for &seed in &cfg.seeds {
         total += cfg.lppo_run(seed)?.steps;
-        let ppo = cfg.ppo_run(&cfg.source, seed, "")?.steps;
+        let ppo = cfg.ppo_run(&cfg.source, seed, &Weights::default())?.steps;
         total += ppo * if cfg.generalisation.is_some() { 2 } else { 1 };
     }
     Ok(total)
@@ -321,7 +313,7 @@ pub fn run_embed(
         .chain(cfg.generalisation.clone())
         .collect();
     for env in &envs {
-        let run_cfg = cfg.ppo_run(env, seed0, "")?;
+        let run_cfg = cfg.ppo_run(env, seed0, &Weights::default())?;
         if let Some((report, traj)) = scripted_driver(env, &run_cfg, &cfg.seeds)? {
             let rel = format!(
                 "trajectories/scripted-{}.jsonl",

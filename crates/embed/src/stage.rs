@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
-use se_run::config::{config_hash, load_resolved};
+use se_run::config::config_hash;
+use se_run::layers::load_resolved;
 use se_run::train::{reevaluate, same_training};
 use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
 use se_runlog::move_aside;

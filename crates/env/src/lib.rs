@@ -19,14 +19,12 @@ mod space;
 mod spec;
 pub mod state;
 mod vector;
-mod weights;
 
 pub use episode::Episode;
 pub use scalarise::Scalarised;
 pub use space::Space;
 pub use spec::EnvSpec;
 pub use vector::{seed_for_env, NativeVecEnv, VecEnv};
-pub use weights::{parse_weights, WeightsError};
 
 /// How a step ended, in Gymnasium's sense.
 ///

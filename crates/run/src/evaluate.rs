@@ -8,7 +8,8 @@ use se_lexrl::checkpoint::{latest_checkpoint, load_policy};
 use se_lexrl::eval::{evaluate, EvalOutcome, EvalSummary};
 use se_lexrl::Policy;
 
-use crate::config::{load_resolved, RunConfig};
+use crate::config::RunConfig;
+use crate::layers::load_resolved;
 use crate::registry::make_eval_vec_env;
 
 /// What to evaluate and how.

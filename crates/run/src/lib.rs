@@ -1,13 +1,29 @@
 //! One training run, start to finish, as the `safe-embed` commands and the embedding pipeline
-//! use it: [`config`] resolves the run's TOML from its layers, [`registry`] turns env names into
-//! vector envs, [`train`] drives a run (logs, checkpoints, Ctrl-C, summary), [`evaluate`]
-//! evaluates a saved policy, [`validation`] chooses the policy a run reports.
+//! use it. The modules depend on each other one way, in this order:
+//!
+//! * [`weights`] — reward weights (`safety=5.7,task=1`), parsed once;
+//! * [`hints`] — "did you mean …?" for unknown keys and env names;
+//! * [`config`] — the run config's sections as types, and the checks on their values;
+//! * [`families`] — the env families (toys, `drive:`, `gym:`): one entry each;
+//! * [`layers`] — defaults → the env's preset → file → `--set` → flags, resolved into a config;
+//! * [`flags`] — the command-line flags of a run, each defined once;
+//! * [`registry`] — env names → vector envs (raw, evaluation, training);
+//! * [`validation`] — choosing the policy a run reports from candidates saved during training;
+//! * [`train`] — a run: logs, checkpoints, Ctrl-C, the final evaluation, the summary;
+//! * [`evaluate`] — evaluating a saved policy on its own env or a compatible one.
 
 pub mod config;
 pub mod evaluate;
+pub mod families;
+pub mod flags;
+pub mod hints;
+pub mod layers;
 pub mod registry;
 pub mod train;
 pub mod validation;
+pub mod weights;
 
 pub use config::{Algo, RunConfig};
+pub use flags::RunFlags;
 pub use train::{train, Summary, TrainOptions, TrainOutcome};
+pub use weights::Weights;

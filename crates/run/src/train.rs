@@ -283,7 +283,7 @@ fn summarise(
         threshold_estimates: trainer
             .threshold_estimates()
             .map(|w| w.into_iter().map(|(j, v)| (names[j].clone(), v)).collect()),
-        trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.clone()),
+        trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.to_string()),
         updates: trainer.updates(),
         config_hash: config_hash(cfg),
         selected,

@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use se_env::{parse_weights, VecEnv};
+use se_env::VecEnv;
 use se_lexrl::checkpoint::{load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{Policy, Trainer};
@@ -30,62 +30,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Algo, RunConfig};
 use crate::registry::make_eval_vec_env;
-
-/// The `[validation]` config section.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ValidationConfig {
-    /// Updates between validation evaluations; 0 = off (the run reports its last policy).
-    pub every: u64,
-    /// Fraction of training before the first validation (e.g. the end of a weight warm-up,
-    /// before which the policy learns a different reward).
-    pub start: f64,
-    /// Episodes per validation.
-    pub episodes: usize,
-    /// Evaluate the mean action instead of sampling.
-    pub deterministic: bool,
-    /// Validation envs are seeded with `seed + seed_offset` (away from training seeds and from
-    /// the final evaluation's `eval.seed_offset`).
-    pub seed_offset: u64,
-    /// Parallel validation envs.
-    pub num_envs: usize,
-}
-
-impl Default for ValidationConfig {
-    fn default() -> Self {
-        ValidationConfig {
-            every: 0,
-            start: 0.0,
-            episodes: 50,
-            deterministic: false,
-            seed_offset: 2_000_000,
-            num_envs: 10,
-        }
-    }
-}
-
-impl ValidationConfig {
-    pub fn is_off(&self) -> bool {
-        self.every == 0
-    }
-
-    /// Checks the values the types cannot.
-    pub fn validate(&self) -> Result<()> {
-        if self.is_off() {
-            return Ok(());
-        }
-        if !(0.0..=1.0).contains(&self.start) {
-            bail!(
-                "config: validation.start = {} must be a fraction of training in [0, 1]",
-                self.start
-            );
-        }
-        if self.episodes == 0 || self.num_envs == 0 {
-            bail!("config: validation.episodes and validation.num_envs must be at least 1");
-        }
-        Ok(())
-    }
-}
 
 /// `validation/update-<n>/returns.json`: what one candidate did.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -207,8 +151,11 @@ pub fn scoring_weights(
     trainer: &Trainer,
     objectives: &[String],
 ) -> Result<Vec<f64>> {
-    if !cfg.weights.trim().is_empty() {
-        let w = parse_weights(&cfg.weights, objectives).map_err(|e| anyhow!("{e}"))?;
+    if !cfg.weights.is_empty() {
+        let w = cfg
+            .weights
+            .for_objectives(objectives)
+            .map_err(|e| anyhow!("{e}"))?;
         return Ok(w.into_iter().map(f64::from).collect());
     }
     if cfg.algo == Algo::Lppo {

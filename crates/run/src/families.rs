@@ -1,0 +1,233 @@
+//! The env families: every kind of environment a run can name, one entry each.
+//!
+//! An env name belongs to exactly one family: the native toys by name (`pendulum`,
+//! `lex-grid`, …), the driving simulator as `drive:<scenario>`, the Python bridge as
+//! `gym:<id>`. A family's entry says everything the rest of the workspace needs to know about
+//! it: which names it makes, how it builds `num_envs` copies from the run's `[env_config]`
+//! section, which of those settings are training aids left out when a policy is evaluated,
+//! and the tuned hyperparameters (a preset) it ships for some of its envs.
+//!
+//! **Adding a family** (the next simulator) is one more [`EnvFamily`] in [`FAMILIES`]: nothing
+//! else in the workspace matches on env-name prefixes.
+
+use std::sync::Arc;
+
+use anyhow::{anyhow, Result};
+use se_drive::{DriveConfig, DriveEnv, Scenario};
+use se_env::{Env, NativeVecEnv, VecEnv};
+use se_gym::{GymConfig, GymVecEnv};
+use serde::de::DeserializeOwned;
+use toml::Table;
+
+/// What a family is asked to build.
+pub struct EnvRequest<'a> {
+    /// The full env name (`drive:turns`).
+    pub name: &'a str,
+    pub num_envs: usize,
+    /// The run's `[env_config]`, for this family to read.
+    pub env_config: &'a Table,
+    /// New objective names (families with `renames_objectives` only); empty = the env's own.
+    pub objectives: &'a [String],
+    /// Step native envs on the rayon pool.
+    pub parallel: bool,
+}
+
+/// One kind of environment.
+pub struct EnvFamily {
+    /// The family's name in messages (`drive`).
+    pub name: &'static str,
+    /// How its env names are written, for help texts (`drive:<scenario>`).
+    pub pattern: &'static str,
+    /// Is `env` one of this family's names?
+    pub claims: fn(env: &str) -> bool,
+    /// Its concrete env names, for listings and suggestions (may be empty).
+    pub names: fn() -> Vec<String>,
+    /// `num_envs` copies of the env, configured by `[env_config]`.
+    pub make: fn(&EnvRequest<'_>) -> Result<Box<dyn VecEnv>>,
+    /// Checks `[env_config]` as this family reads it, without building anything.
+    pub check_env_config: fn(&Table) -> Result<()>,
+    /// `[env_config]` keys that only help training (removed for evaluation envs).
+    pub training_only: &'static [&'static str],
+    /// Tuned hyperparameters for `env` (a run-config fragment in TOML), applied between the
+    /// defaults and the user's layers; its `[env_config]` is what this family's envs start from.
+    pub preset: fn(env: &str) -> Option<&'static str>,
+    /// Whether a run may rename this family's objectives (`objectives = […]`).
+    pub renames_objectives: bool,
+}
+
+/// Every family, in the order names are matched.
+pub static FAMILIES: &[EnvFamily] = &[
+    EnvFamily {
+        name: "toys",
+        pattern: "a toy name",
+        claims: |env| se_toys::names().contains(&env),
+        names: || se_toys::names().iter().map(|s| s.to_string()).collect(),
+        make: make_toy,
+        check_env_config: |t| {
+            if let Some(key) = t.keys().next() {
+                return Err(anyhow!(
+                    "env_config (toys): unknown field `{key}`; the toys take no settings"
+                ));
+            }
+            Ok(())
+        },
+        training_only: &[],
+        preset: |env| (env == "pendulum").then_some(PENDULUM_PRESET),
+        renames_objectives: false,
+    },
+    EnvFamily {
+        name: "drive",
+        pattern: "drive:<scenario>",
+        claims: |env| env.starts_with("drive:"),
+        names: || {
+            Scenario::builtin_names()
+                .iter()
+                .map(|s| format!("drive:{s}"))
+                .collect()
+        },
+        make: make_drive,
+        check_env_config: |t| read_env_config::<DriveConfig>(t, "drive").map(drop),
+        training_only: &["exploring_starts"],
+        preset: |_| None,
+        renames_objectives: false,
+    },
+    EnvFamily {
+        name: "gym",
+        pattern: "gym:<gymnasium id>",
+        claims: |env| env.starts_with("gym:"),
+        names: Vec::new,
+        make: make_gym,
+        check_env_config: |t| read_env_config::<GymConfig>(t, "gym").map(drop),
+        training_only: &[],
+        preset: |env| match env {
+            "gym:Pendulum-v1" => Some(PENDULUM_PRESET),
+            // MetaDrive allows one simulator per process: one env per worker, as many envs as
+            // a 2-core machine has cores (raise ppo.num_envs together with --workers).
+            _ if env.starts_with("gym:safe_embed.metadrive:") => Some(
+                "[ppo]\nnum_envs = 2\nn_steps = 1024\n[eval]\nnum_envs = 2\n\
+                 [env_config]\nenvs_per_worker = 1\n",
+            ),
+            _ => None,
+        },
+        renames_objectives: true,
+    },
+];
+
+/// RL-Zoo's PPO Pendulum-v1 settings (γ 0.9, lr 1e-3, 4 × 1024 steps, 10 epochs), with a larger
+/// minibatch and a smaller initial action noise instead of gSDE.
+const PENDULUM_PRESET: &str = "[ppo]\nnum_envs = 4\nn_steps = 1024\ngamma = 0.9\ngae_lambda = 0.95\n\
+    learning_rate = 1e-3\nminibatch_size = 256\nepochs = 10\nent_coef = 0.0\nparallel_envs = false\n";
+
+/// The family `env` belongs to.
+pub fn family_of(env: &str) -> Result<&'static EnvFamily> {
+    FAMILIES
+        .iter()
+        .find(|f| (f.claims)(env))
+        .ok_or_else(|| unknown_env(env))
+}
+
+/// Every env name a run accepts, for help texts and suggestions.
+pub fn known_env_names() -> Vec<String> {
+    FAMILIES
+        .iter()
+        .flat_map(|f| {
+            let names = (f.names)();
+            if names.is_empty() {
+                vec![f.pattern.to_string()]
+            } else {
+                names
+            }
+        })
+        .collect()
+}
+
+/// The preset `env` ships, if any (unknown envs have none).
+pub fn preset(env: &str) -> Option<&'static str> {
+    family_of(env).ok().and_then(|f| (f.preset)(env))
+}
+
+/// `[env_config]` read as the settings type `T` of `family`.
+pub fn read_env_config<T: DeserializeOwned>(env_config: &Table, family: &str) -> Result<T> {
+    toml::Value::Table(env_config.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow!("env_config ({family}): {}", e.message().trim()))
+}
+
+fn native(envs: Vec<Box<dyn Env>>, parallel: bool) -> Box<dyn VecEnv> {
+    Box::new(NativeVecEnv::new(envs, parallel))
+}
+
+fn make_toy(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
+    let envs = (0..req.num_envs)
+        .map(|_| se_toys::make(req.name).ok_or_else(|| unknown_env(req.name)))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(native(envs, req.parallel))
+}
+
+fn make_drive(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
+    let drive_cfg: DriveConfig = read_env_config(req.env_config, "drive")?;
+    let scenario = req.name.strip_prefix("drive:").unwrap_or(req.name);
+    let scenario = Arc::new(Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);
+    let envs = (0..req.num_envs)
+        .map(|_| Box::new(DriveEnv::new(scenario.clone(), &drive_cfg)) as Box<dyn Env>)
+        .collect();
+    Ok(native(envs, req.parallel))
+}
+
+fn make_gym(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
+    let mut gym_cfg: GymConfig = read_env_config(req.env_config, "gym")?;
+    if !req.objectives.is_empty() {
+        gym_cfg.objective_names = Some(req.objectives.to_vec());
+    }
+    let id = req.name.strip_prefix("gym:").unwrap_or(req.name);
+    Ok(Box::new(
+        GymVecEnv::new(id, req.num_envs, &gym_cfg).map_err(|e| anyhow!("{e}"))?,
+    ))
+}
+
+fn unknown_env(name: &str) -> anyhow::Error {
+    let names = se_toys::names();
+    let patterns: Vec<&str> = FAMILIES.iter().skip(1).map(|f| f.pattern).collect();
+    anyhow!(
+        "unknown env `{name}`{}; known: {}, {}",
+        crate::hints::did_you_mean(name, names),
+        names.join(", "),
+        patterns.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_name_has_exactly_one_family() {
+        for name in ["pendulum", "lex-grid", "drive:turns", "gym:Pendulum-v1"] {
+            let n = FAMILIES.iter().filter(|f| (f.claims)(name)).count();
+            assert_eq!(n, 1, "{name}");
+        }
+        assert_eq!(family_of("drive:turns").unwrap().name, "drive");
+        let err = family_of("pendulm").err().unwrap().to_string();
+        assert!(err.contains("did you mean `pendulum`"), "{err}");
+        assert!(err.contains("drive:<scenario>"), "{err}");
+    }
+
+    #[test]
+    fn presets_parse_and_name_only_known_sections() {
+        for env in [
+            "pendulum",
+            "gym:Pendulum-v1",
+            "gym:safe_embed.metadrive:Turns-v0",
+        ] {
+            let text = preset(env).unwrap_or_else(|| panic!("{env} ships a preset"));
+            let t: Table = toml::from_str(text).unwrap();
+            for key in t.keys() {
+                assert!(
+                    ["ppo", "eval", "env_config"].contains(&key.as_str()),
+                    "{key}"
+                );
+            }
+        }
+        assert!(preset("drive:turns").is_none());
+    }
+}

@@ -1,0 +1,313 @@
+//! Resolving a run's config from its layers, and reading a run directory's `config.toml`.
+//!
+//! Resolution order (later wins): built-in defaults → the env's tuned preset (its family
+//! ships it, see [`crate::families`]) → the config file → each `--set key=value` → the
+//! command-line flags ([`crate::flags`]). The fully resolved document is what the run
+//! directory's `config.toml` holds, so a run can always be repeated. Unknown keys are errors
+//! that name the key and the nearest valid one ([`crate::hints`]).
+
+use std::path::Path;
+
+use anyhow::{anyhow, Context, Result};
+use toml::{Table, Value};
+
+use crate::config::{validate, RunConfig, ValidationConfig};
+use crate::{families, hints};
+
+/// The layers a run is resolved from, above the defaults and the env's preset.
+#[derive(Default)]
+pub struct ConfigLayers<'a> {
+    pub file: Option<&'a Path>,
+    pub sets: &'a [String],
+    /// The command-line flags, as a TOML table ([`crate::flags::RunFlags::layer`]).
+    pub flags: Table,
+}
+
+/// Resolves the layers into a checked [`RunConfig`].
+pub fn resolve(layers: &ConfigLayers<'_>) -> Result<RunConfig> {
+    let mut user = Table::new();
+    if let Some(path) = layers.file {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config file {}", path.display()))?;
+        let table: Table = toml::from_str(&text).map_err(|e| {
+            anyhow!(
+                "{}",
+                describe_toml_error(&path.display().to_string(), &text, &e)
+            )
+        })?;
+        check_keys(&table, &format!("{}", path.display()))?;
+        merge_tables(&mut user, table);
+    }
+    for set in layers.sets {
+        let (key, value) = set.split_once('=').ok_or_else(|| {
+            anyhow!("--set {set}: expected key=value, e.g. --set ppo.learning_rate=1e-3")
+        })?;
+        let value = parse_value(value.trim());
+        let mut t = Table::new();
+        insert_path(&mut t, key.trim(), value).with_context(|| format!("--set {set}"))?;
+        check_keys(&t, &format!("--set {set}"))?;
+        merge_tables(&mut user, t);
+    }
+    merge_tables(&mut user, layers.flags.clone());
+    finish(user, "config")
+}
+
+/// Resolves a config given as one TOML table (the user's layers already merged), as
+/// [`resolve`] does after reading its layers; `origin` names it in errors.
+pub fn resolve_table(user: Table, origin: &str) -> Result<RunConfig> {
+    check_keys(&user, origin)?;
+    finish(user, origin)
+}
+
+/// Parses a saved `config.toml` (a run directory's) exactly, without presets.
+pub fn load_resolved(path: &Path) -> Result<RunConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let cfg: RunConfig = toml::from_str(&text).map_err(|e| {
+        anyhow!(
+            "{}",
+            describe_toml_error(&path.display().to_string(), &text, &e)
+        )
+    })?;
+    validate(&cfg)?;
+    Ok(cfg)
+}
+
+/// Defaults → the env's preset → `user`, deserialised and checked; `origin` names the source
+/// in errors.
+fn finish(user: Table, origin: &str) -> Result<RunConfig> {
+    // The env decides the preset, so it is read from the user's layers first.
+    let env = user
+        .get("env")
+        .and_then(Value::as_str)
+        .map(str::to_string)
+        .unwrap_or_else(|| RunConfig::default().env);
+    let mut full = default_table();
+    if let Some(preset) = families::preset(&env) {
+        merge_tables(
+            &mut full,
+            toml::from_str(preset).expect("built-in presets parse"),
+        );
+    }
+    merge_tables(&mut full, user);
+    // Deserialise from text so a type error has a position, which names the key.
+    let text = toml::to_string(&full).expect("merged config serialises");
+    let cfg: RunConfig =
+        toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
+    validate(&cfg)?;
+    Ok(cfg)
+}
+
+/// Deep merge of TOML tables: tables merge key by key, everything else is replaced.
+pub fn merge_tables(base: &mut Table, over: Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// Sets `dotted` (`ppo.gamma`) in `table`, creating sections on the way.
+pub fn insert_path(table: &mut Table, dotted: &str, value: Value) -> Result<()> {
+    let mut parts: Vec<&str> = dotted.split('.').collect();
+    let last = parts
+        .pop()
+        .filter(|k| !k.is_empty())
+        .ok_or_else(|| anyhow!("empty key"))?;
+    let mut t = table;
+    for p in parts {
+        t = match t
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Table(Table::new()))
+        {
+            Value::Table(sub) => sub,
+            _ => anyhow::bail!("`{p}` is not a section"),
+        };
+    }
+    t.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// The defaults as a TOML table: the reference every user key is checked against.
+fn default_table() -> Table {
+    let Value::Table(mut t) = Value::try_from(RunConfig::default()).expect("defaults serialise")
+    else {
+        unreachable!()
+    };
+    // Serialised only when on, but always a valid section.
+    let validation = Value::try_from(ValidationConfig::default()).expect("defaults serialise");
+    t.insert("validation".into(), validation);
+    t
+}
+
+/// Keys that are valid although their default is absent from the serialised defaults
+/// (optional values), per section.
+fn optional_keys(section: &str) -> &'static [&'static str] {
+    match section {
+        "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
+        _ => &[],
+    }
+}
+
+/// Every key of `user` is a known one; `[env_config]` is checked by the env's family.
+fn check_keys(user: &Table, origin: &str) -> Result<()> {
+    hints::check_keys(
+        user,
+        &default_table(),
+        optional_keys,
+        &["env_config"],
+        origin,
+    )
+}
+
+/// A `--set` value: TOML if it parses as a value, otherwise a plain string.
+fn parse_value(text: &str) -> Value {
+    toml::from_str::<Table>(&format!("v = {text}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(text.to_string()))
+}
+
+/// `` `section.key` = value: message `` for an error at a key/value line of `text`.
+fn key_of_error(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else { return msg };
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let section = text[..line_start]
+        .lines()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix('[').and_then(|l| l.strip_suffix(']')))
+        .map(|s| format!("{s}."))
+        .unwrap_or_default();
+    match line.split_once('=') {
+        Some((key, value)) => format!("`{section}{}` = {}: {msg}", key.trim(), value.trim()),
+        None => msg,
+    }
+}
+
+/// One line: `file line L: message`.
+fn describe_toml_error(origin: &str, text: &str, e: &toml::de::Error) -> String {
+    let line = e
+        .span()
+        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+    let msg = e.message().trim().replace('\n', " ");
+    match line {
+        Some(l) => format!("{origin} line {l}: {msg}"),
+        None => format!("{origin}: {msg}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{config_hash, to_toml};
+
+    fn resolve_sets(sets: &[&str]) -> Result<RunConfig> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        resolve(&ConfigLayers {
+            sets: &sets,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn layers_apply_in_order_and_presets_sit_under_the_user() {
+        let cfg = resolve_sets(&[]).unwrap();
+        assert_eq!(cfg.env, "pendulum");
+        assert_eq!(cfg.ppo.gamma, 0.9, "pendulum's preset");
+        let cfg = resolve_sets(&["ppo.gamma=0.95", "seed=3"]).unwrap();
+        assert_eq!((cfg.ppo.gamma, cfg.seed), (0.95, 3));
+        let cfg = resolve_sets(&["env=\"target1d\""]).unwrap();
+        assert_eq!(cfg.ppo.gamma, 0.99, "no preset for this env");
+    }
+
+    #[test]
+    fn unknown_keys_name_the_nearest_valid_one() {
+        let err = resolve_sets(&["ppo.learning_rat=1e-3"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown key `ppo.learning_rat`"), "{err}");
+        assert!(err.contains("did you mean `ppo.learning_rate`"), "{err}");
+        let err = resolve_sets(&["stpes=10"]).unwrap_err().to_string();
+        assert!(err.contains("`steps`"), "{err}");
+    }
+
+    #[test]
+    fn wrong_types_and_values_are_errors() {
+        let err = resolve_sets(&["ppo.gamma=\"high\""])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("gamma") || err.contains("invalid type"),
+            "{err}"
+        );
+        assert!(resolve_sets(&["steps=0"]).is_err());
+        assert!(resolve_sets(&["steps=-5"]).is_err());
+        assert!(resolve_sets(&["ppo.gamma=1.5"]).is_err());
+        let err = resolve_sets(&["validation.every=5", "validation.start=1.5"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("validation.start = 1.5"), "{err}");
+        let err = resolve_sets(&["validation.every=5", "validation.episodes=0"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("validation.episodes"), "{err}");
+    }
+
+    #[test]
+    fn validation_is_a_section_that_stays_out_of_config_toml_while_off() {
+        let off = resolve_sets(&[]).unwrap();
+        assert!(!to_toml(&off).contains("[validation]"));
+        let err = resolve_sets(&["validation.evry=5"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("did you mean `validation.every`"), "{err}");
+        let on = resolve_sets(&["validation.every=5"]).unwrap();
+        assert_eq!(on.validation.every, 5);
+        assert!(to_toml(&on).contains("[validation]"));
+        assert_ne!(config_hash(&on), config_hash(&off));
+        let back: RunConfig = toml::from_str(&to_toml(&on)).unwrap();
+        assert_eq!(back, on);
+    }
+
+    #[test]
+    fn file_errors_carry_the_line() {
+        let dir = std::env::temp_dir().join(format!("se-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, "seed = 1\n[ppo]\ngama = 0.9\n").unwrap();
+        let err = resolve(&ConfigLayers {
+            file: Some(&path),
+            ..Default::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("unknown key `ppo.gama`") && err.contains("`ppo.gamma`"),
+            "{err}"
+        );
+        std::fs::write(&path, "seed = 1\nsteps = [\n").unwrap();
+        let err = resolve(&ConfigLayers {
+            file: Some(&path),
+            ..Default::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("line"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resolved_config_round_trips_through_toml() {
+        let cfg = resolve_sets(&["ppo.target_kl=0.02"]).unwrap();
+        let text = to_toml(&cfg);
+        let back: RunConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, cfg);
+        assert_eq!(config_hash(&back), config_hash(&cfg));
+    }
+}
