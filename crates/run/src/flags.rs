@@ -52,7 +52,7 @@ pub struct RunFlags {
     /// Envs one Python worker hosts (when there are enough workers; MetaDrive needs 1).
     #[arg(long)]
     pub envs_per_worker: Option<usize>,
-    /// Where a gym: env's objectives come from: auto, array, cost, info:key1,key2
+    /// Where a gym: env's objectives come from: auto, reward, vector, cost, info:key1,key2
     #[arg(long)]
     pub objectives_from: Option<String>,
     /// Root directory for the run (default runs/).
