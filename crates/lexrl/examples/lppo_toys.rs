@@ -231,7 +231,7 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     let cpu_start = thread_cpu_s();
     let mut trainer = Trainer::new(cfg, env).map_err(|e| e.to_string())?;
     while !trainer.is_done() {
-        let row = trainer.update().map_err(|e| e.to_string())?;
+        let records = trainer.update().map_err(|e| e.to_string())?;
         if args.verbose && trainer.updates() % 20 == 0 {
             let c = trainer.coefficients();
             let names = trainer.spec().objectives.clone();
@@ -245,7 +245,7 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
                     .map(|x| (x * 100.0).round() / 100.0)
                     .collect::<Vec<_>>(),
                 ret,
-                row[4 + names.len() + 1 + trainer.spec().metrics.len() + 2],
+                records.get("entropy").unwrap_or(f64::NAN),
             );
         }
     }

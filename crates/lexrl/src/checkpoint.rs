@@ -17,6 +17,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::lagrange::Multipliers;
 use crate::policy::Policy;
+use crate::rollout::HeldNoise;
+use crate::state::TrainerState;
 use crate::trainer::{TrainConfig, Trainer};
 use crate::TrainError;
 
@@ -32,8 +34,10 @@ struct SavedEpisode {
     truncated: bool,
 }
 
+/// `trainer.json`: the [`TrainerState`] besides the networks and their optimisers, and what
+/// the checkpoint is for.
 #[derive(Serialize, Deserialize)]
-struct TrainerState {
+struct TrainerJson {
     format: u32,
     env: String,
     seed: u64,
@@ -50,7 +54,37 @@ struct TrainerState {
     env_state_saved: bool,
     /// Held exploration noise (`ppo.noise_repeat > 1`).
     #[serde(default)]
-    noise: crate::trainer::HeldNoise,
+    noise: HeldNoise,
+}
+
+impl SavedEpisode {
+    fn new(e: &Episode) -> Self {
+        SavedEpisode {
+            env_index: e.env_index,
+            returns: e.returns.clone(),
+            length: e.length,
+            metrics: e
+                .metrics
+                .iter()
+                .map(|m| m.is_finite().then_some(*m))
+                .collect(),
+            truncated: e.truncated,
+        }
+    }
+
+    fn into_episode(self) -> Episode {
+        Episode {
+            env_index: self.env_index,
+            returns: self.returns,
+            length: self.length,
+            metrics: self
+                .metrics
+                .into_iter()
+                .map(|m| m.unwrap_or(f64::NAN))
+                .collect(),
+            truncated: self.truncated,
+        }
+    }
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
@@ -97,64 +131,42 @@ impl Trainer {
     /// Writes a checkpoint under `run_dir/checkpoints/` and points `latest` at it. Keeps the
     /// previous checkpoint and removes older ones.
     pub fn save_checkpoint(&self, run_dir: &Path) -> Result<PathBuf, TrainError> {
+        let state: &TrainerState = self.state();
         let root = run_dir.join("checkpoints");
-        let name = format!("update-{:06}", self.updates);
+        let name = format!("update-{:06}", state.updates);
         let tmp = root.join(format!("{name}.tmp"));
         let dir = root.join(&name);
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
         }
-        save_policy(&self.policy, &tmp)?;
-        let mut opt = self.opt.actor.tensors("actor.");
-        opt.extend(self.opt.log_std.tensors("log_std."));
-        for (k, a) in self.opt.critics.iter().enumerate() {
-            opt.extend(a.tensors(&format!("critic{k}.")));
-        }
+        save_policy(&state.policy, &tmp)?;
         let p = tmp.join("optimizer.safetensors");
-        save_safetensors(&p, &opt).map_err(|e| io_err(&p, e))?;
-        let env_state = self.env.save_state();
+        save_safetensors(&p, &state.optimisers.tensors()).map_err(|e| io_err(&p, e))?;
+        let env_state = self.env().save_state();
         if let Some(bytes) = &env_state {
             let p = tmp.join("env.bin");
             write_atomic(&p, bytes).map_err(|e| io_err(&p, e))?;
         }
-        let state = TrainerState {
+        let json = TrainerJson {
             format: FORMAT,
-            env: self.spec.name.clone(),
-            seed: self.cfg.seed,
-            updates: self.updates,
-            env_steps: self.env_steps,
-            episodes_total: self.window.total,
-            wall_s: self.wall_s,
-            rng_seed: self.rng.get_seed().to_vec(),
-            rng_stream: self.rng.get_stream(),
-            rng_word_pos: self.rng.get_word_pos().to_string(),
-            window: self
-                .window
-                .episodes()
-                .map(|e| SavedEpisode {
-                    env_index: e.env_index,
-                    returns: e.returns.clone(),
-                    length: e.length,
-                    metrics: e
-                        .metrics
-                        .iter()
-                        .map(|m| m.is_finite().then_some(*m))
-                        .collect(),
-                    truncated: e.truncated,
-                })
-                .collect(),
-            multipliers: self.lex.as_ref().map(|l| l.multipliers.clone()),
-            coefficient_history: self
-                .lex
-                .as_ref()
-                .map(|l| l.history.clone())
-                .unwrap_or_default(),
+            env: self.spec().name.clone(),
+            seed: self.config().seed,
+            updates: state.updates,
+            env_steps: state.env_steps,
+            episodes_total: state.window.total,
+            wall_s: state.wall_s,
+            rng_seed: state.rng.get_seed().to_vec(),
+            rng_stream: state.rng.get_stream(),
+            rng_word_pos: state.rng.get_word_pos().to_string(),
+            window: state.window.episodes().map(SavedEpisode::new).collect(),
+            multipliers: state.multipliers.clone(),
+            coefficient_history: state.coefficient_history.clone(),
             env_state_saved: env_state.is_some(),
-            noise: self.noise.clone(),
+            noise: state.noise.clone(),
         };
         let p = tmp.join("trainer.json");
-        let json = serde_json::to_vec_pretty(&state).map_err(|e| io_err(&p, e))?;
-        write_atomic(&p, &json).map_err(|e| io_err(&p, e))?;
+        let text = serde_json::to_vec_pretty(&json).map_err(|e| io_err(&p, e))?;
+        write_atomic(&p, &text).map_err(|e| io_err(&p, e))?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
         }
@@ -185,91 +197,81 @@ impl Trainer {
     ) -> Result<(Trainer, bool), TrainError> {
         let p = dir.join("trainer.json");
         let text = std::fs::read(&p).map_err(|e| io_err(&p, e))?;
-        let state: TrainerState = serde_json::from_slice(&text)
+        let saved: TrainerJson = serde_json::from_slice(&text)
             .map_err(|e| io_err(&p, format!("corrupt checkpoint: {e}")))?;
-        if state.format != FORMAT {
+        if saved.format != FORMAT {
             return Err(io_err(
                 &p,
-                format!("checkpoint format {} is not {FORMAT}", state.format),
+                format!("checkpoint format {} is not {FORMAT}", saved.format),
             ));
         }
-        if state.env != env.spec().name {
+        if saved.env != env.spec().name {
             return Err(io_err(
                 &p,
                 format!(
                     "checkpoint is for env `{}`, not `{}`",
-                    state.env,
+                    saved.env,
                     env.spec().name
                 ),
             ));
         }
         let mut t = Trainer::new(cfg, env)?;
-        t.policy = load_policy(dir)?;
-        if t.policy.obs_dim() != t.spec.obs_dim()
-            || t.policy.objectives() != t.spec.num_objectives()
+        let policy = load_policy(dir)?;
+        if policy.obs_dim() != t.spec().obs_dim()
+            || policy.objectives() != t.spec().num_objectives()
         {
             return Err(io_err(
                 dir,
                 "checkpoint policy does not fit this env's spaces",
             ));
         }
+        let seed = t.config().seed;
+        let state = t.state_mut();
+        state.policy = policy;
         let p = dir.join("optimizer.safetensors");
-        let opt = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
-        let nn = |e: se_nn::NnError| io_err(&p, e);
-        t.opt.actor.load(&opt, "actor.").map_err(nn)?;
-        t.opt.log_std.load(&opt, "log_std.").map_err(nn)?;
-        for (k, a) in t.opt.critics.iter_mut().enumerate() {
-            a.load(&opt, &format!("critic{k}.")).map_err(nn)?;
-        }
-        let seed: [u8; 32] = state
+        let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
+        state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+        let rng_seed: [u8; 32] = saved
             .rng_seed
             .as_slice()
             .try_into()
             .map_err(|_| io_err(&p, "random generator seed must be 32 bytes"))?;
-        let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(seed);
-        rng.set_stream(state.rng_stream);
-        rng.set_word_pos(state.rng_word_pos.parse().map_err(|e| io_err(&p, e))?);
-        t.rng = rng;
-        t.updates = state.updates;
-        t.env_steps = state.env_steps;
-        t.wall_s = state.wall_s;
-        for e in state.window {
-            t.window.push(Episode {
-                env_index: e.env_index,
-                returns: e.returns,
-                length: e.length,
-                metrics: e
-                    .metrics
-                    .into_iter()
-                    .map(|m| m.unwrap_or(f64::NAN))
-                    .collect(),
-                truncated: e.truncated,
-            });
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(rng_seed);
+        rng.set_stream(saved.rng_stream);
+        rng.set_word_pos(saved.rng_word_pos.parse().map_err(|e| io_err(&p, e))?);
+        state.rng = rng;
+        state.updates = saved.updates;
+        state.env_steps = saved.env_steps;
+        state.wall_s = saved.wall_s;
+        for e in saved.window {
+            state.window.push(e.into_episode());
         }
-        t.window.total = state.episodes_total;
-        if let Some(lex) = &mut t.lex {
-            lex.multipliers = state
-                .multipliers
-                .ok_or_else(|| io_err(dir, "checkpoint has no multipliers (was it a PPO run?)"))?;
-            lex.history = state.coefficient_history;
+        state.window.total = saved.episodes_total;
+        if state.multipliers.is_some() {
+            state.multipliers =
+                Some(saved.multipliers.ok_or_else(|| {
+                    io_err(dir, "checkpoint has no multipliers (was it a PPO run?)")
+                })?);
+            state.coefficient_history = saved.coefficient_history;
         }
-        if state.noise.values.len() == t.noise.values.len()
-            && state.noise.age.len() == t.noise.age.len()
+        if saved.noise.values.len() == state.noise.values.len()
+            && saved.noise.age.len() == state.noise.age.len()
         {
-            t.noise = state.noise;
+            state.noise = saved.noise;
         }
+        let updates = state.updates;
         let mut exact = false;
-        if state.env_state_saved {
+        if saved.env_state_saved {
             let p = dir.join("env.bin");
             let bytes = std::fs::read(&p).map_err(|e| io_err(&p, e))?;
-            t.env.load_state(&bytes).map_err(|e| io_err(&p, e))?;
+            t.env_mut().load_state(&bytes).map_err(|e| io_err(&p, e))?;
             exact = true;
         } else {
-            t.env
-                .reset(t.cfg.seed.wrapping_add(t.updates))
+            t.env_mut()
+                .reset(seed.wrapping_add(updates))
                 .map_err(TrainError::Env)?;
             // Fresh episodes draw fresh noise.
-            t.noise.age.iter_mut().for_each(|a| *a = 0);
+            t.state_mut().noise.age.iter_mut().for_each(|a| *a = 0);
         }
         Ok((t, exact))
     }

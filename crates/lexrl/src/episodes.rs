@@ -3,7 +3,9 @@
 
 use std::collections::VecDeque;
 
-use se_env::Episode;
+use se_env::{EnvSpec, Episode};
+
+use crate::progress::Records;
 
 /// The last `capacity` episodes and the total seen.
 #[derive(Clone, Debug)]
@@ -50,6 +52,15 @@ impl EpisodeWindow {
     /// Mean of metric `k` over the episodes where it applies (NaN when none).
     pub fn mean_metric(&self, k: usize) -> f64 {
         nan_mean(self.recent.iter().map(|e| e.metrics[k]))
+    }
+
+    /// Records the window's means: `return/<objective>`, `episode_length`, `metric/<name>`.
+    pub fn record(&self, rec: &mut Records, spec: &EnvSpec) {
+        let returns = (0..spec.num_objectives()).map(|j| self.mean_return(j));
+        rec.record_each("return", &spec.objectives, returns);
+        rec.record("episode_length", self.mean_length());
+        let metrics = (0..spec.metrics.len()).map(|k| self.mean_metric(k));
+        rec.record_each("metric", &spec.metrics, metrics);
     }
 }
 

@@ -14,12 +14,19 @@ mod config;
 pub mod episodes;
 pub mod eval;
 pub mod lagrange;
+mod lexicographic;
+mod loss;
+mod optimise;
 pub mod policy;
+pub mod progress;
+mod rollout;
+mod state;
 pub mod trainer;
 
 pub use config::{Activation, LrSchedule, PpoConfig};
 pub use lagrange::{Combine, LppoConfig, Signal};
 pub use policy::Policy;
+pub use progress::Records;
 pub use trainer::{TrainConfig, Trainer};
 
 /// Why training stopped early.

@@ -2,7 +2,7 @@
 
 use se_env::{Env, NativeVecEnv, VecEnv};
 use se_lexrl::eval::evaluate;
-use se_lexrl::{PpoConfig, TrainConfig, Trainer};
+use se_lexrl::{PpoConfig, Records, TrainConfig, Trainer};
 
 fn vec_env(name: &str, n: usize) -> Box<dyn VecEnv> {
     let envs: Vec<Box<dyn Env>> = (0..n).map(|_| se_toys::make(name).unwrap()).collect();
@@ -23,10 +23,15 @@ fn config(seed: u64, steps: u64) -> TrainConfig {
     }
 }
 
-/// Progress rows without the wall-clock columns (the last two, `time/…`).
-fn deterministic_part(rows: &[Vec<f64>]) -> Vec<Vec<u64>> {
-    rows.iter()
-        .map(|r| r[..r.len() - 2].iter().map(|v| v.to_bits()).collect())
+/// Progress records without the wall-clock ones (`time/…`), values as bits.
+fn deterministic_part(updates: &[Records]) -> Vec<Vec<(String, u64)>> {
+    updates
+        .iter()
+        .map(|r| {
+            r.deterministic()
+                .map(|(k, v)| (k.to_string(), v.to_bits()))
+                .collect()
+        })
         .collect()
 }
 

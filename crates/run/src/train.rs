@@ -130,19 +130,24 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             (Trainer::new(train_config(cfg), env)?, dir, false)
         }
     };
-    let mut log = ProgressLog::open(&run_dir, trainer.columns(), cfg.run.tensorboard, append)
-        .with_context(|| format!("cannot write logs in {}", run_dir.display()))?;
     let bar = progress_bar(cfg, &trainer, opts);
     let mut validator = Validator::new(cfg, &run_dir, &trainer)?;
-    let return_col = trainer
-        .columns()
-        .iter()
-        .position(|c| c.starts_with("return/"));
+    // Opened at the first update: its columns are that update's record keys.
+    let mut log: Option<ProgressLog> = None;
     while !trainer.is_done() {
-        let row = trainer
+        let records = trainer
             .update()
             .map_err(|e| anyhow!("{e} (run directory {})", run_dir.display()))?;
-        log.write(&row)?;
+        if log.is_none() {
+            let columns = records.keys().map(String::from).collect();
+            log = Some(
+                ProgressLog::open(&run_dir, columns, cfg.run.tensorboard, append)
+                    .with_context(|| format!("cannot write logs in {}", run_dir.display()))?,
+            );
+        }
+        if let Some(log) = &mut log {
+            log.write(&records.values().collect::<Vec<_>>())?;
+        }
         if let Some(v) = validator.as_mut() {
             v.after_update(&trainer, trainer.is_done())?;
         }
@@ -150,10 +155,9 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         if let Some(overall) = &opts.overall {
             overall.inc(trainer.steps_per_update());
         }
-        if let Some(k) = return_col {
-            if row[k].is_finite() {
-                bar.set_message(format!("return {:.1}", row[k]));
-            }
+        let first_return = records.iter().find(|(k, _)| k.starts_with("return/"));
+        if let Some((_, r)) = first_return.filter(|(_, r)| r.is_finite()) {
+            bar.set_message(format!("return {r:.1}"));
         }
         let interrupted = opts
             .interrupt
