@@ -1,12 +1,22 @@
-//! Reinforcement learning with ranked objectives: the rollout buffer, per-objective GAE, the
-//! PPO trainer and its lexicographic extension LPPO, evaluation and checkpoints.
+//! Reinforcement learning with ranked objectives: PPO and its lexicographic extension LPPO,
+//! evaluation and checkpoints. One update ([`Trainer::update`]) reads top to bottom like
+//! Stable-Baselines3's `learn()`: rollout → optimisation → multipliers → records.
 //!
+//! * [`trainer`] — the training loop and its public API (PPO is LPPO with one objective).
+//! * `rollout` — collecting a rollout from the vector env (and held exploration noise).
 //! * [`buffer`] — what a rollout holds, and GAE per objective.
-//! * [`policy`] — the actor-critic and its normalisers.
-//! * [`lagrange`] — lexicographic coefficients and multiplier updates.
-//! * [`trainer`] — the training loop (PPO is LPPO with one objective).
-//! * [`eval`] — evaluation episodes and their summary.
+//! * `optimise` — the epochs of minibatch steps: gradient clip, Adam, early stop on KL.
+//! * `loss` — the PPO loss on one minibatch and its gradients (clipped surrogate, entropy,
+//!   value error).
+//! * `lexicographic` — LPPO's bookkeeping: priority order, the evidence handed to the
+//!   multipliers, the warm-up, the network restart, the reported weights.
+//! * [`lagrange`] — lexicographic coefficients and the multiplier rules.
+//! * [`progress`] — an update's named `(key, value)` records (`progress.csv`'s columns).
+//! * `state` — `TrainerState`, what a checkpoint saves besides the envs.
 //! * [`checkpoint`] — saving and resuming.
+//! * [`policy`] — the actor-critic and its normalisers.
+//! * [`episodes`] — statistics over the most recent episodes.
+//! * [`eval`] — evaluation episodes and their summary.
 
 pub mod buffer;
 pub mod checkpoint;

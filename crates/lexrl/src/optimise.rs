@@ -10,7 +10,7 @@ use se_nn::{clip_grad_norm, Adam, NnError, TensorMap};
 
 use crate::buffer::RolloutBuffer;
 use crate::lagrange::Combine;
-use crate::loss::{mean_std, policy_loss, value_loss, Grads, Minibatch};
+use crate::loss::{mean_std, policy_loss, value_loss, Grads, Minibatch, PolicyLoss};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::progress::Records;
 use crate::{PpoConfig, TrainError};
@@ -63,7 +63,7 @@ impl Optimisers {
 }
 
 /// What one update's optimisation uses besides the networks.
-pub(crate) struct Step<'a> {
+pub(crate) struct LearnSettings<'a> {
     /// PPO settings with this point of training's entropy coefficient.
     pub cfg: &'a PpoConfig,
     pub learning_rate: f32,
@@ -116,7 +116,7 @@ pub(crate) fn learn(
     ws: &mut PolicyWorkspace,
     rng: &mut ChaCha8Rng,
     buffer: &RolloutBuffer,
-    step: &Step,
+    step: &LearnSettings,
 ) -> Result<LearnStats, TrainError> {
     let cfg = step.cfg;
     let (d, a, m) = (buffer.obs_dim, buffer.act_dim, buffer.objectives);
@@ -193,7 +193,7 @@ pub(crate) fn learn(
 
 /// What one minibatch step reports.
 struct MinibatchStats {
-    policy: crate::loss::PolicyLoss,
+    policy: PolicyLoss,
     value_loss: f64,
     grad_norm: f64,
 }
@@ -206,7 +206,7 @@ fn minibatch_step(
     ws: &mut PolicyWorkspace,
     mb: &mut Minibatch,
     grads: &mut Grads,
-    step: &Step,
+    step: &LearnSettings,
 ) -> Result<MinibatchStats, TrainError> {
     let non_finite = |what: &str| TrainError::NonFinite {
         what: what.into(),

@@ -3,13 +3,16 @@
 //! exploration noise and (LPPO) the multipliers. A checkpoint is this plus the envs' state;
 //! everything else a trainer holds is rebuilt from its [`crate::TrainConfig`].
 
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use se_env::EnvSpec;
 
 use crate::episodes::EpisodeWindow;
 use crate::lagrange::Multipliers;
 use crate::optimise::Optimisers;
 use crate::policy::Policy;
 use crate::rollout::HeldNoise;
+use crate::{PpoConfig, TrainConfig};
 
 /// What a checkpoint saves and a resume restores (besides the envs).
 pub(crate) struct TrainerState {
@@ -28,4 +31,42 @@ pub(crate) struct TrainerState {
     pub multipliers: Option<Multipliers>,
     /// LPPO's coefficients (env order) after each update, for the final average.
     pub coefficient_history: Vec<Vec<f64>>,
+}
+
+impl TrainerState {
+    /// The state at the start of a run: networks initialised from the run's seed, no
+    /// updates yet, and `multipliers` (LPPO) as given.
+    pub fn new(cfg: &TrainConfig, spec: &EnvSpec, multipliers: Option<Multipliers>) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let policy = new_policy(spec, &cfg.ppo, &mut rng);
+        TrainerState {
+            optimisers: Optimisers::for_policy(&policy),
+            noise: HeldNoise::new(cfg.ppo.num_envs, policy.action_dim()),
+            policy,
+            rng,
+            updates: 0,
+            env_steps: 0,
+            wall_s: 0.0,
+            window: EpisodeWindow::new(20),
+            multipliers,
+            coefficient_history: Vec::new(),
+        }
+    }
+
+    /// Fresh networks and optimisers, drawn from the run's generator (LPPO's restart after the
+    /// frontier rule's exploration phase); everything else is kept.
+    pub fn restart_networks(&mut self, spec: &EnvSpec, ppo: &PpoConfig) {
+        self.policy = new_policy(spec, ppo, &mut self.rng);
+        self.optimisers = Optimisers::for_policy(&self.policy);
+    }
+}
+
+fn new_policy(spec: &EnvSpec, ppo: &PpoConfig, rng: &mut ChaCha8Rng) -> Policy {
+    Policy::new(
+        spec.obs_dim(),
+        &spec.action,
+        spec.num_objectives(),
+        ppo,
+        rng,
+    )
 }

@@ -11,18 +11,16 @@
 
 use std::time::Instant;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use se_env::{EnvSpec, VecEnv};
 
 use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
-use crate::lagrange::{Combine, LppoConfig};
+use crate::lagrange::{Combine, LppoConfig, Multipliers};
 use crate::lexicographic::Lexicographic;
-use crate::optimise::{self, Optimisers, Step};
+use crate::optimise::{self, LearnSettings};
 use crate::policy::{Policy, PolicyWorkspace};
 use crate::progress::Records;
-use crate::rollout::{Collector, HeldNoise};
+use crate::rollout::Collector;
 use crate::state::TrainerState;
 use crate::{PpoConfig, TrainError};
 
@@ -72,20 +70,8 @@ impl Trainer {
             None => None,
             Some(l) => Some(Lexicographic::new(l, &spec)?),
         };
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let policy = Policy::new(spec.obs_dim(), &spec.action, m, &cfg.ppo, &mut rng);
-        let state = TrainerState {
-            optimisers: Optimisers::for_policy(&policy),
-            noise: HeldNoise::new(cfg.ppo.num_envs, policy.action_dim()),
-            policy,
-            rng,
-            updates: 0,
-            env_steps: 0,
-            wall_s: 0.0,
-            window: EpisodeWindow::new(20),
-            multipliers: lex.as_ref().map(Lexicographic::initial_multipliers),
-            coefficient_history: Vec::new(),
-        };
+        let multipliers = lex.as_ref().map(Lexicographic::initial_multipliers);
+        let state = TrainerState::new(&cfg, &spec, multipliers);
         env.reset(cfg.seed).map_err(TrainError::Env)?;
         let buffer = RolloutBuffer::new(
             cfg.ppo.num_envs,
@@ -131,7 +117,7 @@ impl Trainer {
             ent_coef: self.cfg.ppo.ent_coef_at(progress),
             ..self.cfg.ppo.clone()
         };
-        let step = Step {
+        let settings = LearnSettings {
             cfg: &ppo,
             learning_rate,
             coefs: &coefs,
@@ -147,34 +133,23 @@ impl Trainer {
             &mut self.ws,
             &mut s.rng,
             &self.collector.buffer,
-            &step,
+            &settings,
         )?;
         s.updates += 1;
         let after = s.updates as f64 / total_updates as f64;
 
         // Lexicographic bookkeeping: the multipliers move on this update's evidence; at the
-        // end of the frontier rule's exploration the networks start again.
-        let multiplier_step = match (&self.lex, &mut s.multipliers) {
-            (Some(lex), Some(multipliers)) => {
-                let evidence = lex.evidence(&stats, &s.window, &finished);
-                let moved = multipliers.update_with(&lex.cfg, &evidence, progress);
-                s.coefficient_history.push(lex.coefficients(multipliers));
-                if lex.restarts_between(progress, after) {
-                    let spec = &self.spec;
-                    s.policy = Policy::new(
-                        spec.obs_dim(),
-                        &spec.action,
-                        spec.num_objectives(),
-                        &self.cfg.ppo,
-                        &mut s.rng,
-                    );
-                    s.optimisers = Optimisers::for_policy(&s.policy);
-                    multipliers.restart(&lex.cfg);
-                }
-                Some(moved)
+        // end of the frontier rule's exploration phase the networks start again.
+        let mut multiplier_step = None;
+        if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
+            let evidence = lex.evidence(&stats, &s.window, &finished);
+            multiplier_step = Some(multipliers.update_with(&lex.cfg, &evidence, progress));
+            s.coefficient_history.push(lex.coefficients(multipliers));
+            if lex.restarts_between(progress, after) {
+                multipliers.restart(&lex.cfg);
+                s.restart_networks(&self.spec, &self.cfg.ppo);
             }
-            _ => None,
-        };
+        }
         let elapsed = start.elapsed().as_secs_f64();
         s.wall_s += elapsed;
 
@@ -244,7 +219,7 @@ impl Trainer {
     }
 
     /// The lexicographic settings with the current multipliers (`None` for PPO).
-    fn lexicographic(&self) -> Option<(&Lexicographic, &crate::lagrange::Multipliers)> {
+    fn lexicographic(&self) -> Option<(&Lexicographic, &Multipliers)> {
         Some((self.lex.as_ref()?, self.state.multipliers.as_ref()?))
     }
 

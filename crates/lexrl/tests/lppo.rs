@@ -129,3 +129,68 @@ fn weights_are_the_coefficients_normalised_by_the_lowest_priority() {
     assert_eq!(t.weights().unwrap(), vec![1.0, 3.5]);
     assert_eq!(t.weight_floor().unwrap(), vec![1.0, 2.0]);
 }
+
+/// `progress.csv`'s columns are an update's record keys: objectives in env order for returns,
+/// coefficients and surrogates; in priority order (all but the lowest) for multipliers and
+/// their signals; wall-clock last. Each named value is the one it names.
+#[test]
+fn progress_records_name_their_values_in_env_and_priority_order() {
+    let lppo = LppoConfig {
+        order: vec!["soft".into(), "hard".into(), "task".into()],
+        ..LppoConfig::default()
+    };
+    let mut t = Trainer::new(config(0, 2048, Some(lppo)), vec_env("lex3-lane")).unwrap();
+    let rec = t.update().unwrap();
+    let keys: Vec<&str> = rec.keys().collect();
+    let expected = [
+        "update",
+        "env_steps",
+        "episodes",
+        "learning_rate",
+        "return/hard",
+        "return/soft",
+        "return/task",
+        "episode_length",
+        "metric/collision_steps",
+        "metric/oncoming_steps",
+        "loss/policy",
+        "loss/value",
+        "entropy",
+        "approx_kl",
+        "clip_fraction",
+        "grad_norm",
+        "epochs",
+        "explained_variance/hard",
+        "explained_variance/soft",
+        "explained_variance/task",
+        "coef/hard",
+        "coef/soft",
+        "coef/task",
+        "lambda/soft",
+        "lambda/hard",
+        "tau",
+        "warmup",
+        "surrogate/hard",
+        "surrogate/soft",
+        "surrogate/task",
+        "signal/soft",
+        "signal/hard",
+        "time/steps_per_s",
+        "time/wall_s",
+    ];
+    assert_eq!(keys, expected);
+    assert_eq!(rec.get("update"), Some(1.0));
+    assert_eq!(rec.get("env_steps"), Some(t.env_steps() as f64));
+    assert_eq!(rec.get("episodes"), Some(t.episodes_seen() as f64));
+    for (j, name) in t.spec().objectives.iter().enumerate() {
+        assert_eq!(rec.get(&format!("coef/{name}")), Some(t.coefficients()[j]));
+        let mean = t.recent_episodes().mean_return(j);
+        assert_eq!(
+            rec.get(&format!("return/{name}")).unwrap().to_bits(),
+            mean.to_bits()
+        );
+    }
+    // Priority order soft > hard > task: β = (3, 2, 1), λ = lambda_init at the start.
+    let c = t.coefficients();
+    assert!(c[1] > c[0] && c[0] > c[2], "coefficients {c:?}");
+}
