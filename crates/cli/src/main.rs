@@ -571,11 +571,11 @@ fn print_report_summary(report: &se_embed::model::Report, dir: &std::path::Path)
         show("π_g (PPO)", g);
     }
     println!(
-        "cost: embedding {} env steps / {:.0} s; validation {} env steps / {:.0} s",
+        "cost: embedding {} env steps / {:.0} s; verification {} env steps / {:.0} s",
         report.cost.embedding_env_steps,
         report.cost.embedding_wall_s,
-        report.cost.validation_env_steps,
-        report.cost.validation_wall_s
+        report.cost.verification_env_steps,
+        report.cost.verification_wall_s
     );
     println!("report: {}", dir.join("report.html").display());
 }

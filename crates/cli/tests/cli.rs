@@ -303,7 +303,7 @@ fn trains_a_python_env_through_the_bridge() {
 }
 
 #[test]
-fn validation_leaves_training_alone_and_reports_the_best_candidate() {
+fn selection_leaves_training_alone_and_reports_the_best_candidate() {
     let run = |name: &str, extra: &[&str]| {
         let dir = temp_dir(name);
         let mut args = vec![
@@ -328,11 +328,11 @@ fn validation_leaves_training_alone_and_reports_the_best_candidate() {
         "val-on",
         &[
             "--set",
-            "validation.every=2",
+            "selection.every=2",
             "--set",
-            "validation.start=0.25",
+            "selection.start=0.25",
             "--set",
-            "validation.episodes=3",
+            "selection.episodes=3",
         ],
     );
     // Validation only reads the policy: training is bit for bit the same.
@@ -340,20 +340,17 @@ fn validation_leaves_training_alone_and_reports_the_best_candidate() {
         csv_without_time(&plain.join("progress.csv")),
         csv_without_time(&dir.join("progress.csv"))
     );
-    // 4 updates, first validation at update 1, every 2, and the last: updates 1, 3, 4.
+    // 4 updates, first selection at update 1, every 2, and the last: updates 1, 3, 4.
     let mut scores = Vec::new();
     for update in [1, 3, 4] {
-        let cand = dir.join(format!("validation/update-{update:06}"));
+        let cand = dir.join(format!("selection/update-{update:06}"));
         let rec: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(cand.join("returns.json")).unwrap())
                 .unwrap();
         assert_eq!(rec["episodes"], 3);
         scores.push((update, rec["returns"]["reward"].as_f64().unwrap()));
     }
-    assert_eq!(
-        std::fs::read_dir(dir.join("validation")).unwrap().count(),
-        3
-    );
+    assert_eq!(std::fs::read_dir(dir.join("selection")).unwrap().count(), 3);
     let best = scores
         .iter()
         .fold(scores[0], |b, &s| if s.1 >= b.1 { s } else { b });
@@ -367,12 +364,9 @@ fn validation_leaves_training_alone_and_reports_the_best_candidate() {
     let bytes = |p: PathBuf| std::fs::read(p).unwrap();
     assert_eq!(
         bytes(dir.join("policy/policy.safetensors")),
-        bytes(dir.join(format!(
-            "validation/update-{:06}/policy.safetensors",
-            best.0
-        )))
+        bytes(dir.join(format!("selection/update-{:06}/policy.safetensors", best.0)))
     );
-    // The last update's policy is kept, and is what a run without validation reports.
+    // The last update's policy is kept, and is what a run without selection reports.
     assert_eq!(
         bytes(dir.join("policy-last/policy.safetensors")),
         bytes(plain.join("policy/policy.safetensors"))

@@ -145,7 +145,7 @@ impl ExperimentConfig {
             cfg.eval.deterministic = true;
             text.push_str("# --deterministic\n");
         }
-        cfg.validate()?;
+        cfg.check()?;
         Ok((cfg, text))
     }
 
@@ -177,11 +177,12 @@ impl ExperimentConfig {
                 e.message().trim()
             )
         })?;
-        cfg.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+        cfg.check().map_err(|e| anyhow!("{origin}: {e}"))?;
         Ok((cfg, text))
     }
 
-    pub fn validate(&self) -> Result<()> {
+    /// Checks the values the types cannot.
+    pub fn check(&self) -> Result<()> {
         if self.seeds.is_empty() {
             bail!("`seeds` must list at least one seed");
         }

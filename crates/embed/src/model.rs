@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use se_run::validation::Selection;
+use se_run::selection::Selection;
 use serde::{Deserialize, Serialize};
 
 /// Mean and standard deviation over seeds (population std); `None` when no seed had a value.
@@ -72,7 +72,7 @@ pub struct SeedEval {
     /// Updates the run trained for.
     #[serde(default)]
     pub updates: u64,
-    /// When the run chose its policy by validation: which update's it is.
+    /// When the run chose its policy by best-policy selection: which update's it is.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub selected: Option<Selection>,
 }
@@ -113,7 +113,8 @@ pub struct StageCost {
     pub seed: Option<u64>,
     pub env_steps: u64,
     pub wall_s: f64,
-    /// `embedding` (what it took to obtain w) or `validation` (checking it).
+    /// `embedding` (what it took to obtain w) or `verification` (checking it: π_s, π_g and
+    /// the evaluations; reports written before the rename say `validation`).
     pub purpose: String,
     /// Reused from an earlier invocation rather than recomputed now (its cost is still the
     /// cost of the stage, as first measured).
@@ -126,8 +127,11 @@ pub struct CostReport {
     pub stages: Vec<StageCost>,
     pub embedding_env_steps: u64,
     pub embedding_wall_s: f64,
-    pub validation_env_steps: u64,
-    pub validation_wall_s: f64,
+    /// What checking the weights took: π_s, π_g and the evaluations.
+    #[serde(alias = "validation_env_steps")]
+    pub verification_env_steps: u64,
+    #[serde(alias = "validation_wall_s")]
+    pub verification_wall_s: f64,
     pub total_env_steps: u64,
     pub total_wall_s: f64,
 }
@@ -141,12 +145,12 @@ impl CostReport {
                 .fold((0u64, 0.0f64), |(a, b), s| (a + s.env_steps, b + s.wall_s))
         };
         let (es, ew) = sum("embedding");
-        let (vs, vw) = sum("validation");
+        let (vs, vw) = sum("verification");
         CostReport {
             embedding_env_steps: es,
             embedding_wall_s: ew,
-            validation_env_steps: vs,
-            validation_wall_s: vw,
+            verification_env_steps: vs,
+            verification_wall_s: vw,
             total_env_steps: stages.iter().map(|s| s.env_steps).sum(),
             total_wall_s: stages.iter().map(|s| s.wall_s).sum(),
             stages,

@@ -51,7 +51,7 @@ fn costs(name: &str, run: &StageRun, purpose: &str) -> [StageCost; 2] {
             seed: Some(s.seed),
             env_steps: eval_steps,
             wall_s: s.eval_wall_s,
-            purpose: "validation".to_string(),
+            purpose: "verification".to_string(),
             reused: run.reused && !run.reevaluated,
         },
     ]
@@ -140,7 +140,7 @@ pub struct PpoStage<'a> {
     pub weights: &'a BTreeMap<String, f64>,
     pub objectives: &'a [String],
     pub seeds: &'a [u64],
-    /// `embedding` or `validation`.
+    /// `embedding` or `verification`.
     pub purpose: &'a str,
 }
 
@@ -252,7 +252,7 @@ pub fn run_embed(
             weights: &weights.embedding,
             objectives: &objectives,
             seeds: &cfg.seeds,
-            purpose: "validation",
+            purpose: "verification",
         };
         scalarised_stage(cfg, dir, &stage, ctx)
     };

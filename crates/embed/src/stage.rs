@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
-use se_run::config::config_hash;
+use se_run::config::{config_hash, text_hash};
 use se_run::layers::load_resolved;
 use se_run::train::{reevaluate, same_training};
 use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
@@ -99,6 +99,11 @@ where
 pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
     let hash = config_hash(cfg);
     let stored = load_resolved(&dir.join("config.toml")).ok();
+    // The hash of `config.toml` as written: a run directory of an older version (old
+    // spellings, read as the new ones) records this one in its summary.
+    let stored_text_hash = std::fs::read_to_string(dir.join("config.toml"))
+        .map(|t| text_hash(&t))
+        .ok();
     let same_config = stored.as_ref().is_some_and(|c| config_hash(c) == hash);
     let reused = |summary: Summary, reevaluated: bool| {
         if let Some(overall) = &ctx.overall {
@@ -116,10 +121,9 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
         .and_then(|text| serde_json::from_str::<Summary>(&text).ok());
     // Reused only when the summary is of this very config (it records the hash it was made
     // with): a re-evaluation cut short between its two writes leaves them disagreeing.
-    if let Some(summary) = summary
-        .clone()
-        .filter(|s| same_config && s.config_hash == hash)
-    {
+    let of_this_config =
+        |s: &Summary| s.config_hash == hash || Some(&s.config_hash) == stored_text_hash.as_ref();
+    if let Some(summary) = summary.clone().filter(|s| same_config && of_this_config(s)) {
         return Ok(reused(summary, false));
     }
     // Only `[eval]` changed (`--deterministic`, `--episodes`) on a finished stage: evaluate
@@ -234,6 +238,46 @@ mod tests {
             .join("summary.json")
             .exists());
         assert!(fresh.summary.env_steps > first.summary.env_steps);
+        std::fs::remove_dir_all(&root).ok();
+    }
+
+    #[test]
+    fn a_stage_written_with_the_old_spellings_is_reused_as_it_is() {
+        let (root, mut cfg) = toy_stage("legacy");
+        cfg.warmup.hold = 0.25;
+        cfg.selection.every = 1;
+        cfg.selection.episodes = 2;
+        let dir = root.join("lppo").join("seed-0");
+        let ctx = StageContext {
+            quiet: true,
+            ..StageContext::default()
+        };
+        let first = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        // What the previous version wrote for this config: `[validation]`, LPPO's warm-up in
+        // `[lppo]`, an unused `[weight_warmup]`, candidates in `validation/`, and the hash of
+        // that text in the summary.
+        let new_text = se_run::config::to_toml(&cfg);
+        let old_text = new_text
+            .replace("[selection]", "[validation]")
+            .replace(
+                "[warmup]\nhold = 0.25\nramp = 0.0\n",
+                "[weight_warmup]\nhold = 0.0\nramp = 0.0\n",
+            )
+            .replace(
+                "[lppo]\n",
+                "[lppo]\nwarmup_hold = 0.25\nwarmup_ramp = 0.0\n",
+            );
+        assert_ne!(old_text, new_text);
+        std::fs::write(dir.join("config.toml"), &old_text).unwrap();
+        let mut summary = first.summary.clone();
+        summary.config_hash = text_hash(&old_text);
+        se_runlog::write_json_atomic(&dir.join("summary.json"), &summary).unwrap();
+        let again = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        assert!(
+            again.reused && !again.reevaluated,
+            "reused without evaluating again"
+        );
+        assert_eq!(again.summary.eval, first.summary.eval);
         std::fs::remove_dir_all(&root).ok();
     }
 

@@ -10,7 +10,7 @@ use se_drive::render::{write_trajectory_jsonl, Trajectory};
 use se_drive::Scenario;
 use se_embed::model::*;
 use se_embed::report::write_report;
-use se_run::validation::Selection;
+use se_run::selection::Selection;
 
 /// A fresh, empty directory under the system temp dir.
 fn temp_dir(name: &str) -> PathBuf {
@@ -225,8 +225,8 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
     for s in 0..3 {
         for (name, purpose, steps, wall) in [
             ("lppo", "embedding", 2_000_000, 95.0),
-            ("scalarised", "validation", 2_000_000, 90.0),
-            ("generalised", "validation", 2_000_000, 88.0),
+            ("scalarised", "verification", 2_000_000, 90.0),
+            ("generalised", "verification", 2_000_000, 88.0),
         ] {
             stages.push(StageCost {
                 name: name.into(),
@@ -396,7 +396,7 @@ fn full_report_has_every_file_table_one_and_figure() {
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(!md.contains("cannot fall below the floor"));
     assert!(!md.contains("Threshold estimates"));
-    assert!(!md.contains("chosen by validation"));
+    assert!(!md.contains("chosen by best-policy selection"));
     for p in &written {
         assert_non_empty(p);
     }
@@ -463,7 +463,7 @@ fn full_report_has_every_file_table_one_and_figure() {
     assert!(md.contains("Answer: safety weight 15.40"));
     assert!(md.contains("SE's embedding cost is 25.0 % of AE's"));
     assert!(md_row(&md, "embedding").contains("| 6 000 000 | 285.0 |"));
-    assert!(md_row(&md, "validation").contains("| 12 000 000 | 534.0 |"));
+    assert!(md_row(&md, "verification").contains("| 12 000 000 | 534.0 |"));
     for stem in figures {
         assert!(
             md.contains(&format!("(figures/{stem}.svg)")),
@@ -592,7 +592,7 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
             reference: PolicyReport {
                 env: "drive:turns".into(),
                 seeds: vec![0, 1],
-                // Seed 1's policy was chosen by validation, seed 0's is its last.
+                // Seed 1's policy was chosen by best-policy selection, seed 0's is its last.
                 per_seed: (0..2)
                     .map(|s| SeedEval {
                         seed: s,

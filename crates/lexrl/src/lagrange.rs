@@ -152,10 +152,13 @@ pub struct LppoConfig {
     /// Coefficient warm-up, in fractions of training: the actor learns with every coefficient
     /// but the lowest priority's scaled by 0 for the first `warmup_hold`, then by a factor
     /// growing linearly to 1 over `warmup_ramp` (the multipliers, their logs and the final
-    /// weights are not scaled). The lexicographic counterpart of `[weight_warmup]`: a policy
-    /// first competent at the task keeps that competence while the higher priorities take
-    /// over, where one trained on large penalties from the start may learn to do nothing.
+    /// weights are not scaled): a policy first competent at the task keeps that competence
+    /// while the higher priorities take over, where one trained on large penalties from the
+    /// start may learn to do nothing. Not read from `[lppo]`: a run sets both from its
+    /// `[warmup]` section, the one warm-up PPO and LPPO share.
+    #[serde(skip)]
     pub warmup_hold: f64,
+    #[serde(skip)]
     pub warmup_ramp: f64,
 }
 
@@ -217,8 +220,8 @@ impl LppoConfig {
             ("lppo.tau_anneal_frac", self.tau_anneal_frac),
             ("lppo.final_average_frac", self.final_average_frac),
             ("lppo.explore_frac", self.explore_frac),
-            ("lppo.warmup_hold", self.warmup_hold),
-            ("lppo.warmup_ramp", self.warmup_ramp),
+            ("warmup.hold", self.warmup_hold),
+            ("warmup.ramp", self.warmup_ramp),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{key} = {v} is outside [0, 1]"));

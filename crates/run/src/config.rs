@@ -90,16 +90,16 @@ pub struct RunConfig {
     /// Rename the env's objectives (`["safety", "task"]`); empty = the env's names.
     #[serde(default)]
     pub objectives: Vec<String>,
-    /// Weight warm-up of the scalarised env (off by default; see `se_env::Scalarised`).
+    /// Warm-up of the higher priorities, PPO's weights or LPPO's coefficients (off by default).
     #[serde(default)]
-    pub weight_warmup: WeightWarmup,
+    pub warmup: Warmup,
     pub ppo: PpoConfig,
     pub lppo: LppoConfig,
     pub eval: EvalConfig,
-    /// Validation evaluations during training and the choice of the reported policy (off by
+    /// Best-policy selection: candidates evaluated during training, the best reported (off by
     /// default; left out of `config.toml` while off, so older runs keep their config hash).
-    #[serde(default, skip_serializing_if = "ValidationConfig::is_off")]
-    pub validation: ValidationConfig,
+    #[serde(default, skip_serializing_if = "SelectionConfig::is_off")]
+    pub selection: SelectionConfig,
     pub run: RunSettings,
     /// Env-family settings (`[env_config]`), checked by the env that reads them.
     #[serde(default)]
@@ -115,51 +115,54 @@ impl Default for RunConfig {
             steps: 200_000,
             threads: 0,
             weights: Weights::default(),
-            weight_warmup: WeightWarmup::default(),
+            warmup: Warmup::default(),
             objectives: Vec::new(),
             ppo: PpoConfig::default(),
             lppo: LppoConfig::default(),
             eval: EvalConfig::default(),
-            validation: ValidationConfig::default(),
+            selection: SelectionConfig::default(),
             run: RunSettings::default(),
             env_config: Table::new(),
         }
     }
 }
 
-/// The scalarised env's weight warm-up, in fractions of `steps`: every weight but the last
-/// objective's is 0 for the first `hold`, then grows linearly to its value over `ramp`.
-/// Without `weights` (an unscalarised env) there is nothing to warm up and it has no effect.
+/// The warm-up of the higher priorities (`[warmup]`), in fractions of `steps`: the reward the
+/// policy learns counts every objective but the lowest-priority one at 0 for the first `hold`,
+/// then at a share growing linearly to full over `ramp`. PPO warms up the scalarisation's
+/// weights (without `weights` there is nothing to warm up); LPPO its coefficients (the
+/// multipliers and the weights it reports are not scaled). A policy first competent at the task
+/// keeps that competence while the higher priorities take over.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct WeightWarmup {
+pub struct Warmup {
     pub hold: f64,
     pub ramp: f64,
 }
 
-/// The `[validation]` config section.
+/// The `[selection]` config section: best-policy selection (see [`crate::selection`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ValidationConfig {
-    /// Updates between validation evaluations; 0 = off (the run reports its last policy).
+pub struct SelectionConfig {
+    /// Updates between selection evaluations; 0 = off (the run reports its last policy).
     pub every: u64,
-    /// Fraction of training before the first validation (e.g. the end of a weight warm-up,
+    /// Fraction of training before the first selection evaluation (e.g. the end of a weight warm-up,
     /// before which the policy learns a different reward).
     pub start: f64,
-    /// Episodes per validation.
+    /// Episodes per selection evaluation.
     pub episodes: usize,
     /// Evaluate the mean action instead of sampling.
     pub deterministic: bool,
-    /// Validation envs are seeded with `seed + seed_offset` (away from training seeds and from
+    /// Selection envs are seeded with `seed + seed_offset` (away from training seeds and from
     /// the final evaluation's `eval.seed_offset`).
     pub seed_offset: u64,
-    /// Parallel validation envs.
+    /// Parallel selection envs.
     pub num_envs: usize,
 }
 
-impl Default for ValidationConfig {
+impl Default for SelectionConfig {
     fn default() -> Self {
-        ValidationConfig {
+        SelectionConfig {
             every: 0,
             start: 0.0,
             episodes: 50,
@@ -170,31 +173,31 @@ impl Default for ValidationConfig {
     }
 }
 
-impl ValidationConfig {
+impl SelectionConfig {
     pub fn is_off(&self) -> bool {
         self.every == 0
     }
 
     /// Checks the values the types cannot.
-    pub fn validate(&self) -> Result<()> {
+    pub fn check(&self) -> Result<()> {
         if self.is_off() {
             return Ok(());
         }
         if !(0.0..=1.0).contains(&self.start) {
             bail!(
-                "config: validation.start = {} must be a fraction of training in [0, 1]",
+                "config: selection.start = {} must be a fraction of training in [0, 1]",
                 self.start
             );
         }
         if self.episodes == 0 || self.num_envs == 0 {
-            bail!("config: validation.episodes and validation.num_envs must be at least 1");
+            bail!("config: selection.episodes and selection.num_envs must be at least 1");
         }
         Ok(())
     }
 }
 
 /// Checks values the types cannot.
-pub fn validate(cfg: &RunConfig) -> Result<()> {
+pub fn check(cfg: &RunConfig) -> Result<()> {
     if cfg.steps == 0 {
         bail!("steps must be at least 1");
     }
@@ -205,19 +208,16 @@ pub fn validate(cfg: &RunConfig) -> Result<()> {
     if cfg.run.checkpoint_every == 0 {
         bail!("config: run.checkpoint_every must be at least 1");
     }
-    cfg.validation.validate()?;
-    let w = &cfg.weight_warmup;
-    for (key, v) in [
-        ("weight_warmup.hold", w.hold),
-        ("weight_warmup.ramp", w.ramp),
-    ] {
+    cfg.selection.check()?;
+    let w = &cfg.warmup;
+    for (key, v) in [("warmup.hold", w.hold), ("warmup.ramp", w.ramp)] {
         if !(0.0..=1.0).contains(&v) {
             bail!("config: {key} = {v} must be a fraction of training in [0, 1]");
         }
     }
     if w.hold + w.ramp > 1.0 {
         bail!(
-            "config: weight_warmup.hold + weight_warmup.ramp = {} leaves no training at the designed weights (must be ≤ 1)",
+            "config: warmup.hold + warmup.ramp = {} leaves no training at the full reward (must be ≤ 1)",
             w.hold + w.ramp
         );
     }
@@ -231,8 +231,13 @@ pub fn to_toml(cfg: &RunConfig) -> String {
 
 /// A short stable hash of the resolved config (FNV-1a over its TOML), for stage reuse.
 pub fn config_hash(cfg: &RunConfig) -> String {
+    text_hash(&to_toml(cfg))
+}
+
+/// [`config_hash`] of a config's TOML text as it is (a `config.toml` file's).
+pub fn text_hash(text: &str) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in to_toml(cfg).bytes() {
+    for b in text.bytes() {
         h ^= b as u64;
         h = h.wrapping_mul(0x0100_0000_01b3);
     }

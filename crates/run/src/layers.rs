@@ -11,7 +11,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use toml::{Table, Value};
 
-use crate::config::{validate, RunConfig, ValidationConfig};
+use crate::config::{check, RunConfig, SelectionConfig};
 use crate::{families, hints};
 
 /// The layers a run is resolved from, above the defaults and the env's preset.
@@ -59,17 +59,22 @@ pub fn resolve_table(user: Table, origin: &str) -> Result<RunConfig> {
     finish(user, origin)
 }
 
-/// Parses a saved `config.toml` (a run directory's) exactly, without presets.
+/// Parses a saved `config.toml` (a run directory's) exactly, without presets. One written
+/// with the spellings of before the renames in [`RENAMED`] is read with the new ones (and means
+/// the same run).
 pub fn load_resolved(path: &Path) -> Result<RunConfig> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let cfg: RunConfig = toml::from_str(&text).map_err(|e| {
+    let describe = |e: toml::de::Error| {
         anyhow!(
             "{}",
             describe_toml_error(&path.display().to_string(), &text, &e)
         )
-    })?;
-    validate(&cfg)?;
+    };
+    let mut table: Table = toml::from_str(&text).map_err(describe)?;
+    upgrade_saved(&mut table);
+    let cfg: RunConfig = Value::Table(table).try_into().map_err(describe)?;
+    check(&cfg)?;
     Ok(cfg)
 }
 
@@ -94,7 +99,7 @@ fn finish(user: Table, origin: &str) -> Result<RunConfig> {
     let text = toml::to_string(&full).expect("merged config serialises");
     let cfg: RunConfig =
         toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
-    validate(&cfg)?;
+    check(&cfg)?;
     Ok(cfg)
 }
 
@@ -138,8 +143,8 @@ fn default_table() -> Table {
         unreachable!()
     };
     // Serialised only when on, but always a valid section.
-    let validation = Value::try_from(ValidationConfig::default()).expect("defaults serialise");
-    t.insert("validation".into(), validation);
+    let selection = Value::try_from(SelectionConfig::default()).expect("defaults serialise");
+    t.insert("selection".into(), selection);
     t
 }
 
@@ -152,8 +157,67 @@ fn optional_keys(section: &str) -> &'static [&'static str] {
     }
 }
 
-/// Every key of `user` is a known one; `[env_config]` is checked by the env's family.
+/// Keys renamed since earlier versions, `(old, new)`: `[validation]` is best-policy
+/// selection, and the two warm-ups (PPO's `[weight_warmup]`, LPPO's `lppo.warmup_hold` and
+/// `lppo.warmup_ramp`) are one `[warmup]`. A run directory's `config.toml` with an old spelling
+/// is read with the new one ([`load_resolved`]); a config the user writes with one is an error
+/// that names the new spelling.
+pub const RENAMED: &[(&str, &str)] = &[
+    ("validation", "selection"),
+    ("weight_warmup", "warmup"),
+    ("lppo.warmup_hold", "warmup.hold"),
+    ("lppo.warmup_ramp", "warmup.ramp"),
+];
+
+fn lookup<'a>(table: &'a Table, dotted: &str) -> Option<&'a Value> {
+    let (head, rest) = match dotted.split_once('.') {
+        Some((h, r)) => (h, Some(r)),
+        None => (dotted, None),
+    };
+    let v = table.get(head)?;
+    match rest {
+        None => Some(v),
+        Some(r) => lookup(v.as_table()?, r),
+    }
+}
+
+/// Rewrites a saved config's old spellings ([`RENAMED`]) into the new ones. The warm-up a
+/// saved run used is the one its algorithm read: `[lppo]`'s for LPPO, `[weight_warmup]` for
+/// PPO (each algorithm ignored the other's).
+fn upgrade_saved(t: &mut Table) {
+    if let Some(v) = t.remove("validation") {
+        t.entry("selection").or_insert(v);
+    }
+    let ppo_warmup = t.remove("weight_warmup");
+    let mut lppo_warmup = Table::new();
+    if let Some(Value::Table(lppo)) = t.get_mut("lppo") {
+        for (old, new) in [("warmup_hold", "hold"), ("warmup_ramp", "ramp")] {
+            if let Some(v) = lppo.remove(old) {
+                lppo_warmup.insert(new.into(), v);
+            }
+        }
+    }
+    if t.contains_key("warmup") {
+        return;
+    }
+    let warmup = if t.get("algo").and_then(Value::as_str) == Some("lppo") {
+        Some(Value::Table(lppo_warmup))
+    } else {
+        ppo_warmup
+    };
+    if let Some(w) = warmup {
+        t.insert("warmup".into(), w);
+    }
+}
+
+/// Every key of `user` is a known one (an old spelling names its new one); `[env_config]` is
+/// checked by the env's family.
 fn check_keys(user: &Table, origin: &str) -> Result<()> {
+    for (old, new) in RENAMED {
+        if lookup(user, old).is_some() {
+            anyhow::bail!("{origin}: `{old}` is now called `{new}`; rename it");
+        }
+    }
     hints::check_keys(
         user,
         &default_table(),
@@ -249,27 +313,25 @@ mod tests {
         assert!(resolve_sets(&["steps=0"]).is_err());
         assert!(resolve_sets(&["steps=-5"]).is_err());
         assert!(resolve_sets(&["ppo.gamma=1.5"]).is_err());
-        let err = resolve_sets(&["validation.every=5", "validation.start=1.5"])
+        let err = resolve_sets(&["selection.every=5", "selection.start=1.5"])
             .unwrap_err()
             .to_string();
-        assert!(err.contains("validation.start = 1.5"), "{err}");
-        let err = resolve_sets(&["validation.every=5", "validation.episodes=0"])
+        assert!(err.contains("selection.start = 1.5"), "{err}");
+        let err = resolve_sets(&["selection.every=5", "selection.episodes=0"])
             .unwrap_err()
             .to_string();
-        assert!(err.contains("validation.episodes"), "{err}");
+        assert!(err.contains("selection.episodes"), "{err}");
     }
 
     #[test]
-    fn validation_is_a_section_that_stays_out_of_config_toml_while_off() {
+    fn selection_is_a_section_that_stays_out_of_config_toml_while_off() {
         let off = resolve_sets(&[]).unwrap();
-        assert!(!to_toml(&off).contains("[validation]"));
-        let err = resolve_sets(&["validation.evry=5"])
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("did you mean `validation.every`"), "{err}");
-        let on = resolve_sets(&["validation.every=5"]).unwrap();
-        assert_eq!(on.validation.every, 5);
-        assert!(to_toml(&on).contains("[validation]"));
+        assert!(!to_toml(&off).contains("[selection]"));
+        let err = resolve_sets(&["selection.evry=5"]).unwrap_err().to_string();
+        assert!(err.contains("did you mean `selection.every`"), "{err}");
+        let on = resolve_sets(&["selection.every=5"]).unwrap();
+        assert_eq!(on.selection.every, 5);
+        assert!(to_toml(&on).contains("[selection]"));
         assert_ne!(config_hash(&on), config_hash(&off));
         let back: RunConfig = toml::from_str(&to_toml(&on)).unwrap();
         assert_eq!(back, on);
@@ -309,5 +371,67 @@ mod tests {
         let back: RunConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, cfg);
         assert_eq!(config_hash(&back), config_hash(&cfg));
+    }
+
+    #[test]
+    fn old_spellings_are_refused_with_their_new_name() {
+        for (set, new) in [
+            (
+                "validation.every=2",
+                "`validation` is now called `selection`",
+            ),
+            (
+                "weight_warmup.hold=0.2",
+                "`weight_warmup` is now called `warmup`",
+            ),
+            (
+                "lppo.warmup_ramp=0.2",
+                "`lppo.warmup_ramp` is now called `warmup.ramp`",
+            ),
+        ] {
+            let err = resolve_sets(&[set]).unwrap_err().to_string();
+            assert!(err.contains(new), "{set}: {err}");
+        }
+    }
+
+    #[test]
+    fn run_directories_written_with_the_old_spellings_still_load() {
+        let dir = std::env::temp_dir().join(format!("se-legacy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("config.toml");
+        // An LPPO run used `[lppo]`'s warm-up and ignored `[weight_warmup]`; PPO the other way.
+        let lppo = resolve_sets(&[
+            "algo=\"lppo\"",
+            "env=\"lex-grid\"",
+            "selection.every=3",
+            "warmup.hold=0.2",
+            "warmup.ramp=0.3",
+        ])
+        .unwrap();
+        let old = to_toml(&lppo)
+            .replace("[selection]", "[validation]")
+            .replace(
+                "[warmup]\nhold = 0.2\nramp = 0.3\n",
+                "[weight_warmup]\nhold = 0.5\nramp = 0.5\n",
+            )
+            .replace("[lppo]\n", "[lppo]\nwarmup_hold = 0.2\nwarmup_ramp = 0.3\n");
+        assert!(
+            old.contains("[validation]") && old.contains("warmup_hold"),
+            "{old}"
+        );
+        std::fs::write(&path, &old).unwrap();
+        assert_eq!(load_resolved(&path).unwrap(), lppo);
+        let ppo = resolve_sets(&[
+            "env=\"lex-grid\"",
+            "weights=\"safety=2,task=1\"",
+            "warmup.hold=0.1",
+        ])
+        .unwrap();
+        let old = to_toml(&ppo)
+            .replace("[warmup]", "[weight_warmup]")
+            .replace("[lppo]\n", "[lppo]\nwarmup_hold = 0.7\nwarmup_ramp = 0.0\n");
+        std::fs::write(&path, &old).unwrap();
+        assert_eq!(load_resolved(&path).unwrap(), ppo);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

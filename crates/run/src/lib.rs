@@ -8,7 +8,7 @@
 //! * [`layers`] — defaults → the env's preset → file → `--set` → flags, resolved into a config;
 //! * [`flags`] — the command-line flags of a run, each defined once;
 //! * [`registry`] — env names → vector envs (raw, evaluation, training);
-//! * [`validation`] — choosing the policy a run reports from candidates saved during training;
+//! * [`selection`] — choosing the policy a run reports from candidates saved during training;
 //! * [`train`] — a run: logs, checkpoints, Ctrl-C, the final evaluation, the summary;
 //! * [`evaluate`] — evaluating a saved policy on its own env or a compatible one.
 
@@ -19,8 +19,8 @@ pub mod flags;
 pub mod hints;
 pub mod layers;
 pub mod registry;
+pub mod selection;
 pub mod train;
-pub mod validation;
 pub mod weights;
 
 pub use config::{Algo, RunConfig};

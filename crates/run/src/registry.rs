@@ -56,7 +56,7 @@ pub fn make_vec_env(
         .for_objectives(&env.spec().objectives)
         .map_err(|e| anyhow!("{e}"))?;
     let steps = |frac: f64| (frac * cfg.steps as f64) as u64;
-    let (hold, ramp) = (steps(cfg.weight_warmup.hold), steps(cfg.weight_warmup.ramp));
+    let (hold, ramp) = (steps(cfg.warmup.hold), steps(cfg.warmup.ramp));
     Ok(Box::new(
         Scalarised::new(env, weights).with_warmup(hold, ramp),
     ))

@@ -11,7 +11,7 @@ use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
-use se_lexrl::{Policy, TrainConfig, Trainer};
+use se_lexrl::{LppoConfig, Policy, TrainConfig, Trainer};
 use se_runlog::{
     move_aside, new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog,
 };
@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
 use crate::registry::{make_eval_vec_env, make_vec_env};
-use crate::validation::{choose, scoring_weights, Selection, Validator};
+use crate::selection::{
+    choose, scoring_weights, Selection, Selector, CANDIDATES_DIR, LEGACY_CANDIDATES_DIR,
+};
 
 /// How a run is driven (not part of its config).
 #[derive(Clone, Default)]
@@ -64,7 +66,7 @@ pub struct Summary {
     pub trained_on_weights: Option<String>,
     pub updates: u64,
     pub config_hash: String,
-    /// With `[validation]` on: which candidate `policy/` is (the evaluation below is of it).
+    /// With `[selection]` on: which candidate `policy/` is (the evaluation below is of it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub selected: Option<Selection>,
     pub eval: EvalSummary,
@@ -87,7 +89,11 @@ pub fn train_config(cfg: &RunConfig) -> TrainConfig {
         seed: cfg.seed,
         total_steps: cfg.steps,
         ppo: cfg.ppo.clone(),
-        lppo: (cfg.algo == Algo::Lppo).then(|| cfg.lppo.clone()),
+        lppo: (cfg.algo == Algo::Lppo).then(|| LppoConfig {
+            warmup_hold: cfg.warmup.hold,
+            warmup_ramp: cfg.warmup.ramp,
+            ..cfg.lppo.clone()
+        }),
     }
 }
 
@@ -104,6 +110,12 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                     "note: {} cannot save its state; resumed with freshly reset envs",
                     cfg.env
                 );
+            }
+            // Candidates of a run written before `[validation]` became `[selection]`.
+            let legacy = dir.join(LEGACY_CANDIDATES_DIR);
+            if legacy.exists() && !dir.join(CANDIDATES_DIR).exists() {
+                std::fs::rename(&legacy, dir.join(CANDIDATES_DIR))
+                    .with_context(|| format!("cannot rename {}", legacy.display()))?;
             }
             let csv = dir.join("progress.csv");
             if csv.exists() {
@@ -122,7 +134,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             };
             // Candidates of an earlier attempt that left no checkpoint must not be chosen
             // from: they are kept, under another name.
-            let old = dir.join("validation");
+            let old = dir.join(CANDIDATES_DIR);
             if old.exists() {
                 move_aside(&old).with_context(|| format!("cannot move {} aside", old.display()))?;
             }
@@ -131,7 +143,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
     };
     let bar = progress_bar(cfg, &trainer, opts);
-    let mut validator = Validator::new(cfg, &run_dir, &trainer)?;
+    let mut selector = Selector::new(cfg, &run_dir, &trainer)?;
     // Opened at the first update: its columns are that update's record keys.
     let mut log: Option<ProgressLog> = None;
     while !trainer.is_done() {
@@ -148,7 +160,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         if let Some(log) = &mut log {
             log.write(&records.values().collect::<Vec<_>>())?;
         }
-        if let Some(v) = validator.as_mut() {
+        if let Some(v) = selector.as_mut() {
             v.after_update(&trainer, trainer.is_done())?;
         }
         bar.set_position(trainer.env_steps());
@@ -172,7 +184,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
     }
     trainer.save_checkpoint(&run_dir)?;
-    let (policy, selected) = match &validator {
+    let (policy, selected) = match &selector {
         None => (trainer.policy().clone(), None),
         Some(v) => {
             save_policy(trainer.policy(), &run_dir.join("policy-last"))?;
@@ -260,7 +272,7 @@ pub fn reevaluate(run_dir: &Path, cfg: &RunConfig) -> Result<Summary> {
     Ok(summary)
 }
 
-/// Evaluates the reported policy (the last one, or validation's choice) on the raw
+/// Evaluates the reported policy (the last one, or selection's choice) on the raw
 /// (unscalarised) env and assembles the summary.
 fn summarise(
     cfg: &RunConfig,

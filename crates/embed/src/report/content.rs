@@ -128,11 +128,11 @@ fn summary(report: &Report) -> String {
         return s;
     }
     s += &format!(
-        " Embedding cost {} env steps ({:.0} s); validation {} env steps ({:.0} s).",
+        " Embedding cost {} env steps ({:.0} s); verification {} env steps ({:.0} s).",
         thousands(report.cost.embedding_env_steps),
         report.cost.embedding_wall_s,
-        thousands(report.cost.validation_env_steps),
-        report.cost.validation_wall_s
+        thousands(report.cost.verification_env_steps),
+        report.cost.verification_wall_s
     );
     s
 }
@@ -288,7 +288,7 @@ fn table_one_columns(report: &Report) -> Vec<(String, &PolicyReport)> {
     columns
 }
 
-/// Which policies of Table 1 were chosen by validation, and from which update (`None` when
+/// Which policies of Table 1 were chosen by best-policy selection, and from which update (`None` when
 /// every column is its run's last policy).
 fn selection_note(columns: &[(String, &PolicyReport)]) -> Option<String> {
     let mut parts = Vec::new();
@@ -324,7 +324,7 @@ fn selection_note(columns: &[(String, &PolicyReport)]) -> Option<String> {
         format!("{lo}–{hi}")
     };
     Some(format!(
-        "Policies chosen by validation (`[validation]`): each run evaluated its policy every few updates on validation episodes of its own (seeded apart from the evaluation above) and reports the best of its {count} candidates under the reward it learned; the evaluation above is of that policy, on fresh episodes. {} (per seed).",
+        "Policies chosen by best-policy selection (`[selection]`): each run evaluated its policy every few updates on selection episodes of its own (seeded apart from the evaluation above) and reports the best of its {count} candidates under the reward it learned; the evaluation above is of that policy, on fresh episodes. {} (per seed).",
         parts.join("; ")
     ))
 }
@@ -544,7 +544,7 @@ fn cost(report: &Report, b: &mut Vec<Block>) {
         return;
     }
     b.push(Block::Paragraph(
-        "Embedding = what it took to obtain the weights (SE: the LPPO runs; AE: the reference LPPO runs plus the probe trainings); validation (π_s, π_g, evaluations) is reported separately. A reused stage counts with the cost first measured.".into(),
+        "Embedding = what it took to obtain the weights (SE: the LPPO runs; AE: the reference LPPO runs plus the probe trainings); verification (π_s, π_g, evaluations) is reported separately. A reused stage counts with the cost first measured.".into(),
     ));
     let rows = c
         .stages
@@ -583,9 +583,9 @@ fn cost(report: &Report, b: &mut Vec<Block>) {
                 format!("{:.1}", c.embedding_wall_s),
             ],
             vec![
-                "validation".into(),
-                thousands(c.validation_env_steps),
-                format!("{:.1}", c.validation_wall_s),
+                "verification".into(),
+                thousands(c.verification_env_steps),
+                format!("{:.1}", c.verification_wall_s),
             ],
             vec![
                 "all stages".into(),

@@ -517,9 +517,9 @@ impl<'a> FigureContext<'a> {
             ];
             wall = vec![c.se_embedding_wall_s, c.ae_embedding_wall_s];
         }
-        categories.push("validation".into());
-        steps.push(report.cost.validation_env_steps as f64);
-        wall.push(report.cost.validation_wall_s);
+        categories.push("verification".into());
+        steps.push(report.cost.verification_env_steps as f64);
+        wall.push(report.cost.verification_wall_s);
         if steps.iter().all(|&s| s == 0.0) && wall.iter().all(|&w| w == 0.0) {
             return Ok(());
         }
@@ -533,7 +533,7 @@ impl<'a> FigureContext<'a> {
             },
         };
         let figure = Figure {
-            title: "Cost of obtaining the weights (embedding) and of checking them (validation)"
+            title: "Cost of obtaining the weights (embedding) and of checking them (verification)"
                 .into(),
             columns: 2,
             panels: vec![

@@ -1,5 +1,5 @@
-//! Choosing the policy a run reports: validation evaluations during training, and the best of
-//! them (`[validation]`, off by default).
+//! Best-policy selection: the policy a run reports is chosen from candidates evaluated during
+//! training (`[selection]`, off by default).
 //!
 //! PPO's policy does not settle: on the driving task its crash rate drifts between updates by
 //! more than the differences the experiment is about (training-episode crash-free per tenth of
@@ -9,11 +9,11 @@
 //! the best. Here every `every` updates from `start` (a fraction of training) on, and once more
 //! after the last update, the current policy runs `episodes` episodes on the raw env with
 //! their own seeds (never the final evaluation's); it is saved with its mean return per
-//! objective as a *candidate* in `validation/update-<n>/`. After training the candidate with
+//! objective as a *candidate* in `selection/update-<n>/`. After training the candidate with
 //! the highest score — the mean return under the reward the run learns: the scalarisation's
 //! weights, LPPO's final weights, or the single objective — becomes `policy/`; the last
 //! update's policy is kept in `policy-last/`. Candidates are files, so a resumed run chooses
-//! among all of them (a fresh run moves any it finds aside, as `validation.stale-<k>/`), and
+//! among all of them (a fresh run moves any it finds aside, as `selection.stale-<k>/`), and
 //! the final evaluation, on its own seeds, measures the chosen policy without the selection's
 //! optimism.
 
@@ -31,7 +31,13 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Algo, RunConfig};
 use crate::registry::make_eval_vec_env;
 
-/// `validation/update-<n>/returns.json`: what one candidate did.
+/// The directory of a run that holds its candidates.
+pub const CANDIDATES_DIR: &str = "selection";
+
+/// Where runs written before the `[selection]` rename kept their candidates.
+pub const LEGACY_CANDIDATES_DIR: &str = "validation";
+
+/// `selection/update-<n>/returns.json`: what one candidate did.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Candidate {
     pub update: u64,
@@ -46,7 +52,7 @@ pub struct Candidate {
 pub struct Selection {
     pub update: u64,
     pub env_steps: u64,
-    /// Its validation score (mean return under the scoring weights).
+    /// Its selection score (mean return under the scoring weights).
     pub score: f64,
     /// The weights the score used, per objective.
     pub weights: BTreeMap<String, f64>,
@@ -56,26 +62,26 @@ pub struct Selection {
     pub last_score: f64,
 }
 
-/// Runs the validation evaluations of one training run.
-pub struct Validator {
+/// Runs the selection evaluations of one training run.
+pub struct Selector {
     cfg: RunConfig,
     dir: PathBuf,
     env: Box<dyn VecEnv>,
     first: u64,
 }
 
-impl Validator {
-    /// `None` when validation is off.
+impl Selector {
+    /// `None` when selection is off.
     pub fn new(cfg: &RunConfig, run_dir: &Path, trainer: &Trainer) -> Result<Option<Self>> {
-        let v = &cfg.validation;
+        let v = &cfg.selection;
         if v.is_off() {
             return Ok(None);
         }
         let env = make_eval_vec_env(&cfg.env, v.num_envs, cfg)?;
         let first = (v.start * trainer.total_updates() as f64).ceil() as u64;
-        Ok(Some(Validator {
+        Ok(Some(Selector {
             cfg: cfg.clone(),
-            dir: run_dir.join("validation"),
+            dir: run_dir.join(CANDIDATES_DIR),
             env,
             first,
         }))
@@ -86,14 +92,14 @@ impl Validator {
         &self.env.spec().objectives
     }
 
-    /// Validates the trainer's policy if this update is one to validate (or `last`).
+    /// Evaluates and saves the trainer's policy as a candidate if this update is one to (or `last`).
     pub fn after_update(&mut self, trainer: &Trainer, last: bool) -> Result<()> {
         let n = trainer.updates();
-        let due = n >= self.first && (n - self.first).is_multiple_of(self.cfg.validation.every);
+        let due = n >= self.first && (n - self.first).is_multiple_of(self.cfg.selection.every);
         if !(due || last) {
             return Ok(());
         }
-        let v = &self.cfg.validation;
+        let v = &self.cfg.selection;
         let outcome = evaluate(
             trainer.policy(),
             self.env.as_mut(),
@@ -121,9 +127,9 @@ impl Validator {
     }
 }
 
-/// Every candidate saved in `run_dir/validation/`, by update.
+/// Every candidate saved in `run_dir/selection/`, by update.
 pub fn candidates(run_dir: &Path) -> Result<Vec<(PathBuf, Candidate)>> {
-    let dir = run_dir.join("validation");
+    let dir = run_dir.join(CANDIDATES_DIR);
     let mut found = Vec::new();
     let entries =
         std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?;
@@ -136,14 +142,14 @@ pub fn candidates(run_dir: &Path) -> Result<Vec<(PathBuf, Candidate)>> {
         let text = std::fs::read_to_string(&file)
             .with_context(|| format!("cannot read {}", file.display()))?;
         let c: Candidate = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a validation record", file.display()))?;
+            .with_context(|| format!("{} is not a selection record", file.display()))?;
         found.push((path, c));
     }
     found.sort_by_key(|(_, c)| c.update);
     Ok(found)
 }
 
-/// The weights validation scores with, in the order of `objectives` (the raw env's, on which
+/// The weights selection scores with, in the order of `objectives` (the raw env's, on which
 /// candidates are evaluated; a scalarised run's trainer sees one objective): the run's
 /// scalarisation, LPPO's final weights, or 1 for a single-objective run.
 pub fn scoring_weights(
@@ -167,8 +173,8 @@ pub fn scoring_weights(
         return Ok(vec![1.0]);
     }
     bail!(
-        "validation: a PPO run on the {}-objective env {} has no single reward to score \
-         candidates with; set `weights` or turn validation off",
+        "selection: a PPO run on the {}-objective env {} has no single reward to score \
+         candidates with; set `weights` or turn selection off (`selection.every = 0`)",
         objectives.len(),
         cfg.env
     )
@@ -188,7 +194,7 @@ pub fn choose(
             .zip(weights)
             .map(|(name, w)| {
                 c.returns.get(name).map(|r| w * r).ok_or_else(|| {
-                    anyhow!("validation record of update {} lacks `{name}`", c.update)
+                    anyhow!("selection record of update {} lacks `{name}`", c.update)
                 })
             })
             .sum()
@@ -197,13 +203,13 @@ pub fn choose(
     for (i, (_, c)) in all.iter().enumerate() {
         let s = score(c)?;
         if !s.is_finite() {
-            bail!("validation score of update {} is {s}", c.update);
+            bail!("selection score of update {} is {s}", c.update);
         }
         if best.is_none_or(|(_, b)| s >= b) {
             best = Some((i, s));
         }
     }
-    let (i, s) = best.ok_or_else(|| anyhow!("{}: no validation candidates", run_dir.display()))?;
+    let (i, s) = best.ok_or_else(|| anyhow!("{}: no selection candidates", run_dir.display()))?;
     let (dir, c) = &all[i];
     let policy = load_policy(dir)?;
     let last = &all[all.len() - 1].1;
