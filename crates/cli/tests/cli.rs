@@ -263,6 +263,98 @@ fn eval_reads_a_run_directory_and_prints_json() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A Gymnasium env with the driving simulator's spaces (observation size from the environment
+/// variable `TWIN_OBS_DIM`): five steps of zeros, reward 1 per step.
+const TWIN_ENV: &str = r#"
+import os
+import gymnasium as gym
+import numpy as np
+
+
+class Twin(gym.Env):
+    def __init__(self):
+        n = int(os.environ["TWIN_OBS_DIM"])
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.t = 0
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(self.observation_space.shape, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        obs = np.zeros(self.observation_space.shape, np.float32)
+        return obs, 1.0, False, self.t >= 5, {}
+
+
+gym.register(id="Twin-v0", entry_point=Twin)
+"#;
+
+#[test]
+fn a_drive_run_evaluates_on_a_python_env_without_its_drive_settings() {
+    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_gym = Command::new(&python)
+        .args(["-c", "import gymnasium"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_gym {
+        println!(
+            "skipped: {python} has no gymnasium (set SAFE_EMBED_PYTHON to an interpreter with it)"
+        );
+        return;
+    }
+    let dir = temp_dir("cross");
+    let out = train(&[
+        "--algo",
+        "ppo",
+        "--env",
+        "drive:turns",
+        "--weights",
+        "safety=1,task=1",
+        "--steps",
+        "512",
+        "--threads",
+        "1",
+        "--set",
+        "ppo.num_envs=2",
+        "--set",
+        "ppo.n_steps=256",
+        "--set",
+        "eval.episodes=2",
+        "--set",
+        "env_config.soft_terms=\"paper\"",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let run = run_dir_of(&dir);
+    let policy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("policy/policy.json")).unwrap())
+            .unwrap();
+    let obs_dim = policy["actor_sizes"][0].as_u64().unwrap().to_string();
+    std::fs::write(dir.join("twin_env.py"), TWIN_ENV).unwrap();
+    let out = bin()
+        .args([
+            "eval",
+            run.to_str().unwrap(),
+            "--env",
+            "gym:twin_env:Twin-v0",
+        ])
+        .args(["--episodes", "3", "--json"])
+        .env("TWIN_OBS_DIM", &obs_dim)
+        .env("PYTHONPATH", &dir)
+        .env("SAFE_EMBED_PYTHON", &python)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(eval["episodes"], 3);
+    assert_eq!(eval["length"]["mean"], 5.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn trains_a_python_env_through_the_bridge() {
     let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());

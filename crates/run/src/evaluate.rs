@@ -10,7 +10,7 @@ use se_lexrl::Policy;
 
 use crate::config::RunConfig;
 use crate::layers::load_resolved;
-use crate::registry::make_eval_vec_env;
+use crate::registry::{config_for_env, make_eval_vec_env};
 
 /// What to evaluate and how.
 #[derive(Clone, Debug, Default)]
@@ -48,7 +48,8 @@ pub fn evaluate_run(req: &EvalRequest) -> Result<(RunConfig, EvalSummary, EvalOu
         .with_context(|| format!("{} is not a run directory", req.run_dir.display()))?;
     let policy = load_run_policy(&req.run_dir)?;
     let env_name = req.env.clone().unwrap_or_else(|| cfg.env.clone());
-    let mut env = make_eval_vec_env(&env_name, cfg.eval.num_envs, &cfg)?;
+    let target = config_for_env(&cfg, &env_name)?;
+    let mut env = make_eval_vec_env(&env_name, target.eval.num_envs, &target)?;
     let spec = env.spec().clone();
     if spec.obs_dim() != policy.obs_dim() || spec.action != policy.action_space {
         bail!(
@@ -60,11 +61,11 @@ pub fn evaluate_run(req: &EvalRequest) -> Result<(RunConfig, EvalSummary, EvalOu
             spec.action
         );
     }
-    let episodes = req.episodes.unwrap_or(cfg.eval.episodes);
-    let deterministic = req.deterministic.unwrap_or(cfg.eval.deterministic);
+    let episodes = req.episodes.unwrap_or(target.eval.episodes);
+    let deterministic = req.deterministic.unwrap_or(target.eval.deterministic);
     let seed = req
         .seed
-        .unwrap_or(cfg.seed.wrapping_add(cfg.eval.seed_offset));
+        .unwrap_or(cfg.seed.wrapping_add(target.eval.seed_offset));
     let record = if req.trajectories.is_some() {
         req.record.max(1)
     } else {

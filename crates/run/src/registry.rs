@@ -2,11 +2,14 @@
 //! env, the evaluation env (training aids removed) and the training env (scalarised when the
 //! run has weights).
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use se_env::{Scalarised, VecEnv};
+use serde::Deserialize;
+use toml::{Table, Value};
 
-use crate::config::RunConfig;
+use crate::config::{EvalConfig, RunConfig};
 use crate::families::{family_of, EnvRequest};
+use crate::layers::merge_tables;
 
 pub use crate::families::known_env_names;
 
@@ -38,6 +41,37 @@ pub fn make_eval_vec_env(name: &str, num_envs: usize, cfg: &RunConfig) -> Result
         cfg.env_config.remove(*key);
     }
     make_raw_vec_env(name, num_envs, &cfg, true)
+}
+
+/// A run's config pointed at another env `env` (evaluating its policy there). Within one
+/// family the run's env settings carry over; across families they mean nothing to the target,
+/// so `env` starts from its own preset: its `[env_config]` (or none) and its `[eval]` settings
+/// over the run's, and the run's objective names are dropped.
+pub fn config_for_env(cfg: &RunConfig, env: &str) -> Result<RunConfig> {
+    let (from, to) = (family_of(&cfg.env)?, family_of(env)?);
+    let mut out = cfg.clone();
+    out.env = env.to_string();
+    if std::ptr::eq(from, to) {
+        return Ok(out);
+    }
+    out.env_config = Table::new();
+    out.objectives.clear();
+    if let Some(preset) = (to.preset)(env) {
+        let mut preset: Table = toml::from_str(preset).expect("built-in presets parse");
+        if let Some(Value::Table(env_config)) = preset.remove("env_config") {
+            out.env_config = env_config;
+        }
+        if let Some(Value::Table(eval)) = preset.remove("eval") {
+            let Value::Table(mut t) = Value::try_from(&out.eval).expect("[eval] serialises") else {
+                unreachable!("a section serialises to a table")
+            };
+            merge_tables(&mut t, eval);
+            out.eval =
+                EvalConfig::deserialize(Value::Table(t)).context("the preset's [eval] section")?;
+        }
+    }
+    (to.check_env_config)(&out.env_config)?;
+    Ok(out)
 }
 
 /// The training env: the raw env, scalarised when `cfg.weights` is set.
@@ -92,5 +126,37 @@ mod tests {
         );
         let eval = first_observation(make_eval_vec_env("drive:turns", 4, &cfg).unwrap().as_mut());
         assert_eq!(plain, eval, "evaluation starts where the task does");
+    }
+
+    #[test]
+    fn env_settings_do_not_cross_families_and_the_targets_preset_applies() {
+        let mut cfg = RunConfig {
+            env: "drive:turns".into(),
+            ..RunConfig::default()
+        };
+        cfg.env_config =
+            toml::from_str("soft_terms = \"paper\"\n[exploring_starts]\nfraction = 0.5").unwrap();
+        cfg.eval.episodes = 7;
+        // Same family: the run's settings stay.
+        let same = config_for_env(&cfg, "drive:turns-wide").unwrap();
+        assert_eq!(same.env_config, cfg.env_config);
+        // The MetaDrive adapter: its own preset's env settings and evaluation envs.
+        let md = config_for_env(&cfg, "gym:safe_embed.metadrive:Turns-v0").unwrap();
+        assert_eq!(md.env, "gym:safe_embed.metadrive:Turns-v0");
+        assert_eq!(
+            md.env_config,
+            toml::from_str("envs_per_worker = 1").unwrap()
+        );
+        assert_eq!((md.eval.num_envs, md.eval.episodes), (2, 7));
+        // Any other Python env, and back to a native one: no settings at all.
+        assert!(config_for_env(&cfg, "gym:CartPole-v1")
+            .unwrap()
+            .env_config
+            .is_empty());
+        let mut gym = md.clone();
+        gym.objectives = vec!["safety".into(), "task".into()];
+        let back = config_for_env(&gym, "drive:turns").unwrap();
+        assert!(back.env_config.is_empty() && back.objectives.is_empty());
+        make_eval_vec_env("drive:turns", 1, &back).unwrap();
     }
 }
