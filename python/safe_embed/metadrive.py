@@ -16,7 +16,9 @@ What it builds (MetaDrive is imported only when an env is made):
   converted to MetaDrive's (the rightmost lane's).
 * The scenario's static obstacles at their places: a broken-down vehicle (MetaDrive's default
   car, 4.515 x 1.852 m), a barrier, or a group of ``count`` x ``rows`` cones.
-* No traffic, no random accidents, one map: deterministic. Lidar 240 beams x 70 m, side
+* No traffic, no random accidents, one map, and the same car on every track (MetaDrive's
+  static default car: 800 N engine force and brake 150 per wheel, where MetaDrive would draw
+  750-850 N and 80-180 from the map seed): deterministic. Lidar 240 beams x 70 m, side
   detector 40 beams x 50 m, no lane-line detector; horizon ``T_max`` = the scenario's
   (1100), reached as truncation. Action ``[steer, throttle]`` in ``[-1, 1]^2`` (positive
   steer turns left, negative throttle brakes).
@@ -48,6 +50,10 @@ MAX_R_R = 0.5
 MIN_SPEED_PENALTY = -0.7
 MIN_SPEED_KMH = 20.0
 V_MAX_KMH = 80.0
+
+# MetaDrive's static default car (VehicleParameterSpace.STATIC_DEFAULT_VEHICLE): engine force
+# per wheel (N) and brake bound per wheel.
+STATIC_ENGINE_FORCE, STATIC_BRAKE_FORCE = 800.0, 150.0
 
 LIDAR_BEAMS, LIDAR_RANGE = 240, 70.0
 SIDE_BEAMS, SIDE_RANGE = 40, 50.0
@@ -282,6 +288,14 @@ def _paper_env_class():
             raise AssertionError("unreachable")
 
     class PaperMetaDriveEnv(MetaDriveEnv):
+        def reset(self, *args, **kwargs):
+            answer = super().reset(*args, **kwargs)
+            # MetaDrive draws the car's engine and brake forces per map seed (750-850 N and
+            # 80-180); use its static default car's values, so that every track has the same car.
+            self.agent.config["max_engine_force"] = STATIC_ENGINE_FORCE
+            self.agent.config["max_brake_force"] = STATIC_BRAKE_FORCE
+            return answer
+
         def setup_engine(self):
             super().setup_engine()
             self.engine.register_manager("object_manager", ScenarioObstacles())

@@ -61,7 +61,7 @@ pub fn bench_env(
     let scenario = Arc::new(scenario.clone());
     let mut env = DriveEnv::new(scenario.clone(), cfg);
     let m = env.spec().num_objectives();
-    let (mut obs, mut rew) = (vec![0.0f32; 296], vec![0.0f32; m]);
+    let (mut obs, mut rew) = (vec![0.0f32; crate::sensors::OBS_DIM], vec![0.0f32; m]);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
 
     env.reset(Some(0), &mut obs);

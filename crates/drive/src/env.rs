@@ -13,13 +13,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use se_env::state::{StateReader, StateWriter};
+use se_env::state::RngSnapshot;
 use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::geometry::RoadPoint;
 use crate::rewards;
 use crate::scenario::Scenario;
-use crate::sensors::{self, BeamRing, OBS_DIM};
+use crate::sensors::{self, BeamRing, EgoInputs, Route, OBS_DIM};
 use crate::vehicle::{VehicleState, CAR_LENGTH, CAR_WIDTH};
 
 /// Which reward vector the env exposes.
@@ -132,45 +132,110 @@ pub struct DriveConfig {
     pub horizon: Option<usize>,
 }
 
-/// Names of the per-episode metrics, in order.
-pub const METRICS: &[&str] = &[
-    "crash_free",
-    "out_of_road",
-    "crashed",
-    "goal_reached",
-    "steps_to_goal",
-    "speed_kmh",
-    "r_r_norm",
-    "r_c_norm",
-    "distance_m",
-];
+/// The per-episode metrics (the spec's `metrics` are the names [`EpisodeMetrics::named`] gives).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EpisodeMetrics {
+    /// 1 if the episode ended without a crash or leaving the road.
+    pub crash_free: f64,
+    pub out_of_road: f64,
+    pub crashed: f64,
+    pub goal_reached: f64,
+    /// The step the goal was reached (NaN if it was not).
+    pub steps_to_goal: f64,
+    /// Mean speed (km/h).
+    pub speed_kmh: f64,
+    /// Mean `r_r / 0.5` and `r_c / 0.125`: the share of the keep-right and lane-centring rewards.
+    pub r_r_norm: f64,
+    pub r_c_norm: f64,
+    /// Distance travelled along the road (m).
+    pub distance_m: f64,
+}
 
-/// Names of the per-step info values, in order (`r_c`, `r_r`, `r_ms` are the paper-form terms
-/// whatever `soft_terms` is; `soft` is the soft-safety reward actually given).
-pub const STEP_INFO: &[&str] = &[
-    "x",
-    "y",
-    "heading",
-    "speed_kmh",
-    "r_c",
-    "r_r",
-    "r_ms",
-    "r_speed",
-    "r_progress",
-    "r_arrival",
-    "r_penalty",
-    "crashed",
-    "out_of_road",
-    "goal",
-    "lane",
-    "s",
-    "t",
-    "soft",
-    "step",
-];
+impl EpisodeMetrics {
+    /// Each metric with its name, in the spec's order.
+    pub fn named(&self) -> [(&'static str, f64); 9] {
+        [
+            ("crash_free", self.crash_free),
+            ("out_of_road", self.out_of_road),
+            ("crashed", self.crashed),
+            ("goal_reached", self.goal_reached),
+            ("steps_to_goal", self.steps_to_goal),
+            ("speed_kmh", self.speed_kmh),
+            ("r_r_norm", self.r_r_norm),
+            ("r_c_norm", self.r_c_norm),
+            ("distance_m", self.distance_m),
+        ]
+    }
+}
+
+/// The per-step info values (the spec's `step_info` are the names [`StepInfo::named`] gives).
+/// `r_c`, `r_r`, `r_ms` are the paper-form terms whatever `soft_terms` is; `soft` is the
+/// soft-safety reward actually given.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    pub speed_kmh: f64,
+    /// The step's reward terms and flags.
+    pub record: StepRecord,
+    /// The lane the car's centre is in.
+    pub lane: usize,
+    /// Road coordinates of the car's centre.
+    pub s: f64,
+    pub t: f64,
+    /// Steps taken in the episode.
+    pub step: usize,
+    /// The action of the step, clipped to `[−1, 1]` (what a replay needs).
+    pub steer: f32,
+    pub throttle: f32,
+}
+
+impl StepInfo {
+    /// Each value with its name, in the spec's order.
+    pub fn named(&self) -> [(&'static str, f64); 21] {
+        let r = &self.record;
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        [
+            ("x", self.x),
+            ("y", self.y),
+            ("heading", self.heading),
+            ("speed_kmh", self.speed_kmh),
+            ("r_c", r.r_c),
+            ("r_r", r.r_r),
+            ("r_ms", r.r_ms),
+            ("r_speed", r.r_speed),
+            ("r_progress", r.r_progress),
+            ("r_arrival", r.r_arrival),
+            ("r_penalty", r.r_penalty),
+            ("crashed", flag(r.crashed)),
+            ("out_of_road", flag(r.out_of_road)),
+            ("goal", flag(r.goal)),
+            ("lane", self.lane as f64),
+            ("s", self.s),
+            ("t", self.t),
+            ("soft", r.soft),
+            ("step", self.step as f64),
+            ("steer", self.steer as f64),
+            ("throttle", self.throttle as f64),
+        ]
+    }
+}
+
+/// Names of the first elements of `named`.
+fn names<const N: usize>(named: [(&'static str, f64); N]) -> Vec<String> {
+    named.iter().map(|(n, _)| n.to_string()).collect()
+}
+
+/// Writes the values of `named` into `out`, in order.
+fn write_values<const N: usize>(named: [(&'static str, f64); N], out: &mut [f64]) {
+    for (o, (_, v)) in out.iter_mut().zip(named) {
+        *o = v;
+    }
+}
 
 /// Everything one step produced, for step info and tests.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord {
     pub r_c: f64,
     pub r_r: f64,
@@ -186,7 +251,7 @@ pub struct StepRecord {
     pub goal: bool,
 }
 
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct EpisodeStats {
     steps: usize,
     speed_sum: f64,
@@ -210,10 +275,13 @@ pub struct DriveEnv {
     rng: ChaCha8Rng,
     car: VehicleState,
     road_point: RoadPoint,
+    /// The car's heading before the last step (the yaw-rate value's reference).
+    heading_before: f64,
     last_action: [f32; 2],
     t: usize,
     record: StepRecord,
     stats: EpisodeStats,
+    route: Route,
     lidar_ring: BeamRing,
     side_ring: BeamRing,
     near_edges: Vec<usize>,
@@ -231,8 +299,8 @@ impl DriveEnv {
             observation: Space::uniform_box(OBS_DIM, 0.0, 1.0),
             action: Space::uniform_box(2, -1.0, 1.0),
             objectives,
-            metrics: METRICS.iter().map(|s| s.to_string()).collect(),
-            step_info: STEP_INFO.iter().map(|s| s.to_string()).collect(),
+            metrics: names(EpisodeMetrics::default().named()),
+            step_info: names(StepInfo::default().named()),
             max_episode_steps: Some(horizon),
         };
         let mut env = DriveEnv {
@@ -245,12 +313,14 @@ impl DriveEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             car: VehicleState::default(),
             road_point: RoadPoint::default(),
+            heading_before: 0.0,
             last_action: [0.0; 2],
             t: 0,
             record: StepRecord::default(),
             stats: EpisodeStats::default(),
+            route: Route::new(&scenario.road),
             lidar_ring: BeamRing::new(sensors::LIDAR_BEAMS),
-            side_ring: BeamRing::new(sensors::SIDE_BEAMS),
+            side_ring: BeamRing::starting_at(sensors::SIDE_BEAMS, sensors::SIDE_START_ANGLE),
             near_edges: Vec::with_capacity(64),
             scenario,
         };
@@ -295,6 +365,7 @@ impl DriveEnv {
     /// Puts the car at an arbitrary state (tests and tools). The episode's step count is kept.
     pub fn set_state(&mut self, car: VehicleState) {
         self.car = car;
+        self.heading_before = car.heading;
         self.road_point = self.scenario.road.project(car.position());
     }
 
@@ -338,6 +409,7 @@ impl DriveEnv {
 
     /// Clears what an episode accumulates (the car is already placed).
     fn reset_episode(&mut self) {
+        self.heading_before = self.car.heading;
         self.last_action = [0.0; 2];
         self.t = 0;
         self.record = StepRecord::default();
@@ -403,22 +475,58 @@ impl DriveEnv {
         None
     }
 
+    /// The metrics of the episode so far (what [`Env::episode_metrics`] reports at its end).
+    pub fn episode_metrics_record(&self) -> EpisodeMetrics {
+        let st = &self.stats;
+        let n = st.steps.max(1) as f64;
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        EpisodeMetrics {
+            crash_free: flag(!st.crashed && !st.out_of_road),
+            out_of_road: flag(st.out_of_road),
+            crashed: flag(st.crashed),
+            goal_reached: flag(st.goal_step.is_some()),
+            steps_to_goal: st.goal_step.map(|t| t as f64).unwrap_or(f64::NAN),
+            speed_kmh: st.speed_sum / n,
+            r_r_norm: st.r_r_sum / n,
+            r_c_norm: st.r_c_sum / n,
+            distance_m: st.distance,
+        }
+    }
+
+    /// The step info of the last step (what [`Env::step_info`] reports).
+    pub fn step_info_record(&self) -> StepInfo {
+        StepInfo {
+            x: self.car.x,
+            y: self.car.y,
+            heading: self.car.heading,
+            speed_kmh: self.car.speed_kmh(),
+            record: self.record,
+            lane: self.lane(),
+            s: self.road_point.s,
+            t: self.road_point.t,
+            step: self.t,
+            steer: self.last_action[0],
+            throttle: self.last_action[1],
+        }
+    }
+
     /// Writes the current observation.
     pub fn observe(&mut self, obs: &mut [f32]) {
         let road = &self.scenario.road;
         let o = self.car.position();
         let f = self.car.forward();
-        let road_heading = road.blocks[self.road_point.block]
-            .heading(self.road_point.s - road.blocks[self.road_point.block].s_start);
-        sensors::ego_state(
-            &self.car,
-            road_heading,
-            self.last_action,
-            &mut obs[sensors::EGO],
-        );
+        let rp = self.road_point;
+        let block = &road.blocks[rp.block];
+        let inputs = EgoInputs {
+            road_heading: block.heading(rp.s - block.s_start),
+            heading_before: self.heading_before,
+            last_action: self.last_action,
+            lateral_right: road.lane_centre(road.lane_at(rp.t)) - rp.t,
+        };
+        sensors::ego_state(&self.car, &inputs, &mut obs[sensors::EGO]);
         sensors::navigation(
-            road,
-            self.road_point.block,
+            &self.route,
+            self.route.road_at(rp.s),
             o,
             f,
             &mut obs[sensors::NAVIGATION],
@@ -475,6 +583,7 @@ impl DriveEnv {
         };
         self.last_action = [clean(steer), clean(throttle)];
         let s_before = self.road_point.s;
+        self.heading_before = self.car.heading;
         self.car.step(steer as f64, throttle as f64);
         self.t += 1;
         let road = &self.scenario.road;
@@ -567,155 +676,52 @@ impl Env for DriveEnv {
     }
 
     fn episode_metrics(&self, out: &mut [f64]) {
-        let st = &self.stats;
-        let n = st.steps.max(1) as f64;
-        let flag = |b: bool| if b { 1.0 } else { 0.0 };
-        let values = [
-            flag(!st.crashed && !st.out_of_road),
-            flag(st.out_of_road),
-            flag(st.crashed),
-            flag(st.goal_step.is_some()),
-            st.goal_step.map(|t| t as f64).unwrap_or(f64::NAN),
-            st.speed_sum / n,
-            st.r_r_sum / n,
-            st.r_c_sum / n,
-            st.distance,
-        ];
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v;
-        }
+        write_values(self.episode_metrics_record().named(), out);
     }
 
     fn step_info(&self, out: &mut [f64]) {
-        let r = &self.record;
-        let flag = |b: bool| if b { 1.0 } else { 0.0 };
-        let values = [
-            self.car.x,
-            self.car.y,
-            self.car.heading,
-            self.car.speed_kmh(),
-            r.r_c,
-            r.r_r,
-            r.r_ms,
-            r.r_speed,
-            r.r_progress,
-            r.r_arrival,
-            r.r_penalty,
-            flag(r.crashed),
-            flag(r.out_of_road),
-            flag(r.goal),
-            self.lane() as f64,
-            self.road_point.s,
-            self.road_point.t,
-            r.soft,
-            self.t as f64,
-        ];
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v;
-        }
+        write_values(self.step_info_record().named(), out);
     }
 
     fn save_state(&self) -> Option<Vec<u8>> {
-        let mut w = StateWriter::new();
-        w.bytes(&self.rng.get_seed())
-            .u64(self.rng.get_stream())
-            .u64(self.rng.get_word_pos() as u64)
-            .u64((self.rng.get_word_pos() >> 64) as u64);
-        let c = &self.car;
-        w.f64s(&[c.x, c.y, c.heading, c.speed, c.steering, c.yaw_rate]);
-        let rp = &self.road_point;
-        w.f64(rp.s).f64(rp.t).u64(rp.block as u64);
-        w.f32s(&self.last_action).u64(self.t as u64);
-        let r = &self.record;
-        w.f64s(&[
-            r.r_c,
-            r.r_r,
-            r.r_ms,
-            r.r_speed,
-            r.r_progress,
-            r.r_arrival,
-            r.r_penalty,
-            r.soft,
-        ]);
-        w.bool(r.crashed).bool(r.out_of_road).bool(r.goal);
-        let st = &self.stats;
-        w.u64(st.steps as u64)
-            .f64s(&[st.speed_sum, st.r_r_sum, st.r_c_sum, st.distance]);
-        w.bool(st.crashed)
-            .bool(st.out_of_road)
-            .bool(st.goal_step.is_some());
-        w.u64(st.goal_step.unwrap_or(0) as u64);
-        Some(w.finish())
+        let snapshot = Snapshot {
+            rng: RngSnapshot::of(&self.rng),
+            car: self.car,
+            road_point: self.road_point,
+            heading_before: self.heading_before,
+            last_action: self.last_action,
+            t: self.t,
+            record: self.record,
+            stats: self.stats,
+        };
+        Some(serde_json::to_vec(&snapshot).expect("a drive env snapshot serialises"))
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = StateReader::new(bytes);
-        let seed: [u8; 32] = r
-            .bytes()?
-            .try_into()
-            .map_err(|_| "bad generator seed".to_string())?;
-        let mut rng = ChaCha8Rng::from_seed(seed);
-        rng.set_stream(r.u64()?);
-        let (lo, hi) = (r.u64()? as u128, r.u64()? as u128);
-        rng.set_word_pos(lo | (hi << 64));
-        self.rng = rng;
-        let c = r.f64s()?;
-        if c.len() != 6 {
-            return Err("bad vehicle state".into());
-        }
-        self.car = VehicleState {
-            x: c[0],
-            y: c[1],
-            heading: c[2],
-            speed: c[3],
-            steering: c[4],
-            yaw_rate: c[5],
-        };
-        self.road_point = RoadPoint {
-            s: r.f64()?,
-            t: r.f64()?,
-            block: r.u64()? as usize,
-        };
-        let a = r.f32s()?;
-        self.last_action = [
-            *a.first().ok_or("bad action")?,
-            *a.get(1).ok_or("bad action")?,
-        ];
-        self.t = r.u64()? as usize;
-        let v = r.f64s()?;
-        if v.len() != 8 {
-            return Err("bad step record".into());
-        }
-        self.record = StepRecord {
-            r_c: v[0],
-            r_r: v[1],
-            r_ms: v[2],
-            r_speed: v[3],
-            r_progress: v[4],
-            r_arrival: v[5],
-            r_penalty: v[6],
-            soft: v[7],
-            crashed: r.bool()?,
-            out_of_road: r.bool()?,
-            goal: r.bool()?,
-        };
-        let steps = r.u64()? as usize;
-        let sums = r.f64s()?;
-        if sums.len() != 4 {
-            return Err("bad episode statistics".into());
-        }
-        let (crashed, out_of_road, has_goal) = (r.bool()?, r.bool()?, r.bool()?);
-        let goal_step = r.u64()? as usize;
-        self.stats = EpisodeStats {
-            steps,
-            speed_sum: sums[0],
-            r_r_sum: sums[1],
-            r_c_sum: sums[2],
-            distance: sums[3],
-            crashed,
-            out_of_road,
-            goal_step: has_goal.then_some(goal_step),
-        };
-        r.finish()
+        let s: Snapshot = serde_json::from_slice(bytes).map_err(|e| {
+            format!("saved drive env state: {e} (written by another version of se-drive?)")
+        })?;
+        self.rng = s.rng.restore();
+        self.car = s.car;
+        self.road_point = s.road_point;
+        self.heading_before = s.heading_before;
+        self.last_action = s.last_action;
+        self.t = s.t;
+        self.record = s.record;
+        self.stats = s.stats;
+        Ok(())
     }
+}
+
+/// What [`Env::save_state`] keeps of a [`DriveEnv`]: everything that changes during an episode.
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    rng: RngSnapshot,
+    car: VehicleState,
+    road_point: RoadPoint,
+    heading_before: f64,
+    last_action: [f32; 2],
+    t: usize,
+    record: StepRecord,
+    stats: EpisodeStats,
 }

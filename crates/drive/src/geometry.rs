@@ -236,7 +236,7 @@ impl Block {
 }
 
 /// Where a point is relative to the road.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RoadPoint {
     /// Arc length along the reference line from the start of the road.
     pub s: f64,

@@ -4,7 +4,7 @@
 //! lanes, static obstacles (broken-down vehicles, cone groups, barriers) and a spawn pose. The
 //! environment ([`DriveEnv`]) drives a bicycle-model car on it ([`vehicle`]), observes it
 //! through a 240-beam lidar, a 40-beam side detector, ego state and navigation features
-//! ([`sensors`], 296 values in `[0, 1]`), and rewards it with the paper's task and safety
+//! ([`sensors`], 297 values in `[0, 1]`, MetaDrive's own layout), and rewards it with the paper's task and safety
 //! rewards ([`rewards`]) as 2 objectives (`safety`, `task`) or 3 (`hard`, `soft`, `task`).
 //! It implements [`se_env::Env`] and knows nothing of neural networks.
 //!
@@ -12,12 +12,14 @@
 //!   that each track can be finished);
 //! * [`render`] — top-down SVG/PNG pictures of a track with trajectories, and the JSON-lines
 //!   trajectory format;
-//! * [`mod@bench`] — env steps per second, single-threaded and vectorised.
+//! * [`mod@bench`] — env steps per second, single-threaded and vectorised;
+//! * [`parity`] — the same actions replayed in MetaDrive 0.4.3 and natively, compared.
 
 pub mod bench;
 pub mod env;
 pub mod geometry;
 pub mod obstacles;
+pub mod parity;
 pub mod render;
 pub mod rewards;
 pub mod scenario;
@@ -26,7 +28,8 @@ pub mod sensors;
 pub mod vehicle;
 
 pub use env::{
-    DriveConfig, DriveEnv, ExploringStarts, Jitter, ObjectiveSet, SoftTerms, StepRecord,
+    DriveConfig, DriveEnv, EpisodeMetrics, ExploringStarts, Jitter, ObjectiveSet, SoftTerms,
+    StepInfo, StepRecord,
 };
 pub use scenario::{Obstacle, ObstacleKind, Scenario, ScenarioError, Spawn};
 pub use vehicle::VehicleState;

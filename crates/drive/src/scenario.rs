@@ -52,10 +52,12 @@ const BUILTINS: &[(&str, &str)] = &[
     ),
 ];
 
-/// Radius of a traffic cone's footprint (m).
-pub const CONE_RADIUS: f64 = 0.3;
-/// Depth of a barrier along the road (m).
-pub const BARRIER_DEPTH: f64 = 0.4;
+/// Radius of a traffic cone's footprint (m): MetaDrive's cone cylinder.
+pub const CONE_RADIUS: f64 = 0.2;
+/// Depth of a barrier along the road (m): MetaDrive's barrier box.
+pub const BARRIER_DEPTH: f64 = 0.3;
+/// Width of a barrier across the road (m): MetaDrive's barrier box.
+pub const BARRIER_WIDTH: f64 = 2.0;
 /// Longitudinal spacing of rows in a cone group (m).
 pub const CONE_ROW_SPACING: f64 = 2.0;
 
@@ -558,7 +560,7 @@ fn parse_obstacle(
             centre: road.point(s, t),
             axis,
             half_length: BARRIER_DEPTH / 2.0,
-            half_width: (w - 0.5) / 2.0,
+            half_width: BARRIER_WIDTH / 2.0,
         }),
         ObstacleKind::Cones => {
             let count = o

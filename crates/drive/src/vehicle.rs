@@ -1,25 +1,31 @@
-//! The vehicle: a kinematic bicycle model with friction-limited lateral acceleration.
+//! The vehicle: a kinematic bicycle model calibrated to MetaDrive 0.4.3's default car.
 //!
 //! State: position `(x, y)` of the centre of the car, heading `ψ`, speed `v ≥ 0`, steering
-//! angle `δ`. Action `[steer, throttle] ∈ [−1, 1]²`; each environment step of `DT = 0.1 s` is
-//! integrated in `SUBSTEPS = 5` substeps of `h = 0.02 s` (MetaDrive's physics step):
+//! angle `δ`, yaw rate `ψ̇`. Action `[steer, throttle] ∈ [−1, 1]²`; each environment step of
+//! `DT = 0.1 s` is integrated in `SUBSTEPS = 5` substeps of `h = 0.02 s` (MetaDrive's physics
+//! step):
 //!
 //! ```text
-//! δ      = steer · δ_max                                  (positive steers left; set directly,
-//!                                                          as MetaDrive does)
-//! a      = throttle · F_engine / m          if throttle ≥ 0 and v < v_max   (no effect above v_max)
-//!        = throttle · a_brake               if throttle < 0  (no reverse: v stops at 0)
-//!        − (C_rr · g + c_drag · v² / m)     rolling resistance and air drag, while moving
-//! β      = atan(½ · tan δ)                  slip angle at the centre (l_r = L/2)
-//! ψ̇      = v · cos β · tan δ / L,  clamped to |v · ψ̇| ≤ μ·g   (friction limit)
+//! δ      = steer · δ_max                      (positive steers left; set directly, as MetaDrive does)
+//! a      = throttle · A                       if throttle > 0 and v ≤ v_max
+//!        = −a_coast                           if throttle = 0, or throttle > 0 above v_max
+//!        = −a_brake(−throttle)                if throttle < 0  (no reverse: v stops at 0)
+//! β      = atan(½ · tan δ)                    slip angle at the centre (l_r = L/2)
+//! ψ̇*     = g · v · cos β · tan δ / (L · (1 + K v²)),  clamped to |v · ψ̇*| ≤ a_lat
+//! ψ̇     += (ψ̇* − ψ̇) · (1 − e^(−h/τ))        the yaw rate follows with time constant τ
 //! x     += v · cos(ψ + β) · h,   y += v · sin(ψ + β) · h,   ψ += ψ̇ · h,   v += a · h
 //! ```
 //!
-//! Constants (MetaDrive's defaults where it has one): length 4.515 m, width 1.852 m, wheelbase
-//! L = 2.469 m, mass 1100 kg, δ_max = 40°, v_max = 80 km/h, engine 800 N per wheel on 4 wheels,
-//! μ = 0.9. MetaDrive's brake value (150 per wheel) is a Bullet impulse bound per 0.02 s
-//! substep — about 7.5 kN per wheel — so its braking is limited by tyre friction, not by the
-//! brake: here full braking decelerates at `a_brake = 0.8·μ·g ≈ 7.1 m/s²`.
+//! MetaDrive's car is a Bullet ray-cast vehicle (here its static default: 800 N engine force and
+//! brake 150 per wheel, 1100 kg). Its engine force has no drag or rolling resistance against
+//! it, so the acceleration is proportional to the throttle at any speed (`A = 4·800 N / 1100 kg`);
+//! at throttle 0 (and above `v_max`, where it cuts the engine) its brake value 2 becomes a
+//! rolling-friction bound that slows the car by `a_coast`; braking grows linearly with the
+//! brake and saturates near the tyres' limit ([`BRAKE_TABLE`]). The constants come from
+//! `scripts/calibrate_dynamics.py`, which records MetaDrive's responses (throttle, coasting,
+//! braking at 30 and 60 km/h, steering at 15–50 km/h, in `scripts/data/`) and fits them; the
+//! geometry is MetaDrive's: length 4.515 m, width 1.852 m, wheelbase L = 2.469 m, δ_max = 40°,
+//! v_max = 80 km/h.
 
 use crate::geometry::Vec2;
 
@@ -29,31 +35,53 @@ pub const CAR_LENGTH: f64 = 4.515;
 pub const CAR_WIDTH: f64 = 1.852;
 /// Wheelbase (m).
 pub const WHEELBASE: f64 = 2.469;
-/// Mass (kg).
-pub const MASS: f64 = 1100.0;
 /// Largest steering angle (rad): 40°.
 pub const MAX_STEER: f64 = 40.0 * std::f64::consts::PI / 180.0;
-/// Speed above which the throttle has no effect (m/s): 80 km/h.
+/// Speed above which the engine is cut (m/s): 80 km/h.
 pub const MAX_SPEED: f64 = 80.0 / 3.6;
-/// Total engine force at full throttle (N): 800 N on each of 4 wheels.
-pub const ENGINE_FORCE: f64 = 4.0 * 800.0;
-/// Tyre–road friction coefficient.
-pub const MU: f64 = 0.9;
-/// Gravity (m/s²).
-pub const G: f64 = 9.81;
-/// Deceleration at full braking (m/s²).
-pub const BRAKE_DECEL: f64 = 0.8 * MU * G;
-/// Rolling-resistance coefficient.
-pub const ROLLING_RESISTANCE: f64 = 0.015;
-/// Air drag `½ ρ C_d A` (kg/m).
-pub const DRAG: f64 = 0.5 * 1.2 * 0.35 * 2.0;
+/// Acceleration per unit throttle (m/s²).
+pub const ACCEL_PER_THROTTLE: f64 = 2.9091;
+/// Deceleration at throttle 0 while moving (m/s²).
+pub const COAST_DECEL: f64 = 0.3636;
+/// Deceleration (m/s²) at brake levels `−throttle`, linear in between (and 0 at 0).
+pub const BRAKE_TABLE: [(f64, f64); 9] = [
+    (0.0, 0.0),
+    (0.02, 0.546),
+    (0.05, 1.364),
+    (0.10, 2.727),
+    (0.20, 5.455),
+    (0.35, 8.780),
+    (0.50, 10.215),
+    (0.75, 12.526),
+    (1.00, 14.944),
+];
+/// Steady yaw rate over the kinematic one at low speed.
+pub const YAW_GAIN: f64 = 0.9857;
+/// Understeer coefficient `K` (s²/m²).
+pub const UNDERSTEER: f64 = 0.000119;
+/// Largest lateral acceleration `v · ψ̇` (m/s²).
+pub const LATERAL_LIMIT: f64 = 8.564;
+/// Time constant of the yaw rate's response to steering (s).
+pub const YAW_RESPONSE_S: f64 = 0.1045;
 /// Environment step (s).
 pub const DT: f64 = 0.1;
 /// Physics substeps per environment step.
 pub const SUBSTEPS: usize = 5;
 
+/// Braking deceleration (m/s²) at brake level `b ∈ [0, 1]`, from [`BRAKE_TABLE`].
+pub fn brake_decel(b: f64) -> f64 {
+    let b = b.clamp(0.0, 1.0);
+    for w in BRAKE_TABLE.windows(2) {
+        let ((b0, d0), (b1, d1)) = (w[0], w[1]);
+        if b <= b1 {
+            return d0 + (d1 - d0) * (b - b0) / (b1 - b0);
+        }
+    }
+    BRAKE_TABLE[BRAKE_TABLE.len() - 1].1
+}
+
 /// The car's dynamic state.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VehicleState {
     pub x: f64,
     pub y: f64,
@@ -63,7 +91,7 @@ pub struct VehicleState {
     pub speed: f64,
     /// Steering angle (rad), positive to the left.
     pub steering: f64,
-    /// Yaw rate of the last substep (rad/s).
+    /// Yaw rate (rad/s): it follows the steering with time constant [`YAW_RESPONSE_S`].
     pub yaw_rate: f64,
 }
 
@@ -97,35 +125,41 @@ impl VehicleState {
         let beta0 = (0.5 * tan_d).atan();
         let cos_b0 = beta0.cos();
         let h = DT / SUBSTEPS as f64;
+        let follow = 1.0 - (-h / YAW_RESPONSE_S).exp();
+        let brake = if throttle < 0.0 {
+            brake_decel(-throttle)
+        } else {
+            0.0
+        };
         for _ in 0..SUBSTEPS {
             let v = self.speed;
-            let mut accel = if throttle >= 0.0 {
-                if v < MAX_SPEED {
-                    throttle * ENGINE_FORCE / MASS
+            let accel = if throttle > 0.0 && v <= MAX_SPEED {
+                throttle * ACCEL_PER_THROTTLE
+            } else if throttle >= 0.0 {
+                if v > 0.0 {
+                    -COAST_DECEL
                 } else {
                     0.0
                 }
             } else {
-                throttle * BRAKE_DECEL
+                -brake
             };
-            if v > 0.0 {
-                accel -= ROLLING_RESISTANCE * G + DRAG * v * v / MASS;
-            }
-            let mut yaw_rate = v * cos_b0 * tan_d / WHEELBASE;
+            let mut target =
+                YAW_GAIN * v * cos_b0 * tan_d / (WHEELBASE * (1.0 + UNDERSTEER * v * v));
             let mut beta = beta0;
-            let lat = v * yaw_rate.abs();
-            if lat > MU * G {
+            let lat = v * target.abs();
+            if lat > LATERAL_LIMIT {
                 // Friction limit: the tyres cannot turn the car harder; scale the slip with it.
-                let k = MU * G / lat;
-                yaw_rate *= k;
+                let k = LATERAL_LIMIT / lat;
+                target *= k;
                 beta *= k;
             }
+            self.yaw_rate += (target - self.yaw_rate) * follow;
             let dir = self.heading + beta;
             self.x += v * dir.cos() * h;
             self.y += v * dir.sin() * h;
-            self.heading += yaw_rate * h;
+            self.heading += self.yaw_rate * h;
             self.speed = (v + accel * h).max(0.0);
-            self.yaw_rate = yaw_rate;
         }
         self.heading = crate::geometry::wrap_angle(self.heading);
     }
@@ -146,13 +180,34 @@ mod tests {
     use super::*;
 
     #[test]
-    fn full_throttle_accelerates_at_engine_force_over_mass() {
-        let mut v = VehicleState::default();
-        v.step(0.0, 1.0);
-        // 0.1 s at ≈ 2.91 m/s² minus rolling resistance (drag is negligible at this speed).
-        let expected = 0.1 * (ENGINE_FORCE / MASS - ROLLING_RESISTANCE * G);
-        assert!((v.speed - expected).abs() < 0.01, "{}", v.speed);
-        assert!(v.y.abs() < 1e-12 && v.x > 0.0);
+    fn acceleration_is_proportional_to_throttle_at_any_speed() {
+        for (v0, a) in [(0.0, 1.0), (10.0, 0.3), (20.0, 0.05)] {
+            let mut v = VehicleState {
+                speed: v0,
+                ..Default::default()
+            };
+            v.step(0.0, a);
+            let expected = v0 + 0.1 * a * ACCEL_PER_THROTTLE;
+            assert!((v.speed - expected).abs() < 1e-9, "{v0} {a}: {}", v.speed);
+        }
+    }
+
+    #[test]
+    fn coasting_and_braking_decelerate_as_calibrated() {
+        let mut v = VehicleState {
+            speed: 15.0,
+            ..Default::default()
+        };
+        v.step(0.0, 0.0);
+        assert!((v.speed - (15.0 - 0.1 * COAST_DECEL)).abs() < 1e-9);
+        let mut v = VehicleState {
+            speed: 15.0,
+            ..Default::default()
+        };
+        v.step(0.0, -0.5);
+        assert!((v.speed - (15.0 - 0.1 * 10.215)).abs() < 1e-9);
+        assert!((brake_decel(0.15) - (2.727 + 5.455) / 2.0).abs() < 1e-9);
+        assert_eq!(brake_decel(0.0), 0.0);
     }
 
     #[test]
@@ -161,13 +216,33 @@ mod tests {
             speed: 20.0,
             ..Default::default()
         };
-        v.step(1.0, 0.0);
+        for _ in 0..10 {
+            v.step(1.0, 0.0);
+        }
         assert!(
-            (v.speed * v.yaw_rate - MU * G).abs() < 0.2,
+            (v.speed * v.yaw_rate - LATERAL_LIMIT).abs() < 0.3,
             "{}",
             v.speed * v.yaw_rate
         );
         assert!(v.heading > 0.0, "positive steer turns left");
+    }
+
+    #[test]
+    fn the_yaw_rate_follows_the_steering_with_a_lag() {
+        let mut v = VehicleState {
+            speed: 8.0,
+            ..Default::default()
+        };
+        v.step(0.1, 0.0);
+        let first = v.yaw_rate;
+        for _ in 0..10 {
+            v.step(0.1, 0.0);
+        }
+        assert!(
+            first > 0.3 * v.yaw_rate && first < 0.9 * v.yaw_rate,
+            "{first} {}",
+            v.yaw_rate
+        );
     }
 
     #[test]

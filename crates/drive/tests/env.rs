@@ -26,13 +26,13 @@ lane = 1
 fn make(text: &str, cfg: DriveConfig) -> DriveEnv {
     let scenario = Arc::new(Scenario::from_toml_str(text, "test.toml").unwrap());
     let mut env = DriveEnv::new(scenario, &cfg);
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     env.reset(Some(0), &mut obs);
     env
 }
 
 fn step(env: &mut DriveEnv, a: [f32; 2]) -> (Status, Vec<f32>) {
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     let mut r = vec![0.0; env.spec().num_objectives()];
     let status = env.step(&a, &mut obs, &mut r);
     (status, r)
@@ -218,7 +218,7 @@ fn rollout(cfg: &DriveConfig, seed: u64, n: usize) -> (Vec<f32>, Vec<f32>) {
     let mut env = DriveEnv::new(scenario, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let m = env.spec().num_objectives();
-    let (mut obs, mut rew) = (vec![0.0; 296], vec![0.0; m]);
+    let (mut obs, mut rew) = (vec![0.0; se_drive::sensors::OBS_DIM], vec![0.0; m]);
     let (mut all_obs, mut all_rew) = (vec![], vec![]);
     env.reset(Some(seed), &mut obs);
     all_obs.extend_from_slice(&obs);
@@ -278,44 +278,58 @@ fn penalty_soft_terms_are_non_positive_and_shifted_by_the_constants() {
 }
 
 #[test]
-fn spec_names_the_contracted_metrics_and_step_info() {
-    let env = make(STRAIGHT, DriveConfig::default());
-    let spec = env.spec();
+fn step_info_and_metrics_carry_each_value_under_its_name() {
+    let mut env = make(STRAIGHT, DriveConfig::default());
+    let spec = env.spec().clone();
     assert_eq!(spec.name, "drive:straight");
-    assert_eq!(spec.obs_dim(), 296);
+    assert_eq!(spec.obs_dim(), 297);
     assert_eq!(spec.action_dim(), 2);
     assert_eq!(spec.objectives, ["safety", "task"]);
-    for m in [
-        "crash_free",
-        "out_of_road",
-        "crashed",
-        "goal_reached",
-        "steps_to_goal",
-        "speed_kmh",
-        "r_r_norm",
-        "r_c_norm",
-    ] {
-        assert!(spec.metrics.iter().any(|x| x == m), "{m}");
+    for _ in 0..30 {
+        step(&mut env, [0.05, 0.7]);
     }
-    for k in [
-        "x",
-        "y",
-        "heading",
-        "speed_kmh",
-        "r_c",
-        "r_r",
-        "r_ms",
-        "r_speed",
-        "r_progress",
-        "r_arrival",
-        "r_penalty",
-        "crashed",
-        "out_of_road",
-        "goal",
-        "lane",
+    let mut info = vec![0.0; spec.step_info.len()];
+    env.step_info(&mut info);
+    let value = |names: &[String], values: &[f64], k: &str| {
+        let i = names
+            .iter()
+            .position(|n| n == k)
+            .unwrap_or_else(|| panic!("no `{k}`"));
+        values[i]
+    };
+    let car = *env.state();
+    let rp = env.road_point();
+    for (k, expected) in [
+        ("x", car.x),
+        ("y", car.y),
+        ("heading", car.heading),
+        ("speed_kmh", car.speed_kmh()),
+        ("s", rp.s),
+        ("t", rp.t),
+        ("step", 30.0),
+        ("lane", env.lane() as f64),
+        ("r_c", env.last_record().r_c),
+        ("soft", env.last_record().soft),
+        ("steer", 0.05f32 as f64),
+        ("throttle", 0.7f32 as f64),
     ] {
-        assert!(spec.step_info.iter().any(|x| x == k), "{k}");
+        assert_eq!(value(&spec.step_info, &info, k), expected, "{k}");
     }
+    let mut metrics = vec![0.0; spec.metrics.len()];
+    env.episode_metrics(&mut metrics);
+    let m = |k: &str| value(&spec.metrics, &metrics, k);
+    assert_eq!(m("crash_free"), 1.0);
+    assert_eq!(
+        (m("crashed"), m("out_of_road"), m("goal_reached")),
+        (0.0, 0.0, 0.0)
+    );
+    assert!(m("steps_to_goal").is_nan());
+    assert!(
+        (m("distance_m") - (rp.s - 5.0)).abs() < 1e-9,
+        "{}",
+        m("distance_m")
+    );
+    assert!(m("speed_kmh") > 0.0 && m("speed_kmh") < car.speed_kmh());
 }
 
 #[test]

@@ -8,7 +8,7 @@ use se_env::Env;
 
 /// Resets `env` `n` times and returns the car's `(s, lateral t, speed km/h)` after each.
 fn starts(env: &mut DriveEnv, n: usize) -> Vec<(f64, f64, f64)> {
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     env.reset(Some(3), &mut obs);
     (0..n)
         .map(|_| {

@@ -11,7 +11,7 @@ fn drive(name: &str) -> (usize, Vec<f64>) {
     let scenario = Arc::new(Scenario::builtin(name).unwrap());
     let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
     let mut driver = ScriptedDriver::new(&scenario);
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     let mut reward = vec![0.0; 2];
     env.reset(Some(0), &mut obs);
     let mut steps = 0;

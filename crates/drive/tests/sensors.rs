@@ -27,7 +27,7 @@ rows = 1
 fn env(text: &str) -> (DriveEnv, Vec<f32>) {
     let scenario = Arc::new(Scenario::from_toml_str(text, "test.toml").unwrap());
     let mut env = DriveEnv::new(scenario, &DriveConfig::default());
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     env.reset(Some(1), &mut obs);
     (env, obs)
 }
@@ -124,7 +124,7 @@ fn broad_phases_agree_with_brute_force_casts() {
     let (trajectory, _) = drive_episode(&scenario, &DriveConfig::default(), 0);
     let (lidar_ring, side_ring) = (BeamRing::new(LIDAR_BEAMS), BeamRing::new(SIDE_BEAMS));
     let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
-    let mut obs = vec![0.0f32; 296];
+    let mut obs = vec![0.0f32; se_drive::sensors::OBS_DIM];
     let mut lidar_hits = 0;
     for (k, p) in trajectory.points.iter().enumerate().step_by(3) {
         // Vary the heading too, so that beams sweep obstacles from every side.
@@ -216,7 +216,7 @@ fn navigation_describes_the_next_curve() {
     // `turns` starts with a straight, then a right curve of radius 60 m over 90°.
     let scenario = Arc::new(Scenario::builtin("turns").unwrap());
     let mut env = DriveEnv::new(scenario, &DriveConfig::default());
-    let mut obs = vec![0.0; 296];
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     env.reset(Some(0), &mut obs);
     let nav = &obs[NAVIGATION];
     assert_eq!(

@@ -24,14 +24,14 @@ fn restored_state_continues_bit_for_bit() {
         ..Default::default()
     };
     let mut env = DriveEnv::new(scenario.clone(), &cfg);
-    let (mut obs, mut rew) = (vec![0.0f32; 296], vec![0.0f32; 2]);
+    let (mut obs, mut rew) = (vec![0.0f32; se_drive::sensors::OBS_DIM], vec![0.0f32; 2]);
     env.reset(Some(11), &mut obs);
     for k in 0..40 {
         env.step(&actions(k), &mut obs, &mut rew);
     }
     let saved = env.save_state().expect("drive envs save their state");
     let mut copy = DriveEnv::new(scenario, &cfg);
-    let mut obs2 = vec![0.0f32; 296];
+    let mut obs2 = vec![0.0f32; se_drive::sensors::OBS_DIM];
     copy.reset(Some(999), &mut obs2);
     copy.load_state(&saved).unwrap();
     let (mut m1, mut m2) = (

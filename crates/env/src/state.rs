@@ -1,7 +1,42 @@
-//! A minimal byte encoding for environment snapshots ([`crate::Env::save_state`]).
+//! Snapshots of environment state ([`crate::Env::save_state`]): a minimal byte encoding, and
+//! [`RngSnapshot`], the one way a ChaCha random generator is saved and restored (by envs and by
+//! training checkpoints alike).
 //!
-//! Little-endian, no framing beyond what the writer puts in: an env writes its fields in a
-//! fixed order and reads them back in the same order. Floats round-trip bit for bit.
+//! The byte encoding is little-endian with no framing beyond what the writer puts in: an env
+//! writes its fields in a fixed order and reads them back in the same order. Floats round-trip
+//! bit for bit.
+
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Everything needed to continue a [`ChaCha8Rng`] exactly where it was: its seed, stream and
+/// position in the stream. Serialisable (serde) and writable to a [`StateWriter`].
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RngSnapshot {
+    pub seed: [u8; 32],
+    pub stream: u64,
+    /// Position in the stream (in 32-bit words).
+    pub word_pos: u128,
+}
+
+impl RngSnapshot {
+    pub fn of(rng: &ChaCha8Rng) -> RngSnapshot {
+        RngSnapshot {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos(),
+        }
+    }
+
+    /// The generator, positioned where the snapshot was taken.
+    pub fn restore(&self) -> ChaCha8Rng {
+        let mut rng = ChaCha8Rng::from_seed(self.seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(self.word_pos);
+        rng
+    }
+}
 
 /// Appends fields to a byte buffer.
 #[derive(Default)]
@@ -41,6 +76,14 @@ impl StateWriter {
         self.u64(v.len() as u64);
         self.bytes.extend_from_slice(v);
         self
+    }
+    /// A random generator: seed bytes, stream, then the word position's low and high halves.
+    pub fn rng(&mut self, rng: &ChaCha8Rng) -> &mut Self {
+        let snap = RngSnapshot::of(rng);
+        self.bytes(&snap.seed)
+            .u64(snap.stream)
+            .u64(snap.word_pos as u64)
+            .u64((snap.word_pos >> 64) as u64)
     }
     pub fn finish(self) -> Vec<u8> {
         self.bytes
@@ -89,6 +132,21 @@ impl<'a> StateReader<'a> {
         let n = self.len()?;
         self.take(n)
     }
+    /// A random generator written by [`StateWriter::rng`].
+    pub fn rng(&mut self) -> Result<ChaCha8Rng, String> {
+        let seed: [u8; 32] = self
+            .bytes()?
+            .try_into()
+            .map_err(|_| "saved random generator seed is not 32 bytes".to_string())?;
+        let stream = self.u64()?;
+        let (lo, hi) = (self.u64()? as u128, self.u64()? as u128);
+        let snap = RngSnapshot {
+            seed,
+            stream,
+            word_pos: lo | (hi << 64),
+        };
+        Ok(snap.restore())
+    }
     fn len(&mut self) -> Result<usize, String> {
         let n = self.u64()? as usize;
         if n > self.bytes.len() {
@@ -129,5 +187,24 @@ mod tests {
         assert_eq!(r.bytes().unwrap(), b"ab");
         r.finish().unwrap();
         assert!(StateReader::new(&bytes[..5]).u64().is_err());
+    }
+
+    #[test]
+    fn a_restored_generator_continues_the_same_stream() {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        rng.set_stream(5);
+        let _: [u64; 7] = rng.random();
+        let snap = RngSnapshot::of(&rng);
+        let mut w = StateWriter::new();
+        w.rng(&rng);
+        let bytes = w.finish();
+        let mut from_bytes = StateReader::new(&bytes).rng().unwrap();
+        let mut from_snap = snap.restore();
+        let next: u64 = rng.random();
+        assert_eq!(from_bytes.random::<u64>(), next);
+        assert_eq!(from_snap.random::<u64>(), next);
+        let json = serde_json::to_string(&snap).unwrap();
+        assert_eq!(serde_json::from_str::<RngSnapshot>(&json).unwrap(), snap);
     }
 }

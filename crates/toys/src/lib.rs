@@ -62,7 +62,6 @@ pub mod known;
 pub mod lane;
 pub mod pendulum;
 mod regime;
-mod snapshot;
 pub mod target1d;
 
 pub use corridor::Corridor;

@@ -17,7 +17,6 @@
 
 use std::f64::consts::PI;
 
-use crate::snapshot::{read_rng, write_rng};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use se_env::state::{StateReader, StateWriter};
@@ -112,7 +111,7 @@ impl Env for Pendulum {
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
         w.f64(self.theta).f64(self.theta_dot).u64(self.steps as u64);
-        write_rng(&mut w, &self.rng);
+        w.rng(&self.rng);
         Some(w.finish())
     }
 
@@ -121,7 +120,7 @@ impl Env for Pendulum {
         self.theta = r.f64()?;
         self.theta_dot = r.f64()?;
         self.steps = r.u64()? as usize;
-        self.rng = read_rng(&mut r)?;
+        self.rng = r.rng()?;
         r.finish()
     }
 

@@ -11,7 +11,6 @@
 //! ([`optimal_return`]). Averaged over `x₀ ~ U(−1, 1)` the optimal return is
 //! [`OPTIMAL_MEAN_RETURN`] = −0.125; doing nothing scores `−20·E|x₀| = −10`.
 
-use crate::snapshot::{read_rng, write_rng};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use se_env::state::{StateReader, StateWriter};
@@ -80,7 +79,7 @@ impl Env for Target1d {
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
         w.f64(self.x).u64(self.t as u64);
-        write_rng(&mut w, &self.rng);
+        w.rng(&self.rng);
         Some(w.finish())
     }
 
@@ -88,7 +87,7 @@ impl Env for Target1d {
         let mut r = StateReader::new(bytes);
         self.x = r.f64()?;
         self.t = r.u64()? as usize;
-        self.rng = read_rng(&mut r)?;
+        self.rng = r.rng()?;
         r.finish()
     }
 

@@ -1,0 +1,180 @@
+"""Records MetaDrive's vehicle responses and fits the native vehicle model's constants to them.
+
+    SAFE_EMBED_PYTHON=... $SAFE_EMBED_PYTHON scripts/calibrate_dynamics.py record   # writes the data file
+    python3 scripts/calibrate_dynamics.py fit                                      # prints the constants
+
+``record`` drives MetaDrive's default car (through ``safe_embed.metadrive``, the paper's setup) on
+a long obstacle-free eight-lane straight (starting in the middle, so that turns stay on the road), each protocol from a fresh reset, and writes
+``scripts/data/metadrive-<version>-dynamics.json``: for every protocol its actions and the car's
+speed (km/h), heading (rad) and position after each 0.1 s step. Protocols:
+
+* ``throttle-<a>``: constant throttle ``a`` from rest;
+* ``coast-<v>`` / ``brake-<b>-<v>``: full throttle up to ``v`` km/h, then throttle 0 (coasting)
+  or ``-b`` (braking) until the car stops;
+* ``steer-<s>-<v>``: full throttle up to ``v`` km/h, then steering ``s`` with throttle 0.05.
+
+``fit`` (numpy only, no MetaDrive needed) reads that file and prints what
+``crates/drive/src/vehicle.rs`` uses: the acceleration per unit throttle, the coasting
+deceleration, the braking deceleration at each brake level, and the steering model's yaw-rate
+gain, understeer, lateral-acceleration limit and response time. Run it again after ``record`` with another MetaDrive version
+to recalibrate.
+"""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DT = 0.1
+WHEELBASE = 2.469
+MAX_STEER = math.radians(40.0)
+
+STRAIGHT = {
+    "name": "calibration", "lanes": 8, "lane_width": 3.5, "horizon": 5000,
+    "spawn": {"lane": 4, "s": 5.0, "speed_kmh": 0.0},
+    "block": [{"type": "straight", "length": 1500.0}],
+}
+
+
+def protocols():
+    """(name, actions, speed to reach first with full throttle or None)."""
+    out = []
+    for a in [1.0, 0.6, 0.3, 0.1, 0.03]:
+        out.append(("throttle-%g" % a, [[0.0, a]] * 80, None))
+    for v in [20.0, 60.0]:
+        out.append(("coast-%g" % v, [[0.0, 0.0]] * 60, v))
+    for b in [0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0]:
+        for v in [30.0, 60.0]:
+            out.append(("brake-%g-%g" % (b, v), [[0.0, -b]] * 80, v))
+    for s in [0.03, 0.1, 0.2, 0.4, -0.1]:
+        for v in [15.0, 30.0, 50.0]:
+            out.append(("steer-%g-%g" % (s, v), [[s, 0.05]] * 15, v))
+    return out
+
+
+def record():
+    sys.path.insert(0, str(HERE.parent / "python"))
+    from metadrive.version import VERSION
+    from safe_embed.metadrive import make_paper_env
+
+    env = make_paper_env(STRAIGHT, out_of_road_done=False)
+    md = env.env
+    runs = []
+    for name, actions, reach in protocols():
+        md.reset(seed=0)
+        car = md.agent
+        steps = []
+        if reach is not None:
+            while car.speed_km_h < reach:
+                md.step(np.array([0.0, 1.0], dtype=np.float32))
+        start = {"speed_kmh": float(car.speed_km_h), "heading": float(car.heading_theta)}
+        for a in actions:
+            md.step(np.array(a, dtype=np.float32))
+            steps.append([round(float(car.speed_km_h), 4), round(float(car.heading_theta), 6),
+                          round(float(car.position[0]), 4), round(float(car.position[1]), 4)])
+            if name.startswith(("coast", "brake")) and car.speed_km_h < 0.5:
+                break
+        runs.append({"name": name, "start": start, "actions": actions[:len(steps)],
+                     "steps": steps})
+        print(name, "from %.1f km/h:" % start["speed_kmh"], "%d steps" % len(steps), file=sys.stderr)
+    env.close()
+    path = HERE / "data" / ("metadrive-%s-dynamics.json" % VERSION)
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps({"metadrive": VERSION, "dt": DT, "columns": [
+        "speed_kmh", "heading", "x", "y"], "runs": runs}, separators=(",", ":")) + "\n")
+    print("wrote", path, file=sys.stderr)
+
+
+def fit(path=None):
+    if path is None:
+        path = sorted((HERE / "data").glob("metadrive-*-dynamics.json"))[-1]
+    data = json.loads(Path(path).read_text())
+    runs = {r["name"]: r for r in data["runs"]}
+
+    def speeds(run):
+        return np.array([run["start"]["speed_kmh"]] + [s[0] for s in run["steps"]]) / 3.6
+
+    # Throttle: a = k * throttle, whatever the speed (no drag term: MetaDrive's Bullet car has none).
+    ks = []
+    for name, run in runs.items():
+        if name.startswith("throttle-"):
+            a = float(name.split("-")[1])
+            v = speeds(run)
+            moving = v[1:] < 79.0 / 3.6
+            ks.append(np.mean(np.diff(v)[moving]) / DT / a)
+    accel = float(np.median(ks))
+    print("ACCEL_PER_THROTTLE = %.4f   # m/s² per unit throttle (%s)" % (
+        accel, ", ".join("%.3f" % k for k in ks)))
+
+    def decel(run):
+        v = speeds(run)
+        d = -np.diff(v) / DT
+        keep = v[1:] > 1.0  # leave out the last step into the stop
+        d = d[1:][keep[1:]] if len(d) > 2 else d
+        return float(np.median(d)) if len(d) else float("nan")
+
+    coast = [decel(runs[n]) for n in runs if n.startswith("coast-")]
+    print("COAST_DECEL = %.4f        # m/s² at throttle 0 (%s)" % (
+        float(np.mean(coast)), ", ".join("%.3f" % c for c in coast)))
+    levels = sorted({float(n.split("-")[1]) for n in runs if n.startswith("brake-")})
+    table = []
+    for b in levels:
+        ds = [decel(runs[n]) for n in runs if n.startswith("brake-%g-" % b)]
+        table.append((b, float(np.mean(ds))))
+    print("BRAKE_TABLE = [" + ", ".join("(%.2f, %.3f)" % t for t in table) + "]   # (brake, m/s²)")
+
+    # Steering: steady yaw rate = gain(v) * kinematic yaw rate; first-order response time tau.
+    rows = []
+    for name, run in runs.items():
+        if not name.startswith("steer-"):
+            continue
+        s = float(name.split("-")[1]) if not name.startswith("steer--") else -float(name.split("-")[2])
+        h = np.array([run["start"]["heading"]] + [st[1] for st in run["steps"]])
+        v = speeds(run)
+        yaw = np.diff(np.unwrap(h)) / DT
+        d = s * MAX_STEER
+        beta = math.atan(0.5 * math.tan(d))
+        kin = v[1:] * math.cos(beta) * math.tan(d) / WHEELBASE
+        steady = slice(6, None)
+        gain = float(np.mean(yaw[steady] / kin[steady]))
+        # Response: the share of the steady yaw rate reached after 1, 2, 3 steps.
+        rise = yaw[:4] / (gain * kin[:4])
+        rows.append((s, float(v[0] * 3.6), gain, rise))
+        print("  steer %+.2f at %4.1f km/h: yaw-rate gain %.3f, rise %s" % (
+            s, v[0] * 3.6, gain, np.round(rise, 2)))
+    # Gain at low speed and understeer, gain = g0 / (1 + K v²), from the small steering inputs
+    # (far from the friction limit): least squares on 1/gain = 1/g0 + (K/g0) v².
+    small = [r for r in rows if abs(r[0]) <= 0.1]
+    vv = np.array([(r[1] / 3.6) ** 2 for r in small])
+    inv = np.array([1.0 / r[2] for r in small])
+    slope, intercept = np.polyfit(vv, inv, 1)
+    g0, k_us = 1.0 / intercept, slope / intercept
+    print("YAW_GAIN = %.4f        # steady yaw rate / kinematic at low speed" % g0)
+    print("UNDERSTEER = %.6f   # s²/m²: yaw rate = gain · kinematic / (1 + K v²)" % k_us)
+    # Friction limit: the largest steady lateral acceleration v · yaw rate of the large inputs.
+    lat = []
+    for name, run in runs.items():
+        if name.startswith("steer-0.4-"):
+            h = np.array([run["start"]["heading"]] + [st[1] for st in run["steps"]])
+            v = speeds(run)
+            yaw = np.diff(np.unwrap(h)) / DT
+            lat.append(float(np.max(np.abs(v[1:] * yaw))))
+    print("LATERAL_LIMIT = %.3f     # m/s²: largest v · yaw rate (%s)" % (
+        max(lat), ", ".join("%.2f" % a for a in lat)))
+    # Response: a first-order lag on the yaw rate whose time constant is the area the response
+    # lacks, tau = DT · sum(1 - rise_k), over the small inputs.
+    deficit = [float(np.sum(1.0 - np.clip(r[3], 0.0, 1.0))) for r in small]
+    tau = DT * float(np.median(deficit))
+    print("YAW_RESPONSE_S = %.4f    # s: first-order time constant of the yaw rate" % tau)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2 or sys.argv[1] not in ("record", "fit"):
+        sys.exit("usage: calibrate_dynamics.py record | fit [DATA.json]")
+    if sys.argv[1] == "record":
+        record()
+    else:
+        fit(sys.argv[2] if len(sys.argv) > 2 else None)
