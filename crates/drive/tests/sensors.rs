@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use se_drive::scenario::CONE_RADIUS;
 use se_drive::sensors::{LIDAR, LIDAR_RANGE, SIDE, SIDE_RANGE};
 use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::Env;
@@ -35,9 +36,9 @@ fn env(text: &str) -> (DriveEnv, Vec<f32>) {
 #[test]
 fn lidar_beam_zero_hits_the_cone_ahead_at_its_distance() {
     let (env, obs) = env(ONE_CONE);
-    // The car starts at s = 5 on the right lane's centre; the cone (radius 0.3) at s = 50 on it.
+    // The car starts at s = 5 on the right lane's centre; the cone (radius 0.2) at s = 50 on it.
     assert_eq!(env.road_point().s, 5.0);
-    let expected = (50.0 - 5.0 - 0.3) / LIDAR_RANGE;
+    let expected = (50.0 - 5.0 - CONE_RADIUS) / LIDAR_RANGE;
     let lidar = &obs[LIDAR];
     assert!(
         (lidar[0] as f64 - expected).abs() < 1e-6,
@@ -58,7 +59,7 @@ fn lidar_sees_a_cone_off_axis_at_the_exact_intersection() {
     let (_, obs) = env(&text);
     let lidar = &obs[LIDAR];
     // Beam k is at angle k·1.5°; the cone to the left is at (45, 1.05) relative to the car.
-    let (cx, cy, r) = (45.0f64, 1.05f64, 0.3f64);
+    let (cx, cy, r) = (45.0f64, 1.05f64, CONE_RADIUS);
     for (k, &v) in lidar.iter().enumerate().take(5) {
         let a = (k as f64 * 1.5f64).to_radians();
         let (dx, dy) = (a.cos(), a.sin());
@@ -84,9 +85,10 @@ fn lidar_sees_a_cone_off_axis_at_the_exact_intersection() {
 fn side_detector_reads_the_edge_distances_on_a_straight_road() {
     let (_, obs) = env(ONE_CONE);
     let side = &obs[SIDE];
-    // The car is 5.25 m from the left edge and 1.75 m from the right edge; beam k at k·9°.
+    // The car is 5.25 m from the left edge and 1.75 m from the right edge; beam k at
+    // 90° + k·9° (MetaDrive's side detector starts at the car's left).
     for (k, &v) in side.iter().enumerate() {
-        let a = (k as f64 * 9.0f64).to_radians();
+        let a = (90.0 + k as f64 * 9.0f64).to_radians();
         let lateral = a.sin();
         let d = if lateral > 1e-9 {
             5.25 / lateral
@@ -107,8 +109,8 @@ fn side_detector_reads_the_edge_distances_on_a_straight_road() {
             "beam {k}: {v} vs {expected}"
         );
     }
-    assert!((side[10] as f64 - 5.25 / SIDE_RANGE).abs() < 1e-6);
-    assert!((side[30] as f64 - 1.75 / SIDE_RANGE).abs() < 1e-6);
+    assert!((side[0] as f64 - 5.25 / SIDE_RANGE).abs() < 1e-6);
+    assert!((side[20] as f64 - 1.75 / SIDE_RANGE).abs() < 1e-6);
 }
 
 /// The broad phases (obstacle grid + angular culling for the lidar, block bounds for the side
@@ -118,11 +120,12 @@ fn side_detector_reads_the_edge_distances_on_a_straight_road() {
 fn broad_phases_agree_with_brute_force_casts() {
     use se_drive::geometry::Vec2;
     use se_drive::scripted::drive_episode;
-    use se_drive::sensors::{BeamRing, LIDAR_BEAMS, SIDE_BEAMS};
+    use se_drive::sensors::{BeamRing, LIDAR_BEAMS, SIDE_BEAMS, SIDE_START_ANGLE};
 
     let scenario = Arc::new(Scenario::builtin("turns-wide").unwrap());
     let (trajectory, _) = drive_episode(&scenario, &DriveConfig::default(), 0);
-    let (lidar_ring, side_ring) = (BeamRing::new(LIDAR_BEAMS), BeamRing::new(SIDE_BEAMS));
+    let lidar_ring = BeamRing::new(LIDAR_BEAMS);
+    let side_ring = BeamRing::starting_at(SIDE_BEAMS, SIDE_START_ANGLE);
     let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
     let mut obs = vec![0.0f32; se_drive::sensors::OBS_DIM];
     let mut lidar_hits = 0;
@@ -183,18 +186,28 @@ fn navigation_and_ego_state_read_known_values() {
     use se_drive::sensors::{EGO, NAVIGATION};
     let (_, obs) = env(ONE_CONE);
     let nav = &obs[NAVIGATION];
-    // The only checkpoint is the road's end on its middle line: (200, 0), seen from (5, −1.75)
-    // heading east: 195 m ahead, 1.75 m to the left, shortened to 50 m.
+    // MetaDrive's first block is a 10 m entrance road and the rest: the checkpoints are the
+    // middle of the road at s = 10 and s = 200, seen from (5, −1.75) heading east: 5 m ahead
+    // and 1.75 m to the left; 195 m ahead and 1.75 m to the left, shortened to 50 m.
     let k = 50.0 / 195.0f64.hypot(1.75);
     let expected = [
-        (195.0 * k / 50.0 + 1.0) / 2.0,
-        (-1.75 * k / 50.0 + 1.0) / 2.0,
-        0.0,
-        0.5,
-        0.5,
+        [
+            (5.0 / 50.0 + 1.0) / 2.0,
+            (1.75 / 50.0 + 1.0) / 2.0,
+            0.0,
+            0.5,
+            0.5,
+        ],
+        [
+            (195.0 * k / 50.0 + 1.0) / 2.0,
+            (1.75 * k / 50.0 + 1.0) / 2.0,
+            0.0,
+            0.5,
+            0.5,
+        ],
     ];
-    for checkpoint in 0..2 {
-        for (i, e) in expected.iter().enumerate() {
+    for (checkpoint, values) in expected.iter().enumerate() {
+        for (i, e) in values.iter().enumerate() {
             let got = nav[5 * checkpoint + i] as f64;
             assert!(
                 (got - e).abs() < 1e-6,
@@ -202,30 +215,62 @@ fn navigation_and_ego_state_read_known_values() {
             );
         }
     }
-    // At rest, aligned with the road, no action yet.
+    // At rest, aligned with the road, no action yet, on the lane's centre: heading difference
+    // ½, speed 1/81, steering ½, last action ½ ½, yaw rate 0, lateral ½.
     let ego = &obs[EGO];
-    let expected_ego = [0.5, 1.0 / 81.0, 0.5, 0.5, 0.5, 0.5];
+    let expected_ego = [0.5, 1.0 / 81.0, 0.5, 0.5, 0.5, 0.0, 0.5];
     for (i, (g, e)) in ego.iter().zip(expected_ego).enumerate() {
         assert!((*g as f64 - e).abs() < 1e-6, "ego {i}: {g} vs {e}");
     }
 }
 
 #[test]
+fn ego_state_follows_metadrives_formulas() {
+    use se_drive::sensors::EGO;
+    let (mut env, _) = env(ONE_CONE);
+    let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
+    let mut r = vec![0.0; 2];
+    let before = env.state().heading;
+    env.step(&[0.6, 0.5], &mut obs, &mut r);
+    let car = *env.state();
+    let ego = &obs[EGO];
+    let dpsi = car.heading - 0.0;
+    let expected = [
+        0.5 - 0.5 * dpsi.sin(),
+        (car.speed_kmh() + 1.0) / 81.0,
+        (0.6f64 / 60.0 + 1.0) / 2.0,
+        0.8,
+        0.75,
+        ((car.heading - before).abs() / 0.1).min(1.0),
+        0.5 + (-1.75 - env.road_point().t) / 4.5,
+    ];
+    for (i, (g, e)) in ego.iter().zip(expected).enumerate() {
+        assert!((*g as f64 - e).abs() < 1e-6, "ego {i}: {g} vs {e}");
+    }
+    assert!(ego[0] < 0.5, "a car turned left reads below ½");
+}
+
+#[test]
 fn navigation_describes_the_next_curve() {
     use se_drive::sensors::NAVIGATION;
-    // `turns` starts with a straight, then a right curve of radius 60 m over 90°.
+    // `turns` starts with a 120 m straight, then a right curve of radius 60 m over 90°. From
+    // s = 50 (past the 10 m entrance road) the next road is the curve.
     let scenario = Arc::new(Scenario::builtin("turns").unwrap());
-    let mut env = DriveEnv::new(scenario, &DriveConfig::default());
+    let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
     let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     env.reset(Some(0), &mut obs);
+    let p = scenario.road.point(50.0, -1.75);
+    env.set_state(se_drive::VehicleState {
+        x: p.x,
+        y: p.y,
+        ..Default::default()
+    });
+    env.observe(&mut obs);
     let nav = &obs[NAVIGATION];
-    assert_eq!(
-        &nav[2..5],
-        &[0.0, 0.5, 0.5],
-        "the current block is straight"
-    );
-    let radius = (60.0 / (80.0 + 2.0 * 3.5)) as f32;
-    assert!((nav[7] - radius).abs() < 1e-6);
+    assert_eq!(&nav[2..5], &[0.0, 0.5, 0.5], "the current road is straight");
+    // The leftmost lane's radius: on the outside of a right turn, 60 + 1.75 m.
+    let radius = (61.75 / (60.0 + 2.0 * 3.5)) as f32;
+    assert!((nav[7] - radius).abs() < 1e-6, "{}", nav[7]);
     assert_eq!(nav[8], 1.0, "a right turn is clockwise");
     assert!((nav[9] - (90.0f32 / 135.0 + 1.0) / 2.0).abs() < 1e-6);
 }
