@@ -52,6 +52,11 @@ pub struct WeightsReport {
     /// runs used another rule or did not record them).
     #[serde(default)]
     pub threshold_estimates: Vec<BTreeMap<String, f64>>,
+    /// Per seed, per objective but the lowest priority: the multiplier rule's threshold
+    /// estimate `ŵ` with its interval, the weight used, the floor, and whether that weight
+    /// was measured or floored (empty maps when the runs did not record it).
+    #[serde(default)]
+    pub thresholds: Vec<BTreeMap<String, se_lexrl::lagrange::ThresholdReport>>,
 }
 
 /// One seed's evaluation of one policy: means over its evaluation episodes.
@@ -212,6 +217,9 @@ pub struct Comparison {
     pub ae_embedding_wall_s: f64,
     /// SE's embedding cost as a fraction of AE's (env steps).
     pub cost_ratio_env_steps: f64,
+    /// SE's weight over AE's answer (the target is 1 ≤ ratio ≤ 3); absent without an answer.
+    #[serde(default)]
+    pub weight_ratio: Option<f64>,
     pub ae_dir: String,
     /// π_s on the AE weight (the passing probe), for the side-by-side table.
     pub ae_policy: Option<PolicyReport>,

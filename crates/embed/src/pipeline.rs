@@ -128,6 +128,10 @@ fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
             .iter()
             .map(|r| r.summary.threshold_estimates.clone().unwrap_or_default())
             .collect(),
+        thresholds: runs
+            .iter()
+            .map(|r| r.summary.thresholds.clone().unwrap_or_default())
+            .collect(),
     })
 }
 
@@ -379,14 +383,19 @@ fn compare_with(se: &Report, ae_dir: &Path) -> Result<Comparison> {
         );
     };
     let highest = se.weights.order.first().cloned().unwrap_or_default();
+    let se_weight = se
+        .weights
+        .embedding
+        .get(&highest)
+        .copied()
+        .unwrap_or(f64::NAN);
     Ok(Comparison {
-        se_weight: se
-            .weights
-            .embedding
-            .get(&highest)
-            .copied()
-            .unwrap_or(f64::NAN),
+        se_weight,
         ae_weight: ae_result.answer,
+        weight_ratio: ae_result
+            .answer
+            .filter(|a| *a > 0.0 && se_weight.is_finite())
+            .map(|a| se_weight / a),
         se_embedding_env_steps: se.cost.embedding_env_steps,
         ae_embedding_env_steps: ae.cost.embedding_env_steps,
         se_embedding_wall_s: se.cost.embedding_wall_s,

@@ -291,6 +291,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                 se_embedding_wall_s: 285.0,
                 ae_embedding_wall_s: 1200.0,
                 cost_ratio_env_steps: 0.25,
+                weight_ratio: Some(5.7 / 15.4),
                 ae_dir: "runs/ae".into(),
                 ae_policy: Some(scalarised.clone()),
             }),
@@ -316,6 +317,21 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
             embedding: [("safety".to_string(), 5.7), ("task".to_string(), 1.0)].into(),
             floor: [("safety".to_string(), 2.0), ("task".to_string(), 1.0)].into(),
             threshold_estimates: Vec::new(),
+            thresholds: (0..3)
+                .map(|s| {
+                    let t = se_lexrl::lagrange::ThresholdReport {
+                        priority: 0,
+                        estimate: 3.6 + 0.1 * s as f64,
+                        low: 3.2,
+                        high: 3.8 + 0.1 * s as f64,
+                        weight: 5.7,
+                        floor: 2.0,
+                        floored: false,
+                        controller: None,
+                    };
+                    [("safety".to_string(), t)].into()
+                })
+                .collect(),
         },
         policies: Policies {
             reference,
@@ -395,7 +411,7 @@ fn full_report_has_every_file_table_one_and_figure() {
     // Weights 5.6–5.8 are above the floor 2: no floor note.
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(!md.contains("cannot fall below the floor"));
-    assert!(!md.contains("Threshold estimates"));
+    assert!(!md.contains("Threshold estimates ŵ of LPPO's frontier rule"));
     assert!(!md.contains("chosen by best-policy selection"));
     for p in &written {
         assert_non_empty(p);
@@ -459,6 +475,14 @@ fn full_report_has_every_file_table_one_and_figure() {
     // Weights, equivalence, AE, comparison, cost, figures.
     assert!(md_row(&md, "mean ± std").contains("| 5.70 ± 0.08 | 1.00 ± 0.00 |"));
     assert!(md_row(&md, "cv").contains("| 1.4 % |"));
+    // Per seed: the estimate with its interval, the weight, floor, measured/floored.
+    assert!(
+        md.contains("| 1 | safety | 3.70 | [3.20, 3.90] | 5.70 | 2.00 | measured |"),
+        "{md}"
+    );
+    // SE next to AE with the ratio, per seed too.
+    assert!(md_row(&md, "SE weight / AE answer").contains("| 0.370 |"), "{md}");
+    assert!(md.contains("seed 2: 5.70 (ŵ 3.80 in [3.20, 4.00]), measured, 0.370 × AE"), "{md}");
     assert!(md.contains("2 of 3 seeds pass"));
     assert!(md.contains("Answer: safety weight 15.40"));
     assert!(md.contains("SE's embedding cost is 25.0 % of AE's"));
@@ -587,6 +611,7 @@ fn three_objectives_give_a_coefficient_panel_per_higher_priority() {
                 [("hard".into(), 8.5), ("soft".into(), 1.2)].into(),
                 [("hard".into(), 9.1)].into(),
             ],
+            thresholds: Vec::new(),
         },
         policies: Policies {
             reference: PolicyReport {

@@ -1,16 +1,23 @@
-//! The LPPO experiment on the lexicographic toys (issue 4's table).
+//! The LPPO experiment on the lexicographic toys (issues 4 and 11; the table is in
+//! `docs/lppo-rules.md`).
 //!
 //! For every toy and seed it trains
 //!
-//! * `lppo` — LPPO with the default multiplier rule ([`LppoConfig::default`]);
+//! * `lppo` — LPPO with the default multiplier rule ([`LppoConfig::default`], the
+//!   constraint rule);
+//! * `lppo-frontier`, `lppo-alignment` — the frontier rule, the alignment rule (`λ` from 0);
 //! * `lppo-paper` — LPPO with the paper's rule (surrogate-loss signal, `λ` from 0, `τ → 0`);
 //! * `ppo-task` — PPO on the task objective alone;
 //! * `ppo-3w*` — PPO on `Σ_j w_j R_j` with `w = 3·w*` (lowest priority 1);
 //!
-//! evaluates each final policy deterministically and prints, per toy and method, how many
-//! seeds reached the lexicographic optimum (`se_toys::KnownAnswer::is_lex_optimal`), the
-//! final weights over seeds (mean ± std, coefficient of variation), env steps and wall
-//! seconds per run, and the wall time per env step of LPPO relative to PPO.
+//! evaluates each final policy on the toy's evaluation twin (`se_toys::evaluation_twin`)
+//! with mean actions and with sampled actions, and prints, per toy and method, how many
+//! seeds reached the lexicographic optimum (`se_toys::KnownAnswer::is_lex_optimal`) both
+//! ways, the final weights over seeds (mean ± std, coefficient of variation), how many seeds'
+//! weights are in `(w*, 3·max(w*, floor)]` and how many sit on the floor, env steps and wall
+//! seconds per run, and the wall time per env step of LPPO relative to PPO. Per seed (on
+//! stderr) it prints the rule's threshold estimate with its interval and "measured" or
+//! "floored".
 //!
 //! ```text
 //! cargo run --release -p se-lexrl --example lppo_toys -- \
@@ -31,14 +38,28 @@ use se_lexrl::eval::evaluate;
 use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
 use serde_json::Value;
 
-const TOYS: [&str; 5] = [
+const TOYS: [&str; 12] = [
     "lex-corridor",
     "lex-corridor-hard",
     "lex-grid",
     "lex-grid-hard",
     "lex3-lane",
+    "lex-boundary",
+    "lex-boundary-hard",
+    "lex-boundary-low",
+    "lex-slip",
+    "lex-slip-hard",
+    "lex-grid-noisy",
+    "lex-grid-noisy-hard",
 ];
-const METHODS: [&str; 4] = ["lppo", "lppo-paper", "ppo-task", "ppo-3w*"];
+const METHODS: [&str; 6] = [
+    "lppo",
+    "lppo-frontier",
+    "lppo-alignment",
+    "lppo-paper",
+    "ppo-task",
+    "ppo-3w*",
+];
 const NUM_ENVS: usize = 8;
 const EVAL_EPISODES: usize = 20;
 
@@ -156,7 +177,13 @@ fn vec_env(name: &str) -> Box<dyn VecEnv> {
 
 /// What one training run produced.
 struct RunResult {
+    /// At the lexicographic optimum with mean actions, and with sampled actions.
     optimal: bool,
+    optimal_sampled: bool,
+    /// Per higher priority: the rule's report (LPPO only).
+    reports: Vec<se_lexrl::lagrange::ThresholdReport>,
+    /// Weight floors (priority order; PPO: none).
+    floor: Vec<f64>,
     /// Final weights (priority order, lowest = 1); the scalarisation weights for PPO.
     weights: Vec<f64>,
     returns: Vec<f64>,
@@ -189,15 +216,31 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     let m = known.objectives.len();
     let ppo = with_overrides(&base_ppo(), &args.ppo)?;
     let default_lppo = with_overrides(&LppoConfig::default(), &args.lppo)?;
+    let rule = |base: LppoConfig| with_overrides(&base, &args.lppo);
     let (lppo, env, fixed_weights) = match method {
         "lppo" => (Some(default_lppo), vec_env(toy), None),
+        "lppo-frontier" => {
+            let frontier = rule(LppoConfig {
+                signal: Signal::Frontier,
+                ..LppoConfig::default()
+            })?;
+            (Some(frontier), vec_env(toy), None)
+        }
+        "lppo-alignment" => {
+            let alignment = rule(LppoConfig {
+                signal: Signal::Alignment,
+                lambda_init: 0.0,
+                ..LppoConfig::default()
+            })?;
+            (Some(alignment), vec_env(toy), None)
+        }
         "lppo-paper" => {
-            let paper = LppoConfig {
+            let paper = rule(LppoConfig {
                 signal: Signal::Loss,
                 lambda_init: 0.0,
                 tau_final: 0.0,
                 ..LppoConfig::default()
-            };
+            })?;
             (Some(paper), vec_env(toy), None)
         }
         "ppo-task" | "ppo-3w*" => {
@@ -251,26 +294,39 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     }
     let wall_s = start.elapsed().as_secs_f64();
     let cpu_s = thread_cpu_s() - cpu_start;
-    let mut eval_env = vec_env(toy);
-    let out = evaluate(
-        trainer.policy(),
-        eval_env.as_mut(),
-        EVAL_EPISODES,
-        true,
-        seed + 1000,
-        0,
-    )
-    .map_err(|e| e.to_string())?;
-    let n = out.episodes.len().max(1) as f64;
-    let returns: Vec<f64> = (0..m)
-        .map(|j| out.episodes.iter().map(|e| e.returns[j]).sum::<f64>() / n)
-        .collect();
+    let twin = se_toys::evaluation_twin(toy);
+    let mean_returns = |deterministic: bool| -> Result<Vec<f64>, String> {
+        let mut eval_env = vec_env(twin);
+        let out = evaluate(
+            trainer.policy(),
+            eval_env.as_mut(),
+            EVAL_EPISODES,
+            deterministic,
+            seed + 1000,
+            0,
+        )
+        .map_err(|e| e.to_string())?;
+        let n = out.episodes.len().max(1) as f64;
+        Ok((0..m)
+            .map(|j| out.episodes.iter().map(|e| e.returns[j]).sum::<f64>() / n)
+            .collect())
+    };
+    let returns = mean_returns(true)?;
+    let sampled = mean_returns(false)?;
     let weights = match fixed_weights {
         Some(w) => w,
         None => trainer.weights().expect("an LPPO trainer has weights"),
     };
+    let reports: Vec<_> = trainer
+        .threshold_report()
+        .map(|r| r.into_iter().map(|(_, r)| r).collect())
+        .unwrap_or_default();
+    let floor = reports.iter().map(|r| r.floor).collect();
     Ok(RunResult {
         optimal: known.is_lex_optimal(&returns),
+        optimal_sampled: known.is_lex_optimal(&sampled),
+        reports,
+        floor,
         weights,
         returns,
         env_steps: trainer.env_steps(),
@@ -332,9 +388,9 @@ fn main() {
         return;
     }
     println!(
-        "| toy | method | lex-optimal seeds | weights mean ± std (priority order) | cv | env steps | wall s / run |"
+        "| toy | method | optimal seeds, mean actions (sampled) | weights mean ± std (priority order) | w* | cv | w in (w*, 3·max(w*, floor)] | floored | env steps | wall s / run |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut per_step = std::collections::BTreeMap::<String, Vec<f64>>::new();
     for toy in &args.toys {
         let known = se_toys::known_answer(toy).expect("checked");
@@ -343,11 +399,30 @@ fn main() {
             for &seed in &args.seeds {
                 match run(toy, method, seed, &args) {
                     Ok(r) => {
+                        let estimates: Vec<String> = r
+                            .reports
+                            .iter()
+                            .map(|e| {
+                                let own = e.controller.map_or(String::new(), |c| {
+                                    format!(" controller {:.3} [{:.3}, {:.3}]", c.estimate, c.low, c.high)
+                                });
+                                format!(
+                                    "ŵ {:.3} [{:.3}, {:.3}] → {:.3} ({}){own}",
+                                    e.estimate,
+                                    e.low,
+                                    e.high,
+                                    e.weight,
+                                    if e.floored { "floored" } else { "measured" }
+                                )
+                            })
+                            .collect();
                         eprintln!(
-                            "{toy} {method} seed {seed}: optimal {} returns {:?} weights {:?} ({:.1} s)",
+                            "{toy} {method} seed {seed}: optimal {} (sampled {}) returns {:?} weights {:?} {} ({:.1} s)",
                             r.optimal,
+                            r.optimal_sampled,
                             r.returns.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
                             r.weights.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                            estimates.join("; "),
                             r.wall_s
                         );
                         results.push(r);
@@ -372,17 +447,37 @@ fn main() {
                 });
             }
             let optimal = results.iter().filter(|r| r.optimal).count();
+            let optimal_sampled = results.iter().filter(|r| r.optimal_sampled).count();
+            // w* < w ≤ 3·max(w*, floor) on every higher priority.
+            let in_bounds = results
+                .iter()
+                .filter(|r| {
+                    (0..m - 1).all(|j| {
+                        let floor = r.floor.get(j).copied().unwrap_or(0.0);
+                        let w = r.weights[j];
+                        w > known.w_star[j] && w <= 3.0 * known.w_star[j].max(floor) + 1e-9
+                    })
+                })
+                .count();
+            let floored = results
+                .iter()
+                .filter(|r| r.reports.iter().any(|e| e.floored))
+                .count();
             let steps = results.iter().map(|r| r.env_steps).max().unwrap_or(0);
             let (wall, _) = mean_std(&results.iter().map(|r| r.wall_s).collect::<Vec<_>>());
             per_step
                 .entry(method.clone())
                 .or_default()
                 .extend(results.iter().map(|r| r.wall_s / r.env_steps.max(1) as f64));
+            let n = results.len();
+            let w_star: Vec<String> = known.w_star[..m - 1]
+                .iter()
+                .map(|w| format!("{w:.3}"))
+                .collect();
             println!(
-                "| {toy} | {method} | {optimal}/{} | {} (w* {:?}) | {} | {steps} | {wall:.1} |",
-                results.len(),
+                "| {toy} | {method} | {optimal}/{n} ({optimal_sampled}/{n}) | {} | {} | {} | {in_bounds}/{n} | {floored}/{n} | {steps} | {wall:.1} |",
                 weights.join(", "),
-                &known.w_star[..m - 1],
+                w_star.join(", "),
                 cvs.join(", "),
             );
         }

@@ -1,16 +1,26 @@
 //! Lexicographic coefficients and the Lagrange multipliers that move them (docs/design.md §4).
 //!
 //! Objectives are indexed here in **priority order** (0 = highest). With `m` objectives,
-//! multipliers `λ_j ≥ 0` for `j < m−1` and base weights `β` (default `β_j = m − j`):
+//! multipliers `λ_j` for `j < m−1` (≥ 0 unless `lppo.floor` is set below `β`) and base
+//! weights `β` (default `β_j = m − j`):
 //!
 //! ```text
 //! c_j = β_j + λ_j · Σ_{k>j} β_k      (j < m−1)
 //! c_{m−1} = β_{m−1}
 //! ```
 //!
-//! Once per rollout each multiplier moves, driven by one of four signals:
+//! Once per rollout each multiplier moves, driven by one of five signals:
 //!
-//! * [`Signal::Frontier`] (default) — *measure the trade-off, then embed it*. Every finished
+//! * [`Signal::Constraint`] (default) — *measure two policies, then embed the trade-off*
+//!   ([`constraint`]): a probe at the floor weights learns what they prefer (in the hard
+//!   regime the task-greedy behaviour `G`); the networks restart and a safety-first policy
+//!   at a high weight is relaxed by a PID-style Lagrangian on `J_j ≥ best J_j − ε_j` towards
+//!   the cheapest behaviour that keeps the higher priorities (`S`); the threshold estimate
+//!   `ŵ_j` is the exchange rate between the pooled returns of `S` and `G` — policy-level
+//!   means over hundreds of episodes, with an interval — and the weight is then fixed at
+//!   `max(floor_j, (1 + settle_margin)·ŵ_hi)`. Where `G` is no less safe than `S` the floor
+//!   stands and is reported as such.
+//! * [`Signal::Frontier`] — *measure the trade-off, then embed it*. Every finished
 //!   episode's return vector goes into an archive of the non-dominated ones. The archive's
 //!   threshold weights ([`frontier_thresholds`], the same computation as `se_toys`' proved
 //!   `w*`, applied to what the learner has seen) are the steepest rate at which an observed
@@ -40,29 +50,16 @@
 //!   (whole-batch raw GAE advantages; no information when `E[A_j²] = 0`). This is a *local*
 //!   trade-off rate: it cannot see a route change that no single-step deviation reveals.
 //!
-//! **Comparison** (issue 4; `cargo run --release -p se-lexrl --example lppo_toys`, 200k env
-//! steps, 8 envs × 128 steps, lr 1e-3, minibatch 64, deterministic evaluation of 20
-//! episodes, seeds 0–4; "optimal" = `KnownAnswer::is_lex_optimal`; weight = final safety
-//! weight, task = 1; `w* = 10` on the hard toys):
+//! **Comparison.** How the rules do on the toys with known answers (`se_toys`), with the
+//! command that regenerates the table, is in `docs/lppo-rules.md`. The frontier rule is
+//! exact on deterministic discrete toys but reads single episodes, which is optimistic on
+//! noisy ones; and a trade-off between a policy's *probability* of a bad outcome and its
+//! gains elsewhere shows in no single episode. The constraint rule reads policy-level
+//! means instead; its limits are in [`constraint`]'s doc.
 //!
-//! | rule | lex-corridor-hard: optimal, weight (cv) | lex-grid-hard: optimal, weight (cv) |
-//! |---|---|---|
-//! | frontier (default) | 5/5, 12.02 ± 0.01 (0.1 %) | 5/5, 12.01 ± 0.00 (0.0 %) |
-//! | frontier, no probe/restart, η = 1 | 5/5, 7.2 ± 3.1 (42 %) | 5/5, 10.4 ± 3.2 (31 %) |
-//! | frontier, probe without restart | 0/5, 16.2 ± 4.5 | 4–5/5, 12.0 ± 0.0 |
-//! | return (λ from 20) | 4/5, 2.00 ± 0.00 (below `w*`) | 3/5, diverged in one seed (cv 200 %) |
-//! | alignment (λ from 0) | 0/5, 2.5 ± 0.6 (26 %) | 5/5, 33 ± 31 (93 %) |
-//! | paper loss rule (λ from 0, τ → 0) | 0/5, 2.19 ± 0.17 (8 %) | 1/5, 2.53 ± 0.45 (18 %) |
-//!
-//! On the easy toys and `lex3-lane` every `w*` is below the base ratios, so the default
-//! keeps `c = β` (weights 2 and (3, 2)) and reaches the optimum in 5/5 and 4/5 seeds. Its
-//! extra cost is the archive (a handful of points): CPU time per env step within 1 % of
-//! PPO's on the same toys (`--bench 3`).
-//! Limits: the archive keeps single-episode returns, which is exact on deterministic envs
-//! and optimistic on noisy ones; the estimate only covers behaviours the probe found; and a
-//! trade-off between a policy's *probability* of a bad outcome and its gains elsewhere (on
-//! the driving env: a 1–3 % crash risk against keep-right reward, docs/drive-learning.md)
-//! shows in no single episode, so the estimate misses it.
+//! **Floor.** `λ_j ≥ 0` keeps `c_j ≥ β_j`, so by default no weight falls below
+//! `β_j / β_{m−1}`; `lppo.floor` sets other floors (e.g. `[0.0]`), below which no rule moves a
+//! weight (the multiplier may then be negative). A weight on its floor was set by the floor.
 //!
 //! With `scale_free`, differences and `τ` are measured in units of the signal buffer's
 //! standard deviation (floored at 1 % of its mean magnitude), and the frontier's
@@ -76,10 +73,18 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+pub mod constraint;
+
+use constraint::{Controller, Gains, Phase};
+pub use constraint::Estimate;
+
 /// What drives the multipliers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Signal {
+    /// A Lagrangian on `J_j ≥ best J_j − ε_j`, policy-level returns with error bars, the
+    /// weight moved in log space by a PID-style controller (see the module doc).
+    Constraint,
     /// The paper's surrogate-loss rule.
     Loss,
     /// Recent episode returns against their running best.
@@ -160,6 +165,32 @@ pub struct LppoConfig {
     pub warmup_hold: f64,
     #[serde(skip)]
     pub warmup_ramp: f64,
+    /// The lowest weight each higher priority may get (priority order, `m − 1` values,
+    /// relative to the lowest priority's weight 1); empty = the base ratios `β_j / β_{m−1}`.
+    /// A weight at its floor was set by this bound, not measured.
+    pub floor: Vec<f64>,
+    /// [`Signal::Constraint`]: the slack `ε_j` of `J_j ≥ best J_j − ε_j`, as a fraction of
+    /// the spread of objective `j`'s policy-level returns seen so far.
+    pub tolerance: f64,
+    /// [`Signal::Constraint`]: after the probe (`explore_frac`, at the floor) and the network
+    /// restart, the weights stay at their start (`lambda_init`) for this fraction of training
+    /// (counted from the end of any coefficient warm-up), so the fresh policy learns the
+    /// higher priorities first and `best J_j` is measured.
+    pub hold_frac: f64,
+    /// [`Signal::Constraint`]: at this fraction of training the estimate `ŵ_j` is read off
+    /// the probe and the constrained policy (their exchange rate) and the weights are fixed
+    /// at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for the rest, so the policy settles on them.
+    pub settle_frac: f64,
+    /// [`Signal::Constraint`]: PID gains on the constraint error (in units of `ε_j`, clipped
+    /// to ±1) acting on the log weight; the integral gain is `eta`.
+    pub kp: f64,
+    pub kd: f64,
+    /// [`Signal::Constraint`]: the settled weight is `(1 + settle_margin)` times the upper end
+    /// of the estimate's interval.
+    pub settle_margin: f64,
+    /// [`Signal::Constraint`]: the normal quantile of the one-sided bounds (policy means
+    /// `± z·se`) used for `best J_j` and the constraint test.
+    pub z: f64,
 }
 
 impl Default for LppoConfig {
@@ -167,7 +198,7 @@ impl Default for LppoConfig {
         LppoConfig {
             order: Vec::new(),
             beta: Vec::new(),
-            signal: Signal::Frontier,
+            signal: Signal::Constraint,
             combine: Combine::Advantage,
             eta: 0.05,
             eta_decay_updates: 0.0,
@@ -185,6 +216,14 @@ impl Default for LppoConfig {
             restart_boost: 3.0,
             warmup_hold: 0.0,
             warmup_ramp: 0.0,
+            floor: Vec::new(),
+            tolerance: 0.05,
+            hold_frac: 0.1,
+            settle_frac: 0.7,
+            kp: 0.0,
+            kd: 0.0,
+            settle_margin: 0.5,
+            z: 2.0,
         }
     }
 }
@@ -200,6 +239,19 @@ impl LppoConfig {
         if self.beta.iter().any(|b| !(b.is_finite() && *b > 0.0)) {
             return Err("lppo.beta values must be finite and > 0".into());
         }
+        if !self.floor.is_empty() && self.floor.len() + 1 != m {
+            return Err(format!(
+                "lppo.floor has {} values; it needs one per objective but the lowest priority ({})",
+                self.floor.len(),
+                m.saturating_sub(1)
+            ));
+        }
+        if self.floor.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
+            return Err(format!(
+                "lppo.floor = {:?}: every value must be a finite weight ≥ 0",
+                self.floor
+            ));
+        }
         if self.buffer_size < 2 {
             return Err("lppo.buffer_size must be at least 2".into());
         }
@@ -211,6 +263,11 @@ impl LppoConfig {
             ("lppo.margin", self.margin),
             ("lppo.resolution", self.resolution),
             ("lppo.restart_boost", self.restart_boost),
+            ("lppo.tolerance", self.tolerance),
+            ("lppo.kp", self.kp),
+            ("lppo.kd", self.kd),
+            ("lppo.settle_margin", self.settle_margin),
+            ("lppo.z", self.z),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{key} = {v} must be a finite number ≥ 0"));
@@ -222,10 +279,24 @@ impl LppoConfig {
             ("lppo.explore_frac", self.explore_frac),
             ("warmup.hold", self.warmup_hold),
             ("warmup.ramp", self.warmup_ramp),
+            ("lppo.hold_frac", self.hold_frac),
+            ("lppo.settle_frac", self.settle_frac),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{key} = {v} is outside [0, 1]"));
             }
+        }
+        if self.signal == Signal::Constraint && self.tolerance <= 0.0 {
+            return Err("lppo.tolerance must be > 0 for signal = \"constraint\"".into());
+        }
+        if self.signal == Signal::Constraint
+            && self.settle_frac + 1e-12 < self.explore_frac + self.hold_frac
+        {
+            return Err(format!(
+                "lppo.settle_frac = {} must be at least lppo.explore_frac + lppo.hold_frac = {} (probe, then hold, then any controller, then settle)",
+                self.settle_frac,
+                self.explore_frac + self.hold_frac
+            ));
         }
         Ok(())
     }
@@ -243,9 +314,21 @@ impl LppoConfig {
         }
     }
 
+    /// The fractions of training at which the trainer re-initialises its networks: the end
+    /// of the probe (`explore_frac`) of [`Signal::Frontier`] and [`Signal::Constraint`].
+    pub fn restart_points(&self) -> Vec<f64> {
+        if self.restarts_after_exploring() {
+            vec![self.explore_frac]
+        } else {
+            Vec::new()
+        }
+    }
+
     /// Whether the trainer re-initialises its networks once `explore_frac` of training is done.
     pub fn restarts_after_exploring(&self) -> bool {
-        self.restart && self.signal == Signal::Frontier && self.explore_frac > 0.0
+        self.restart
+            && matches!(self.signal, Signal::Frontier | Signal::Constraint)
+            && self.explore_frac > 0.0
     }
 }
 
@@ -275,6 +358,37 @@ pub struct Multipliers {
     /// (priority order).
     #[serde(default)]
     archive: Vec<Vec<f64>>,
+    /// The weight floors (priority order, `m − 1` values; see [`LppoConfig::floor`]).
+    #[serde(default)]
+    floor: Vec<f64>,
+    /// [`Signal::Constraint`]: the controller.
+    #[serde(default)]
+    controller: Option<Controller>,
+}
+
+/// What the multiplier rule says about one higher-priority objective's weight.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdReport {
+    /// Priority index (0 = highest).
+    pub priority: usize,
+    /// The threshold estimate `ŵ_j` (lowest priority = 1); NaN (`null`) when the rule has none.
+    #[serde(with = "constraint::nullable")]
+    pub estimate: f64,
+    /// Its interval (NaN, `null`, when the rule gives none).
+    #[serde(with = "constraint::nullable")]
+    pub low: f64,
+    #[serde(with = "constraint::nullable")]
+    pub high: f64,
+    /// The weight the rule uses now.
+    pub weight: f64,
+    /// The lowest weight the rule may use.
+    pub floor: f64,
+    /// The weight is at its floor (within 1 %): set by the floor, not measured.
+    pub floored: bool,
+    /// [`Signal::Constraint`], once settled: the controller's own estimate (a cross-check;
+    /// NaN otherwise).
+    #[serde(default)]
+    pub controller: Option<Estimate>,
 }
 
 /// What one rollout tells the multipliers, every vector in **priority order**.
@@ -309,18 +423,122 @@ impl Multipliers {
         let k = m.saturating_sub(1);
         // A probe that is followed by a restart explores on the base coefficients.
         let start = if cfg.restarts_after_exploring() {
-            0.0
+            f64::NEG_INFINITY // raised to the floor below
         } else {
             cfg.lambda_init
         };
-        Multipliers {
+        let floor = if cfg.floor.len() == k {
+            cfg.floor.clone()
+        } else {
+            (0..k).map(|j| beta[j] / beta[m - 1]).collect()
+        };
+        let mut mult = Multipliers {
             beta,
             lambdas: vec![start; k],
             buffers: vec![VecDeque::new(); k],
             best: vec![None; k],
             updates: 0,
             archive: Vec::new(),
+            floor,
+            controller: None,
+        };
+        // Never start below the floor.
+        for j in 0..k {
+            mult.lambdas[j] = mult.lambdas[j].max(mult.lambda_min(j));
         }
+        if cfg.signal == Signal::Constraint {
+            let initial = mult.weights_now();
+            let mut at_start = mult.clone();
+            at_start.lambdas = vec![cfg.lambda_init; k];
+            for j in 0..k {
+                at_start.lambdas[j] = at_start.lambdas[j].max(at_start.lambda_min(j));
+            }
+            mult.controller = Some(Controller::new(&initial, &at_start.weights_now()));
+        }
+        mult
+    }
+
+    /// The weight floors (priority order, relative to the lowest priority).
+    pub fn floor(&self) -> Vec<f64> {
+        let m = self.beta.len();
+        if self.floor.len() + 1 == m {
+            self.floor.clone()
+        } else {
+            (0..m - 1).map(|j| self.beta[j] / self.beta[m - 1]).collect()
+        }
+    }
+
+    /// The smallest `λ_j`: the one whose weight is objective `j`'s floor (negative when the
+    /// floor is below `β_j / β_{m−1}`).
+    fn lambda_min(&self, j: usize) -> f64 {
+        let m = self.beta.len();
+        (self.floor()[j] * self.beta[m - 1] - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>()
+    }
+
+    /// The current weights of the higher priorities (relative to the lowest priority).
+    fn weights_now(&self) -> Vec<f64> {
+        let c = self.coefficients();
+        let lowest = c[c.len() - 1];
+        c[..c.len() - 1].iter().map(|x| x / lowest).collect()
+    }
+
+    /// Sets every `λ_j` so that objective `j`'s weight is `weights[j]`.
+    fn set_weights(&mut self, weights: &[f64]) {
+        let m = self.beta.len();
+        for (j, w) in weights.iter().enumerate() {
+            self.lambdas[j] =
+                (w * self.beta[m - 1] - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>();
+        }
+    }
+
+    /// Per higher priority: the rule's threshold estimate with its interval (the constraint
+    /// rule: once settled; before, the current weight without interval; the frontier rule:
+    /// the archive's estimate), the weight used now, its floor, and whether it sits there.
+    pub fn threshold_report(&self, cfg: &LppoConfig) -> Vec<ThresholdReport> {
+        let weights = self.weights_now();
+        let floor = self.floor();
+        let estimates: Vec<Estimate> = match (&self.controller, cfg.signal) {
+            (Some(c), Signal::Constraint) => match c.estimates() {
+                Some(e) => e.to_vec(),
+                None => weights
+                    .iter()
+                    .map(|&w| Estimate {
+                        estimate: w,
+                        low: f64::NAN,
+                        high: f64::NAN,
+                    })
+                    .collect(),
+            },
+            _ => {
+                let w = self
+                    .threshold_estimates(cfg)
+                    .unwrap_or_else(|| vec![f64::NAN; weights.len()]);
+                w.iter()
+                    .map(|&w| Estimate {
+                        estimate: w,
+                        low: f64::NAN,
+                        high: f64::NAN,
+                    })
+                    .collect()
+            }
+        };
+        (0..weights.len())
+            .map(|j| ThresholdReport {
+                priority: j,
+                estimate: estimates[j].estimate,
+                low: estimates[j].low,
+                high: estimates[j].high,
+                weight: weights[j],
+                floor: floor[j],
+                // Within 1 % of the floor (a rule's final average may sit a hair above it).
+                floored: weights[j] <= floor[j] * 1.01 + 1e-12,
+                controller: self
+                    .controller
+                    .as_ref()
+                    .and_then(|c| c.controller_estimates())
+                    .map(|e| e[j]),
+            })
+            .collect()
     }
 
     /// The restart after the exploration phase: each multiplier to the value whose weight is
@@ -328,6 +546,9 @@ impl Multipliers {
     /// priorities first and then relaxes towards the measured thresholds (the archive is
     /// kept).
     pub fn restart(&mut self, cfg: &LppoConfig) {
+        if cfg.signal == Signal::Constraint {
+            return; // the controller's ramp starts from the floor by itself
+        }
         let thresholds = self
             .frontier_thresholds(cfg)
             .unwrap_or_else(|| vec![0.0; self.lambdas.len()]);
@@ -400,6 +621,14 @@ impl Multipliers {
                     signals: required,
                 };
             }
+            Signal::Constraint => {
+                let errors = self.control(cfg, evidence, progress, eta);
+                return MultiplierStep {
+                    tau,
+                    eta,
+                    signals: errors,
+                };
+            }
             Signal::Loss | Signal::Return => {}
         }
         let signals = &evidence.signals;
@@ -423,10 +652,11 @@ impl Multipliers {
             } else {
                 1.0
             };
+            let lowest = self.lambda_min(j);
             let lambda = &mut self.lambdas[j];
             match cfg.signal {
                 Signal::Loss => {
-                    *lambda = (*lambda + eta * ((signal - mean) / scale - tau)).max(0.0);
+                    *lambda = (*lambda + eta * ((signal - mean) / scale - tau)).max(lowest);
                 }
                 Signal::Return => {
                     // signal = −return: the best is the smallest signal seen so far.
@@ -434,9 +664,11 @@ impl Multipliers {
                     self.best[j] = Some(best);
                     let shortfall = (signal - best) / scale;
                     let step = (shortfall - tau).clamp(-1.0, 4.0);
-                    *lambda = (*lambda + eta * (*lambda + 1.0) * step).max(0.0);
+                    *lambda = (*lambda + eta * (*lambda + 1.0) * step).max(lowest);
                 }
-                Signal::Frontier | Signal::Alignment => unreachable!("handled above"),
+                Signal::Frontier | Signal::Alignment | Signal::Constraint => {
+                    unreachable!("handled above")
+                }
             }
         }
         MultiplierStep {
@@ -444,6 +676,61 @@ impl Multipliers {
             eta,
             signals: signals.to_vec(),
         }
+    }
+
+    /// [`Signal::Constraint`]: one controller step on this rollout's episodes; returns the
+    /// constraint errors. The weights hold at their start during any coefficient warm-up
+    /// (while the actor ignores the higher priorities, `best J_j` is not measured) and for
+    /// `hold_frac` after it, move until `settle_frac`, then stay at the estimate.
+    fn control(
+        &mut self,
+        cfg: &LppoConfig,
+        evidence: &Evidence,
+        progress: f64,
+        eta: f64,
+    ) -> Vec<f64> {
+        let m = self.beta.len();
+        let floor = self.floor();
+        let warm = cfg.warmup_factor(progress) >= 1.0;
+        let warmup_end = cfg.warmup_hold + cfg.warmup_ramp;
+        let probe_end = if cfg.restarts_after_exploring() {
+            cfg.explore_frac
+        } else {
+            0.0
+        };
+        let hold_start = probe_end.max(warmup_end);
+        let hold_end = hold_start + cfg.hold_frac;
+        // The constrained policy S is pooled over the second half of hold and control.
+        let pooling = warm && progress >= (hold_start + cfg.settle_frac) / 2.0;
+        let phase = if progress < probe_end {
+            Phase::Probe {
+                pooling: warm && progress >= probe_end / 2.0,
+            }
+        } else if progress >= cfg.settle_frac {
+            Phase::Settled
+        } else if progress < hold_end {
+            Phase::Hold {
+                measuring: warm,
+                pooling,
+            }
+        } else {
+            Phase::Control { pooling }
+        };
+        let gains = Gains {
+            eta,
+            kp: cfg.kp,
+            kd: cfg.kd,
+            tolerance: cfg.tolerance,
+            z: cfg.z,
+            margin: cfg.margin,
+            settle_margin: cfg.settle_margin,
+        };
+        let Some(controller) = self.controller.as_mut() else {
+            return vec![f64::NAN; m - 1];
+        };
+        let step = controller.step(&evidence.episode_returns, phase, &floor, gains);
+        self.set_weights(&step.weights);
+        step.errors
     }
 
     /// Moves every multiplier a fraction `eta` of the way to the value whose coefficient
@@ -456,8 +743,9 @@ impl Multipliers {
             return;
         };
         for (j, target) in self.target_lambdas(cfg, thresholds, 1.0) {
+            let lowest = self.lambda_min(j);
             let lambda = &mut self.lambdas[j];
-            *lambda = (*lambda + eta * (target - *lambda)).max(0.0);
+            *lambda = (*lambda + eta * (target - *lambda)).max(lowest);
         }
     }
 
@@ -471,13 +759,15 @@ impl Multipliers {
     ) -> Vec<(usize, f64)> {
         let m = self.beta.len();
         let lowest = self.beta[m - 1];
+        let floor = self.floor();
         (0..m - 1)
             .filter(|&j| thresholds[j].is_finite())
             .map(|j| {
-                let c = boost * (thresholds[j] * (1.0 + cfg.margin) * lowest).max(self.beta[j]);
+                let c = boost * (thresholds[j] * (1.0 + cfg.margin) * lowest).max(floor[j] * lowest);
                 (
                     j,
-                    ((c - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>()).max(0.0),
+                    ((c - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>())
+                        .max(self.lambda_min(j)),
                 )
             })
             .collect()
@@ -534,11 +824,10 @@ impl Multipliers {
                 }
             })
             .collect();
-        Some(frontier_thresholds(
-            &self.archive,
-            &resolution,
-            |j, w: f64| (w * (1.0 + cfg.margin)).max(self.beta[j] / self.beta[m - 1]),
-        ))
+        let floor = self.floor();
+        Some(frontier_thresholds(&self.archive, &resolution, |j, w: f64| {
+            (w * (1.0 + cfg.margin)).max(floor[j])
+        }))
     }
 
     /// [`Signal::Alignment`]: per objective `j`, the smallest weight `c_j` (relative to the
@@ -550,6 +839,7 @@ impl Multipliers {
         if moments.len() != m || moments.iter().any(|row| row.len() != m) {
             return out;
         }
+        let floor = self.floor();
         let mut weights = vec![0.0; m];
         weights[m - 1] = 1.0;
         for j in (0..m - 1).rev() {
@@ -563,7 +853,7 @@ impl Multipliers {
                 out[j] = (-cross / own).max(0.0);
             }
             let w = if out[j].is_finite() { out[j] } else { 0.0 };
-            weights[j] = (w * (1.0 + cfg.margin)).max(self.beta[j] / self.beta[m - 1]);
+            weights[j] = (w * (1.0 + cfg.margin)).max(floor[j]);
         }
         out
     }
@@ -912,6 +1202,81 @@ mod tests {
             (mult.coefficients()[0] - 12.0).abs() < 1e-9,
             "η = 1: straight to the target"
         );
+    }
+
+    /// The constraint rule end to end on synthetic evidence: a probe at the floor sees the
+    /// greedy behaviour, the measurement phase the safe one; their exchange rate is `w* = 10`
+    /// (lex-corridor-hard's returns), the settled weight `1.5 × ŵ_hi`, and the state survives
+    /// a JSON round trip (checkpoints) with its NaNs.
+    #[test]
+    fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
+        let cfg = LppoConfig::default();
+        assert_eq!(cfg.signal, Signal::Constraint, "the default rule");
+        assert_eq!(cfg.restart_points(), vec![0.2]);
+        let mut mult = Multipliers::new(2, &cfg);
+        assert_eq!(mult.coefficients(), vec![2.0, 1.0], "the probe runs at the floor");
+        let greedy = |k: usize| Evidence {
+            episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        let safe = |k: usize| Evidence {
+            episode_returns: vec![vec![0.0, -2.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        for k in 0..20 {
+            mult.update_with(&cfg, &greedy(k), k as f64 / 100.0);
+        }
+        mult.restart(&cfg);
+        for k in 20..30 {
+            mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
+            assert!((mult.coefficients()[0] - 22.0).abs() < 1e-9, "held at the start");
+        }
+        // The controller: the safe policy meets its constraint easily, so the weight falls.
+        for k in 30..70 {
+            mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
+        }
+        assert!(mult.coefficients()[0] < 5.0, "{:?}", mult.coefficients());
+        let json = serde_json::to_string(&mult).unwrap();
+        mult = serde_json::from_str(&json).unwrap();
+        mult.update_with(&cfg, &safe(70), 0.7);
+        let report = &mult.threshold_report(&cfg)[0];
+        assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+        assert!(report.low <= report.estimate && report.estimate <= report.high);
+        assert!((report.weight - 1.5 * report.high).abs() < 1e-9, "{report:?}");
+        assert!(!report.floored);
+        let json = serde_json::to_string(&mult).unwrap();
+        let back: Multipliers = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.coefficients(), mult.coefficients());
+    }
+
+    #[test]
+    fn a_floor_below_beta_lets_the_weight_go_below_the_base_ratio() {
+        let cfg = LppoConfig {
+            floor: vec![0.0],
+            ..LppoConfig::default()
+        };
+        let mult = Multipliers::new(2, &cfg);
+        assert_eq!(mult.floor(), vec![0.0]);
+        assert_eq!(mult.coefficients()[0], 0.0, "the probe runs at weight 0: the task alone");
+        assert!(cfg.validate(2).is_ok());
+        let bad = LppoConfig {
+            floor: vec![-1.0],
+            ..LppoConfig::default()
+        };
+        assert!(bad.validate(2).unwrap_err().contains("lppo.floor"));
+        assert!(cfg.validate(3).unwrap_err().contains("lppo.floor has 1 values"));
+        // The frontier rule's target respects the lowered floor too.
+        let frontier = LppoConfig {
+            floor: vec![0.0],
+            ..frontier_cfg()
+        };
+        let mut mult = Multipliers::new(2, &frontier);
+        let evidence = Evidence {
+            episode_returns: vec![vec![0.0, -2.0], vec![-2.0, -1.0]],
+            ..Evidence::default()
+        };
+        mult.update_with(&frontier, &evidence, 0.5);
+        assert!((mult.coefficients()[0] - 0.6).abs() < 1e-9, "1.2 × 0.5: {:?}", mult.coefficients());
     }
 
     #[test]

@@ -77,7 +77,7 @@ impl Lexicographic {
             .map(|&j| match self.cfg.signal {
                 Signal::Loss => stats.surrogates[j],
                 Signal::Return => -window.mean_return(j),
-                Signal::Frontier | Signal::Alignment => f64::NAN,
+                Signal::Frontier | Signal::Alignment | Signal::Constraint => f64::NAN,
             })
             .collect();
         Evidence {
@@ -99,12 +99,13 @@ impl Lexicographic {
     }
 
     /// Does the update that took training from `before` to `after` (fractions of the run) end
-    /// the frontier rule's exploration phase, after which the networks learn again from
-    /// scratch with the measured weights (`lppo.restart`)?
+    /// a phase of the multiplier rule (the probe of the frontier and constraint rules), after
+    /// which the networks learn again from scratch (`lppo.restart`)?
     pub fn restarts_between(&self, before: f64, after: f64) -> bool {
-        self.cfg.restarts_after_exploring()
-            && before < self.cfg.explore_frac
-            && after >= self.cfg.explore_frac
+        self.cfg
+            .restart_points()
+            .iter()
+            .any(|&p| before < p && after >= p)
     }
 
     /// The coefficients averaged over the last `final_average_frac` of `history` (env order;
@@ -128,15 +129,23 @@ impl Lexicographic {
         coefficients.iter().map(|x| x / lowest).collect()
     }
 
-    /// The lowest weights LPPO can report (env order): `β_j / β_lowest`.
+    /// The lowest weights LPPO can report (env order): `lppo.floor`, by default
+    /// `β_j / β_lowest`; the lowest priority's is 1.
     pub fn weight_floor(&self, multipliers: &Multipliers) -> Vec<f64> {
-        let beta = &multipliers.beta;
-        let lowest = *beta.last().expect("m ≥ 2");
-        let mut floor = vec![0.0; self.order.len()];
-        for (k, &j) in self.order.iter().enumerate() {
-            floor[j] = beta[k] / lowest;
+        let mut floor = vec![1.0; self.order.len()];
+        for (k, f) in multipliers.floor().into_iter().enumerate() {
+            floor[self.order[k]] = f;
         }
         floor
+    }
+
+    /// The rule's threshold report per higher priority, as `(objective index, report)`.
+    pub fn threshold_report(
+        &self,
+        multipliers: &Multipliers,
+    ) -> Vec<(usize, crate::lagrange::ThresholdReport)> {
+        let r = multipliers.threshold_report(&self.cfg);
+        self.order.iter().copied().zip(r).collect()
     }
 
     /// The frontier rule's threshold estimates as `(objective index, ŵ_j)`.

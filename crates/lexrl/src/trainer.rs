@@ -254,12 +254,20 @@ impl Trainer {
         Some(lex.as_weights(&self.final_coefficients()?))
     }
 
-    /// The lowest weights LPPO can report (env order): `λ ≥ 0` keeps `c_j ≥ β_j`, so objective
-    /// `j`'s weight is at least `β_j / β_lowest`. A weight at this floor was set by the priority
-    /// order, not by a trade-off the multiplier rule measured.
+    /// The lowest weights LPPO can report (env order): `lppo.floor`, by default `β_j / β_lowest`
+    /// (`λ ≥ 0`). A weight at this floor was set by the bound, not by a trade-off the
+    /// multiplier rule measured.
     pub fn weight_floor(&self) -> Option<Vec<f64>> {
         let (lex, multipliers) = self.lexicographic()?;
         Some(lex.weight_floor(multipliers))
+    }
+
+    /// Per higher priority `(objective index, report)`: the rule's threshold estimate with
+    /// its interval, the weight used, the floor and whether the weight sits on it (see
+    /// `Multipliers::threshold_report`); `None` for PPO.
+    pub fn threshold_report(&self) -> Option<Vec<(usize, crate::lagrange::ThresholdReport)>> {
+        let (lex, multipliers) = self.lexicographic()?;
+        Some(lex.threshold_report(multipliers))
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now, as `(objective index, ŵ_j)` for

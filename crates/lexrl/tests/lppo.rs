@@ -51,16 +51,14 @@ fn eval_returns(t: &Trainer, toy: &str) -> Vec<f64> {
 }
 
 #[test]
-fn lppo_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_above_w_star() {
+fn frontier_rule_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_above_w_star() {
     let toy = "lex-corridor-hard";
     let known = se_toys::known_answer(toy).unwrap();
-    let t = train(
-        Trainer::new(
-            config(0, 200_000, Some(LppoConfig::default())),
-            vec_env(toy),
-        )
-        .unwrap(),
-    );
+    let frontier = LppoConfig {
+        signal: Signal::Frontier,
+        ..LppoConfig::default()
+    };
+    let t = train(Trainer::new(config(0, 200_000, Some(frontier)), vec_env(toy)).unwrap());
     let returns = eval_returns(&t, toy);
     assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
     let w = t.weights().unwrap();
@@ -81,6 +79,33 @@ fn lppo_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_above_w_star(
         "estimate {w_hat} vs w* = {}",
         known.w_star_safety()
     );
+}
+
+/// The default (constraint) rule on the continuous speed-limit toy whose optimum lies on the
+/// edge of the safe set: the weight is measured (not floored), its estimate is `w* = 8`
+/// within 20 % with an interval around it, the weight is above `w*` and at most `3·w*`, and
+/// the policy drives at the limit.
+#[test]
+fn constraint_rule_measures_the_boundary_threshold_and_reaches_the_optimum() {
+    let toy = "lex-boundary-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let t = train(
+        Trainer::new(
+            config(0, 200_000, Some(LppoConfig::default())),
+            vec_env(toy),
+        )
+        .unwrap(),
+    );
+    let returns = eval_returns(&t, toy);
+    assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
+    let w_star = known.w_star_safety();
+    let report = &t.threshold_report().unwrap()[0].1;
+    assert!(!report.floored, "{report:?}");
+    assert!((report.estimate / w_star - 1.0).abs() < 0.2, "{report:?}");
+    assert!(report.low <= report.estimate && report.estimate <= report.high);
+    let w = t.weights().unwrap()[0];
+    assert!(w > w_star && w <= 3.0 * w_star, "weight {w}, w* {w_star}");
+    assert!((w - report.weight).abs() < 1e-6 * w, "{w} vs {report:?}");
 }
 
 #[test]

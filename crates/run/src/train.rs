@@ -54,13 +54,19 @@ pub struct Summary {
     pub final_coefficients: Option<BTreeMap<String, f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub weights: Option<BTreeMap<String, f64>>,
-    /// LPPO: the lowest weights it can report, `β_j / β_lowest` (see `Trainer::weight_floor`).
+    /// LPPO: the lowest weights it can report, `lppo.floor` or `β_j / β_lowest` (see
+    /// `Trainer::weight_floor`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weight_floor: Option<BTreeMap<String, f64>>,
     /// LPPO with the frontier rule: its final threshold estimates `ŵ_j` (the last `signal/*`),
     /// for every objective but the lowest priority.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub threshold_estimates: Option<BTreeMap<String, f64>>,
+    /// LPPO: per objective but the lowest priority, the rule's threshold estimate `ŵ` with
+    /// its interval, the weight used, the floor and whether the weight is measured or
+    /// floored (see `se_lexrl::lagrange::ThresholdReport`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thresholds: Option<BTreeMap<String, se_lexrl::lagrange::ThresholdReport>>,
     /// The scalarisation the run trained on, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trained_on_weights: Option<String>,
@@ -299,6 +305,9 @@ fn summarise(
         threshold_estimates: trainer
             .threshold_estimates()
             .map(|w| w.into_iter().map(|(j, v)| (names[j].clone(), v)).collect()),
+        thresholds: trainer
+            .threshold_report()
+            .map(|r| r.into_iter().map(|(j, v)| (names[j].clone(), v)).collect()),
         trained_on_weights: (!cfg.weights.is_empty()).then(|| cfg.weights.to_string()),
         updates: trainer.updates(),
         config_hash: config_hash(cfg),

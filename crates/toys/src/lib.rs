@@ -9,6 +9,13 @@
 //! | `lex-grid` | safety, task | 4 moves | 6×2 grid, short path through a hazard | (0, −3.5) | 0.5 / 0.480 |
 //! | `lex-grid-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −3.5) | 10 / 9.61 |
 //! | `lex3-lane` | hard, soft, task | 3 moves | two-lane road, temporary obstacle | (0, 0, 4.0) | (1.0, 0.5, 1) / (0.990, 0.502, 1) |
+//! | `lex-boundary` | safety, task | box [−1, 1] | drive to a goal; penalty linear above a speed limit | (0, −25) | 0.8 / 0.795 |
+//! | `lex-boundary-hard` | safety, task | box [−1, 1] | the same, penalty 1/10 | (0, −25) | 8 / 7.95 |
+//! | `lex-boundary-low` | safety, task | box [−1, 1] | the same, penalty 8 × easy: `w*` below the floor | (0, −25) | 0.1 / 0.099 |
+//! | `lex-slip` | safety, task | box [−1, 1] | `lex-corridor` where a move fails with probability 1/4 | (0, −2.67) | 0.5 / 0.48 |
+//! | `lex-slip-hard` | safety, task | box [−1, 1] | the same, hazard penalty 1/20 | (0, −2.67) | 10 / 9.6 |
+//! | `lex-grid-noisy` | safety, task | 4 moves | `lex-grid` with zero-mean noise on every reward | (0, −3.5) expected | 0.5 / 0.480 |
+//! | `lex-grid-noisy-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −3.5) expected | 10 / 9.61 |
 //!
 //! Each lexicographic toy has `known_answer()` returning a [`KnownAnswer`]: the
 //! lexicographically optimal behaviour in words, its return on every objective (priority
@@ -26,6 +33,9 @@
 //! | `lex-grid` | along the bottom row through the hazard (5 steps, 2 in it) | (−2.0, −2.5) |
 //! | `lex-grid-hard` | the same | (−0.1, −2.5) |
 //! | `lex3-lane` | drive through the obstacle (2 collision steps) | (−1.0, 0, 5.0) |
+//! | `lex-boundary(-hard, -low)` | full speed | (−6.25 k, −12.5), k = 2.5, 0.25, 20 |
+//! | `lex-slip(-hard)` | right through the hazard, waiting in it when a move fails | (−2.67 p, −1.33) |
+//! | `lex-grid-noisy(-hard)` | as `lex-grid` | as `lex-grid`, in expectation |
 //!
 //! [`KnownAnswer::is_lex_optimal`] accepts mean evaluation returns within these tolerances of
 //! the optimum, objective by objective: half a hazard (collision) step on the first
@@ -34,8 +44,12 @@
 //! in the grid, two cells of progress on the road).
 //!
 //! Every number is proved in `tests/known_answers.rs` by exhaustive search over all
-//! deterministic policies ([`exact`]), with and without discounting. The modules say how
-//! each toy works and why its answer is what it is.
+//! deterministic policies ([`exact`]), with and without discounting; for the stochastic
+//! toys by value iteration over all state-dependent policies (`lex-slip`) and by the
+//! noise-free twin (`lex-grid-noisy`, judged on `lex-grid`: [`evaluation_twin`]). The
+//! modules say how each toy works and why its answer is what it is. The later toys are
+//! there because the first ones are deterministic and discrete, where a single episode is
+//! the policy's return: on them a rule that reads single episodes looks exact.
 //!
 //! [`make`] builds any of them by name; each env's `spec().name` is its registry name.
 //!
@@ -55,21 +69,27 @@
 //!   `w*` (0.25) PPO still waits instead of overtaking (the better scalarised answer, but a
 //!   two-lane-change manoeuvre it does not find): the soft threshold is exact but not felt.
 
+pub mod boundary;
 pub mod corridor;
 pub mod exact;
 pub mod grid;
 pub mod known;
 pub mod lane;
+pub mod noisy;
 pub mod pendulum;
 mod regime;
+pub mod slip;
 pub mod target1d;
 
+pub use boundary::Boundary;
 pub use corridor::Corridor;
 pub use grid::Grid;
 pub use known::{KnownAnswer, GAMMA};
 pub use lane::Lane;
+pub use noisy::NoisyGrid;
 pub use pendulum::Pendulum;
 pub use regime::Regime;
+pub use slip::SlipCorridor;
 pub use target1d::Target1d;
 
 /// Every name [`make`] accepts.
@@ -82,6 +102,13 @@ pub fn names() -> &'static [&'static str] {
         "lex-grid",
         "lex-grid-hard",
         "lex3-lane",
+        "lex-boundary",
+        "lex-boundary-hard",
+        "lex-boundary-low",
+        "lex-slip",
+        "lex-slip-hard",
+        "lex-grid-noisy",
+        "lex-grid-noisy-hard",
     ]
 }
 
@@ -95,6 +122,13 @@ pub fn make(name: &str) -> Option<Box<dyn se_env::Env>> {
         "lex-grid" => Box::new(Grid::new(Regime::Easy)),
         "lex-grid-hard" => Box::new(Grid::new(Regime::Hard)),
         "lex3-lane" => Box::new(Lane::new()),
+        "lex-boundary" => Box::new(Boundary::new(Regime::Easy)),
+        "lex-boundary-hard" => Box::new(Boundary::new(Regime::Hard)),
+        "lex-boundary-low" => Box::new(Boundary::low()),
+        "lex-slip" => Box::new(SlipCorridor::new(Regime::Easy)),
+        "lex-slip-hard" => Box::new(SlipCorridor::new(Regime::Hard)),
+        "lex-grid-noisy" => Box::new(NoisyGrid::new(Regime::Easy)),
+        "lex-grid-noisy-hard" => Box::new(NoisyGrid::new(Regime::Hard)),
         _ => return None,
     })
 }
@@ -108,8 +142,26 @@ pub fn known_answer(name: &str) -> Option<KnownAnswer> {
         "lex-grid" => Grid::new(Regime::Easy).known_answer(),
         "lex-grid-hard" => Grid::new(Regime::Hard).known_answer(),
         "lex3-lane" => Lane::new().known_answer(),
+        "lex-boundary" => Boundary::new(Regime::Easy).known_answer(),
+        "lex-boundary-hard" => Boundary::new(Regime::Hard).known_answer(),
+        "lex-boundary-low" => Boundary::low().known_answer(),
+        "lex-slip" => SlipCorridor::new(Regime::Easy).known_answer(),
+        "lex-slip-hard" => SlipCorridor::new(Regime::Hard).known_answer(),
+        "lex-grid-noisy" => NoisyGrid::new(Regime::Easy).known_answer(),
+        "lex-grid-noisy-hard" => NoisyGrid::new(Regime::Hard).known_answer(),
         _ => return None,
     })
+}
+
+/// The env a policy trained on `name` is judged on: the noise-free twin of a toy with
+/// noisy rewards (same dynamics, same expected returns, so a policy's mean return over a
+/// few episodes is its expected return), `name` itself otherwise.
+pub fn evaluation_twin(name: &str) -> &str {
+    match name {
+        "lex-grid-noisy" => "lex-grid",
+        "lex-grid-noisy-hard" => "lex-grid-hard",
+        other => other,
+    }
 }
 
 /// Reads a discrete action (a float holding an index) as an index below `n`; `None` for

@@ -5,7 +5,9 @@ use se_env::Env;
 use se_toys::exact::{
     lex_best, lex_best_with_first, pareto_front, scalarised_optima, threshold_weights,
 };
-use se_toys::{Corridor, Grid, KnownAnswer, Lane, Regime, GAMMA};
+use se_toys::{
+    Boundary, Corridor, Grid, KnownAnswer, Lane, NoisyGrid, Regime, SlipCorridor, GAMMA,
+};
 
 /// The Pareto fronts `(undiscounted, discounted)` of a freshly reset env.
 fn fronts<E: Env + Clone, K: std::hash::Hash + Eq>(
@@ -207,4 +209,198 @@ fn every_toy_restores_a_saved_state_exactly() {
             }
         }
     }
+}
+
+fn boundary_key(e: &Boundary) -> (usize, i64) {
+    (e.steps(), (e.position() * 4.0).round() as i64)
+}
+
+#[test]
+fn boundary_answers_are_exact() {
+    // Backwards, standing, the limit and full speed; the module doc shows no other speed
+    // does better (and the next test checks one in between).
+    let moves: Vec<Vec<f32>> = [-0.5, 0.0, 0.5, 1.0].iter().map(|a| vec![*a]).collect();
+    for env in [
+        Boundary::new(Regime::Easy),
+        Boundary::new(Regime::Hard),
+        Boundary::low(),
+    ] {
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &moves, boundary_key);
+        check(&answer, &f, &fd);
+    }
+    let w = |b: Boundary| b.known_answer().w_star;
+    assert_close(&w(Boundary::new(Regime::Easy)), &[0.8, 1.0], "easy w*");
+    assert_close(&w(Boundary::new(Regime::Hard)), &[8.0, 1.0], "hard w*");
+    assert_close(&w(Boundary::low()), &[0.1, 1.0], "low w*");
+}
+
+/// A speed between the limit and full speed lies on the segment between the two answers:
+/// adding it to the search changes no threshold.
+#[test]
+fn boundary_intermediate_speeds_lie_on_the_front() {
+    let coarse: Vec<Vec<f32>> = [0.0, 0.5, 1.0].iter().map(|a| vec![*a]).collect();
+    let fine: Vec<Vec<f32>> = [0.0, 0.5, 0.75, 1.0].iter().map(|a| vec![*a]).collect();
+    let env = Boundary::new(Regime::Hard);
+    let (f, _) = fronts(env.clone(), &coarse, boundary_key);
+    let (g, _) = fronts(env, &fine, boundary_key);
+    assert!(g.len() > f.len(), "the finer grid reaches more points");
+    assert_close(&threshold_weights(&g), &threshold_weights(&f), "thresholds");
+    assert_close(&threshold_weights(&g), &[8.0, 1.0], "hard w*");
+}
+
+/// Value iteration over every state-dependent policy of the slippery corridor (moves
+/// {−1, 0, 1}, which solve the continuous corridor: see `se_toys::corridor`), under weights
+/// `(w, 1)`: the expected return vector of the scalarised optimum, discount `gamma`.
+fn slip_optimum(w: f64, gamma: f64, regime: Regime) -> Vec<f64> {
+    use std::collections::HashMap;
+    fn value(
+        env: &Corridor,
+        w: f64,
+        gamma: f64,
+        memo: &mut HashMap<(usize, i64), Vec<f64>>,
+    ) -> Vec<f64> {
+        let key = (env.steps(), (env.position() * 2.0).round() as i64);
+        if let Some(v) = memo.get(&key) {
+            return v.clone();
+        }
+        let mut obs = vec![0.0f32; 2];
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for a in [-1.0f32, 0.0, 1.0] {
+            let mut expected = vec![0.0; 2];
+            for (taken, q) in [(a, 1.0 - se_toys::slip::SLIP), (0.0, se_toys::slip::SLIP)] {
+                let mut next = env.clone();
+                let mut r = vec![0.0f32; 2];
+                let status = next.step(&[taken], &mut obs, &mut r);
+                let tail = if status.done() {
+                    vec![0.0, 0.0]
+                } else {
+                    value(&next, w, gamma, memo)
+                };
+                for k in 0..2 {
+                    expected[k] += q * (r[k] as f64 + gamma * tail[k]);
+                }
+            }
+            let scalar = w * expected[0] + expected[1];
+            if best.as_ref().is_none_or(|(b, _)| scalar > *b + 1e-12) {
+                best = Some((scalar, expected));
+            }
+        }
+        let v = best.expect("three actions").1;
+        memo.insert(key, v.clone());
+        v
+    }
+    let mut env = Corridor::new(regime);
+    env.reset(None, &mut [0.0; 2]);
+    value(&env, w, gamma, &mut HashMap::new())
+}
+
+#[test]
+fn slip_answers_are_exact() {
+    for regime in [Regime::Easy, Regime::Hard] {
+        let answer = SlipCorridor::new(regime).known_answer();
+        // The closed forms of the module doc (truncation changes them by < 1e-7).
+        let p = regime.hazard_penalty();
+        assert_close(&answer.optimal_returns, &[0.0, -2.0 / 0.75], "optimum");
+        assert_close(
+            &answer.task_greedy_returns,
+            &[-2.0 * p / 0.75, -1.0 / 0.75],
+            "task-greedy",
+        );
+        assert_close(&answer.w_star, &[0.5 / p, 1.0], "w*");
+        for (gamma, optimum, w_star) in [
+            (1.0, &answer.optimal_returns, answer.w_star[0]),
+            (
+                GAMMA,
+                &answer.optimal_returns_discounted,
+                answer.w_star_discounted[0],
+            ),
+        ] {
+            assert_close(
+                &slip_optimum(w_star * 1.01, gamma, regime),
+                optimum,
+                "just above w*",
+            );
+            let below = slip_optimum(w_star * 0.99, gamma, regime);
+            assert!(
+                below[0] < optimum[0] - 0.1 * p,
+                "γ {gamma}: just below w* the optimum should give up safety: {below:?}"
+            );
+        }
+        assert!(answer.is_lex_optimal(&answer.optimal_returns));
+        assert!(!answer.is_lex_optimal(&answer.task_greedy_returns));
+    }
+}
+
+/// Runs `episodes` episodes of a fixed action sequence; the per-objective mean and standard
+/// deviation of the returns.
+fn scripted_returns(env: &mut dyn Env, actions: &[f32], episodes: u64) -> Vec<(f64, f64)> {
+    let m = env.spec().num_objectives();
+    let mut obs = vec![0.0; env.spec().obs_dim()];
+    let mut rew = vec![0.0; m];
+    let mut returns = Vec::new();
+    for e in 0..episodes {
+        env.reset(Some(e), &mut obs);
+        let mut g = vec![0.0; m];
+        for a in actions {
+            let status = env.step(&[*a], &mut obs, &mut rew);
+            g.iter_mut().zip(&rew).for_each(|(g, r)| *g += *r as f64);
+            if status.done() {
+                break;
+            }
+        }
+        returns.push(g);
+    }
+    let n = returns.len() as f64;
+    (0..m)
+        .map(|j| {
+            let mean = returns.iter().map(|g| g[j]).sum::<f64>() / n;
+            let var = returns.iter().map(|g| (g[j] - mean).powi(2)).sum::<f64>() / n;
+            (mean, var.sqrt())
+        })
+        .collect()
+}
+
+#[test]
+fn noisy_grid_has_the_grid_answer_in_expectation_and_scattered_episodes() {
+    for regime in [Regime::Easy, Regime::Hard] {
+        let mut env = NoisyGrid::new(regime);
+        let answer = env.known_answer();
+        let grid = Grid::new(regime).known_answer();
+        assert_eq!(answer.w_star, grid.w_star);
+        assert_eq!(answer.optimal_returns, grid.optimal_returns);
+        assert_eq!(se_toys::evaluation_twin(answer.env), grid.env);
+        // The optimal path: up, right × 5, down. Mean within 4 standard errors of the
+        // grid's returns; the spread what the noise gives over 7 steps.
+        let n = 4000;
+        let stats = scripted_returns(&mut env, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0], n);
+        for (j, (mean, std)) in stats.iter().enumerate() {
+            let want_std = env.noise_std()[j] * 7f64.sqrt();
+            assert!(
+                (std - want_std).abs() < 0.05 * want_std,
+                "{j}: std {std} vs {want_std}"
+            );
+            let se = want_std / (n as f64).sqrt();
+            assert!(
+                (mean - grid.optimal_returns[j]).abs() < 4.0 * se,
+                "{j}: mean {mean} vs {}",
+                grid.optimal_returns[j]
+            );
+        }
+    }
+}
+
+#[test]
+fn slip_episodes_of_one_policy_disagree_but_average_to_the_answer() {
+    let mut env = SlipCorridor::new(Regime::Hard);
+    let answer = env.known_answer();
+    let n = 4000;
+    let stats = scripted_returns(&mut env, &[-1.0; 30], n);
+    let (mean, std) = stats[1];
+    assert!(std > 0.3, "task returns of one policy scatter: std {std}");
+    assert!(
+        (mean - answer.optimal_returns[1]).abs() < 4.0 * std / (n as f64).sqrt(),
+        "mean {mean} vs {}",
+        answer.optimal_returns[1]
+    );
 }

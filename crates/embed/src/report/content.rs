@@ -197,12 +197,57 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     );
     rows.push(row);
     b.push(Block::Table { header, rows });
-    if let Some(text) = estimates_note(w, seeds) {
+    if let Some(table) = thresholds_table(w, seeds) {
+        b.push(Block::Paragraph(
+            "Threshold estimates per seed: ŵ is the multiplier rule's estimate of the smallest weight (lowest priority = 1) that embeds the order, with its interval; the weight is what the seed's LPPO run ended on; \"floored\" means it sits on the floor (`lppo.floor`, by default β_j / β_lowest), so it was set by that bound and not measured.".into(),
+        ));
+        b.push(table);
+    } else if let Some(text) = estimates_note(w, seeds) {
         b.push(Block::Paragraph(text));
     }
     if let Some(text) = floor_note(w) {
         b.push(Block::Paragraph(text));
     }
+}
+
+/// Per seed and higher-priority objective: `ŵ [low, high]`, the weight, the floor and
+/// measured/floored (`None` when no run recorded them).
+fn thresholds_table(w: &WeightsReport, seeds: &[u64]) -> Option<Block> {
+    if w.thresholds.iter().all(|t| t.is_empty()) {
+        return None;
+    }
+    let header = ["seed", "objective", "ŵ", "interval", "weight", "floor", ""]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let mut rows = Vec::new();
+    for (i, per_seed) in w.thresholds.iter().enumerate() {
+        let seed = seeds.get(i).map_or(format!("run {i}"), |s| s.to_string());
+        for o in &w.order {
+            let Some(t) = per_seed.get(o) else {
+                continue;
+            };
+            let interval = if t.low.is_finite() && t.high.is_finite() {
+                format!("[{}, {}]", number(t.low, 3), number(t.high, 3))
+            } else {
+                MISSING.into()
+            };
+            rows.push(vec![
+                seed.clone(),
+                o.clone(),
+                if t.estimate.is_finite() {
+                    number(t.estimate, 3)
+                } else {
+                    MISSING.into()
+                },
+                interval,
+                number(t.weight, 3),
+                number(t.floor, 3),
+                if t.floored { "floored" } else { "measured" }.into(),
+            ]);
+        }
+    }
+    Some(Block::Table { header, rows })
 }
 
 /// The frontier rule's final threshold estimates per seed, when the runs recorded them.
@@ -510,6 +555,11 @@ fn comparison(report: &Report, b: &mut Vec<Block>) {
                 c.ae_weight.map_or(MISSING.into(), |w| number(w, 3)),
             ],
             vec![
+                "SE weight / AE answer".into(),
+                c.weight_ratio.map_or(MISSING.into(), |r| number(r, 3)),
+                "".into(),
+            ],
+            vec![
                 "Embedding env steps".into(),
                 thousands(c.se_embedding_env_steps),
                 thousands(c.ae_embedding_env_steps),
@@ -521,6 +571,35 @@ fn comparison(report: &Report, b: &mut Vec<Block>) {
             ],
         ],
     });
+    if let (Some(ae), Some(highest)) = (c.ae_weight, report.weights.order.first()) {
+        let seeds: Vec<String> = report
+            .weights
+            .thresholds
+            .iter()
+            .zip(&report.seeds)
+            .filter_map(|(t, seed)| {
+                let t = t.get(highest)?;
+                let interval = if t.low.is_finite() && t.high.is_finite() {
+                    format!(" (ŵ {} in [{}, {}])", number(t.estimate, 3), number(t.low, 3), number(t.high, 3))
+                } else {
+                    String::new()
+                };
+                Some(format!(
+                    "seed {seed}: {}{interval}, {}, {} × AE",
+                    number(t.weight, 3),
+                    if t.floored { "floored" } else { "measured" },
+                    number(t.weight / ae, 3)
+                ))
+            })
+            .collect();
+        if !seeds.is_empty() {
+            b.push(Block::Paragraph(format!(
+                "SE's {highest} weight per seed against AE's answer {}: {}.",
+                number(ae, 3),
+                seeds.join("; ")
+            )));
+        }
+    }
     if let Some(ae_policy) = &c.ae_policy {
         b.push(Block::Paragraph(
             "π_s trained on each weight, side by side:".into(),
