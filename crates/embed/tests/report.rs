@@ -481,8 +481,14 @@ fn full_report_has_every_file_table_one_and_figure() {
         "{md}"
     );
     // SE next to AE with the ratio, per seed too.
-    assert!(md_row(&md, "SE weight / AE answer").contains("| 0.370 |"), "{md}");
-    assert!(md.contains("seed 2: 5.70 (ŵ 3.80 in [3.20, 4.00]), measured, 0.370 × AE"), "{md}");
+    assert!(
+        md_row(&md, "SE weight / AE answer").contains("| 0.370 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("seed 2: 5.70 (ŵ 3.80 in [3.20, 4.00]), measured, 0.370 × AE"),
+        "{md}"
+    );
     assert!(md.contains("2 of 3 seeds pass"));
     assert!(md.contains("Answer: safety weight 15.40"));
     assert!(md.contains("SE's embedding cost is 25.0 % of AE's"));

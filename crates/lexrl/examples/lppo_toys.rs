@@ -404,7 +404,10 @@ fn main() {
                             .iter()
                             .map(|e| {
                                 let own = e.controller.map_or(String::new(), |c| {
-                                    format!(" controller {:.3} [{:.3}, {:.3}]", c.estimate, c.low, c.high)
+                                    format!(
+                                        " controller {:.3} [{:.3}, {:.3}]",
+                                        c.estimate, c.low, c.high
+                                    )
                                 });
                                 format!(
                                     "ŵ {:.3} [{:.3}, {:.3}] → {:.3} ({}){own}",

@@ -75,8 +75,8 @@ use serde::{Deserialize, Serialize};
 
 pub mod constraint;
 
-use constraint::{Controller, Gains, Phase};
 pub use constraint::Estimate;
+use constraint::{Controller, Gains, Phase};
 
 /// What drives the multipliers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -464,7 +464,9 @@ impl Multipliers {
         if self.floor.len() + 1 == m {
             self.floor.clone()
         } else {
-            (0..m - 1).map(|j| self.beta[j] / self.beta[m - 1]).collect()
+            (0..m - 1)
+                .map(|j| self.beta[j] / self.beta[m - 1])
+                .collect()
         }
     }
 
@@ -763,7 +765,8 @@ impl Multipliers {
         (0..m - 1)
             .filter(|&j| thresholds[j].is_finite())
             .map(|j| {
-                let c = boost * (thresholds[j] * (1.0 + cfg.margin) * lowest).max(floor[j] * lowest);
+                let c =
+                    boost * (thresholds[j] * (1.0 + cfg.margin) * lowest).max(floor[j] * lowest);
                 (
                     j,
                     ((c - self.beta[j]) / self.beta[j + 1..].iter().sum::<f64>())
@@ -825,9 +828,11 @@ impl Multipliers {
             })
             .collect();
         let floor = self.floor();
-        Some(frontier_thresholds(&self.archive, &resolution, |j, w: f64| {
-            (w * (1.0 + cfg.margin)).max(floor[j])
-        }))
+        Some(frontier_thresholds(
+            &self.archive,
+            &resolution,
+            |j, w: f64| (w * (1.0 + cfg.margin)).max(floor[j]),
+        ))
     }
 
     /// [`Signal::Alignment`]: per objective `j`, the smallest weight `c_j` (relative to the
@@ -1214,7 +1219,11 @@ mod tests {
         assert_eq!(cfg.signal, Signal::Constraint, "the default rule");
         assert_eq!(cfg.restart_points(), vec![0.2]);
         let mut mult = Multipliers::new(2, &cfg);
-        assert_eq!(mult.coefficients(), vec![2.0, 1.0], "the probe runs at the floor");
+        assert_eq!(
+            mult.coefficients(),
+            vec![2.0, 1.0],
+            "the probe runs at the floor"
+        );
         let greedy = |k: usize| Evidence {
             episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
             ..Evidence::default()
@@ -1229,7 +1238,10 @@ mod tests {
         mult.restart(&cfg);
         for k in 20..30 {
             mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
-            assert!((mult.coefficients()[0] - 22.0).abs() < 1e-9, "held at the start");
+            assert!(
+                (mult.coefficients()[0] - 22.0).abs() < 1e-9,
+                "held at the start"
+            );
         }
         // The controller: the safe policy meets its constraint easily, so the weight falls.
         for k in 30..70 {
@@ -1242,7 +1254,10 @@ mod tests {
         let report = &mult.threshold_report(&cfg)[0];
         assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
         assert!(report.low <= report.estimate && report.estimate <= report.high);
-        assert!((report.weight - 1.5 * report.high).abs() < 1e-9, "{report:?}");
+        assert!(
+            (report.weight - 1.5 * report.high).abs() < 1e-9,
+            "{report:?}"
+        );
         assert!(!report.floored);
         let json = serde_json::to_string(&mult).unwrap();
         let back: Multipliers = serde_json::from_str(&json).unwrap();
@@ -1257,14 +1272,21 @@ mod tests {
         };
         let mult = Multipliers::new(2, &cfg);
         assert_eq!(mult.floor(), vec![0.0]);
-        assert_eq!(mult.coefficients()[0], 0.0, "the probe runs at weight 0: the task alone");
+        assert_eq!(
+            mult.coefficients()[0],
+            0.0,
+            "the probe runs at weight 0: the task alone"
+        );
         assert!(cfg.validate(2).is_ok());
         let bad = LppoConfig {
             floor: vec![-1.0],
             ..LppoConfig::default()
         };
         assert!(bad.validate(2).unwrap_err().contains("lppo.floor"));
-        assert!(cfg.validate(3).unwrap_err().contains("lppo.floor has 1 values"));
+        assert!(cfg
+            .validate(3)
+            .unwrap_err()
+            .contains("lppo.floor has 1 values"));
         // The frontier rule's target respects the lowered floor too.
         let frontier = LppoConfig {
             floor: vec![0.0],
@@ -1276,7 +1298,11 @@ mod tests {
             ..Evidence::default()
         };
         mult.update_with(&frontier, &evidence, 0.5);
-        assert!((mult.coefficients()[0] - 0.6).abs() < 1e-9, "1.2 × 0.5: {:?}", mult.coefficients());
+        assert!(
+            (mult.coefficients()[0] - 0.6).abs() < 1e-9,
+            "1.2 × 0.5: {:?}",
+            mult.coefficients()
+        );
     }
 
     #[test]

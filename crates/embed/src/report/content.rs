@@ -580,7 +580,12 @@ fn comparison(report: &Report, b: &mut Vec<Block>) {
             .filter_map(|(t, seed)| {
                 let t = t.get(highest)?;
                 let interval = if t.low.is_finite() && t.high.is_finite() {
-                    format!(" (ŵ {} in [{}, {}])", number(t.estimate, 3), number(t.low, 3), number(t.high, 3))
+                    format!(
+                        " (ŵ {} in [{}, {}])",
+                        number(t.estimate, 3),
+                        number(t.low, 3),
+                        number(t.high, 3)
+                    )
                 } else {
                     String::new()
                 };

@@ -72,7 +72,11 @@ impl Snapshot {
     /// than two episodes (no error bar) or a non-finite return.
     pub fn of(returns: &[Vec<f64>], m: usize) -> Option<Snapshot> {
         let n = returns.len();
-        if n < 2 || returns.iter().any(|r| r.len() != m || r.iter().any(|x| !x.is_finite())) {
+        if n < 2
+            || returns
+                .iter()
+                .any(|r| r.len() != m || r.iter().any(|x| !x.is_finite()))
+        {
             return None;
         }
         let mean: Vec<f64> = (0..m)
@@ -80,7 +84,10 @@ impl Snapshot {
             .collect();
         let se = (0..m)
             .map(|j| {
-                let var = returns.iter().map(|r| (r[j] - mean[j]).powi(2)).sum::<f64>()
+                let var = returns
+                    .iter()
+                    .map(|r| (r[j] - mean[j]).powi(2))
+                    .sum::<f64>()
                     / (n - 1) as f64;
                 (var / n as f64).sqrt()
             })
@@ -318,7 +325,8 @@ impl Controller {
                         continue;
                     }
                     let lowest = floor[j].max(MIN_WEIGHT).ln();
-                    self.integral[j] = (self.integral[j] + gains.eta * e).clamp(lowest, MAX_WEIGHT.ln());
+                    self.integral[j] =
+                        (self.integral[j] + gains.eta * e).clamp(lowest, MAX_WEIGHT.ln());
                     let pid = self.integral[j] + gains.kp * e + gains.kd * (e - self.prev_error[j]);
                     self.log_weights[j] = pid.clamp(lowest, MAX_WEIGHT.ln());
                     self.prev_error[j] = e;
@@ -431,7 +439,11 @@ impl Controller {
         for (j, e) in estimates.iter().enumerate() {
             let on_floor = e.estimate <= floor[j];
             // The upper end of the interval: the weight at which the threshold is covered.
-            let high = if e.high.is_finite() { e.high } else { e.estimate };
+            let high = if e.high.is_finite() {
+                e.high
+            } else {
+                e.estimate
+            };
             let w = if on_floor {
                 floor[j]
             } else {
@@ -474,8 +486,12 @@ pub fn exchange_rate(
     };
     let shifted = |sign: f64| -> (Vec<f64>, Vec<f64>) {
         // sign = +1: g better on everything, s worse (steeper rate); −1: the reverse.
-        let s2 = (0..m).map(|j| s.mean[j] - sign * gains.z * s.se[j]).collect();
-        let g2 = (0..m).map(|j| g.mean[j] + sign * gains.z * g.se[j]).collect();
+        let s2 = (0..m)
+            .map(|j| s.mean[j] - sign * gains.z * s.se[j])
+            .collect();
+        let g2 = (0..m)
+            .map(|j| g.mean[j] + sign * gains.z * g.se[j])
+            .collect();
         (s2, g2)
     };
     let mid = rate(&s.mean, &g.mean);
@@ -574,7 +590,10 @@ mod tests {
         assert_eq!(s.mean, vec![-1.0, -2.0]);
         // sample variance 1 → se = 1/√3
         assert!((s.se[0] - 1.0 / 3f64.sqrt()).abs() < 1e-12);
-        assert!(Snapshot::of(&[vec![0.0, 1.0]], 2).is_none(), "one episode: no error bar");
+        assert!(
+            Snapshot::of(&[vec![0.0, 1.0]], 2).is_none(),
+            "one episode: no error bar"
+        );
         assert!(Snapshot::of(&[vec![0.0, f64::NAN], vec![0.0, 1.0]], 2).is_none());
         let e = episodes(&[1.0, -3.0], &[0.5, 0.25]);
         let s = Snapshot::of(&e, 2).unwrap();
@@ -590,19 +609,43 @@ mod tests {
         let mut c = Controller::new(&[20.0], &[20.0]);
         let floor = [0.0];
         // Hold: the safe policy at 0 ± 0.01 and an early policy at −10 set best and spread.
-        c.step(&episodes(&[-10.0, -5.0], &[0.1, 0.1]), HOLD, &floor, gains());
+        c.step(
+            &episodes(&[-10.0, -5.0], &[0.1, 0.1]),
+            HOLD,
+            &floor,
+            gains(),
+        );
         c.step(&episodes(&[0.0, -5.0], &[0.01, 0.1]), HOLD, &floor, gains());
         assert!((c.weights()[0] - 20.0).abs() < 1e-9, "held");
         // best = −0.02, ε = 0.5: a policy at 0 is well inside → e = −1, log w falls by η.
-        let step = c.step(&episodes(&[0.0, -5.0], &[0.01, 0.1]), CONTROL, &floor, gains());
+        let step = c.step(
+            &episodes(&[0.0, -5.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+        );
         assert_eq!(step.errors, vec![-1.0]);
         assert!((c.weights()[0] - 20.0 * (-0.1f64).exp()).abs() < 1e-9);
         // A policy at −2 is far below best − ε = −0.52: e = +1, back up.
-        c.step(&episodes(&[-2.0, -3.0], &[0.01, 0.1]), CONTROL, &floor, gains());
+        c.step(
+            &episodes(&[-2.0, -3.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+        );
         assert!((c.weights()[0] - 20.0).abs() < 1e-9);
         // A policy just at the constraint moves it little: e = (−0.52 − (−0.5 + 0.02))/0.5.
-        let step = c.step(&episodes(&[-0.5, -3.0], &[0.01, 0.1]), CONTROL, &floor, gains());
-        assert!((step.errors[0] - (-0.04 / 0.5)).abs() < 1e-9, "{:?}", step.errors);
+        let step = c.step(
+            &episodes(&[-0.5, -3.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+        );
+        assert!(
+            (step.errors[0] - (-0.04 / 0.5)).abs() < 1e-9,
+            "{:?}",
+            step.errors
+        );
     }
 
     #[test]
@@ -611,7 +654,12 @@ mod tests {
         let floor = [2.0];
         c.step(&episodes(&[-1.0, 0.0], &[0.0, 0.0]), HOLD, &floor, gains());
         for _ in 0..50 {
-            c.step(&episodes(&[0.0, 0.0], &[0.0, 0.0]), CONTROL, &floor, gains());
+            c.step(
+                &episodes(&[0.0, 0.0], &[0.0, 0.0]),
+                CONTROL,
+                &floor,
+                gains(),
+            );
         }
         assert!((c.weights()[0] - 2.0).abs() < 1e-9, "{:?}", c.weights());
         let before = c.clone();
@@ -623,7 +671,12 @@ mod tests {
     fn probe_sits_on_the_floor_and_the_hold_at_the_start() {
         let mut c = Controller::new(&[0.5], &[20.0]);
         let floor = [0.5];
-        c.step(&episodes(&[-1.0, -1.0], &[0.1, 0.1]), Phase::Probe { pooling: true }, &floor, gains());
+        c.step(
+            &episodes(&[-1.0, -1.0], &[0.1, 0.1]),
+            Phase::Probe { pooling: true },
+            &floor,
+            gains(),
+        );
         assert!((c.weights()[0] - 0.5).abs() < 1e-12);
         c.step(&[], HOLD, &floor, gains());
         assert!((c.weights()[0] - 20.0).abs() < 1e-9, "{:?}", c.weights());
@@ -645,7 +698,11 @@ mod tests {
             for t in 0..300 {
                 let w = c.weights()[0];
                 // Relax towards the scalarised optimum at the applied weight (a lagging learner).
-                let target = if w > w_star || (sticky && t > 60) { 0.0 } else { -1.0 };
+                let target = if w > w_star || (sticky && t > 60) {
+                    0.0
+                } else {
+                    -1.0
+                };
                 safety += 0.2 * (target - safety);
                 // Returns on the segment between safe (0, −5) and greedy (−1, −1).
                 let ret = [safety, -5.0 - 4.0 * safety];
@@ -659,14 +716,20 @@ mod tests {
             }
             let e = c.estimates().unwrap()[0];
             assert!(e.low <= e.estimate && e.estimate <= e.high, "{e:?}");
-            assert!((e.estimate / w_star - 1.0).abs() < 0.05, "sticky {sticky}: {e:?}");
+            assert!(
+                (e.estimate / w_star - 1.0).abs() < 0.05,
+                "sticky {sticky}: {e:?}"
+            );
             assert!(
                 (c.weights()[0] - 1.5 * e.high).abs() < 1e-9,
                 "settled at (1 + settle_margin)·ŵ_hi"
             );
             let own = c.controller_estimates().unwrap()[0];
             if sticky {
-                assert!(own.estimate < 2.5, "the sticky learner's weight falls to the floor: {own:?}");
+                assert!(
+                    own.estimate < 2.5,
+                    "the sticky learner's weight falls to the floor: {own:?}"
+                );
             } else {
                 assert!((own.estimate / w_star - 1.0).abs() < 0.25, "{own:?}");
             }
@@ -695,9 +758,13 @@ mod tests {
             mean: vec![-0.001, -1.0],
             ..g.clone()
         };
-        assert!(exchange_rate(&s, &g_safe, &[2.0], &[0.0], gains())[0].estimate.is_nan());
+        assert!(exchange_rate(&s, &g_safe, &[2.0], &[0.0], gains())[0]
+            .estimate
+            .is_nan());
         // Nor one that is less safe by less than the slack.
-        assert!(exchange_rate(&s, &g, &[2.0], &[0.2], gains())[0].estimate.is_nan());
+        assert!(exchange_rate(&s, &g, &[2.0], &[0.2], gains())[0]
+            .estimate
+            .is_nan());
     }
 
     #[test]
