@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+
+mod signals;
 
 use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
@@ -112,9 +112,12 @@ struct ExportArgs {
 struct TrainArgs {
     #[command(flatten)]
     flags: RunFlags,
-    /// Continue the run in this directory from its latest checkpoint.
+    /// Continue the run in this directory from its newest checkpoint that loads.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// With --resume: continue from this checkpoint (update-N) instead.
+    #[arg(long, requires = "resume")]
+    resume_from: Option<String>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -174,7 +177,12 @@ fn main() -> ExitCode {
         Err(e) => {
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": "));
-            ExitCode::from(2)
+            // Work that failed because it was asked to stop exits as stopped.
+            if signals::stop_requested() {
+                signals::stopped_status()
+            } else {
+                ExitCode::from(2)
+            }
         }
     }
 }
@@ -223,9 +231,10 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
         None => args.flags.resolve()?,
     };
     set_threads(args.flags.threads.unwrap_or(cfg.threads));
-    let interrupt = ctrl_c_flag()?;
+    let interrupt = signals::install()?;
     let opts = TrainOptions {
         resume: args.resume.clone(),
+        resume_from: args.resume_from.clone(),
         quiet: args.quiet || args.json,
         interrupt: Some(interrupt),
         ..Default::default()
@@ -236,7 +245,7 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
                 "interrupted; resume with: safe-embed train --resume {}",
                 run_dir.display()
             );
-            Ok(ExitCode::from(130))
+            Ok(signals::stopped_status())
         }
         TrainOutcome::Finished { run_dir, summary } => {
             if args.json {
@@ -425,20 +434,6 @@ enum Experiment {
     Approx(Option<PathBuf>),
 }
 
-/// A flag Ctrl-C raises (a second Ctrl-C exits at once, without a checkpoint).
-fn ctrl_c_flag() -> Result<Arc<AtomicBool>> {
-    let interrupt = Arc::new(AtomicBool::new(false));
-    let flag = interrupt.clone();
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            eprintln!("\nsecond Ctrl-C: exiting without a checkpoint");
-            std::process::exit(130);
-        }
-        eprintln!("\nCtrl-C: finishing this update, writing a checkpoint…");
-    })?;
-    Ok(interrupt)
-}
-
 fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
     use se_embed::experiment::{ExperimentConfig, Overrides};
     use se_embed::stage::{Interrupted, StageContext};
@@ -481,7 +476,7 @@ fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         quiet,
         multi: Some(multi),
         overall: Some(overall.clone()),
-        interrupt: Some(ctrl_c_flag()?),
+        interrupt: Some(signals::install()?),
     };
     let result = match &which {
         Experiment::Embed(compare) => {
@@ -502,7 +497,7 @@ fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
                 "interrupted; run the same command again to continue from the checkpoints in {}",
                 dir.display()
             );
-            return Ok(ExitCode::from(130));
+            return Ok(signals::stopped_status());
         }
         Err(e) => return Err(e),
     };

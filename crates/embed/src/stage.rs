@@ -144,6 +144,7 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
     let resume = same_config && dir.join("checkpoints").join("latest").exists();
     let opts = TrainOptions {
         resume: resume.then(|| dir.to_path_buf()),
+        resume_from: None,
         run_dir: Some(dir.to_path_buf()),
         quiet: ctx.quiet,
         interrupt: ctx.interrupt.clone(),

@@ -9,7 +9,9 @@
 //! * [`flags`] — the command-line flags of a run, each defined once;
 //! * [`registry`] — env names → vector envs (raw, evaluation, training);
 //! * [`selection`] — choosing the policy a run reports from candidates saved during training;
-//! * [`train`] — a run: logs, checkpoints, Ctrl-C, the final evaluation, the summary;
+//! * [`resume`] — which checkpoint a resumed run continues from (the newest that loads);
+//! * [`train`] — a run: logs, checkpoints, Ctrl-C and SIGTERM, the run-directory lock, the
+//!   final evaluation, the summary;
 //! * [`evaluate`] — evaluating a saved policy on its own env or a compatible one.
 
 pub mod config;
@@ -19,6 +21,7 @@ pub mod flags;
 pub mod hints;
 pub mod layers;
 pub mod registry;
+pub mod resume;
 pub mod selection;
 pub mod train;
 pub mod weights;

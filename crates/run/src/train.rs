@@ -1,5 +1,5 @@
-//! One training run, start to finish: run directory, logs, checkpoints, Ctrl-C, the final
-//! evaluation and `summary.json`.
+//! One training run, start to finish: run directory (locked while the run is in it), logs,
+//! checkpoints, Ctrl-C and SIGTERM, the final evaluation and `summary.json`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -9,11 +9,12 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
+use se_lexrl::checkpoint::{load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{LppoConfig, Policy, TrainConfig, Trainer};
 use se_runlog::{
     move_aside, new_run_dir, truncate_rows, write_json_atomic, write_text_atomic, ProgressLog,
+    RunLock,
 };
 use serde::{Deserialize, Serialize};
 
@@ -22,16 +23,19 @@ use crate::registry::{make_eval_vec_env, make_vec_env};
 use crate::selection::{
     choose, scoring_weights, Selection, Selector, CANDIDATES_DIR, LEGACY_CANDIDATES_DIR,
 };
+use crate::resume::{candidates, set_aside_newer};
 
 /// How a run is driven (not part of its config).
 #[derive(Clone, Default)]
 pub struct TrainOptions {
-    /// Continue the run in this directory from its latest checkpoint.
+    /// Continue the run in this directory from its newest checkpoint that loads.
     pub resume: Option<PathBuf>,
+    /// With `resume`: continue from this checkpoint (`update-<n>`) instead.
+    pub resume_from: Option<String>,
     /// Use exactly this directory for a new run (instead of `runs/<algo>-<env>/seed-…`).
     pub run_dir: Option<PathBuf>,
     pub quiet: bool,
-    /// Set by the Ctrl-C handler: checkpoint after the current update, then stop.
+    /// Set by the Ctrl-C / SIGTERM handler: checkpoint after the current update, then stop.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Draw the progress bar inside this multi-bar display (a pipeline's), with this prefix.
     pub multi: Option<(MultiProgress, String)>,
@@ -85,7 +89,8 @@ pub enum TrainOutcome {
         run_dir: PathBuf,
         summary: Box<Summary>,
     },
-    /// Stopped by Ctrl-C after writing a checkpoint.
+    /// Stopped by Ctrl-C or SIGTERM: after writing a checkpoint, or — when the update could
+    /// not finish (a Python env that hangs) — with the last checkpoint written before.
     Interrupted { run_dir: PathBuf },
 }
 
@@ -103,20 +108,13 @@ pub fn train_config(cfg: &RunConfig) -> TrainConfig {
     }
 }
 
-/// Trains (or resumes) a run and evaluates its final policy.
+/// Trains (or resumes) a run and evaluates its final policy. The run directory is locked for
+/// the whole call: a second process training or resuming in it is refused.
 pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
-    let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
-    let (mut trainer, run_dir, append) = match &opts.resume {
+    let (mut trainer, run_dir, append, _lock) = match &opts.resume {
         Some(dir) => {
-            let ckpt = latest_checkpoint(dir)?
-                .ok_or_else(|| anyhow!("{}: no checkpoint to resume from", dir.display()))?;
-            let (trainer, exact) = Trainer::resume(train_config(cfg), env, &ckpt)?;
-            if !exact && !opts.quiet {
-                eprintln!(
-                    "note: {} cannot save its state; resumed with freshly reset envs",
-                    cfg.env
-                );
-            }
+            let lock = RunLock::acquire(dir)?;
+            let trainer = resume_trainer(cfg, dir, opts)?;
             // Candidates of a run written before `[validation]` became `[selection]`.
             let legacy = dir.join(LEGACY_CANDIDATES_DIR);
             if legacy.exists() && !dir.join(CANDIDATES_DIR).exists() {
@@ -125,11 +123,20 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             }
             let csv = dir.join("progress.csv");
             if csv.exists() {
-                truncate_rows(&csv, trainer.updates() as usize)?;
+                let updates = trainer.updates() as usize;
+                let kept = truncate_rows(&csv, updates)?;
+                if kept < updates {
+                    eprintln!(
+                        "warning: {} has only {kept} whole rows for the checkpoint's {updates} \
+                         updates; the missing rows cannot be recovered",
+                        csv.display()
+                    );
+                }
             }
-            (trainer, dir.clone(), true)
+            (trainer, dir.clone(), true, lock)
         }
         None => {
+            let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
             let dir = match &opts.run_dir {
                 Some(d) => {
                     std::fs::create_dir_all(d)
@@ -138,6 +145,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 }
                 None => new_run_dir(Path::new(&cfg.run.out), cfg.algo.name(), &cfg.env, cfg.seed)?,
             };
+            let lock = RunLock::acquire(&dir)?;
             // Candidates of an earlier attempt that left no checkpoint must not be chosen
             // from: they are kept, under another name.
             let old = dir.join(CANDIDATES_DIR);
@@ -145,17 +153,34 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 move_aside(&old).with_context(|| format!("cannot move {} aside", old.display()))?;
             }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
-            (Trainer::new(train_config(cfg), env)?, dir, false)
+            (Trainer::new(train_config(cfg), env)?, dir, false, lock)
         }
     };
     let bar = progress_bar(cfg, &trainer, opts);
     let mut selector = Selector::new(cfg, &run_dir, &trainer)?;
+    let stop_requested = || {
+        opts.interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+    };
     // Opened at the first update: its columns are that update's record keys.
     let mut log: Option<ProgressLog> = None;
     while !trainer.is_done() {
-        let records = trainer
-            .update()
-            .map_err(|e| anyhow!("{e} (run directory {})", run_dir.display()))?;
+        let records = match trainer.update() {
+            Ok(records) => records,
+            // The stop request came while the update could not finish (a hanging Python env
+            // is given up on after the stop): the last checkpoint stands.
+            Err(e) if stop_requested() => {
+                eprintln!(
+                    "stopped during update {} ({e}); no checkpoint for it: a resume continues \
+                     from the last one",
+                    trainer.updates() + 1
+                );
+                bar.abandon_with_message("interrupted: last checkpoint kept");
+                return Ok(TrainOutcome::Interrupted { run_dir });
+            }
+            Err(e) => return Err(anyhow!("{e} (run directory {})", run_dir.display())),
+        };
         if log.is_none() {
             let columns = records.keys().map(String::from).collect();
             log = Some(
@@ -177,10 +202,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         if let Some((_, r)) = first_return.filter(|(_, r)| r.is_finite()) {
             bar.set_message(format!("return {r:.1}"));
         }
-        let interrupted = opts
-            .interrupt
-            .as_ref()
-            .is_some_and(|f| f.load(Ordering::SeqCst));
+        let interrupted = stop_requested();
         if interrupted || trainer.updates() % cfg.run.checkpoint_every == 0 {
             trainer.save_checkpoint(&run_dir)?;
         }
@@ -207,6 +229,56 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         run_dir,
         summary: Box::new(summary),
     })
+}
+
+/// The trainer from the newest checkpoint of `dir` that loads — warning about each newer one
+/// that does not — or from the one `opts.resume_from` names. Checkpoints newer than the one
+/// loaded are set aside (see [`crate::resume`]).
+fn resume_trainer(cfg: &RunConfig, dir: &Path, opts: &TrainOptions) -> Result<Trainer> {
+    let name = |p: &Path| {
+        p.file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned()
+    };
+    let mut skipped: Vec<(String, String)> = Vec::new();
+    for ckpt in candidates(dir, opts.resume_from.as_deref())? {
+        let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
+        match Trainer::resume(train_config(cfg), env, &ckpt) {
+            Ok((trainer, exact)) => {
+                for (bad, why) in &skipped {
+                    eprintln!(
+                        "warning: checkpoint {bad} cannot be loaded ({why}); resuming from {} \
+                         instead",
+                        name(&ckpt)
+                    );
+                }
+                for aside in set_aside_newer(dir, &ckpt)? {
+                    eprintln!("note: newer checkpoint moved to {}", aside.display());
+                }
+                if !exact && !opts.quiet {
+                    eprintln!(
+                        "note: {} cannot save its state; resumed with freshly reset envs",
+                        cfg.env
+                    );
+                }
+                return Ok(trainer);
+            }
+            Err(e) if opts.resume_from.is_some() => {
+                return Err(anyhow!("cannot resume from {}: {e}", ckpt.display()))
+            }
+            Err(e) => skipped.push((name(&ckpt), e.to_string())),
+        }
+    }
+    let reasons: Vec<String> = skipped
+        .iter()
+        .map(|(n, why)| format!("{n}: {why}"))
+        .collect();
+    Err(anyhow!(
+        "{}: no checkpoint can be loaded ({})",
+        dir.display(),
+        reasons.join("; ")
+    ))
 }
 
 fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> ProgressBar {
@@ -262,6 +334,7 @@ pub fn same_training(a: &RunConfig, b: &RunConfig) -> bool {
 /// then `config.toml`, are rewritten atomically (interrupted in between, the directory still
 /// reads as "evaluated the old way" and a second call redoes it). Training is not touched.
 pub fn reevaluate(run_dir: &Path, cfg: &RunConfig) -> Result<Summary> {
+    let _lock = RunLock::acquire(run_dir)?;
     let summary_path = run_dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
         .with_context(|| format!("cannot read {}", summary_path.display()))?;
