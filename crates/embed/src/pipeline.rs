@@ -187,7 +187,9 @@ pub fn scalarised_stage(
 /// Records one episode of `run`'s policy on `env` into `dir/trajectories/<name>.jsonl`.
 fn record_trajectory(dir: &Path, run: &StageRun, env: &str, name: &str) -> Result<String> {
     let rel = format!("trajectories/{name}.jsonl");
-    std::fs::create_dir_all(dir.join("trajectories"))?;
+    let trajectories = dir.join("trajectories");
+    std::fs::create_dir_all(&trajectories)
+        .with_context(|| format!("cannot create {}", trajectories.display()))?;
     let req = EvalRequest {
         run_dir: run.dir.clone(),
         env: Some(env.to_string()),

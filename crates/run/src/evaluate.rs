@@ -95,8 +95,10 @@ pub fn write_trajectories(path: &Path, names: &[String], outcome: &EvalOutcome) 
                     serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, Into::into),
                 );
             }
-            writeln!(out, "{}", serde_json::Value::Object(obj))?;
+            writeln!(out, "{}", serde_json::Value::Object(obj))
+                .with_context(|| format!("cannot write {}", path.display()))?;
         }
     }
-    Ok(())
+    out.flush()
+        .with_context(|| format!("cannot write {}", path.display()))
 }
