@@ -20,10 +20,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
 use crate::registry::{make_eval_vec_env, make_vec_env};
+use crate::resume::{candidates, set_aside_newer};
 use crate::selection::{
     choose, scoring_weights, Selection, Selector, CANDIDATES_DIR, LEGACY_CANDIDATES_DIR,
 };
-use crate::resume::{candidates, set_aside_newer};
 
 /// How a run is driven (not part of its config).
 #[derive(Clone, Default)]
