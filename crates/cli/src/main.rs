@@ -241,10 +241,17 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
     };
     match train(&cfg, &opts)? {
         TrainOutcome::Interrupted { run_dir } => {
-            eprintln!(
-                "interrupted; resume with: safe-embed train --resume {}",
-                run_dir.display()
-            );
+            if run_dir.join("checkpoints").join("latest").exists() {
+                eprintln!(
+                    "interrupted; resume with: safe-embed train --resume {}",
+                    run_dir.display()
+                );
+            } else {
+                eprintln!(
+                    "interrupted before the first checkpoint; nothing in {} to resume from",
+                    run_dir.display()
+                );
+            }
             Ok(signals::stopped_status())
         }
         TrainOutcome::Finished { run_dir, summary } => {

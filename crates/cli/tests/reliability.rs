@@ -413,6 +413,8 @@ fn sigterm_during_a_hung_worker_exits_143_promptly_and_leaves_no_worker_behind()
         err.contains("asked to stop") && err.contains("no checkpoint for it"),
         "{err}"
     );
+    // The worker hangs in the first update, so there is nothing to resume from yet.
+    assert!(err.contains("before the first checkpoint"), "{err}");
     assert_gone_within(worker, Duration::from_secs(5), "the hanging worker");
     std::fs::remove_dir_all(&root).unwrap();
 }
