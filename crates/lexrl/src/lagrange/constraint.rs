@@ -419,25 +419,11 @@ impl Controller {
             _ => vec![NO_ESTIMATE; k],
         };
         // The exchange rate between the two measured policies is the estimate; where the
-        // probe was not significantly less safe than the constrained policy, the floor
-        // weight already gave a safe learner and the floor stands.
-        let estimates: Vec<Estimate> = rate
-            .iter()
-            .zip(floor)
-            .map(|(r, &f)| {
-                if r.estimate.is_finite() {
-                    *r
-                } else {
-                    Estimate {
-                        estimate: f,
-                        low: f64::NAN,
-                        high: f64::NAN,
-                    }
-                }
-            })
-            .collect();
+        // probe was not significantly less safe than the constrained policy (NaN: no
+        // trade-off seen), the floor weight already gave a safe learner and the floor stands.
+        let estimates = rate.clone();
         for (j, e) in estimates.iter().enumerate() {
-            let on_floor = e.estimate <= floor[j];
+            let on_floor = !e.estimate.is_finite() || e.estimate <= floor[j];
             // The upper end of the interval: the weight at which the threshold is covered.
             let high = if e.high.is_finite() {
                 e.high
