@@ -53,21 +53,8 @@
 //!
 //! [`make`] builds any of them by name; each env's `spec().name` is its registry name.
 //!
-//! ## How fast PPO learns them
-//!
-//! Measured with this workspace's trainer (PPO defaults except learning rate 1e-3 and
-//! minibatch 64; 8 envs × 128 steps per rollout; deterministic evaluation, 40 episodes):
-//!
-//! * `target1d`, 30k steps, seeds 0–4: mean return −0.19 … −0.28 (optimum −0.125, standing
-//!   still −10);
-//! * `lex-corridor`, `lex-grid` with `safety=2,task=1`: the lexicographic optimum in every
-//!   seed tried (0–4 at 100k steps, 0–2 at 50k); with `task=1` alone: the task-greedy
-//!   behaviour; the `-hard` variants with `safety=30,task=1`: the optimum in seeds 0–4, and
-//!   with `safety=2,task=1` the greedy behaviour;
-//! * `lex3-lane` with `hard=2,soft=1,task=1`: the optimum in seeds 0–4 at 100k steps; with
-//!   `task=1` alone, or a hard weight below `w*` (0.5), the crash. With a soft weight below
-//!   `w*` (0.25) PPO still waits instead of overtaking (the better scalarised answer, but a
-//!   two-lane-change manoeuvre it does not find): the soft threshold is exact but not felt.
+//! How fast PPO learns them (steps, seeds, weights, the commands that regenerate it):
+//! `docs/experiments.md`.
 
 pub mod boundary;
 pub mod corridor;
