@@ -52,6 +52,116 @@ fn assert_clean_error(out: &Output, needle: &str) {
 }
 
 #[test]
+fn bad_sizes_and_nonsense_values_are_refused_before_a_run_directory_exists() {
+    let dir = temp_dir("sizes");
+    let out = dir.join("runs");
+    let out = out.to_str().unwrap();
+    let drive = ["--env", "drive:turns"];
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["--set", "ppo.hidden=[100000,100000]"],
+            "ppo.hidden has a layer of 100000 units, above the limit",
+        ),
+        (
+            &["--set", "ppo.hidden=[16384,16384,16384,16384]"],
+            "of memory",
+        ),
+        (
+            &["--set", "ppo.num_envs=1000000000"],
+            "ppo.num_envs = 1000000000 is above the limit 16384",
+        ),
+        (
+            &["--threads", "100000"],
+            "threads = 100000 is above the limit 1024",
+        ),
+        (
+            &["--steps", "18446744073709551615"],
+            "--steps 18446744073709551615: at most",
+        ),
+        (
+            &["--set", "ppo.minibatch_size=100000"],
+            "is above the batch",
+        ),
+        (&["--set", "ppo.obs_clip=0"], "ppo.obs_clip = 0 must be > 0"),
+        (
+            &["--set", "ppo.clip_range=0"],
+            "ppo.clip_range = 0 must be > 0",
+        ),
+        (
+            &["--set", "eval.episodes=0"],
+            "eval.episodes must be at least 1",
+        ),
+        (
+            &["--set", "ppo.log_std_init=1e10"],
+            "ppo.log_std_init = 10000000000 must be in [-20, 5]",
+        ),
+        (
+            &[drive[0], drive[1], "--weights", "safety=-5,task=1"],
+            "set allow_negative_weights = true",
+        ),
+        (
+            &[drive[0], drive[1], "--weights", "safety=0,task=0"],
+            "are all 0",
+        ),
+        (
+            &[
+                drive[0],
+                drive[1],
+                "--algo",
+                "lppo",
+                "--weights",
+                "safety=5,task=1",
+            ],
+            "LPPO learns its weights",
+        ),
+        (
+            &[
+                drive[0],
+                drive[1],
+                "--set",
+                "env_config.horizon=99999999999",
+            ],
+            "expected 1 to 100000",
+        ),
+        (&["--env", "lex-grid"], "PPO trains on one"),
+    ];
+    for (args, needle) in cases {
+        let mut all = args.to_vec();
+        all.extend(["--out", out]);
+        assert_clean_error(&train(&all), needle);
+        assert!(!Path::new(out).exists(), "{args:?} left a run directory");
+    }
+    // `approx --upper-from` is read before any stage trains (and before its directory exists).
+    let ae_dir = dir.join("ae");
+    let ae = bin()
+        .args(["approx", "--upper-from", "/nonexistent", "--quiet", "--out"])
+        .arg(&ae_dir)
+        .output()
+        .unwrap();
+    assert_clean_error(&ae, "/nonexistent/report.json");
+    assert!(!ae_dir.exists());
+    // A negative weight is allowed when asked for.
+    let ok = train(&[
+        "--env",
+        "lex-grid",
+        "--weights",
+        "safety=-1,task=1",
+        "--set",
+        "allow_negative_weights=true",
+        "--steps",
+        "1024",
+        "--set",
+        "ppo.n_steps=64",
+        "--set",
+        "eval.episodes=1",
+        "--out",
+        out,
+    ]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn bad_input_gets_one_line_errors() {
     let dir = temp_dir("bad");
     let out = dir.to_str().unwrap();

@@ -131,6 +131,15 @@ pub struct Scenario {
     pub bounds: (Vec2, Vec2),
 }
 
+/// The largest sizes a scenario may ask for: far above any track worth driving (the built-in
+/// ones have a 1 100-step horizon, 9 blocks and 11 obstacles), low enough that a typo cannot
+/// exhaust memory when an episode or the obstacle grid is allocated.
+pub const MAX_HORIZON: usize = 100_000;
+pub const MAX_BLOCKS: usize = 1_000;
+pub const MAX_OBSTACLES: usize = 10_000;
+/// Largest curve radius (m); a straight's length is at most 10 km as well.
+pub const MAX_RADIUS: f64 = 10_000.0;
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawScenario {
@@ -280,11 +289,11 @@ impl Scenario {
         };
         let half = lanes as f64 * lane_width / 2.0;
         let horizon = match &raw.horizon {
-            Some(h) if *h.get_ref() < 1 => {
+            Some(h) if !(1..=MAX_HORIZON as i64).contains(h.get_ref()) => {
                 return Err(src.err(
                     h.span(),
                     "horizon",
-                    format!("{}; expected a positive number of steps", h.get_ref()),
+                    format!("{} steps; expected 1 to {MAX_HORIZON}", h.get_ref()),
                 ))
             }
             Some(h) => *h.get_ref() as usize,
@@ -306,6 +315,20 @@ impl Scenario {
                 0..0,
                 "block",
                 "no [[block]] given; a road needs at least one",
+            ));
+        }
+        if raw.block.len() > MAX_BLOCKS {
+            return Err(src.err(
+                0..0,
+                "block",
+                format!("{} blocks; at most {MAX_BLOCKS}", raw.block.len()),
+            ));
+        }
+        if raw.obstacle.len() > MAX_OBSTACLES {
+            return Err(src.err(
+                0..0,
+                "obstacle",
+                format!("{} obstacles; at most {MAX_OBSTACLES}", raw.obstacle.len()),
             ));
         }
         let mut specs = Vec::with_capacity(raw.block.len());
@@ -411,11 +434,11 @@ fn parse_block(src: &Source, b: &RawBlock, half: f64) -> Result<BlockSpec, Scena
         }
         "curve" => {
             let (radius, rspan) = need(&b.radius, "radius")?;
-            if radius.is_nan() || radius <= 0.0 {
+            if !(radius > 0.0 && radius <= MAX_RADIUS) {
                 return Err(src.err(
                     rspan,
                     "radius",
-                    format!("{radius} m; a radius must be positive"),
+                    format!("{radius} m; expected a positive radius up to {MAX_RADIUS} m"),
                 ));
             }
             if radius < half + 2.0 {

@@ -61,6 +61,8 @@ pub fn run_approx(
     upper_from: Option<&Path>,
 ) -> Result<Report> {
     crate::pipeline::guard_report_kind(dir, "approx")?;
+    // Read before any training: a wrong path fails now, not after the LPPO stage.
+    let upper = upper_from.map(se_weight).transpose()?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
     let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
@@ -73,7 +75,6 @@ pub fn run_approx(
         );
     }
     let (highest, lowest) = (weights.order[0].clone(), weights.order[1].clone());
-    let upper = upper_from.map(se_weight).transpose()?;
     let (mut lo, mut hi) = (cfg.ae.lo, upper.unwrap_or(cfg.ae.hi));
     if lo >= hi {
         lo = hi / 1000.0;

@@ -245,6 +245,8 @@ pub fn run_embed(
     compare: Option<&Path>,
 ) -> Result<Report> {
     guard_report_kind(dir, "embed")?;
+    // Read before any training: a wrong path fails now, not after every stage.
+    let ae_report = compare.map(load_ae_report).transpose()?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
     let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
@@ -364,23 +366,34 @@ pub fn run_embed(
         trajectories,
         notes,
     };
-    if let Some(ae_dir) = compare {
-        report.comparison = Some(compare_with(&report, ae_dir)?);
+    if let (Some(ae_dir), Some(ae)) = (compare, &ae_report) {
+        report.comparison = Some(compare_with(&report, ae, ae_dir)?);
     }
     crate::report::write_report(&report, dir)?;
     Ok(report)
 }
 
-/// SE against an AE experiment directory.
-fn compare_with(se: &Report, ae_dir: &Path) -> Result<Comparison> {
+/// The report of the AE experiment directory `--compare` names.
+fn load_ae_report(ae_dir: &Path) -> Result<Report> {
     let path = ae_dir.join("report.json");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("--compare: cannot read {}", path.display()))?;
     let ae: Report =
         serde_json::from_str(&text).with_context(|| format!("{}: not a report", path.display()))?;
-    let Some(ae_result) = &ae.ae else {
+    if ae.ae.is_none() {
         bail!(
             "--compare {}: that report is not an Approximate Embedding run",
+            ae_dir.display()
+        );
+    }
+    Ok(ae)
+}
+
+/// SE against an AE experiment (its report, read from `ae_dir`).
+fn compare_with(se: &Report, ae: &Report, ae_dir: &Path) -> Result<Comparison> {
+    let Some(ae_result) = &ae.ae else {
+        bail!(
+            "--compare {}: not an Approximate Embedding run",
             ae_dir.display()
         );
     };

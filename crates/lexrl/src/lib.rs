@@ -46,7 +46,7 @@ pub enum TrainError {
     Config(String),
     #[error("environment: {0}")]
     Env(#[from] se_env::EnvError),
-    #[error("non-finite {what} at update {update}: training stopped; the last checkpoint is kept")]
+    #[error("non-finite {what} at update {update}: training stopped")]
     NonFinite { what: String, update: u64 },
     #[error("checkpoint {0}")]
     Checkpoint(String),

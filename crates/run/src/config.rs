@@ -87,6 +87,10 @@ pub struct RunConfig {
     /// Scalarise the env with these weights (`safety=5.7,task=1`); empty = not scalarised.
     #[serde(default)]
     pub weights: Weights,
+    /// Allow negative `weights` (a reward that pays for what an objective penalises); off, a
+    /// negative weight is an error. Left out of `config.toml` while off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub allow_negative_weights: bool,
     /// Rename the env's objectives (`["safety", "task"]`); empty = the env's names.
     #[serde(default)]
     pub objectives: Vec<String>,
@@ -115,6 +119,7 @@ impl Default for RunConfig {
             steps: 200_000,
             threads: 0,
             weights: Weights::default(),
+            allow_negative_weights: false,
             warmup: Warmup::default(),
             objectives: Vec::new(),
             ppo: PpoConfig::default(),
@@ -196,12 +201,38 @@ impl SelectionConfig {
     }
 }
 
-/// Checks values the types cannot.
+/// Checks values the types cannot: sizes within their bounds ([`crate::limits`]), and no
+/// nonsense (a minibatch larger than the batch, nothing to clip to, weights that reward
+/// nothing, an evaluation of no episodes).
 pub fn check(cfg: &RunConfig) -> Result<()> {
     if cfg.steps == 0 {
-        bail!("steps must be at least 1");
+        bail!("config: steps must be at least 1");
     }
     cfg.ppo.validate().map_err(|e| anyhow!("config: {e}"))?;
+    crate::limits::check_bounds(cfg)?;
+    let p = &cfg.ppo;
+    if !(p.clip_range > 0.0) {
+        bail!(
+            "config: ppo.clip_range = {} must be > 0 (the policy ratio is clipped to 1 ± clip_range)",
+            p.clip_range
+        );
+    }
+    if p.normalize_obs && !(p.obs_clip > 0.0) {
+        bail!(
+            "config: ppo.obs_clip = {} must be > 0 (normalised observations are clipped to ± obs_clip)",
+            p.obs_clip
+        );
+    }
+    if !(-20.0..=5.0).contains(&p.log_std_init) {
+        bail!(
+            "config: ppo.log_std_init = {} must be in [-20, 5] (an initial action noise between 2e-9 and 148)",
+            p.log_std_init
+        );
+    }
+    check_weights(cfg)?;
+    if cfg.eval.episodes == 0 {
+        bail!("config: eval.episodes must be at least 1");
+    }
     if cfg.eval.num_envs == 0 {
         bail!("config: eval.num_envs must be at least 1");
     }
@@ -219,6 +250,37 @@ pub fn check(cfg: &RunConfig) -> Result<()> {
         bail!(
             "config: warmup.hold + warmup.ramp = {} leaves no training at the full reward (must be ≤ 1)",
             w.hold + w.ramp
+        );
+    }
+    Ok(())
+}
+
+/// Weights are PPO's: LPPO learns its own; they must weigh something, and negative ones need
+/// `allow_negative_weights`.
+fn check_weights(cfg: &RunConfig) -> Result<()> {
+    if cfg.weights.is_empty() {
+        return Ok(());
+    }
+    if cfg.algo == Algo::Lppo {
+        bail!(
+            "config: weights `{}` scalarise the env for PPO; LPPO learns its weights from the \
+             objectives' order — drop weights, or train with algo = \"ppo\"",
+            cfg.weights
+        );
+    }
+    let entries = cfg.weights.entries();
+    if let Some((name, w)) = entries.iter().find(|(_, w)| *w < 0.0) {
+        if !cfg.allow_negative_weights {
+            bail!(
+                "config: weights: {name} = {w} is negative (a reward for what `{name}` penalises); \
+                 set allow_negative_weights = true if that is meant"
+            );
+        }
+    }
+    if entries.iter().all(|(_, w)| *w == 0.0) {
+        bail!(
+            "config: weights `{}` are all 0: the reward would be 0 everywhere",
+            cfg.weights
         );
     }
     Ok(())

@@ -86,7 +86,7 @@ pub static FAMILIES: &[EnvFamily] = &[
                 .collect()
         },
         make: make_drive,
-        check_env_config: |t| read_env_config::<DriveConfig>(t, "drive").map(drop),
+        check_env_config: check_drive_config,
         training_only: &["exploring_starts"],
         preset: |_| None,
         renames_objectives: false,
@@ -164,7 +164,19 @@ fn make_toy(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
     Ok(native(envs, req.parallel))
 }
 
+fn check_drive_config(env_config: &Table) -> Result<()> {
+    let cfg: DriveConfig = read_env_config(env_config, "drive")?;
+    let max = se_drive::scenario::MAX_HORIZON;
+    match cfg.horizon {
+        Some(h) if !(1..=max).contains(&h) => Err(anyhow!(
+            "env_config.horizon = {h} steps; expected 1 to {max}"
+        )),
+        _ => Ok(()),
+    }
+}
+
 fn make_drive(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
+    check_drive_config(req.env_config)?;
     let drive_cfg: DriveConfig = read_env_config(req.env_config, "drive")?;
     let scenario = req.name.strip_prefix("drive:").unwrap_or(req.name);
     let scenario = Arc::new(Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);

@@ -100,6 +100,7 @@ fn finish(user: Table, origin: &str) -> Result<RunConfig> {
     let cfg: RunConfig =
         toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
     check(&cfg)?;
+    (families::family_of(&cfg.env)?.check_env_config)(&cfg.env_config)?;
     Ok(cfg)
 }
 
@@ -152,6 +153,7 @@ fn default_table() -> Table {
 /// (optional values), per section.
 fn optional_keys(section: &str) -> &'static [&'static str] {
     match section {
+        "" => &["allow_negative_weights"],
         "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
         _ => &[],
     }

@@ -3,6 +3,7 @@
 //!
 //! * [`weights`] — reward weights (`safety=5.7,task=1`), parsed once;
 //! * [`hints`] — "did you mean …?" for unknown keys and env names;
+//! * [`limits`] — bounds on every size, and the memory a run needs against the machine's;
 //! * [`config`] — the run config's sections as types, and the checks on their values;
 //! * [`families`] — the env families (toys, `drive:`, `gym:`): one entry each;
 //! * [`layers`] — defaults → the env's preset → file → `--set` → flags, resolved into a config;
@@ -20,6 +21,7 @@ pub mod families;
 pub mod flags;
 pub mod hints;
 pub mod layers;
+pub mod limits;
 pub mod registry;
 pub mod resume;
 pub mod selection;

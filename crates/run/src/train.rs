@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use se_lexrl::checkpoint::{load_policy, save_policy};
+use se_lexrl::checkpoint::{latest_checkpoint, load_policy, save_policy};
 use se_lexrl::eval::{evaluate, EvalSummary};
 use se_lexrl::{LppoConfig, Policy, TrainConfig, Trainer};
 use se_runlog::{
@@ -19,6 +19,7 @@ use se_runlog::{
 use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
+use crate::limits::{available_bytes, check_memory};
 use crate::registry::{make_eval_vec_env, make_vec_env};
 use crate::resume::{candidates, set_aside_newer};
 use crate::selection::{
@@ -137,6 +138,10 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
         None => {
             let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
+            // Checked before the learner is built, and the learner is built before the run
+            // directory is made: a refused config leaves no directory behind.
+            check_memory(cfg, env.spec(), available_bytes())?;
+            let trainer = Trainer::new(train_config(cfg), env)?;
             let dir = match &opts.run_dir {
                 Some(d) => {
                     std::fs::create_dir_all(d)
@@ -153,7 +158,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 move_aside(&old).with_context(|| format!("cannot move {} aside", old.display()))?;
             }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
-            (Trainer::new(train_config(cfg), env)?, dir, false, lock)
+            (trainer, dir, false, lock)
         }
     };
     let bar = progress_bar(cfg, &trainer, opts);
@@ -179,7 +184,13 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 bar.abandon_with_message("interrupted: last checkpoint kept");
                 return Ok(TrainOutcome::Interrupted { run_dir });
             }
-            Err(e) => return Err(anyhow!("{e} (run directory {})", run_dir.display())),
+            Err(e) => {
+                let kept = match latest_checkpoint(&run_dir) {
+                    Ok(Some(c)) => format!("the last checkpoint, {}, is kept", c.display()),
+                    _ => "no checkpoint was written yet".to_string(),
+                };
+                return Err(anyhow!("{e}; {kept} (run directory {})", run_dir.display()));
+            }
         };
         if log.is_none() {
             let columns = records.keys().map(String::from).collect();
