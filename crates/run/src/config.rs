@@ -211,13 +211,13 @@ pub fn check(cfg: &RunConfig) -> Result<()> {
     cfg.ppo.validate().map_err(|e| anyhow!("config: {e}"))?;
     crate::limits::check_bounds(cfg)?;
     let p = &cfg.ppo;
-    if !(p.clip_range > 0.0) {
+    if p.clip_range <= 0.0 {
         bail!(
             "config: ppo.clip_range = {} must be > 0 (the policy ratio is clipped to 1 ± clip_range)",
             p.clip_range
         );
     }
-    if p.normalize_obs && !(p.obs_clip > 0.0) {
+    if p.normalize_obs && p.obs_clip <= 0.0 {
         bail!(
             "config: ppo.obs_clip = {} must be > 0 (normalised observations are clipped to ± obs_clip)",
             p.obs_clip
