@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rand_chacha::ChaCha8Rng;
+use se_env::state::RngSnapshot;
 use se_env::{Episode, VecEnv};
 use se_nn::io::{load_safetensors, save_safetensors, write_atomic};
 use serde::{Deserialize, Serialize};
@@ -45,6 +45,8 @@ struct TrainerJson {
     env_steps: u64,
     episodes_total: u64,
     wall_s: f64,
+    /// The trainer's random generator, an [`RngSnapshot`] (the word position as a decimal
+    /// string, as JSON numbers cannot hold 128 bits).
     rng_seed: Vec<u8>,
     rng_stream: u64,
     rng_word_pos: String,
@@ -147,6 +149,7 @@ impl Trainer {
             let p = tmp.join("env.bin");
             write_atomic(&p, bytes).map_err(|e| io_err(&p, e))?;
         }
+        let rng = RngSnapshot::of(&state.rng);
         let json = TrainerJson {
             format: FORMAT,
             env: self.spec().name.clone(),
@@ -155,9 +158,9 @@ impl Trainer {
             env_steps: state.env_steps,
             episodes_total: state.window.total,
             wall_s: state.wall_s,
-            rng_seed: state.rng.get_seed().to_vec(),
-            rng_stream: state.rng.get_stream(),
-            rng_word_pos: state.rng.get_word_pos().to_string(),
+            rng_seed: rng.seed.to_vec(),
+            rng_stream: rng.stream,
+            rng_word_pos: rng.word_pos.to_string(),
             window: state.window.episodes().map(SavedEpisode::new).collect(),
             multipliers: state.multipliers.clone(),
             coefficient_history: state.coefficient_history.clone(),
@@ -231,15 +234,16 @@ impl Trainer {
         let p = dir.join("optimizer.safetensors");
         let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
         state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
-        let rng_seed: [u8; 32] = saved
-            .rng_seed
-            .as_slice()
-            .try_into()
-            .map_err(|_| io_err(&p, "random generator seed must be 32 bytes"))?;
-        let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(rng_seed);
-        rng.set_stream(saved.rng_stream);
-        rng.set_word_pos(saved.rng_word_pos.parse().map_err(|e| io_err(&p, e))?);
-        state.rng = rng;
+        let rng = RngSnapshot {
+            seed: saved
+                .rng_seed
+                .as_slice()
+                .try_into()
+                .map_err(|_| io_err(&p, "random generator seed must be 32 bytes"))?,
+            stream: saved.rng_stream,
+            word_pos: saved.rng_word_pos.parse().map_err(|e| io_err(&p, e))?,
+        };
+        state.rng = rng.restore();
         state.updates = saved.updates;
         state.env_steps = saved.env_steps;
         state.wall_s = saved.wall_s;

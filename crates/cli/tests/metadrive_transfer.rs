@@ -1,0 +1,89 @@
+//! Transfer smoke test: a policy trained on the native `drive:turns` evaluates on real
+//! MetaDrive (`gym:safe_embed.metadrive:Turns-v0`) — same observation, same actions, the
+//! native simulator's episode metrics. Runs with `$SAFE_EMBED_PYTHON` pointing at a venv with
+//! `metadrive-simulator==0.4.3`; without one it prints "skipped: …" and passes.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_safe-embed"))
+}
+
+#[test]
+fn a_natively_trained_policy_evaluates_on_metadrive() {
+    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_metadrive = Command::new(&python)
+        .args(["-c", "import metadrive"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_metadrive {
+        println!(
+            "skipped: `{python}` cannot import metadrive (pip install metadrive-simulator==0.4.3)"
+        );
+        return;
+    }
+    // The adapter's package, from this checkout (`pip install -e python/` does the same).
+    let python_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
+    let dir: PathBuf =
+        std::env::temp_dir().join(format!("se-cli-md-transfer-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = bin()
+        .args([
+            "train",
+            "--algo",
+            "ppo",
+            "--env",
+            "drive:turns",
+            "--steps",
+            "4096",
+        ])
+        .args(["--weights", "safety=1,task=1"])
+        .args(["--out", dir.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let algo_env = std::fs::read_dir(&dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let run = std::fs::read_dir(algo_env)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let out = bin()
+        .args(["eval", run.to_str().unwrap()])
+        .args([
+            "--env",
+            "gym:safe_embed.metadrive:Turns-v0",
+            "--episodes",
+            "2",
+            "--json",
+        ])
+        .env("PYTHONPATH", python_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(eval["episodes"], 2, "{eval}");
+    let text = eval.to_string();
+    for metric in ["crash_free", "goal_reached", "speed_kmh"] {
+        assert!(
+            text.contains(metric),
+            "MetaDrive's evaluation lacks `{metric}`: {eval}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
