@@ -10,7 +10,7 @@ use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
 use se_run::evaluate::{evaluate_run, EvalRequest};
 use se_run::layers::load_resolved;
-use se_run::{train, RunFlags, TrainOptions, TrainOutcome};
+use se_run::{train, InitFrom, RunFlags, TrainOptions, TrainOutcome};
 
 #[derive(Parser)]
 #[command(
@@ -113,11 +113,18 @@ struct TrainArgs {
     #[command(flatten)]
     flags: RunFlags,
     /// Continue the run in this directory from its newest checkpoint that loads.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "init_from")]
     resume: Option<PathBuf>,
     /// With --resume: continue from this checkpoint (update-N) instead.
     #[arg(long, requires = "resume")]
     resume_from: Option<String>,
+    /// Start from another run's policy and observation normaliser (fine-tuning; any env with
+    /// the same spaces).
+    #[arg(long, value_name = "RUN_DIR")]
+    init_from: Option<PathBuf>,
+    /// With --init-from: also its optimiser state (from its latest checkpoint).
+    #[arg(long, requires = "init_from")]
+    init_optimizer: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -235,6 +242,10 @@ fn cmd_train(args: TrainArgs) -> Result<ExitCode> {
     let opts = TrainOptions {
         resume: args.resume.clone(),
         resume_from: args.resume_from.clone(),
+        init_from: args.init_from.clone().map(|run_dir| InitFrom {
+            run_dir,
+            optimiser: args.init_optimizer,
+        }),
         quiet: args.quiet || args.json,
         interrupt: Some(interrupt),
         ..Default::default()

@@ -150,6 +150,7 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
         interrupt: ctx.interrupt.clone(),
         multi: ctx.multi.clone().map(|m| (m, label.to_string())),
         overall: ctx.overall.clone(),
+        init_from: None,
     };
     match train(cfg, &opts).with_context(|| format!("stage {label}"))? {
         TrainOutcome::Finished { run_dir, summary } => Ok(StageRun {

@@ -16,6 +16,7 @@ use se_nn::io::{load_safetensors, save_safetensors, write_atomic};
 use serde::{Deserialize, Serialize};
 
 use crate::lagrange::Multipliers;
+use crate::optimise::Optimisers;
 use crate::policy::Policy;
 use crate::rollout::HeldNoise;
 use crate::state::TrainerState;
@@ -189,6 +190,43 @@ impl Trainer {
             }
         }
         Ok(dir)
+    }
+
+    /// Fine-tuning: replaces this fresh trainer's policy — actor, critics and observation and
+    /// value normalisers — with the one saved in `dir` (a checkpoint or a run's `policy/`), on
+    /// any env with the same observation and action spaces and number of objectives. With
+    /// `optimiser`, the Adam moments of `dir/optimizer.safetensors` (a checkpoint) come too;
+    /// without, the optimisers start afresh. Counters, generator and multipliers stay new.
+    pub fn init_from(&mut self, dir: &Path, optimiser: bool) -> Result<(), TrainError> {
+        let policy = load_policy(dir)?;
+        let spec = self.spec();
+        if policy.obs_dim() != spec.obs_dim()
+            || policy.action_space != spec.action
+            || policy.objectives() != spec.num_objectives()
+        {
+            return Err(io_err(
+                dir,
+                format!(
+                    "the policy (obs {} values, actions {:?}, {} objectives) does not fit {} (obs {} values, actions {:?}, {} objectives)",
+                    policy.obs_dim(),
+                    policy.action_space,
+                    policy.objectives(),
+                    spec.name,
+                    spec.obs_dim(),
+                    spec.action,
+                    spec.num_objectives()
+                ),
+            ));
+        }
+        let state = self.state_mut();
+        state.optimisers = Optimisers::for_policy(&policy);
+        if optimiser {
+            let p = dir.join("optimizer.safetensors");
+            let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
+            state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+        }
+        state.policy = policy;
+        Ok(())
     }
 
     /// Rebuilds a trainer from the checkpoint in `dir`. The envs are restored exactly when

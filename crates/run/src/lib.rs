@@ -30,5 +30,5 @@ pub mod weights;
 
 pub use config::{Algo, RunConfig};
 pub use flags::RunFlags;
-pub use train::{train, Summary, TrainOptions, TrainOutcome};
+pub use train::{train, InitFrom, Summary, TrainOptions, TrainOutcome};
 pub use weights::Weights;

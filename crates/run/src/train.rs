@@ -35,6 +35,8 @@ pub struct TrainOptions {
     pub resume_from: Option<String>,
     /// Use exactly this directory for a new run (instead of `runs/<algo>-<env>/seed-…`).
     pub run_dir: Option<PathBuf>,
+    /// Start a new run's networks from another run's (fine-tuning).
+    pub init_from: Option<InitFrom>,
     pub quiet: bool,
     /// Set by the Ctrl-C / SIGTERM handler: checkpoint after the current update, then stop.
     pub interrupt: Option<Arc<AtomicBool>>,
@@ -42,6 +44,38 @@ pub struct TrainOptions {
     pub multi: Option<(MultiProgress, String)>,
     /// A pipeline-wide bar advanced by every env step this run takes.
     pub overall: Option<ProgressBar>,
+}
+
+/// Where a new run's networks start (`train --init-from RUN_DIR [--init-optimizer]`): the policy
+/// another run reports (`policy/`: actor, critics, normalisers), or with `optimiser` its latest
+/// checkpoint's policy and Adam moments. The env may be any with the same spaces and number of
+/// objectives — another track, or MetaDrive through the bridge. The run records it in
+/// `init-from.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct InitFrom {
+    pub run_dir: PathBuf,
+    pub optimiser: bool,
+}
+
+impl InitFrom {
+    /// The directory the networks are read from.
+    pub fn source(&self) -> Result<PathBuf> {
+        let policy = self.run_dir.join("policy");
+        if !self.optimiser && policy.join("policy.json").exists() {
+            return Ok(policy);
+        }
+        latest_checkpoint(&self.run_dir)?.ok_or_else(|| {
+            anyhow!(
+                "--init-from {}: no {} to start from",
+                self.run_dir.display(),
+                if self.optimiser {
+                    "checkpoint (--init-optimizer reads the latest checkpoint's optimiser)"
+                } else {
+                    "policy/ or checkpoint"
+                }
+            )
+        })
+    }
 }
 
 /// `summary.json` (docs/design.md §8).
@@ -141,7 +175,13 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             // Checked before the learner is built, and the learner is built before the run
             // directory is made: a refused config leaves no directory behind.
             check_memory(cfg, env.spec(), available_bytes())?;
-            let trainer = Trainer::new(train_config(cfg), env)?;
+            let mut trainer = Trainer::new(train_config(cfg), env)?;
+            if let Some(init) = &opts.init_from {
+                let source = init.source()?;
+                trainer
+                    .init_from(&source, init.optimiser)
+                    .with_context(|| format!("--init-from {}", init.run_dir.display()))?;
+            }
             let dir = match &opts.run_dir {
                 Some(d) => {
                     std::fs::create_dir_all(d)
@@ -158,6 +198,9 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
                 move_aside(&old).with_context(|| format!("cannot move {} aside", old.display()))?;
             }
             write_text_atomic(&dir.join("config.toml"), &to_toml(cfg))?;
+            if let Some(init) = &opts.init_from {
+                write_json_atomic(&dir.join("init-from.json"), init)?;
+            }
             (trainer, dir, false, lock)
         }
     };
