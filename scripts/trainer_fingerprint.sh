@@ -11,6 +11,9 @@
 #   scripts/trainer_fingerprint.sh NEW_BINARY /tmp/fp-new > new.txt
 #   diff old.txt new.txt
 #
+# The warm-up cases use the `[warmup]` spelling (`warmup.hold`, `warmup.ramp`); for a binary from
+# before it, spell them `weight_warmup.*` (PPO) and `lppo.warmup_*` (LPPO).
+#
 # The `interrupt` case sends Ctrl-C (SIGINT) after a moment and then resumes the run; where it
 # stops depends on timing, but its finished progress.csv must equal the uninterrupted run's
 # (`resume-straight`), and does not depend on where the interrupt landed.
@@ -63,8 +66,8 @@ train lppo-order --algo lppo --env lex3-lane --steps 60000 --set 'lppo.order=["t
 train lppo-separate-critics --algo lppo --env lex3-lane --steps 60000 --set ppo.separate_critics=true
 train ppo-noise-repeat --algo ppo --env pendulum --steps 60000 --set ppo.noise_repeat=4
 train ppo-clip-vf-target-kl --algo ppo --env pendulum --steps 60000 --set ppo.clip_range_vf=0.2 --set ppo.target_kl=0.01
-train ppo-weight-warmup --algo ppo --env lex-corridor-hard --steps 60000 --weights safety=5,task=1 --set weight_warmup.hold=0.2 --set weight_warmup.ramp=0.3
-train lppo-warmup --algo lppo --env lex-corridor-hard --steps 60000 --set lppo.warmup_hold=0.2 --set lppo.warmup_ramp=0.3
+train ppo-weight-warmup --algo ppo --env lex-corridor-hard --steps 60000 --weights safety=5,task=1 --set warmup.hold=0.2 --set warmup.ramp=0.3
+train lppo-warmup --algo lppo --env lex-corridor-hard --steps 60000 --set warmup.hold=0.2 --set warmup.ramp=0.3
 train lppo-anneal --algo lppo --env drive:turns --steps 50000 --set ppo.lr_schedule=linear --set ppo.ent_coef_final=0.0 --set ppo.center_advantage=true
 
 # Ctrl-C, then --resume: the finished run must equal an uninterrupted one.
