@@ -59,9 +59,10 @@ train lppo-lane --algo lppo --env lex3-lane --steps 80000
 train lppo-drive --algo lppo --env drive:turns --steps 50000
 train lppo-signal-loss --algo lppo --env lex-corridor-hard --steps 60000 --set lppo.signal=loss
 train lppo-signal-return --algo lppo --env lex-corridor-hard --steps 60000 --set lppo.signal=return
+train lppo-signal-frontier --algo lppo --env lex3-lane --steps 60000 --set lppo.signal=frontier
 train lppo-signal-alignment --algo lppo --env lex3-lane --steps 60000 --set lppo.signal=alignment
 train lppo-combine-surrogate --algo lppo --env lex-corridor-hard --steps 60000 --set lppo.combine=surrogate
-train lppo-frontier-restart --algo lppo --env lex-corridor-hard --steps 80000 --set lppo.restart=true --set lppo.explore_frac=0.3
+train lppo-frontier-restart --algo lppo --env lex-corridor-hard --steps 80000 --set lppo.signal=frontier --set lppo.restart=true --set lppo.explore_frac=0.3
 train lppo-order --algo lppo --env lex3-lane --steps 60000 --set 'lppo.order=["task","soft","hard"]'
 train lppo-separate-critics --algo lppo --env lex3-lane --steps 60000 --set ppo.separate_critics=true
 train ppo-noise-repeat --algo ppo --env pendulum --steps 60000 --set ppo.noise_repeat=4
