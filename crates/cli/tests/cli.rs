@@ -140,6 +140,29 @@ fn bad_sizes_and_nonsense_values_are_refused_before_a_run_directory_exists() {
         .unwrap();
     assert_clean_error(&ae, "/nonexistent/report.json");
     assert!(!ae_dir.exists());
+    // An experiment whose stage fragment is out of bounds fails before its directory exists.
+    let exp_file = dir.join("too-many-envs.toml");
+    let quick = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/quick.toml"
+    ))
+    .unwrap();
+    let (lppo_part, ppo_part) = quick.split_at(quick.find("[ppo.ppo]").unwrap());
+    let quick = format!(
+        "{lppo_part}{}",
+        ppo_part.replacen("num_envs = 16", "num_envs = 1000000000", 1)
+    );
+    std::fs::write(&exp_file, quick).unwrap();
+    let exp_dir = dir.join("exp");
+    let exp = bin()
+        .args(["embed", "--quiet", "--config"])
+        .arg(&exp_file)
+        .arg("--out")
+        .arg(&exp_dir)
+        .output()
+        .unwrap();
+    assert_clean_error(&exp, "ppo.num_envs");
+    assert!(!exp_dir.exists(), "a refused experiment left its directory");
     // A negative weight is allowed when asked for.
     let ok = train(&[
         "--env",

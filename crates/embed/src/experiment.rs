@@ -199,6 +199,14 @@ impl ExperimentConfig {
                 self.ae.hi
             );
         }
+        // Every stage's run config resolves now (sizes, bounds, unknown keys of the `[lppo]`
+        // and `[ppo]` fragments), so a bad fragment fails before the experiment directory is
+        // made. The weights PPO stages train with are not known yet; none stands in for them.
+        let seed = self.seeds[0];
+        self.lppo_run(seed)?;
+        for env in std::iter::once(&self.source).chain(&self.generalisation) {
+            self.run(&self.ppo, "ppo", env, seed, None)?;
+        }
         Ok(())
     }
 
