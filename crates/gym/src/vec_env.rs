@@ -15,6 +15,9 @@ use crate::protocol::{self, WorkerSpec};
 use crate::worker::Worker;
 use crate::{GymConfig, GymError};
 
+/// The least time a worker gets to start (import, build its envs, answer INIT), seconds.
+const STARTUP_TIMEOUT_S: u64 = 30;
+
 /// A vector of Python Gymnasium environments driven through worker processes.
 ///
 /// Auto-resets like every [`VecEnv`]: the worker resets an env whose episode ended (unseeded,
@@ -95,10 +98,18 @@ impl GymVecEnv {
             })?;
         }
         let timeout = Duration::from_secs_f64(cfg.timeout_s);
-        let deadline = Instant::now() + timeout;
+        // Starting a worker imports Python packages and builds its envs, which takes seconds on
+        // a loaded machine (MetaDrive: several); a short step timeout does not apply to it.
+        let init_timeout = timeout.max(Duration::from_secs(STARTUP_TIMEOUT_S));
+        let deadline = Instant::now() + init_timeout;
         let mut first: Option<WorkerSpec> = None;
         for worker in &mut workers {
-            let body = worker.receive(protocol::INIT, protocol::SPEC, deadline, cfg.timeout_s)?;
+            let body = worker.receive(
+                protocol::INIT,
+                protocol::SPEC,
+                deadline,
+                init_timeout.as_secs_f64(),
+            )?;
             let spec = WorkerSpec::decode(body)
                 .map_err(|detail| worker.protocol_error("answering INIT", detail))?;
             match &first {
