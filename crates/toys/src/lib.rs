@@ -64,6 +64,7 @@ pub mod known;
 pub mod lane;
 pub mod noisy;
 pub mod pendulum;
+mod perturbed;
 mod regime;
 pub mod slip;
 pub mod target1d;

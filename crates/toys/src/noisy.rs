@@ -15,12 +15,11 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Status};
 
 use crate::grid::{Grid, STEP_COST};
 use crate::known::KnownAnswer;
-use crate::Regime;
+use crate::{perturbed, Regime};
 
 /// The grid with noisy rewards.
 #[derive(Clone, Debug)]
@@ -67,17 +66,11 @@ impl NoisyGrid {
 
 impl Env for NoisyGrid {
     fn save_state(&self) -> Option<Vec<u8>> {
-        let mut w = StateWriter::new();
-        w.bytes(&self.inner.save_state()?);
-        w.rng(&self.rng);
-        Some(w.finish())
+        perturbed::save_state(&self.inner, &self.rng)
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = StateReader::new(bytes);
-        self.inner.load_state(r.bytes()?)?;
-        self.rng = r.rng()?;
-        r.finish()
+        perturbed::load_state(&mut self.inner, &mut self.rng, bytes)
     }
 
     fn spec(&self) -> &EnvSpec {
@@ -85,10 +78,7 @@ impl Env for NoisyGrid {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
-        self.inner.reset(None, obs);
+        perturbed::reset(&mut self.inner, &mut self.rng, seed, obs);
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32], reward: &mut [f32]) -> Status {

@@ -23,12 +23,11 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Status};
 
 use crate::corridor::{Corridor, STEP_COST};
 use crate::known::{KnownAnswer, GAMMA};
-use crate::Regime;
+use crate::{perturbed, Regime};
 
 /// Probability that a move fails.
 pub const SLIP: f64 = 0.25;
@@ -128,17 +127,11 @@ impl SlipCorridor {
 
 impl Env for SlipCorridor {
     fn save_state(&self) -> Option<Vec<u8>> {
-        let mut w = StateWriter::new();
-        w.bytes(&self.inner.save_state()?);
-        w.rng(&self.rng);
-        Some(w.finish())
+        perturbed::save_state(&self.inner, &self.rng)
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = StateReader::new(bytes);
-        self.inner.load_state(r.bytes()?)?;
-        self.rng = r.rng()?;
-        r.finish()
+        perturbed::load_state(&mut self.inner, &mut self.rng, bytes)
     }
 
     fn spec(&self) -> &EnvSpec {
@@ -146,10 +139,7 @@ impl Env for SlipCorridor {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
-        }
-        self.inner.reset(None, obs);
+        perturbed::reset(&mut self.inner, &mut self.rng, seed, obs);
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32], reward: &mut [f32]) -> Status {
