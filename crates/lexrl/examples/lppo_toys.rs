@@ -38,20 +38,15 @@ use se_lexrl::eval::evaluate;
 use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
 use serde_json::Value;
 
-const TOYS: [&str; 12] = [
-    "lex-corridor",
-    "lex-corridor-hard",
-    "lex-grid",
-    "lex-grid-hard",
-    "lex3-lane",
-    "lex-boundary",
-    "lex-boundary-hard",
-    "lex-boundary-low",
-    "lex-slip",
-    "lex-slip-hard",
-    "lex-grid-noisy",
-    "lex-grid-noisy-hard",
-];
+/// Every lexicographic toy: the registered envs with a known answer.
+fn lexicographic_toys() -> Vec<String> {
+    se_toys::names()
+        .iter()
+        .filter(|n| se_toys::known_answer(n).is_some())
+        .map(|n| n.to_string())
+        .collect()
+}
+
 const METHODS: [&str; 6] = [
     "lppo",
     "lppo-frontier",
@@ -79,7 +74,7 @@ fn parse_args() -> Result<Args, String> {
     let mut args = Args {
         steps: 200_000,
         seeds: (0..5).collect(),
-        toys: TOYS.iter().map(|s| s.to_string()).collect(),
+        toys: lexicographic_toys(),
         methods: METHODS.iter().map(|s| s.to_string()).collect(),
         lppo: Vec::new(),
         ppo: Vec::new(),
@@ -115,7 +110,10 @@ fn parse_args() -> Result<Args, String> {
     }
     for t in &args.toys {
         if se_toys::known_answer(t).is_none() {
-            return Err(format!("--toys: {t} is not a lexicographic toy ({TOYS:?})"));
+            return Err(format!(
+                "--toys: {t} is not a lexicographic toy ({:?})",
+                lexicographic_toys()
+            ));
         }
     }
     for m in &args.methods {
