@@ -383,12 +383,20 @@ pub struct ThresholdReport {
     pub weight: f64,
     /// The lowest weight the rule may use.
     pub floor: f64,
-    /// The weight is at its floor (within 1 %): set by the floor, not measured.
+    /// Set by the floor, not measured ([`set_by_floor`]).
     pub floored: bool,
     /// [`Signal::Constraint`], once settled: the controller's own estimate (a cross-check;
     /// NaN otherwise).
     #[serde(default)]
     pub controller: Option<Estimate>,
+}
+
+/// Whether a weight was set by its floor rather than measured: it sits on the floor (within
+/// 1 %: a rule's final average may sit a hair above it), or the rule's own threshold estimate
+/// is at or below the floor — then the floor is the rule's target, and whatever the weight
+/// still carries above it (a multiplier relaxing towards the floor) is not a measurement.
+pub fn set_by_floor(weight: f64, estimate: f64, floor: f64) -> bool {
+    weight <= floor * 1.01 + 1e-12 || estimate <= floor
 }
 
 /// What one rollout tells the multipliers, every vector in **priority order**.
@@ -532,8 +540,7 @@ impl Multipliers {
                 high: estimates[j].high,
                 weight: weights[j],
                 floor: floor[j],
-                // Within 1 % of the floor (a rule's final average may sit a hair above it).
-                floored: weights[j] <= floor[j] * 1.01 + 1e-12,
+                floored: set_by_floor(weights[j], estimates[j].estimate, floor[j]),
                 controller: self
                     .controller
                     .as_ref()
@@ -923,6 +930,19 @@ pub fn frontier_thresholds(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_weight_is_floored_when_it_or_its_estimate_sits_on_the_floor() {
+        // On the floor (within 1 %), whatever the estimate.
+        assert!(set_by_floor(2.01, 5.0, 2.0));
+        // Above the floor, but the rule's estimate says the floor suffices (drive:turns'
+        // frontier runs: ŵ ≈ 0.6, weight 2.2 while relaxing to the floor 2).
+        assert!(set_by_floor(2.19, 0.61, 2.0));
+        // Above the floor because the estimate is: measured.
+        assert!(!set_by_floor(12.19, 8.03, 2.0));
+        // No estimate (NaN) and above the floor: not set by it.
+        assert!(!set_by_floor(3.0, f64::NAN, 2.0));
+    }
     use super::*;
 
     #[test]

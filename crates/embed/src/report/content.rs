@@ -199,7 +199,7 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     b.push(Block::Table { header, rows });
     if let Some(table) = thresholds_table(w, seeds) {
         b.push(Block::Paragraph(
-            "Threshold estimates per seed: ŵ is the multiplier rule's estimate of the smallest weight (lowest priority = 1) that embeds the order, with its interval; the weight is what the seed's LPPO run ended on; \"floored\" means it sits on the floor (`lppo.floor`, by default β_j / β_lowest), so it was set by that bound and not measured.".into(),
+            "Threshold estimates per seed: ŵ is the multiplier rule's estimate of the smallest weight (lowest priority = 1) that embeds the order, with its interval; the weight is what the seed's LPPO run ended on; \"floored\" means the weight was set by its floor (`lppo.floor`, by default β_j / β_lowest), not measured: it sits on the floor, or ŵ is at or below it (the floor is then the rule's target, and any excess a multiplier still carries above it is not a measurement).".into(),
         ));
         b.push(table);
     } else if let Some(text) = estimates_note(w, seeds) {
