@@ -5,19 +5,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_safe-embed"))
-}
+mod common;
+use common::{bin, run_dir_of, stderr, temp_dir};
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("se-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
+/// The run directory a finished `train --out root` made.
+fn expect_run_dir(root: &Path) -> PathBuf {
+    run_dir_of(root).expect("a run directory")
 }
 
 /// Runs `train` with extra args; returns the output.
@@ -243,22 +236,6 @@ fn csv_without_time(path: &Path) -> Vec<String> {
         .collect()
 }
 
-fn run_dir_of(root: &Path) -> PathBuf {
-    // runs/<algo>-<env>/seed-<s>-<stamp>
-    let algo_env = std::fs::read_dir(root)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    std::fs::read_dir(algo_env)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path()
-}
-
 #[test]
 fn same_seed_gives_identical_progress_with_one_or_two_threads() {
     let mut csvs = Vec::new();
@@ -279,7 +256,7 @@ fn same_seed_gives_identical_progress_with_one_or_two_threads() {
             dir.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{}", stderr(&out));
-        csvs.push(csv_without_time(&run_dir_of(&dir).join("progress.csv")));
+        csvs.push(csv_without_time(&expect_run_dir(&dir).join("progress.csv")));
         std::fs::remove_dir_all(&dir).unwrap();
     }
     assert_eq!(csvs[0].len(), 5, "header + 4 updates");
@@ -308,7 +285,7 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
     let full = temp_dir("full");
     let st = bin().args(args(&full)).output().unwrap();
     assert!(st.status.success(), "{}", stderr(&st));
-    let reference = csv_without_time(&run_dir_of(&full).join("progress.csv"));
+    let reference = csv_without_time(&expect_run_dir(&full).join("progress.csv"));
 
     // Interrupt a second run once it has written a few rows.
     let part = temp_dir("part");
@@ -324,7 +301,7 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
         let rows = std::fs::read_dir(&part)
             .ok()
             .and_then(|mut d| d.next())
-            .map(|_| run_dir_of(&part).join("progress.csv"))
+            .map(|_| expect_run_dir(&part).join("progress.csv"))
             .and_then(|p| std::fs::read_to_string(p).ok())
             .map_or(0, |t| t.lines().count());
         if rows >= 4 {
@@ -341,7 +318,7 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
         .unwrap();
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
-    let run_dir = run_dir_of(&part);
+    let run_dir = expect_run_dir(&part);
     assert!(run_dir.join("checkpoints/latest").exists());
     let rows_before = csv_without_time(&run_dir.join("progress.csv")).len();
     assert!(rows_before < reference.len(), "interrupted before the end");
@@ -369,7 +346,7 @@ fn eval_reads_a_run_directory_and_prints_json() {
         dir.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let run = run_dir_of(&dir);
+    let run = expect_run_dir(&dir);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     for key in [
@@ -462,7 +439,7 @@ fn a_drive_run_evaluates_on_a_python_env_without_its_drive_settings() {
         dir.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let run = run_dir_of(&dir);
+    let run = expect_run_dir(&dir);
     let policy: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("policy/policy.json")).unwrap())
             .unwrap();
@@ -513,7 +490,7 @@ fn trains_a_python_env_through_the_bridge() {
         &python,
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let run = run_dir_of(&dir);
+    let run = expect_run_dir(&dir);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["env"], "gym:Pendulum-v1");
@@ -546,7 +523,7 @@ fn selection_leaves_training_alone_and_reports_the_best_candidate() {
         args.extend_from_slice(extra);
         let out = train(&args);
         assert!(out.status.success(), "{}", stderr(&out));
-        (dir.clone(), run_dir_of(&dir))
+        (dir.clone(), expect_run_dir(&dir))
     };
     let (plain_root, plain) = run("val-off", &[]);
     let (root, dir) = run(

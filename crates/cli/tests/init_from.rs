@@ -1,11 +1,9 @@
 //! `train --init-from RUN_DIR`: a new run starts from another run's policy and normalisers.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_safe-embed"))
-}
+mod common;
+use common::{bin, run_dir_of};
 
 /// Trains `target1d` for `steps` into `out` (plus `extra` flags); returns the run directory and
 /// its evaluation's mean return.
@@ -20,18 +18,7 @@ fn train(out: &Path, steps: &str, extra: &[&str]) -> (PathBuf, f64) {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let algo_env = std::fs::read_dir(out)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let run = std::fs::read_dir(algo_env)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+    let run = run_dir_of(out).expect("a run directory");
     (
         run,
         summary["eval"]["return"]["reward"]["mean"]

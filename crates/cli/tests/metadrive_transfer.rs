@@ -6,9 +6,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_safe-embed"))
-}
+mod common;
+use common::{bin, run_dir_of};
 
 #[test]
 fn a_natively_trained_policy_evaluates_on_metadrive() {
@@ -47,18 +46,7 @@ fn a_natively_trained_policy_evaluates_on_metadrive() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let algo_env = std::fs::read_dir(&dir)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let run = std::fs::read_dir(algo_env)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+    let run = run_dir_of(&dir).expect("a run directory");
     let out = bin()
         .args(["eval", run.to_str().unwrap()])
         .args([

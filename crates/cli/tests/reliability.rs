@@ -10,22 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{bin, run_dir_of, stderr, temp_dir};
+
 const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_safe-embed"))
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("se-rel-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 /// Sends `signal` (a `kill` name: TERM, INT, KILL) to `pid`.
 fn send(signal: &str, pid: u32) {
@@ -110,12 +98,6 @@ fn csv_without_time(path: &Path) -> Vec<String> {
             keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
         })
         .collect()
-}
-
-/// The one run directory under `root` (`root/<algo>-<env>/seed-…`), once it exists.
-fn run_dir_of(root: &Path) -> Option<PathBuf> {
-    let algo_env = std::fs::read_dir(root).ok()?.next()?.ok()?.path();
-    Some(std::fs::read_dir(algo_env).ok()?.next()?.ok()?.path())
 }
 
 /// A tiny native run: target1d, 2 048 env steps per update, a checkpoint every 4 updates.
