@@ -6,7 +6,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, run_dir_of, stderr, temp_dir};
+use common::{bin, csv_without_time, run_dir_of, stderr, temp_dir};
 
 /// The run directory a finished `train --out root` made.
 fn expect_run_dir(root: &Path) -> PathBuf {
@@ -218,22 +218,6 @@ fn bad_input_gets_one_line_errors() {
         "config.toml",
     );
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-/// `progress.csv` without its wall-clock columns (named `time/…`).
-fn csv_without_time(path: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len())
-        .filter(|&i| !header[i].starts_with("time/"))
-        .collect();
-    text.lines()
-        .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-        })
-        .collect()
 }
 
 #[test]

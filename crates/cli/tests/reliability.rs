@@ -11,7 +11,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, run_dir_of, stderr, temp_dir};
+use common::{bin, csv_without_time, run_dir_of, stderr, temp_dir};
 
 const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
 
@@ -77,27 +77,6 @@ fn wait_exit(child: Child, limit: Duration) -> (Output, Duration) {
         std::thread::sleep(Duration::from_millis(10));
     }
     (waiter.join().unwrap(), start.elapsed())
-}
-
-/// `progress.csv` without its wall-clock columns (named `time/…`).
-fn csv_without_time(path: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len())
-        .filter(|&i| !header[i].starts_with("time/"))
-        .collect();
-    text.lines()
-        .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            assert_eq!(
-                cells.len(),
-                header.len(),
-                "short row `{l}` in {}",
-                path.display()
-            );
-            keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-        })
-        .collect()
 }
 
 /// A tiny native run: target1d, 2 048 env steps per update, a checkpoint every 4 updates.

@@ -1,5 +1,6 @@
 //! What the binary's integration tests share: the binary itself, a scratch directory per
-//! test, and finding the run directory a `train --out ROOT` made.
+//! test, finding the run directory a `train --out ROOT` made, and its `progress.csv` without
+//! the wall-clock columns.
 
 // Each test file uses part of this.
 #![allow(dead_code)]
@@ -29,4 +30,25 @@ pub fn stderr(out: &Output) -> String {
 pub fn run_dir_of(root: &Path) -> Option<PathBuf> {
     let algo_env = std::fs::read_dir(root).ok()?.next()?.ok()?.path();
     Some(std::fs::read_dir(algo_env).ok()?.next()?.ok()?.path())
+}
+
+/// `progress.csv` without its wall-clock columns (named `time/…`); every row must be whole.
+pub fn csv_without_time(path: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !header[i].starts_with("time/"))
+        .collect();
+    text.lines()
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(
+                cells.len(),
+                header.len(),
+                "short row `{l}` in {}",
+                path.display()
+            );
+            keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
+        })
+        .collect()
 }
