@@ -13,10 +13,17 @@ speed (km/h), heading (rad) and position after each 0.1 s step. Protocols:
   or ``-b`` (braking) until the car stops;
 * ``steer-<s>-<v>``: full throttle up to ``v`` km/h, then steering ``s`` with throttle 0.05.
 
+* ``zigzag-<s>-<p>-<v>-<t>``: full throttle up to ``v`` km/h, then steering ``+s`` and ``-s``
+  alternately for ``p`` steps each, with throttle ``t``;
+* ``noise-<sigma>-<v>-<t>``: the same with Gaussian steering (std ``sigma``, clipped to ±1; the
+  steering of a noisy policy).
+
 ``fit`` (numpy only, no MetaDrive needed) reads that file and prints what
 ``crates/drive/src/vehicle.rs`` uses: the acceleration per unit throttle, the coasting
-deceleration, the braking deceleration at each brake level, and the steering model's yaw-rate
-gain, understeer, lateral-acceleration limit and response time. Run it again after ``record`` with another MetaDrive version
+deceleration, the braking deceleration at each brake level, the steering model's yaw-rate
+gain, understeer, lateral-acceleration limit and response time, and the tyre-scrub model's
+three constants (fitted by simulating the native model, in ``native_speeds``, on the steering,
+zigzag and noise protocols, with the constants above). Run it again after ``record`` with another MetaDrive version
 to recalibrate.
 """
 
@@ -52,6 +59,19 @@ def protocols():
     for s in [0.03, 0.1, 0.2, 0.4, -0.1]:
         for v in [15.0, 30.0, 50.0]:
             out.append(("steer-%g-%g" % (s, v), [[s, 0.05]] * 15, v))
+    for s in [0.1, 0.3, 0.6, 1.0]:
+        for period in [1, 3]:
+            for v in [30.0, 60.0]:
+                for t in [1.0, 0.0]:
+                    zigzag = [[s if (i // period) % 2 == 0 else -s, t] for i in range(40)]
+                    out.append(("zigzag-%g-%d-%g-%g" % (s, period, v, t), zigzag, v))
+    rng = np.random.default_rng(0)
+    for sigma in [0.3, 1.0]:
+        for v in [30.0, 60.0]:
+            for t in [1.0, 0.5]:
+                noise = [[round(float(np.clip(rng.normal(0.0, sigma), -1.0, 1.0)), 4), t]
+                         for _ in range(40)]
+                out.append(("noise-%g-%g-%g" % (sigma, v, t), noise, v))
     return out
 
 
@@ -169,6 +189,77 @@ def fit(path=None):
     deficit = [float(np.sum(1.0 - np.clip(r[3], 0.0, 1.0))) for r in small]
     tau = DT * float(np.median(deficit))
     print("YAW_RESPONSE_S = %.4f    # s: first-order time constant of the yaw rate" % tau)
+    model = {"accel": accel, "coast": float(np.mean(coast)), "gain": g0, "understeer": k_us,
+             "lateral": max(lat), "tau": tau}
+    fit_scrub(runs, model)
+
+
+def native_speeds(run, model, scrub):
+    """Speeds (km/h) of the native vehicle model (crates/drive/src/vehicle.rs, without braking)
+    replaying ``run``'s actions from its start, with scrub constants ``(C_s, mu_f, s_f)``."""
+    stiffness, grip, share = scrub
+    v = run["start"]["speed_kmh"] / 3.6
+    yaw, h = 0.0, DT / 5
+    follow = 1.0 - math.exp(-h / model["tau"])
+    out = []
+    for steer, throttle in run["actions"]:
+        d = steer * MAX_STEER
+        sin_d, cos_d, tan_d = math.sin(d), math.cos(d), math.tan(d)
+        cos_b0 = math.cos(math.atan(0.5 * tan_d))
+        for _ in range(5):
+            if throttle > 0 and v <= 80.0 / 3.6:
+                accel = throttle * model["accel"]
+            else:
+                accel = -model["coast"] if v > 0 else 0.0
+            scrub_a = 0.0
+            if v >= 0.5:
+                k = yaw * WHEELBASE * (1 + model["understeer"] * v * v) / (model["gain"] * v)
+                k = min(max(k, -1.9), 1.9)
+                t = k / math.sqrt(1 - 0.25 * k * k)
+                norm = math.sqrt(1 + t * t)
+                sin_a = sin_d / norm - cos_d * t / norm
+                demand = stiffness * v * abs(sin_a)
+                scrub_a = math.copysign(min(demand, grip), sin_a) * sin_d
+                if demand > grip and throttle > 0:
+                    scrub_a += share * (1 - grip / demand) * throttle * model["accel"]
+            target = model["gain"] * v * cos_b0 * tan_d / (
+                WHEELBASE * (1 + model["understeer"] * v * v))
+            if v * abs(target) > model["lateral"]:
+                target *= model["lateral"] / (v * abs(target))
+            yaw += (target - yaw) * follow
+            v = max(0.0, v + (accel - scrub_a) * h)
+        out.append(v * 3.6)
+    return np.array(out)
+
+
+def fit_scrub(runs, model):
+    """The tyre-scrub constants that make the native speeds closest (RMS) to MetaDrive's on the
+    steering, zigzag and noise protocols: a coordinate search, each constant in turn on a
+    shrinking grid."""
+    chosen = [r for n, r in runs.items() if n.startswith(("steer-", "zigzag-", "noise-"))]
+
+    def rms(scrub):
+        errors = [native_speeds(r, model, scrub) - np.array([s[0] for s in r["steps"]])
+                  for r in chosen]
+        return float(np.sqrt(np.mean([np.mean(e ** 2) for e in errors])))
+
+    params, spans = [8.0, 5.0, 0.5], [6.0, 3.0, 0.4]
+    for _ in range(6):
+        for i in range(3):
+            grid = params[i] + spans[i] * np.linspace(-1.0, 1.0, 9)
+            grid = grid[grid > 0]
+            scores = [rms(params[:i] + [g] + params[i + 1:]) for g in grid]
+            params[i] = float(grid[int(np.argmin(scores))])
+            spans[i] *= 0.4
+    finals = [abs(native_speeds(r, model, params)[-1] - r["steps"][-1][0]) for r in chosen]
+    before = [abs(native_speeds(r, model, (0.0, 0.0, 0.0))[-1] - r["steps"][-1][0]) for r in chosen]
+    print("SCRUB_STIFFNESS = %.3f    # 1/s: front lateral demand per unit slip speed" % params[0])
+    print("FRONT_GRIP = %.3f         # m/s²: largest front lateral force per unit mass" % params[1])
+    print("FRONT_DRIVE_SHARE = %.3f  # engine share lost while the front tyres slide" % params[2])
+    print("  speed RMS %.2f km/h (no scrub: %.2f); final speed |error| mean %.2f, max %.2f km/h"
+          " (no scrub: %.2f, %.2f) over %d protocols" % (
+              rms(params), rms((0.0, 0.0, 0.0)), np.mean(finals), np.max(finals),
+              np.mean(before), np.max(before), len(chosen)))
 
 
 if __name__ == "__main__":

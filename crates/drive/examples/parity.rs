@@ -3,7 +3,7 @@
 //! and largest absolute difference, and the divergence of position, heading and speed.
 //!
 //! `SAFE_EMBED_PYTHON=/path/to/venv/bin/python cargo run --release -p se-drive --example parity
-//! -- [turns|turns-wide|PATH.toml] [scripted|random|TRAJECTORY.jsonl] [STEPS] [WINDOW]`
+//! -- [turns|turns-wide|PATH.toml] [scripted|noisy[-STD]|random|TRAJECTORY.jsonl] [STEPS] [WINDOW]`
 //! (defaults: turns, scripted, 200 steps, windows of 50). `scripts/parity.sh` runs the table
 //! of both tracks.
 
@@ -36,6 +36,15 @@ fn main() {
     let actions = match source {
         "scripted" => parity::scripted_actions(&scenario, steps),
         "random" => parity::random_actions(0, steps),
+        noisy if noisy.starts_with("noisy") => {
+            let std = noisy["noisy".len()..].trim_start_matches('-');
+            let std = if std.is_empty() { "0.5" } else { std };
+            let std: f32 = std.parse().unwrap_or_else(|_| {
+                eprintln!("`{noisy}`: expected noisy or noisy-STD (e.g. noisy-0.5)");
+                std::process::exit(2)
+            });
+            parity::noisy_scripted_actions(&scenario, steps, std, 0)
+        }
         path => match parity::trajectory_actions(Path::new(path)) {
             Ok(mut a) => {
                 a.truncate(steps);

@@ -14,7 +14,8 @@
 //! [`metadrive_y_offset`]; `x` and headings agree.
 //!
 //! Action sequences: [`scripted_actions`] (the native scripted driver, closed loop on the
-//! native simulator), [`random_actions`] (uniform in `[−1, 1]²`) and [`trajectory_actions`]
+//! native simulator), [`noisy_scripted_actions`] (the same with Gaussian steering noise, a
+//! noisy policy's steering), [`random_actions`] (uniform in `[−1, 1]²`) and [`trajectory_actions`]
 //! (the `steer`/`throttle` step info of a trajectory file, e.g. a trained policy's from
 //! `safe-embed eval RUN --trajectories FILE`).
 
@@ -271,6 +272,19 @@ fn native_frame(env: &DriveEnv, obs: &[f32]) -> Frame {
 /// The scripted driver's actions over at most `steps` steps from the spawn (closed loop on
 /// the native simulator).
 pub fn scripted_actions(scenario: &Arc<Scenario>, steps: usize) -> Vec<[f32; 2]> {
+    noisy_scripted_actions(scenario, steps, 0.0, 0)
+}
+
+/// The scripted driver's actions with Gaussian noise of std `steer_std` added to its steering
+/// (clipped to `[−1, 1]`), closed loop on the native simulator: the steering of a noisy policy
+/// (the presets' policies sample with σ ≈ 0.5–1), which scrubs speed off the tyres.
+pub fn noisy_scripted_actions(
+    scenario: &Arc<Scenario>,
+    steps: usize,
+    steer_std: f32,
+    seed: u64,
+) -> Vec<[f32; 2]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
     let mut driver = ScriptedDriver::new(scenario);
     let mut obs = vec![0.0f32; OBS_DIM];
@@ -278,7 +292,13 @@ pub fn scripted_actions(scenario: &Arc<Scenario>, steps: usize) -> Vec<[f32; 2]>
     env.reset(Some(0), &mut obs);
     let mut actions = Vec::with_capacity(steps);
     for _ in 0..steps {
-        let a = driver.act(&env);
+        let mut a = driver.act(&env);
+        if steer_std > 0.0 {
+            // Box–Muller: a standard normal from two uniforms.
+            let (u1, u2): (f32, f32) = (rng.random_range(f32::EPSILON..1.0), rng.random());
+            let noise = (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+            a[0] = (a[0] + steer_std * noise).clamp(-1.0, 1.0);
+        }
         actions.push(a);
         let status = env.step(&a, &mut obs, &mut reward);
         if status.terminated || status.truncated {

@@ -13,8 +13,27 @@
 //! β      = atan(½ · tan δ)                    slip angle at the centre (l_r = L/2)
 //! ψ̇*     = g · v · cos β · tan δ / (L · (1 + K v²)),  clamped to |v · ψ̇*| ≤ a_lat
 //! ψ̇     += (ψ̇* − ψ̇) · (1 − e^(−h/τ))        the yaw rate follows with time constant τ
-//! x     += v · cos(ψ + β) · h,   y += v · sin(ψ + β) · h,   ψ += ψ̇ · h,   v += a · h
+//! x     += v · cos(ψ + β) · h,   y += v · sin(ψ + β) · h,   ψ += ψ̇ · h,   v += (a − a_scrub) · h
 //! ```
+//!
+//! **Tyre scrub.** A steering angle the car's rotation has not caught up with makes the front
+//! tyres slide sideways, and a sliding tyre both brakes the car and loses grip for the engine.
+//! MetaDrive's Bullet vehicle does this; without it a policy whose steering flips from side to
+//! side every step keeps 80 km/h natively but only ~30 km/h in MetaDrive. The front slip angle
+//! is `α = δ − δ_eff`, where `δ_eff` is the steering whose steady yaw rate is the current `ψ̇`;
+//! the tyres ask for a lateral force (per unit mass) `F = C_s · v · |sin α|`, and deliver at most
+//! the front grip `μ_f`:
+//!
+//! ```text
+//! a_scrub = sign(α) · min(F, μ_f) · sin δ                 the delivered force's component against the motion
+//!         + s_f · (1 − μ_f / F) · throttle · A            if F > μ_f and throttle > 0 (the sliding
+//!                                                         front wheels' share s_f of the engine is lost)
+//! ```
+//!
+//! `C_s`, `μ_f` and `s_f` are fitted to MetaDrive's speed under zigzag and random steering
+//! (±0.1…1, held 1 or 3 steps, at 30 and 60 km/h, throttle 0, ½ and 1) and steady steering: the
+//! final speed after 4 s is within 0.7 km/h of MetaDrive's on average (4.4 km/h at worst), against
+//! 18 km/h (65 km/h at worst) without the term.
 //!
 //! MetaDrive's car is a Bullet ray-cast vehicle (here its static default: 800 N engine force and
 //! brake 150 per wheel, 1100 kg). Its engine force has no drag or rolling resistance against
@@ -63,6 +82,12 @@ pub const UNDERSTEER: f64 = 0.000119;
 pub const LATERAL_LIMIT: f64 = 8.564;
 /// Time constant of the yaw rate's response to steering (s).
 pub const YAW_RESPONSE_S: f64 = 0.1045;
+/// Front lateral-force demand per unit of slip speed `v · |sin α|` (1/s) — the scrub model.
+pub const SCRUB_STIFFNESS: f64 = 10.504;
+/// Largest lateral force (per unit mass, m/s²) the front tyres deliver.
+pub const FRONT_GRIP: f64 = 5.071;
+/// Share of the engine force on the front wheels, lost while they slide.
+pub const FRONT_DRIVE_SHARE: f64 = 0.487;
 /// Environment step (s).
 pub const DT: f64 = 0.1;
 /// Physics substeps per environment step.
@@ -78,6 +103,27 @@ pub fn brake_decel(b: f64) -> f64 {
         }
     }
     BRAKE_TABLE[BRAKE_TABLE.len() - 1].1
+}
+
+/// The tyre scrub's deceleration `a_scrub` (m/s², see the module doc) at speed `v`, steering
+/// angle `δ` (given as its sine and cosine) and yaw rate `ψ̇`.
+fn front_scrub(v: f64, sin_d: f64, cos_d: f64, yaw_rate: f64, throttle: f64) -> f64 {
+    if v < 0.5 {
+        return 0.0;
+    }
+    // δ_eff: the steady yaw rate is ψ̇ = g · v · t / (L · (1 + K v²) · √(1 + t²/4)) with
+    // t = tan δ, so t = k / √(1 − k²/4) for k = ψ̇ · L · (1 + K v²) / (g · v).
+    let k = (yaw_rate * WHEELBASE * (1.0 + UNDERSTEER * v * v) / (YAW_GAIN * v)).clamp(-1.9, 1.9);
+    let t = k / (1.0 - 0.25 * k * k).sqrt();
+    let norm = (1.0 + t * t).sqrt();
+    let sin_alpha = sin_d / norm - cos_d * t / norm; // sin(δ − δ_eff)
+    let demand = SCRUB_STIFFNESS * v * sin_alpha.abs();
+    let force = demand.min(FRONT_GRIP).copysign(sin_alpha);
+    let mut scrub = force * sin_d;
+    if demand > FRONT_GRIP && throttle > 0.0 {
+        scrub += FRONT_DRIVE_SHARE * (1.0 - FRONT_GRIP / demand) * throttle * ACCEL_PER_THROTTLE;
+    }
+    scrub
 }
 
 /// The car's dynamic state.
@@ -121,6 +167,7 @@ impl VehicleState {
         };
         let (steer, throttle) = (clean(steer), clean(throttle));
         self.steering = steer * MAX_STEER;
+        let (sin_d, cos_d) = self.steering.sin_cos();
         let tan_d = self.steering.tan();
         let beta0 = (0.5 * tan_d).atan();
         let cos_b0 = beta0.cos();
@@ -144,6 +191,7 @@ impl VehicleState {
             } else {
                 -brake
             };
+            let scrub = front_scrub(v, sin_d, cos_d, self.yaw_rate, throttle);
             let mut target =
                 YAW_GAIN * v * cos_b0 * tan_d / (WHEELBASE * (1.0 + UNDERSTEER * v * v));
             let mut beta = beta0;
@@ -159,7 +207,7 @@ impl VehicleState {
             self.x += v * dir.cos() * h;
             self.y += v * dir.sin() * h;
             self.heading += self.yaw_rate * h;
-            self.speed = (v + accel * h).max(0.0);
+            self.speed = (v + (accel - scrub) * h).max(0.0);
         }
         self.heading = crate::geometry::wrap_angle(self.heading);
     }
@@ -242,6 +290,51 @@ mod tests {
             first > 0.3 * v.yaw_rate && first < 0.9 * v.yaw_rate,
             "{first} {}",
             v.yaw_rate
+        );
+    }
+
+    #[test]
+    fn steering_that_flips_every_step_scrubs_speed_off_as_metadrive_does() {
+        // MetaDrive 0.4.3 (scripts/data, protocol zigzag-1-1-60-0): full lock left and right in
+        // turn, coasting from 60.7 km/h, is at 7.4 km/h after 40 steps; straight coasting loses
+        // only 5.2 km/h in the same time.
+        let start = VehicleState {
+            speed: 60.7 / 3.6,
+            ..Default::default()
+        };
+        let (mut zigzag, mut straight) = (start, start);
+        for i in 0..40 {
+            zigzag.step(if i % 2 == 0 { 1.0 } else { -1.0 }, 0.0);
+            straight.step(0.0, 0.0);
+        }
+        assert!(
+            (zigzag.speed_kmh() - 7.4).abs() < 3.0,
+            "{}",
+            zigzag.speed_kmh()
+        );
+        assert!(
+            (straight.speed_kmh() - 55.5).abs() < 0.1,
+            "{}",
+            straight.speed_kmh()
+        );
+    }
+
+    #[test]
+    fn a_steady_gentle_turn_does_not_scrub() {
+        // Once the yaw rate has caught up with the steering, the tyres roll: speed is the
+        // throttle's alone (MetaDrive, steer-0.03-30: 30.4 → 31.1 km/h in 15 steps at throttle 0.05).
+        let mut v = VehicleState {
+            speed: 30.4 / 3.6,
+            ..Default::default()
+        };
+        for _ in 0..15 {
+            v.step(0.03, 0.05);
+        }
+        let throttle_only = 30.4 + 15.0 * 0.1 * 0.05 * ACCEL_PER_THROTTLE * 3.6;
+        assert!(
+            (v.speed_kmh() - throttle_only).abs() < 0.05,
+            "{}",
+            v.speed_kmh()
         );
     }
 
