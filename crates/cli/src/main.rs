@@ -59,7 +59,7 @@ struct RenderArgs {
 
 #[derive(Args)]
 struct ExperimentArgs {
-    /// Experiment config: a preset (quick, paper, three) or a TOML file.
+    /// Experiment config: a preset (quick, paper, three, paper-metadrive) or a TOML file.
     #[arg(long, default_value = "quick")]
     config: String,
     /// Experiment directory (default runs/<command>-<name>). Re-running on it reuses finished stages.
@@ -583,6 +583,21 @@ fn print_report_summary(report: &se_embed::model::Report, dir: &std::path::Path)
     if let Some(g) = &report.policies.generalised {
         show("π_g (PPO)", g);
     }
+    if let Some(t) = &report.transfer {
+        println!("transfer ({} episodes per seed):", t.episodes);
+        show("π_r (LPPO)", &t.policies.reference);
+        show("π_s (PPO)", &t.policies.scalarised);
+        if let Some(g) = &t.policies.generalised {
+            show("π_g (PPO)", g);
+        }
+        if let Some(f) = &t.finetune {
+            println!("fine-tuned ({} env steps per seed):", f.steps);
+            show("π_s (PPO)", &f.scalarised);
+            if let Some(g) = &f.generalised {
+                show("π_g (PPO)", g);
+            }
+        }
+    }
     println!(
         "cost: embedding {} env steps / {:.0} s; verification {} env steps / {:.0} s",
         report.cost.embedding_env_steps,
@@ -590,6 +605,18 @@ fn print_report_summary(report: &se_embed::model::Report, dir: &std::path::Path)
         report.cost.verification_env_steps,
         report.cost.verification_wall_s
     );
+    if report.transfer.is_some() {
+        for s in &report.cost.simulators {
+            println!(
+                "  {}: training {} env steps / {:.0} s; evaluation {} env steps / {:.0} s",
+                s.simulator,
+                s.training_env_steps,
+                s.training_wall_s,
+                s.evaluation_env_steps,
+                s.evaluation_wall_s
+            );
+        }
+    }
     println!("report: {}", dir.join("report.html").display());
 }
 

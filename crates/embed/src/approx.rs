@@ -168,6 +168,7 @@ pub fn run_approx(
         comparison: None,
         trajectories: BTreeMap::new(),
         notes,
+        transfer: None,
     };
     crate::report::write_report(&report, dir)?;
     Ok(report)

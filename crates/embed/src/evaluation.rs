@@ -6,15 +6,24 @@ use std::sync::Arc;
 
 use anyhow::{anyhow, Result};
 use se_env::Env;
+use se_lexrl::eval::EvalSummary;
 use se_run::{RunConfig, Summary};
 
 use crate::model::{MeanStd, PolicyReport, SeedEval};
 
 /// One seed's evaluation, from its training summary.
 pub fn seed_eval(summary: &Summary, run_dir: &Path, experiment_dir: &Path) -> SeedEval {
-    let e = &summary.eval;
     SeedEval {
-        seed: summary.seed,
+        updates: summary.updates,
+        selected: summary.selected.clone(),
+        ..seed_eval_of(&summary.eval, summary.seed, run_dir, experiment_dir)
+    }
+}
+
+/// One seed's evaluation `e` of the policy in `run_dir` (a run's own or one on another env).
+pub fn seed_eval_of(e: &EvalSummary, seed: u64, run_dir: &Path, experiment_dir: &Path) -> SeedEval {
+    SeedEval {
+        seed,
         episodes: e.episodes,
         returns: e
             .returns
@@ -33,8 +42,8 @@ pub fn seed_eval(summary: &Summary, run_dir: &Path, experiment_dir: &Path) -> Se
             .unwrap_or(run_dir)
             .display()
             .to_string(),
-        updates: summary.updates,
-        selected: summary.selected.clone(),
+        updates: 0,
+        selected: None,
     }
 }
 

@@ -69,6 +69,42 @@ impl Default for AeConfig {
     }
 }
 
+/// Transfer of the finished policies to further envs (`[transfer]`): π_r and π_s are
+/// evaluated on `source`, π_g on `generalisation`, each per seed, beside their native
+/// evaluation; with `[transfer.finetune]` π_s and π_g then train a little on those envs
+/// (PPO with the embedding weights, starting from their networks) and are evaluated again.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferConfig {
+    /// Where π_r and π_s are evaluated (e.g. `gym:safe_embed.metadrive:Turns-v0`).
+    pub source: String,
+    /// Where π_g is evaluated; none = π_g is not transferred.
+    #[serde(default)]
+    pub generalisation: Option<String>,
+    /// Episodes per seed and policy on each transfer env; none = `[eval] episodes`.
+    #[serde(default)]
+    pub episodes: Option<usize>,
+    /// A run-config fragment for the fine-tunes (any key of a run config, `steps` required),
+    /// layered over the transfer env's preset and `[ppo]`; absent = no fine-tune.
+    #[serde(default)]
+    pub finetune: Option<Table>,
+}
+
+impl TransferConfig {
+    /// `(policy, env)` of every transfer evaluation: `reference` and `scalarised` on `source`,
+    /// `generalised` on `generalisation` when both it and the experiment's own exist.
+    pub fn targets(&self, has_generalisation: bool) -> Vec<(&'static str, &str)> {
+        let mut t = vec![
+            ("reference", self.source.as_str()),
+            ("scalarised", self.source.as_str()),
+        ];
+        if let (true, Some(g)) = (has_generalisation, &self.generalisation) {
+            t.push(("generalised", g.as_str()));
+        }
+        t
+    }
+}
+
 /// The whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -103,7 +139,13 @@ pub struct ExperimentConfig {
     /// Run-config fragment for the PPO stages (π_s, π_g, AE probes).
     #[serde(default)]
     pub ppo: Table,
+    /// Evaluation (and an optional fine-tune) of the finished policies on further envs.
+    #[serde(default)]
+    pub transfer: Option<TransferConfig>,
 }
+
+/// The names of the built-in presets.
+pub const PRESETS: &[&str] = &["quick", "paper", "three", "paper-metadrive"];
 
 /// The presets shipped in `configs/`, built into the binary.
 pub fn builtin(name: &str) -> Option<&'static str> {
@@ -111,6 +153,7 @@ pub fn builtin(name: &str) -> Option<&'static str> {
         "quick" => Some(include_str!("../../../configs/quick.toml")),
         "paper" => Some(include_str!("../../../configs/paper.toml")),
         "three" => Some(include_str!("../../../configs/three.toml")),
+        "paper-metadrive" => Some(include_str!("../../../configs/paper-metadrive.toml")),
         _ => None,
     }
 }
@@ -165,7 +208,10 @@ impl ExperimentConfig {
         ) {
             (text.to_string(), format!("built-in preset {name_or_path}"))
         } else {
-            bail!("experiment config `{name_or_path}`: no such file, and not a preset (quick, paper, three)");
+            bail!(
+                "experiment config `{name_or_path}`: no such file, and not a preset ({})",
+                PRESETS.join(", ")
+            );
         };
         let cfg: ExperimentConfig = toml::from_str(&text).map_err(|e| {
             let line = e
@@ -207,7 +253,75 @@ impl ExperimentConfig {
         for env in std::iter::once(&self.source).chain(&self.generalisation) {
             self.run(&self.ppo, "ppo", env, seed, None)?;
         }
+        self.check_transfer()
+    }
+
+    /// `[transfer]`: its envs resolve (a native one is built once), its episodes are within
+    /// bounds, and its fine-tune fragment resolves on each env it trains on.
+    fn check_transfer(&self) -> Result<()> {
+        let Some(t) = &self.transfer else {
+            return Ok(());
+        };
+        if t.episodes == Some(0) {
+            bail!("`transfer.episodes` must be at least 1");
+        }
+        let seed = self.seeds[0];
+        let lppo = self.lppo_run(seed)?;
+        for (_, env) in t.targets(true) {
+            let context = |e: anyhow::Error| anyhow!("`[transfer]` env `{env}`: {e:#}");
+            let target = se_run::registry::config_for_env(&lppo, env).map_err(context)?;
+            let mut probe = target.clone();
+            probe.eval.episodes = self.transfer_episodes();
+            se_run::config::check(&probe).map_err(context)?;
+            // A native env is cheap to build: a scenario that does not exist fails now. A
+            // Python env is opened once before any training (`pipeline::probe_transfer_envs`).
+            if !env.starts_with("gym:") {
+                se_run::registry::make_eval_vec_env(env, 1, &target).map_err(context)?;
+            }
+        }
+        if t.finetune.is_some() {
+            for (policy, env) in t.targets(true).into_iter().skip(1) {
+                self.finetune_run(env, seed, &Weights::default())
+                    .map_err(|e| anyhow!("`[transfer.finetune]` of {policy} on `{env}`: {e:#}"))?;
+            }
+        }
         Ok(())
+    }
+
+    /// Episodes per seed and policy on a transfer env.
+    pub fn transfer_episodes(&self) -> usize {
+        self.transfer
+            .as_ref()
+            .and_then(|t| t.episodes)
+            .unwrap_or(self.eval.episodes)
+    }
+
+    /// The fine-tune's run config on the transfer env `env`: PPO scalarised with `weights`, the
+    /// env's preset, then `[transfer.finetune]` (the native `[ppo]` fragment does not apply: its
+    /// sizes are the native simulator's); evaluated on `transfer.episodes`. The experiment's
+    /// `[env_config]` carries over only to an env of the source's family.
+    pub fn finetune_run(&self, env: &str, seed: u64, weights: &Weights) -> Result<RunConfig> {
+        let fragment = self
+            .transfer
+            .as_ref()
+            .and_then(|t| t.finetune.clone())
+            .ok_or_else(|| anyhow!("no `[transfer.finetune]` section"))?;
+        if !fragment.contains_key("steps") {
+            bail!("`[transfer.finetune]` must set `steps` (the fine-tune's env steps per seed)");
+        }
+        let family = |e: &str| se_run::families::family_of(e).map(|f| f.name);
+        let env_config = if family(env)? == family(&self.source)? {
+            self.env_config.clone()
+        } else {
+            Table::new()
+        };
+        let mut t = Table::new();
+        t.insert("env_config".into(), Value::Table(env_config));
+        merge_tables(&mut t, fragment);
+        let origin = format!("experiment `{}`, [transfer.finetune]", self.name);
+        let mut cfg = self.stage_table(t, "ppo", env, seed, Some(weights), &origin)?;
+        cfg.eval.episodes = self.transfer_episodes();
+        Ok(cfg)
     }
 
     /// Trainings run side by side.
@@ -247,9 +361,24 @@ impl ExperimentConfig {
         weights: Option<&Weights>,
     ) -> Result<RunConfig> {
         let mut t = Table::new();
-        t.insert("algo".into(), Value::String(algo.into()));
-        t.insert("env".into(), Value::String(env.into()));
-        t.insert("seed".into(), Value::Integer(seed as i64));
+        t.insert("env_config".into(), Value::Table(self.env_config.clone()));
+        merge_tables(&mut t, fragment.clone());
+        let origin = format!("experiment `{}`, [{algo}] stage", self.name);
+        self.stage_table(t, algo, env, seed, weights, &origin)
+    }
+
+    /// `fragment` with the experiment's `[eval]` under it and the stage's algorithm, env, seed
+    /// and weights over it, resolved.
+    fn stage_table(
+        &self,
+        fragment: Table,
+        algo: &str,
+        env: &str,
+        seed: u64,
+        weights: Option<&Weights>,
+        origin: &str,
+    ) -> Result<RunConfig> {
+        let mut t = Table::new();
         let mut eval = Table::new();
         eval.insert("episodes".into(), Value::Integer(self.eval.episodes as i64));
         eval.insert(
@@ -257,8 +386,7 @@ impl ExperimentConfig {
             Value::Boolean(self.eval.deterministic),
         );
         t.insert("eval".into(), Value::Table(eval));
-        t.insert("env_config".into(), Value::Table(self.env_config.clone()));
-        merge_tables(&mut t, fragment.clone());
+        merge_tables(&mut t, fragment);
         // The stage decides these, whatever the fragment says.
         t.insert("algo".into(), Value::String(algo.into()));
         t.insert("env".into(), Value::String(env.into()));
@@ -267,6 +395,149 @@ impl ExperimentConfig {
             "weights".into(),
             Value::String(weights.map_or("", Weights::as_text).into()),
         );
-        resolve_table(t, &format!("experiment `{}`, [{algo}] stage", self.name))
+        resolve_table(t, origin)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small valid experiment with `extra` appended (a `[transfer]` section).
+    fn with(extra: &str) -> String {
+        format!(
+            "name = \"t\"\nsource = \"drive:turns\"\ngeneralisation = \"drive:turns-wide\"\n\
+             seeds = [0]\n[lppo]\nsteps = 4096\n[ppo]\nsteps = 4096\n{extra}"
+        )
+    }
+
+    /// Loads `text` from a file of its own; the error text if it is refused.
+    fn load_err(name: &str, text: &str) -> String {
+        let path =
+            std::env::temp_dir().join(format!("se-experiment-{name}-{}.toml", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        let result = ExperimentConfig::load(path.to_str().unwrap());
+        std::fs::remove_file(&path).ok();
+        match result {
+            Ok(_) => panic!("{name}: accepted"),
+            Err(e) => format!("{e:#}"),
+        }
+    }
+
+    #[test]
+    fn a_transfer_section_is_checked_before_anything_runs() {
+        let ok = with(
+            "[transfer]\nsource = \"gym:safe_embed.metadrive:Turns-v0\"\n\
+             generalisation = \"drive:turns-wide\"\nepisodes = 3\n",
+        );
+        let cfg: ExperimentConfig = toml::from_str(&ok).unwrap();
+        cfg.check().unwrap();
+        assert_eq!(cfg.transfer_episodes(), 3);
+        let cases = [
+            (
+                "unknown-key",
+                "[transfer]\nsource = \"drive:turns\"\nepisdes = 3\n",
+                "episdes",
+            ),
+            (
+                "no-source",
+                "[transfer]\ngeneralisation = \"drive:turns\"\n",
+                "source",
+            ),
+            (
+                "bad-family",
+                "[transfer]\nsource = \"gmy:Turns-v0\"\n",
+                "unknown env `gmy:Turns-v0`",
+            ),
+            (
+                "bad-scenario",
+                "[transfer]\nsource = \"drive:turnz\"\n",
+                "turnz",
+            ),
+            (
+                "zero-episodes",
+                "[transfer]\nsource = \"drive:turns\"\nepisodes = 0\n",
+                "transfer.episodes",
+            ),
+            (
+                "finetune-without-steps",
+                "[transfer]\nsource = \"drive:turns\"\n[transfer.finetune]\nppo.epochs = 2\n",
+                "`[transfer.finetune]` must set `steps`",
+            ),
+            (
+                "finetune-bad-key",
+                "[transfer]\nsource = \"drive:turns\"\n[transfer.finetune]\nsteps = 2048\n\
+                 [transfer.finetune.ppo]\nlearning_rat = 1e-4\n",
+                "ppo.learning_rate",
+            ),
+        ];
+        for (name, extra, needle) in cases {
+            let err = load_err(name, &with(extra));
+            assert!(err.contains(needle), "{name}: `{needle}` not in: {err}");
+            assert_eq!(err.lines().count(), 1, "{name}: one line: {err}");
+        }
+    }
+
+    #[test]
+    fn the_unknown_key_error_names_its_line() {
+        let err = load_err(
+            "line",
+            &with("[transfer]\nsource = \"drive:turns\"\nepisdes = 3\n"),
+        );
+        assert!(err.contains("line 11"), "{err}");
+        assert!(
+            err.contains("`episodes`"),
+            "the valid keys are listed: {err}"
+        );
+    }
+
+    #[test]
+    fn a_finetune_runs_on_the_transfer_envs_preset_not_the_native_stages_sizes() {
+        let cfg: ExperimentConfig = toml::from_str(&with(
+            "[env_config]\nsoft_terms = \"paper\"\n[ppo.ppo]\nnum_envs = 16\n\
+             [transfer]\nsource = \"gym:safe_embed.metadrive:Turns-v0\"\nepisodes = 5\n\
+             [transfer.finetune]\nsteps = 2048\n[transfer.finetune.ppo]\nlearning_rate = 1e-4\n",
+        ))
+        .unwrap();
+        cfg.check().unwrap();
+        let w = Weights::parse("safety=2,task=1").unwrap();
+        let run = cfg
+            .finetune_run("gym:safe_embed.metadrive:Turns-v0", 3, &w)
+            .unwrap();
+        assert_eq!((run.steps, run.seed, run.eval.episodes), (2048, 3, 5));
+        assert_eq!(run.ppo.num_envs, 2, "the MetaDrive preset's envs");
+        assert_eq!(run.ppo.learning_rate, 1e-4);
+        assert_eq!(run.weights.as_text(), w.as_text());
+        assert!(
+            !run.env_config.contains_key("soft_terms"),
+            "{:?}",
+            run.env_config
+        );
+        // On a native env of the source's family the shared settings carry over.
+        let native = cfg.finetune_run("drive:turns-wide", 3, &w).unwrap();
+        assert!(native.env_config.contains_key("soft_terms"));
+    }
+
+    #[test]
+    fn paper_metadrive_is_paper_with_a_transfer_section() {
+        let (paper, _) = ExperimentConfig::load("paper").unwrap();
+        let (md, _) = ExperimentConfig::load("paper-metadrive").unwrap();
+        let t = md.transfer.clone().expect("a [transfer] section");
+        assert_eq!(t.source, "gym:safe_embed.metadrive:Turns-v0");
+        assert_eq!(
+            t.generalisation.as_deref(),
+            Some("gym:safe_embed.metadrive:TurnsWide-v0")
+        );
+        assert_eq!(md.transfer_episodes(), 100);
+        assert_eq!(md.name, "paper-metadrive");
+        let stripped = ExperimentConfig {
+            name: paper.name.clone(),
+            transfer: None,
+            ..md
+        };
+        assert_eq!(stripped, paper);
+        for name in PRESETS {
+            assert!(builtin(name).is_some(), "{name}");
+        }
     }
 }

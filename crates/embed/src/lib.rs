@@ -5,6 +5,8 @@
 //! * [`experiment`] — the experiment config and the run configs it expands into.
 //! * [`stage`] — one training stage with reuse/resume keyed on its resolved config.
 //! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE.   * [`export`] — `reward.json`.
+//! * [`transfer`] — `[transfer]`: the finished policies evaluated (and fine-tuned) on further
+//!   envs, e.g. real MetaDrive.
 //! * [`evaluation`] — policy tables and the safety-equivalence rule.
 //! * [`model`] — what `report.json` holds.   * [`report`] — Markdown, HTML and figures.
 
@@ -16,3 +18,4 @@ pub mod model;
 pub mod pipeline;
 pub mod report;
 pub mod stage;
+pub mod transfer;

@@ -113,17 +113,57 @@ pub struct Policies {
 /// What one stage of the pipeline cost.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageCost {
-    /// `lppo`, `scalarised`, `generalised`, `probe-<k>`, `eval-…`.
+    /// `lppo`, `scalarised`, `generalised`, `probe-<k>`, `finetune-…`, `eval-…` (transfer
+    /// evaluations: `eval-transfer-<policy>`).
     pub name: String,
     pub seed: Option<u64>,
     pub env_steps: u64,
     pub wall_s: f64,
-    /// `embedding` (what it took to obtain w) or `verification` (checking it: π_s, π_g and
-    /// the evaluations; reports written before the rename say `validation`).
+    /// `embedding` (what it took to obtain w), `verification` (checking it: π_s, π_g and
+    /// the evaluations; reports written before the rename say `validation`) or `transfer`
+    /// (the `[transfer]` evaluations and fine-tunes).
     pub purpose: String,
     /// Reused from an earlier invocation rather than recomputed now (its cost is still the
     /// cost of the stage, as first measured).
     pub reused: bool,
+    /// The env the stage stepped (empty in reports written before it was recorded).
+    #[serde(default)]
+    pub env: String,
+}
+
+impl StageCost {
+    /// An evaluation (`eval-…`) rather than a training.
+    pub fn is_evaluation(&self) -> bool {
+        self.name.starts_with("eval-")
+    }
+}
+
+/// What the stages spent in one simulator (`drive`, `gym:safe_embed.metadrive`, …; see
+/// [`simulator_of`]), training and evaluating.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SimulatorCost {
+    pub simulator: String,
+    pub training_env_steps: u64,
+    pub training_wall_s: f64,
+    pub evaluation_env_steps: u64,
+    pub evaluation_wall_s: f64,
+}
+
+/// The simulator an env name runs in: its family (`drive`, `toys`), or for a Python env the
+/// module that registers it (`gym:safe_embed.metadrive:Turns-v0` → `gym:safe_embed.metadrive`;
+/// `gym:Pendulum-v1` → `gym`).
+pub fn simulator_of(env: &str) -> String {
+    if let Some(id) = env.strip_prefix("gym:") {
+        return match id.rsplit_once(':') {
+            Some((module, _)) => format!("gym:{module}"),
+            None => "gym".into(),
+        };
+    }
+    match env.split_once(':') {
+        Some((family, _)) => family.to_string(),
+        None if env.is_empty() => String::new(),
+        None => "toys".into(),
+    }
 }
 
 /// The `cost` section (docs/design.md §5's accounting).
@@ -137,8 +177,16 @@ pub struct CostReport {
     pub verification_env_steps: u64,
     #[serde(alias = "validation_wall_s")]
     pub verification_wall_s: f64,
+    /// What evaluating (and fine-tuning) the policies on the `[transfer]` envs took.
+    #[serde(default)]
+    pub transfer_env_steps: u64,
+    #[serde(default)]
+    pub transfer_wall_s: f64,
     pub total_env_steps: u64,
     pub total_wall_s: f64,
+    /// The same stages summed per simulator (empty in reports written before it was recorded).
+    #[serde(default)]
+    pub simulators: Vec<SimulatorCost>,
 }
 
 impl CostReport {
@@ -151,13 +199,39 @@ impl CostReport {
         };
         let (es, ew) = sum("embedding");
         let (vs, vw) = sum("verification");
+        let (ts, tw) = sum("transfer");
+        let mut simulators: Vec<SimulatorCost> = Vec::new();
+        for s in stages.iter().filter(|s| !s.env.is_empty()) {
+            let name = simulator_of(&s.env);
+            let i = match simulators.iter().position(|c| c.simulator == name) {
+                Some(i) => i,
+                None => {
+                    simulators.push(SimulatorCost {
+                        simulator: name,
+                        ..SimulatorCost::default()
+                    });
+                    simulators.len() - 1
+                }
+            };
+            let c = &mut simulators[i];
+            if s.is_evaluation() {
+                c.evaluation_env_steps += s.env_steps;
+                c.evaluation_wall_s += s.wall_s;
+            } else {
+                c.training_env_steps += s.env_steps;
+                c.training_wall_s += s.wall_s;
+            }
+        }
         CostReport {
             embedding_env_steps: es,
             embedding_wall_s: ew,
             verification_env_steps: vs,
             verification_wall_s: vw,
+            transfer_env_steps: ts,
+            transfer_wall_s: tw,
             total_env_steps: stages.iter().map(|s| s.env_steps).sum(),
             total_wall_s: stages.iter().map(|s| s.wall_s).sum(),
+            simulators,
             stages,
         }
     }
@@ -225,6 +299,38 @@ pub struct Comparison {
     pub ae_policy: Option<PolicyReport>,
 }
 
+/// The policies evaluated on the `[transfer]` envs (`embed` with `[transfer]`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransferReport {
+    /// Where π_r and π_s were evaluated.
+    pub source_env: String,
+    /// Where π_g was evaluated (`null` when it was not).
+    pub generalisation_env: Option<String>,
+    /// Episodes per seed and policy.
+    pub episodes: usize,
+    /// π_r, π_s and π_g (or `null`) as trained natively, evaluated on the transfer envs.
+    pub policies: TransferPolicies,
+    /// `[transfer.finetune]`: π_s and π_g after a short training on the transfer envs.
+    pub finetune: Option<FinetuneReport>,
+}
+
+/// The transferred policies, as [`Policies`] without the scripted driver.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransferPolicies {
+    pub reference: PolicyReport,
+    pub scalarised: PolicyReport,
+    pub generalised: Option<PolicyReport>,
+}
+
+/// π_s and π_g fine-tuned on the transfer envs with the embedding weights.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneReport {
+    /// Env steps of each fine-tune (per seed and policy).
+    pub steps: u64,
+    pub scalarised: PolicyReport,
+    pub generalised: Option<PolicyReport>,
+}
+
 /// Everything `report.json` holds.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -248,4 +354,7 @@ pub struct Report {
     pub trajectories: BTreeMap<String, BTreeMap<String, String>>,
     /// Free-form notes the pipeline wants a reader to see (e.g. "no probe passed").
     pub notes: Vec<String>,
+    /// `[transfer]`: the policies on further envs (`null` without the section).
+    #[serde(default)]
+    pub transfer: Option<TransferReport>,
 }

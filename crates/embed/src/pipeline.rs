@@ -7,7 +7,10 @@
 //!    with the same weights → π_g.
 //! 4. Every policy evaluated on `eval.episodes` episodes per seed; π_s checked against π_r for
 //!    safety equivalence seed by seed; one trajectory of each drawn on its track.
-//! 5. The report.
+//! 5. With `[transfer]`: π_r, π_s and π_g evaluated on further envs (and, with
+//!    `[transfer.finetune]`, π_s and π_g fine-tuned there and evaluated again; see
+//!    [`crate::transfer`]).
+//! 6. The report.
 //!
 //! Each stage lives in `DIR/<stage>/seed-<s>/` and is reused when its resolved config is
 //! unchanged (see [`crate::stage`]), so re-running after a crash or Ctrl-C continues.
@@ -27,14 +30,16 @@ use crate::model::{
     StageCost, WeightsReport,
 };
 use crate::stage::{for_each_seed, run_stage, StageContext, StageRun};
+use crate::transfer::{transfer_stages, NativeRuns};
 
 /// Stage dir for `stage` and `seed`.
 pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
     dir.join(stage).join(format!("seed-{seed}"))
 }
 
-/// The training cost of a stage run and the evaluation cost folded into it.
-fn costs(name: &str, run: &StageRun, purpose: &str) -> [StageCost; 2] {
+/// The training cost of a stage run and the evaluation cost folded into it, with their
+/// purposes.
+pub fn costs(name: &str, run: &StageRun, purpose: &str, eval_purpose: &str) -> [StageCost; 2] {
     let s = &run.summary;
     let eval_steps = (s.eval.episodes as f64 * s.eval.length.mean.unwrap_or(0.0)).round() as u64;
     [
@@ -45,14 +50,16 @@ fn costs(name: &str, run: &StageRun, purpose: &str) -> [StageCost; 2] {
             wall_s: s.wall_s,
             purpose: purpose.to_string(),
             reused: run.reused,
+            env: s.env.clone(),
         },
         StageCost {
             name: format!("eval-{name}"),
             seed: Some(s.seed),
             env_steps: eval_steps,
             wall_s: s.eval_wall_s,
-            purpose: "verification".to_string(),
+            purpose: eval_purpose.to_string(),
             reused: run.reused && !run.reevaluated,
+            env: s.env.clone(),
         },
     ]
 }
@@ -75,7 +82,7 @@ pub fn reference_stage(
     })?;
     let cost = runs
         .iter()
-        .flat_map(|run| costs("lppo", run, "embedding"))
+        .flat_map(|run| costs("lppo", run, "embedding", "verification"))
         .collect();
     let per_seed: Vec<SeedEval> = runs
         .iter()
@@ -171,7 +178,7 @@ pub fn scalarised_stage(
     })?;
     let cost = runs
         .iter()
-        .flat_map(|run| costs(stage, run, purpose))
+        .flat_map(|run| costs(stage, run, purpose, "verification"))
         .collect();
     let per_seed = runs
         .iter()
@@ -210,7 +217,7 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
         let ppo = cfg.ppo_run(&cfg.source, seed, &Weights::default())?.steps;
         total += ppo * if cfg.generalisation.is_some() { 2 } else { 1 };
     }
-    Ok(total)
+    Ok(total + crate::transfer::planned_steps(cfg)?)
 }
 
 fn now_unix() -> u64 {
@@ -247,6 +254,8 @@ pub fn run_embed(
     guard_report_kind(dir, "embed")?;
     // Read before any training: a wrong path fails now, not after every stage.
     let ae_report = compare.map(load_ae_report).transpose()?;
+    // A transfer env that cannot be opened fails now, not after every native stage.
+    crate::transfer::probe_transfer_envs(cfg, dir)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
     let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
@@ -271,6 +280,22 @@ pub fn run_embed(
             let (g_runs, g, c) = ppo_on("generalised", env)?;
             cost.extend(c);
             Some((g_runs, g))
+        }
+        None => None,
+    };
+
+    // The finished policies on the `[transfer]` envs.
+    let native = NativeRuns {
+        reference: &lppo_runs,
+        scalarised: &s_runs,
+        generalised: generalised.as_ref().map(|(runs, _)| runs.as_slice()),
+        weights: &weights.embedding,
+        objectives: &objectives,
+    };
+    let transfer = match transfer_stages(cfg, dir, &native, ctx)? {
+        Some((report, c)) => {
+            cost.extend(c);
+            Some(report)
         }
         None => None,
     };
@@ -365,6 +390,7 @@ pub fn run_embed(
         comparison: None,
         trajectories,
         notes,
+        transfer,
     };
     if let (Some(ae_dir), Some(ae)) = (compare, &ae_report) {
         report.comparison = Some(compare_with(&report, ae, ae_dir)?);

@@ -10,7 +10,7 @@ use indicatif::{MultiProgress, ProgressBar};
 use se_run::config::{config_hash, text_hash};
 use se_run::layers::load_resolved;
 use se_run::train::{reevaluate, same_training};
-use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
+use se_run::{train, InitFrom, RunConfig, Summary, TrainOptions, TrainOutcome};
 use se_runlog::move_aside;
 
 /// A finished stage.
@@ -97,6 +97,19 @@ where
 
 /// Runs (or reuses, or resumes) the training `cfg` in `dir`.
 pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
+    run_stage_from(dir, cfg, label, ctx, None)
+}
+
+/// [`run_stage`] for a training whose networks start from another run's (`init_from`, a
+/// fine-tune). The caller keys the stage on the policy it starts from, which the config does
+/// not name (see `crate::transfer`).
+pub fn run_stage_from(
+    dir: &Path,
+    cfg: &RunConfig,
+    label: &str,
+    ctx: &StageContext,
+    init_from: Option<InitFrom>,
+) -> Result<StageRun> {
     let hash = config_hash(cfg);
     let stored = load_resolved(&dir.join("config.toml")).ok();
     // The hash of `config.toml` as written: a run directory of an older version (old
@@ -150,7 +163,7 @@ pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -
         interrupt: ctx.interrupt.clone(),
         multi: ctx.multi.clone().map(|m| (m, label.to_string())),
         overall: ctx.overall.clone(),
-        init_from: None,
+        init_from: if resume { None } else { init_from },
     };
     match train(cfg, &opts).with_context(|| format!("stage {label}"))? {
         TrainOutcome::Finished { run_dir, summary } => Ok(StageRun {

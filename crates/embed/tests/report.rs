@@ -235,6 +235,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                 wall_s: wall,
                 purpose: purpose.into(),
                 reused: s == 0,
+                env: "drive:turns".into(),
             });
         }
     }
@@ -355,6 +356,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
         comparison,
         trajectories,
         notes: vec!["synthetic data for the report test".into()],
+        transfer: None,
     }
 }
 

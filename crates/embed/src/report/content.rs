@@ -38,6 +38,7 @@ pub fn blocks(report: &Report, figures: &[FigureInfo], warnings: &[String]) -> V
         b.push(Block::Paragraph(text));
     }
     equivalence(report, &mut b);
+    transfer(report, &mut b);
     approximate_embedding(report, &mut b);
     comparison(report, &mut b);
     cost(report, &mut b);
@@ -128,13 +129,20 @@ fn summary(report: &Report) -> String {
         return s;
     }
     s += &format!(
-        " Embedding cost {} env steps ({:.0} s); verification {} env steps ({:.0} s).",
+        " Embedding cost {} env steps ({:.0} s); verification {} env steps ({:.0} s)",
         thousands(report.cost.embedding_env_steps),
         report.cost.embedding_wall_s,
         thousands(report.cost.verification_env_steps),
         report.cost.verification_wall_s
     );
-    s
+    if report.transfer.is_some() {
+        s += &format!(
+            "; transfer {} env steps ({:.0} s)",
+            thousands(report.cost.transfer_env_steps),
+            report.cost.transfer_wall_s
+        );
+    }
+    s + "."
 }
 
 fn weights(report: &Report, b: &mut Vec<Block>) {
@@ -477,6 +485,66 @@ fn equivalence(report: &Report, b: &mut Vec<Block>) {
     });
 }
 
+/// `[transfer]`: Table 1 on the transfer envs, each policy's column beside its native one,
+/// and the fine-tune's before and after.
+fn transfer(report: &Report, b: &mut Vec<Block>) {
+    let Some(t) = &report.transfer else {
+        return;
+    };
+    let mut envs = t.source_env.clone();
+    if let Some(g) = &t.generalisation_env {
+        envs += &format!(" and {g}");
+    }
+    b.push(Block::Heading(2, format!("Transfer to {envs}")));
+    b.push(Block::Paragraph(format!(
+        "The natively trained policies of every seed, evaluated on the transfer envs with those envs' own settings ({} episodes per seed and policy; π_r and π_s on {}, π_g on {}), each column beside the policy's native evaluation. Same conventions as Table 1.",
+        t.episodes,
+        t.source_env,
+        t.generalisation_env.as_deref().unwrap_or(MISSING)
+    )));
+    let p = &report.policies;
+    let tp = &t.policies;
+    let mut columns = vec![
+        (format!("π_r ({})", p.reference.env), &p.reference),
+        (format!("π_r ({})", tp.reference.env), &tp.reference),
+        (format!("π_s ({})", p.scalarised.env), &p.scalarised),
+        (format!("π_s ({})", tp.scalarised.env), &tp.scalarised),
+    ];
+    if let (Some(native), Some(moved)) = (&p.generalised, &tp.generalised) {
+        columns.push((format!("π_g ({})", native.env), native));
+        columns.push((format!("π_g ({})", moved.env), moved));
+    }
+    b.push(table_one(&columns, &report.weights.order));
+    let Some(f) = &t.finetune else {
+        return;
+    };
+    b.push(Block::Heading(3, "Fine-tuned on the transfer envs".into()));
+    let steps: u64 = report
+        .cost
+        .stages
+        .iter()
+        .filter(|s| s.name.starts_with("finetune-"))
+        .map(|s| s.env_steps)
+        .sum();
+    b.push(Block::Paragraph(format!(
+        "π_s and π_g trained further on their transfer env with the embedding weights, starting from their own networks (PPO, `[transfer.finetune]`): {} env steps per seed and policy, {} in all; then evaluated on the same episodes as before.",
+        thousands(f.steps),
+        thousands(steps)
+    )));
+    let mut columns = vec![
+        (
+            format!("π_s before ({})", tp.scalarised.env),
+            &tp.scalarised,
+        ),
+        (format!("π_s after ({})", f.scalarised.env), &f.scalarised),
+    ];
+    if let (Some(before), Some(after)) = (&tp.generalised, &f.generalised) {
+        columns.push((format!("π_g before ({})", before.env), before));
+        columns.push((format!("π_g after ({})", after.env), after));
+    }
+    b.push(table_one(&columns, &report.weights.order));
+}
+
 fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
     let Some(ae) = &report.ae else {
         return;
@@ -672,11 +740,60 @@ fn cost(report: &Report, b: &mut Vec<Block>) {
                 format!("{:.1}", c.verification_wall_s),
             ],
             vec![
+                "transfer".into(),
+                thousands(c.transfer_env_steps),
+                format!("{:.1}", c.transfer_wall_s),
+            ],
+            vec![
                 "all stages".into(),
                 thousands(c.total_env_steps),
                 format!("{:.1}", c.total_wall_s),
             ],
-        ],
+        ]
+        .into_iter()
+        .filter(|row| row[0] != "transfer" || report.transfer.is_some())
+        .collect(),
+    });
+    if c.simulators.is_empty() {
+        return;
+    }
+    b.push(Block::Paragraph(
+        "Per simulator: every stage's training and evaluation, summed (wall times are each stage's own; evaluation wall time includes starting a Python env's workers).".into(),
+    ));
+    let per_step = |steps: u64, wall: f64| {
+        if steps == 0 {
+            MISSING.into()
+        } else {
+            format!("{:.0}", steps as f64 / wall.max(1e-9))
+        }
+    };
+    let rows = c
+        .simulators
+        .iter()
+        .map(|s| {
+            vec![
+                s.simulator.clone(),
+                thousands(s.training_env_steps),
+                format!("{:.1}", s.training_wall_s),
+                thousands(s.evaluation_env_steps),
+                format!("{:.1}", s.evaluation_wall_s),
+                per_step(s.evaluation_env_steps, s.evaluation_wall_s),
+            ]
+        })
+        .collect();
+    b.push(Block::Table {
+        header: [
+            "Simulator",
+            "Training env steps",
+            "Training wall (s)",
+            "Evaluation env steps",
+            "Evaluation wall (s)",
+            "Evaluation steps/s",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
     });
 }
 
