@@ -1,6 +1,7 @@
 //! `[transfer]` end to end on native envs (no Python): a tiny experiment whose policies are
 //! evaluated and fine-tuned on another track; a second run reuses every transfer stage, a
-//! changed episode count redoes the evaluations but not the trainings.
+//! changed episode count redoes the evaluations but not the trainings, and retrained policies
+//! redo the transfer stages that start from them.
 
 use std::path::PathBuf;
 
@@ -18,12 +19,17 @@ fn temp_dir(name: &str) -> PathBuf {
 /// A tiny experiment: 2 seeds, 2 updates per stage, transfer to `drive:turns-wide` (π_r, π_s)
 /// and back to `drive:turns` (π_g), with a one-update fine-tune.
 fn tiny(episodes: usize) -> (ExperimentConfig, String) {
+    tiny_with(episodes, 4096)
+}
+
+/// [`tiny`] with `ppo_steps` for π_s and π_g.
+fn tiny_with(episodes: usize, ppo_steps: u64) -> (ExperimentConfig, String) {
     let text = format!(
         "name = \"tiny-transfer\"\nsource = \"drive:turns\"\ngeneralisation = \"drive:turns-wide\"\n\
          seeds = [0, 1]\njobs = 1\n[eval]\nepisodes = 2\n\
          [lppo]\nsteps = 4096\n[lppo.ppo]\nnum_envs = 4\nn_steps = 512\nminibatch_size = 512\n\
          [lppo.run]\ntensorboard = false\n\
-         [ppo]\nsteps = 4096\n[ppo.ppo]\nnum_envs = 4\nn_steps = 512\nminibatch_size = 512\n\
+         [ppo]\nsteps = {ppo_steps}\n[ppo.ppo]\nnum_envs = 4\nn_steps = 512\nminibatch_size = 512\n\
          [ppo.run]\ntensorboard = false\n\
          [transfer]\nsource = \"drive:turns-wide\"\ngeneralisation = \"drive:turns\"\nepisodes = {episodes}\n\
          [transfer.finetune]\nsteps = 2048\n[transfer.finetune.ppo]\nnum_envs = 4\nn_steps = 512\n\
