@@ -520,6 +520,11 @@ impl<'a> FigureContext<'a> {
         categories.push("verification".into());
         steps.push(report.cost.verification_env_steps as f64);
         wall.push(report.cost.verification_wall_s);
+        if report.transfer.is_some() {
+            categories.push("transfer".into());
+            steps.push(report.cost.transfer_env_steps as f64);
+            wall.push(report.cost.transfer_wall_s);
+        }
         if steps.iter().all(|&s| s == 0.0) && wall.iter().all(|&w| w == 0.0) {
             return Ok(());
         }
@@ -544,7 +549,7 @@ impl<'a> FigureContext<'a> {
         self.save(
             &figure,
             "cost",
-            "Embedding = what it takes to obtain the weights (SE: the LPPO runs; AE: the reference LPPO runs plus the probe trainings). Validation (π_s, π_g, evaluations) is the same for both.".into(),
+            "Embedding = what it takes to obtain the weights (SE: the LPPO runs; AE: the reference LPPO runs plus the probe trainings). Validation (π_s, π_g, evaluations) is the same for both. Transfer (with `[transfer]`): evaluating and fine-tuning the policies on the transfer envs.".into(),
         )
     }
 }
