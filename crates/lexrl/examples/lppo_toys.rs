@@ -22,8 +22,11 @@
 //! ```text
 //! cargo run --release -p se-lexrl --example lppo_toys -- \
 //!     [--steps 200000] [--seeds 0-4] [--toys lex-corridor,...] [--methods lppo,ppo-task,...] \
-//!     [--lppo key=value]... [--ppo key=value]... [--verbose] [--bench N]
+//!     [--lppo key=value]... [--ppo key=value]... [--verbose] [--bench N] [--progress DIR]
 //! ```
+//!
+//! `--progress DIR` writes each run's update records (the columns of a run directory's
+//! `progress.csv`) to `DIR/<toy>-<method>-seed<s>.csv`.
 //!
 //! `--bench N` instead times LPPO against PPO (interleaved, `N` repetitions, first seed).
 //!
@@ -66,6 +69,8 @@ struct Args {
     lppo: Vec<(String, Value)>,
     ppo: Vec<(String, Value)>,
     verbose: bool,
+    /// Where each run's progress records go (`--progress DIR`), if anywhere.
+    progress: Option<std::path::PathBuf>,
     /// Repetitions of the LPPO-vs-PPO timing benchmark (0 = the table instead).
     bench: usize,
 }
@@ -79,6 +84,7 @@ fn parse_args() -> Result<Args, String> {
         lppo: Vec::new(),
         ppo: Vec::new(),
         verbose: false,
+        progress: None,
         bench: 0,
     };
     let mut it = std::env::args().skip(1);
@@ -101,6 +107,7 @@ fn parse_args() -> Result<Args, String> {
                     .parse()
                     .map_err(|_| format!("--bench {value}: expected a whole number"))?
             }
+            "--progress" => args.progress = Some(value.into()),
             "--toys" => args.toys = list(),
             "--methods" => args.methods = list(),
             "--lppo" => args.lppo.push(parse_override(&value)?),
@@ -271,8 +278,19 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     let start = Instant::now();
     let cpu_start = thread_cpu_s();
     let mut trainer = Trainer::new(cfg, env).map_err(|e| e.to_string())?;
+    let mut csv = String::new();
     while !trainer.is_done() {
         let records = trainer.update().map_err(|e| e.to_string())?;
+        if args.progress.is_some() {
+            if csv.is_empty() {
+                csv = records.keys().collect::<Vec<_>>().join(",") + "\n";
+            }
+            let row: Vec<String> = records
+                .values()
+                .map(|v| if v.is_finite() { v.to_string() } else { String::new() })
+                .collect();
+            csv += &(row.join(",") + "\n");
+        }
         if args.verbose && trainer.updates() % 20 == 0 {
             let c = trainer.coefficients();
             let names = trainer.spec().objectives.clone();
@@ -292,6 +310,12 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     }
     let wall_s = start.elapsed().as_secs_f64();
     let cpu_s = thread_cpu_s() - cpu_start;
+    if let Some(dir) = &args.progress {
+        let path = dir.join(format!("{toy}-{method}-seed{seed}.csv"));
+        std::fs::create_dir_all(dir)
+            .and_then(|_| std::fs::write(&path, &csv))
+            .map_err(|e| format!("--progress: writing {}: {e}", path.display()))?;
+    }
     let twin = se_toys::evaluation_twin(toy);
     let mean_returns = |deterministic: bool| -> Result<Vec<f64>, String> {
         let mut eval_env = vec_env(twin);
