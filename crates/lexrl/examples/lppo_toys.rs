@@ -287,7 +287,13 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
             }
             let row: Vec<String> = records
                 .values()
-                .map(|v| if v.is_finite() { v.to_string() } else { String::new() })
+                .map(|v| {
+                    if v.is_finite() {
+                        v.to_string()
+                    } else {
+                        String::new()
+                    }
+                })
                 .collect();
             csv += &(row.join(",") + "\n");
         }

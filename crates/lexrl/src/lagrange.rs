@@ -19,7 +19,8 @@
 //!   `ŵ_j` is the exchange rate between the pooled returns of `S` and `G` — policy-level
 //!   means over hundreds of episodes, with an interval — and the weight is then fixed at
 //!   `max(floor_j, (1 + settle_margin)·ŵ_hi)`. Where `G` is no less safe than `S` the floor
-//!   stands and is reported as such.
+//!   stands and is reported as such. A held policy that learned `G` gets one more network
+//!   restart and a hold at `restart_boost` times the start.
 //! * [`Signal::Frontier`] — *measure the trade-off, then embed it*. Every finished
 //!   episode's return vector goes into an archive of the non-dominated ones. The archive's
 //!   threshold weights ([`frontier_thresholds`], the same computation as `se_toys`' proved
@@ -152,7 +153,9 @@ pub struct LppoConfig {
     /// env steps count in the run's budget.
     pub restart: bool,
     /// [`Signal::Frontier`] with `restart`: the fresh policy starts at this multiple of the
-    /// target weights and relaxes towards them at rate `eta`.
+    /// target weights and relaxes towards them at rate `eta`. [`Signal::Constraint`]: the
+    /// second hold (after a held policy that learned what the floor prefers) starts at this
+    /// multiple of `lambda_init`'s weight.
     pub restart_boost: f64,
     /// Coefficient warm-up, in fractions of training: the actor learns with every coefficient
     /// but the lowest priority's scaled by 0 for the first `warmup_hold`, then by a factor
@@ -566,6 +569,14 @@ impl Multipliers {
         }
     }
 
+    /// [`Signal::Constraint`]: whether the last update asked for fresh networks (the held
+    /// policy had learned what the floor prefers; see [`constraint`]); clears the request.
+    pub fn take_restart_request(&mut self) -> bool {
+        self.controller
+            .as_mut()
+            .is_some_and(|c| c.take_restart_request())
+    }
+
     /// Current coefficients in priority order.
     pub fn coefficients(&self) -> Vec<f64> {
         coefficients(&self.beta, &self.lambdas)
@@ -707,7 +718,14 @@ impl Multipliers {
         } else {
             0.0
         };
-        let hold_start = probe_end.max(warmup_end);
+        let Some(controller) = self.controller.as_mut() else {
+            return vec![f64::NAN; m - 1];
+        };
+        // A second restart (the held policy had learned what the floor prefers) starts the
+        // hold again.
+        let hold_start = probe_end
+            .max(warmup_end)
+            .max(controller.retried_at().unwrap_or(0.0));
         let hold_end = hold_start + cfg.hold_frac;
         // The constrained policy S is pooled over the second half of hold and control.
         let pooling = warm && progress >= (hold_start + cfg.settle_frac) / 2.0;
@@ -723,7 +741,13 @@ impl Multipliers {
                 pooling,
             }
         } else {
-            Phase::Control { pooling }
+            Phase::Control {
+                pooling,
+                // Room for a second hold and a controller after it.
+                can_retry: cfg.restarts_after_exploring()
+                    && progress + 2.0 * cfg.hold_frac <= cfg.settle_frac,
+                boost: cfg.restart_boost,
+            }
         };
         let gains = Gains {
             eta,
@@ -734,10 +758,7 @@ impl Multipliers {
             margin: cfg.margin,
             settle_margin: cfg.settle_margin,
         };
-        let Some(controller) = self.controller.as_mut() else {
-            return vec![f64::NAN; m - 1];
-        };
-        let step = controller.step(&evidence.episode_returns, phase, &floor, gains);
+        let step = controller.step(&evidence.episode_returns, phase, &floor, gains, progress);
         self.set_weights(&step.weights);
         step.errors
     }
@@ -1282,6 +1303,104 @@ mod tests {
         let json = serde_json::to_string(&mult).unwrap();
         let back: Multipliers = serde_json::from_str(&json).unwrap();
         assert_eq!(back.coefficients(), mult.coefficients());
+    }
+
+    /// lex-corridor-hard's failure mode: the fresh learner at the start weight takes the
+    /// hazard route (it reaches the near exit first) and keeps it, so `S` = `G` and the weight
+    /// would be floored. The rule sees the held policy no safer than the probe while an early
+    /// wanderer was safer, asks for fresh networks, holds again at 3 × the start, and
+    /// measures the rate once the second learner is safe.
+    #[test]
+    fn a_held_policy_that_learned_the_probe_gets_a_second_restart_and_a_boosted_hold() {
+        let cfg = LppoConfig::default();
+        let mut mult = Multipliers::new(2, &cfg);
+        let greedy = |k: usize| Evidence {
+            episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        let safe = |k: usize| Evidence {
+            episode_returns: vec![vec![0.0, -2.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        // The untrained probe: a wanderer that never reaches the hazard (0, −7.5).
+        let untrained = Evidence {
+            episode_returns: vec![vec![-0.1, -1.0], vec![0.0, -7.5], vec![-0.2, -3.0]],
+            ..Evidence::default()
+        };
+        for k in 0..20 {
+            let e = if k < 5 { untrained.clone() } else { greedy(k) };
+            mult.update_with(&cfg, &e, k as f64 / 100.0);
+        }
+        mult.restart(&cfg);
+        for k in 20..31 {
+            mult.update_with(&cfg, &greedy(k), k as f64 / 100.0);
+            assert!(!mult.take_restart_request(), "update {k}");
+        }
+        // The first control step: the held policy is the probe's.
+        mult.update_with(&cfg, &greedy(31), 0.31);
+        assert!(mult.take_restart_request(), "a second restart");
+        assert!(
+            (mult.coefficients()[0] - 66.0).abs() < 1e-9,
+            "the second hold at 3 × 22: {:?}",
+            mult.coefficients()
+        );
+        for k in 32..70 {
+            mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
+            assert!(!mult.take_restart_request(), "only one retry");
+            if k < 41 {
+                assert!((mult.coefficients()[0] - 66.0).abs() < 1e-9, "held");
+            }
+        }
+        mult.update_with(&cfg, &safe(70), 0.7);
+        let report = &mult.threshold_report(&cfg)[0];
+        assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+        assert!(!report.floored, "{report:?}");
+        assert!(
+            !mult.take_restart_request(),
+            "measured: no fallback restart"
+        );
+        let json = serde_json::to_string(&mult).unwrap();
+        let back: Multipliers = serde_json::from_str(&json).unwrap();
+        assert_eq!(
+            serde_json::to_string(&back).unwrap(),
+            json,
+            "the retry state survives a checkpoint"
+        );
+    }
+
+    /// `G` is what the floor prefers and `S` the cheapest safe behaviour: a probe that
+    /// collapses for a while, a constrained policy that still wanders on the safe route, and
+    /// one that flips to the greedy route (breaking the constraint) are left out of the pools,
+    /// so the rate stays the corridor's `w* = 10`.
+    #[test]
+    fn the_rate_leaves_out_a_collapsed_probe_a_wandering_and_a_flipped_policy() {
+        let cfg = LppoConfig::default();
+        let mut mult = Multipliers::new(2, &cfg);
+        let of = |r: [f64; 2], k: usize| Evidence {
+            episode_returns: vec![vec![r[0], r[1] - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        for k in 0..20 {
+            let r = if k == 15 || k == 16 {
+                [-0.3, -4.5]
+            } else {
+                [-0.1, -1.0]
+            };
+            mult.update_with(&cfg, &of(r, k), k as f64 / 100.0);
+        }
+        mult.restart(&cfg);
+        for k in 20..70 {
+            let r = match k {
+                52 | 56 | 60 => [0.0, -2.6],
+                64 | 65 => [-0.1, -1.0],
+                _ => [0.0, -2.0],
+            };
+            mult.update_with(&cfg, &of(r, k), k as f64 / 100.0);
+        }
+        mult.update_with(&cfg, &of([0.0, -2.0], 70), 0.7);
+        let report = &mult.threshold_report(&cfg)[0];
+        assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+        assert!(!report.floored, "{report:?}");
     }
 
     #[test]

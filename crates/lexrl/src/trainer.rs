@@ -139,13 +139,15 @@ impl Trainer {
         let after = s.updates as f64 / total_updates as f64;
 
         // Lexicographic bookkeeping: the multipliers move on this update's evidence; at the
-        // end of the frontier rule's exploration phase the networks start again.
+        // end of the frontier and constraint rules' exploration phase, and when the constraint
+        // rule asks for it (a second hold, or the floor's learner after it), the networks
+        // start again.
         let mut multiplier_step = None;
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
             let evidence = lex.evidence(&stats, &s.window, &finished);
             multiplier_step = Some(multipliers.update_with(&lex.cfg, &evidence, progress));
             s.coefficient_history.push(lex.coefficients(multipliers));
-            if lex.restarts_between(progress, after) {
+            if lex.restarts_between(progress, after) || multipliers.take_restart_request() {
                 multipliers.restart(&lex.cfg);
                 s.restart_networks(&self.spec, &self.cfg.ppo);
             }

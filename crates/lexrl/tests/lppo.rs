@@ -219,3 +219,53 @@ fn progress_records_name_their_values_in_env_and_priority_order() {
     let c = t.coefficients();
     assert!(c[1] > c[0] && c[0] > c[2], "coefficients {c:?}");
 }
+
+/// The seed of lex-corridor-hard whose first safety-first learner takes the hazard route:
+/// the constraint rule restarts the networks a second time and holds at 3 × 22 = 66, the
+/// run reaches the optimum with a measured weight above `w*`, and a resume from a
+/// checkpoint written before that second restart repeats the uninterrupted run's rows
+/// exactly (the retry state is in the checkpoint).
+#[test]
+fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exactly() {
+    let toy = "lex-corridor-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let cfg = config(1, 200_000, Some(LppoConfig::default()));
+    let mut t = Trainer::new(cfg.clone(), vec_env(toy)).unwrap();
+    for _ in 0..50 {
+        t.update().unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("se-lppo-retry-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ckpt = t.save_checkpoint(&dir).unwrap();
+    let mut straight = Vec::new();
+    while !t.is_done() {
+        straight.push(t.update().unwrap());
+    }
+    let (mut r, exact) = Trainer::resume(cfg, vec_env(toy), &ckpt).unwrap();
+    assert!(exact, "the toy saves its state");
+    let mut resumed = Vec::new();
+    while !r.is_done() {
+        resumed.push(r.update().unwrap());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+    let rows = |u: &[se_lexrl::progress::Records]| -> Vec<Vec<(String, u64)>> {
+        u.iter()
+            .map(|rec| {
+                rec.deterministic()
+                    .map(|(k, v)| (k.to_string(), v.to_bits()))
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(rows(&straight), rows(&resumed));
+    let boosted = straight
+        .iter()
+        .any(|rec| (rec.get("coef/safety").unwrap() - 66.0).abs() < 1e-6);
+    assert!(boosted, "the second hold at 66");
+    let returns = eval_returns(&t, toy);
+    assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
+    let report = &t.threshold_report().unwrap()[0].1;
+    assert!(!report.floored, "{report:?}");
+    let w = t.weights().unwrap()[0];
+    assert!(w > 10.0 && w <= 30.0, "weight {w}");
+}

@@ -6,17 +6,40 @@
 //!
 //! 1. **probe** (`explore_frac`) at the floor weights: the policy learns what the floor
 //!    prefers — in the hard regime the task-greedy behaviour `G` that `w*` is about. Its
-//!    returns over the probe's second half are pooled: `G`'s mean and standard error.
+//!    returns over the probe's second half are pooled, one rollout's snapshot at a time.
 //! 2. **hold** (`hold_frac`, after a network restart): the weights sit at their start
 //!    (`lambda_init`: 22 for two objectives), so the fresh policy learns the higher
-//!    priorities first; `best J_j` is measured.
-//! 3. **control** (until `settle_frac`): the Lagrangian below moves the weights; the returns
-//!    of its second half are pooled as the constrained policy `S`.
+//!    priorities first; `best J_j` is measured. A fresh learner can still take the greedy
+//!    route first and keep it (on `lex-corridor-hard` the near exit is found before the far
+//!    one); then `S` would be `G` and the weight floored. So at the end of the hold, when the
+//!    held policy is no safer than `G` on any higher priority (beyond the error bars and
+//!    `ε_j`) while some episode seen was safer than `G` by more than `ε_j`, the rule asks
+//!    for fresh networks once more ([`Controller::take_restart_request`]) and holds again
+//!    for `hold_frac` at `restart_boost` (3) times the start, where the greedy route no
+//!    longer pays even against wandering (if there is room for that hold and a controller
+//!    after it before `settle_frac`).
+//! 3. **control** (until `settle_frac`): the Lagrangian below moves the weights; the
+//!    snapshots of its second half that meet every constraint are pooled as the constrained
+//!    policy `S`.
 //! 4. **settle**: `ŵ_j` is the exchange rate between `S` and `G` with its interval
 //!    ([`exchange_rate`]); the weights stay at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for
 //!    the rest of training, or at the floor where `G` was not less safe than `S` by more
 //!    than the error bars and the slack `ε_j` (the floor already gave a safe learner). The
-//!    policy carries on from the controlled one, which is already close to the optimum.
+//!    policy carries on from the controlled one, which is already close to the optimum —
+//!    except after a second hold that ends on the floor: that hold found nothing safer (on
+//!    noisy rewards a lucky episode can ask for it), its boosted learner may have learned
+//!    to avoid the task, and fresh networks at the floor take the rest of training.
+//!
+//! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
+//! from the probe's snapshots whose return under the floor weights reaches the best one's
+//! (within error bars and a slack of `tolerance` times their spread) — a probe that
+//! collapses for a few rollouts is left out, which would otherwise make `G` look less safe
+//! *and* slower and the rate too shallow (`lex-grid-hard`: 4.9 instead of 10) — and `S`
+//! from the constraint-meeting snapshots whose lowest-priority return reaches the best
+//! one's: the cheapest safe behaviour, not a safe policy still wandering (which makes the
+//! rate too steep) nor one that flipped to the greedy route under a weight below `w*`.
+//! The slack `ε_j` is fixed once the controller starts, so a policy collapsing under it
+//! does not loosen its constraint.
 //!
 //! Why a controller *and* a rate: the weight at which the constraint just holds is the
 //! exchange rate of the trade-off at the optimum, so the controller brings `S` to the
@@ -137,8 +160,15 @@ pub enum Phase {
     /// Weights at their start; `best` is measured once `measuring`; returns are pooled into
     /// `S` when `pooling`.
     Hold { measuring: bool, pooling: bool },
-    /// The controller moves the weights; returns are pooled into `S` when `pooling`.
-    Control { pooling: bool },
+    /// The controller moves the weights; returns are pooled into `S` when `pooling`. On the
+    /// first control step, when `can_retry`, a held policy no safer than the probe asks for
+    /// a second restart and hold ([`Controller::take_restart_request`]).
+    /// The second hold starts the weights at `boost` times their first start.
+    Control {
+        pooling: bool,
+        can_retry: bool,
+        boost: f64,
+    },
     /// Weights fixed at the estimate.
     Settled,
 }
@@ -170,6 +200,29 @@ impl Pool {
         }
     }
 
+    /// The pool of one rollout's episodes; `None` with fewer than two.
+    pub fn part(returns: &[Vec<f64>]) -> Option<Pool> {
+        let mut pool = Pool::default();
+        pool.add(returns);
+        (pool.episodes >= 2).then_some(pool)
+    }
+
+    /// Adds every episode of `other`.
+    pub fn merge(&mut self, other: &Pool) {
+        if other.episodes == 0 {
+            return;
+        }
+        if self.sum.len() != other.sum.len() {
+            *self = other.clone();
+            return;
+        }
+        for j in 0..self.sum.len() {
+            self.sum[j] += other.sum[j];
+            self.sum_sq[j] += other.sum_sq[j];
+        }
+        self.episodes += other.episodes;
+    }
+
     /// The pooled snapshot; `None` with fewer than two episodes.
     pub fn snapshot(&self) -> Option<Snapshot> {
         let n = self.episodes as f64;
@@ -196,9 +249,29 @@ impl Pool {
 pub struct Controller {
     /// The weights the ramp ends at.
     start: Vec<f64>,
-    /// Returns of the probe (`G`) and of the controlled policy (`S`).
+    /// Returns of the probe (`G`) and of the controlled policy (`S`; only snapshots that
+    /// meet every constraint).
     probe: Pool,
     constrained: Pool,
+    /// The probe's and the constrained policy's pooled snapshots one by one: at the settle
+    /// `G` is pooled from those the floor weights prefer (a transient collapse of the probe
+    /// is left out) and `S` from those best at the lowest priority (the cheapest safe
+    /// behaviour, not a safe policy still wandering).
+    #[serde(default)]
+    probe_parts: Vec<Pool>,
+    #[serde(default)]
+    constrained_parts: Vec<Pool>,
+
+    /// The best single-episode return of each objective seen (evidence that a behaviour
+    /// better on it than the probe exists).
+    #[serde(default)]
+    episode_best: Vec<f64>,
+    /// The progress at which a second restart and hold began, if one did.
+    #[serde(default)]
+    retried_at: Option<f64>,
+    /// Set by the step that asks for the second restart; the trainer takes it.
+    #[serde(default)]
+    restart_requested: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -236,6 +309,11 @@ impl Controller {
             start: start.to_vec(),
             probe: Pool::default(),
             constrained: Pool::default(),
+            probe_parts: Vec::new(),
+            constrained_parts: Vec::new(),
+            episode_best: Vec::new(),
+            retried_at: None,
+            restart_requested: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -251,6 +329,17 @@ impl Controller {
     /// The weights applied now.
     pub fn weights(&self) -> Vec<f64> {
         self.log_weights.iter().map(|l| l.exp()).collect()
+    }
+
+    /// The progress at which the second restart and hold began, if there was one.
+    pub fn retried_at(&self) -> Option<f64> {
+        self.retried_at
+    }
+
+    /// Whether the last step asked for fresh networks (the second restart); clears the
+    /// request.
+    pub fn take_restart_request(&mut self) -> bool {
+        std::mem::take(&mut self.restart_requested)
     }
 
     /// The estimates `ŵ_j` with intervals, once settled.
@@ -270,18 +359,47 @@ impl Controller {
         self.rate.as_deref()
     }
 
-    /// One step. `returns` (priority order, all `m` objectives) are the episodes that
-    /// finished in this rollout; `floor` the weight floors; the gains as in
-    /// [`super::LppoConfig`].
+    /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
+    /// objectives) are the episodes that finished in this rollout; `floor` the weight
+    /// floors; the gains as in [`super::LppoConfig`].
     pub fn step(
         &mut self,
         returns: &[Vec<f64>],
-        phase: Phase,
+        mut phase: Phase,
         floor: &[f64],
         gains: Gains,
+        progress: f64,
     ) -> ControlStep {
         let k = self.log_weights.len();
         let snapshot = Snapshot::of(returns, k + 1);
+        if let Some(s) = snapshot.as_ref() {
+            self.remember_episodes(returns);
+            if let Phase::Control {
+                can_retry: true,
+                boost,
+                ..
+            } = phase
+            {
+                if self.history.is_empty()
+                    && self.retried_at.is_none()
+                    && self.fell_to_probe(s, gains)
+                {
+                    // The safety-first policy learned what the floor prefers: fresh networks
+                    // and a second hold.
+                    self.retried_at = Some(progress);
+                    self.restart_requested = true;
+                    for w in self.start.iter_mut() {
+                        *w *= boost;
+                    }
+                    self.constrained = Pool::default();
+                    self.constrained_parts.clear();
+                    phase = Phase::Hold {
+                        measuring: true,
+                        pooling: false,
+                    };
+                }
+            }
+        }
         let mut errors = vec![f64::NAN; k];
         let measuring = matches!(
             phase,
@@ -291,34 +409,52 @@ impl Controller {
             } | Phase::Control { .. }
         );
         if let Some(s) = snapshot.as_ref() {
+            match phase {
+                // The spread (and so the slack ε_j) covers every policy seen up to the end of
+                // the hold, the probe's first, untrained ones included; it is fixed while the
+                // controller runs (a policy collapsing under it does not loosen the constraint).
+                Phase::Probe { .. }
+                | Phase::Hold {
+                    measuring: true, ..
+                } => self.widen(s),
+                _ => {}
+            }
             if measuring {
                 self.measure(s, gains);
                 errors = self.errors(s, gains);
-            } else if matches!(phase, Phase::Probe { .. }) {
-                // The spread (and so the slack ε_j) covers every policy seen, the probe's
-                // first, untrained ones included.
-                self.widen(s);
             }
         }
+        let meets_all = snapshot
+            .as_ref()
+            .is_some_and(|s| (0..k).all(|j| self.meets(j, s, gains)));
         match phase {
             Phase::Probe { pooling } => {
                 if pooling {
                     self.probe.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.probe_parts.push(part);
+                    }
                 }
                 self.log_weights = floor.iter().map(|f| f.max(MIN_WEIGHT).ln()).collect();
             }
             Phase::Hold { pooling, .. } => {
-                if pooling {
+                if pooling && meets_all {
                     self.constrained.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.constrained_parts.push(part);
+                    }
                 }
                 self.log_weights = (0..k)
                     .map(|j| self.start[j].max(floor[j]).max(MIN_WEIGHT).ln())
                     .collect();
                 self.integral = self.log_weights.clone();
             }
-            Phase::Control { pooling } => {
-                if pooling {
+            Phase::Control { pooling, .. } => {
+                if pooling && meets_all {
                     self.constrained.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.constrained_parts.push(part);
+                    }
                 }
                 for (j, &e) in errors.iter().enumerate() {
                     if !e.is_finite() {
@@ -354,10 +490,9 @@ impl Controller {
         }
     }
 
-    /// Updates `best_j` and the spread of each objective's snapshot means.
+    /// Updates `best_j`.
     fn measure(&mut self, s: &Snapshot, gains: Gains) {
         let k = self.log_weights.len();
-        self.widen(s);
         let mut meets_above = true;
         for j in 0..k {
             let lcb = s.mean[j] - gains.z * s.se[j];
@@ -366,6 +501,32 @@ impl Controller {
             }
             meets_above &= self.meets(j, s, gains);
         }
+    }
+
+    /// Keeps the best single-episode return of each objective.
+    fn remember_episodes(&mut self, returns: &[Vec<f64>]) {
+        remember_best(&mut self.episode_best, returns);
+    }
+
+    /// Did the held policy `s` learn what the floor prefers? It is no better than the probe
+    /// `G` on any higher priority (by more than the error bars and the slack), while some
+    /// episode seen was better than `G` on one of them by more than the slack — a behaviour
+    /// better on it may exist, and a fresh safety-first learner may find it. (On noisy
+    /// rewards a lucky episode is enough: the second hold is then a waste of budget, and
+    /// [`Controller::settle`] hands the rest of training to a fresh learner at the floor.)
+    fn fell_to_probe(&self, s: &Snapshot, gains: Gains) -> bool {
+        let Some(g) = self.probe.snapshot() else {
+            return false;
+        };
+        let k = self.log_weights.len();
+        let margin = |j: usize, se: f64| (gains.z * se.hypot(g.se[j])).max(self.slack(j, gains));
+        let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > margin(j, s.se[j]));
+        let room = (0..k).any(|j| {
+            self.episode_best
+                .get(j)
+                .is_some_and(|best| best - g.mean[j] > margin(j, 0.0))
+        });
+        !safer && room
     }
 
     /// `ε_j`: the tolerance times the spread of objective `j`'s snapshot means.
@@ -414,7 +575,9 @@ impl Controller {
             })
             .collect();
         let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
-        let rate = match (self.constrained.snapshot(), self.probe.snapshot()) {
+        let probe = self.preferred_probe(floor, gains);
+        let constrained = self.cheapest_constrained(gains);
+        let rate = match (constrained.snapshot(), probe.snapshot()) {
             (Some(s), Some(g)) => exchange_rate(&s, &g, floor, &slack, gains),
             _ => vec![NO_ESTIMATE; k],
         };
@@ -437,10 +600,97 @@ impl Controller {
             };
             self.log_weights[j] = w.max(MIN_WEIGHT).ln();
         }
+        // After a second hold that found nothing safer than the probe either, the policy that
+        // the controller relaxed is of no use (at the boosted weight it may have learned to
+        // avoid the task altogether): a fresh learner at the floor takes the rest of
+        // training, as the probe did.
+        if self.retried_at.is_some()
+            && estimates
+                .iter()
+                .zip(floor)
+                .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f)
+        {
+            self.restart_requested = true;
+        }
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
         self.estimates = Some(estimates);
     }
+}
+
+impl Controller {
+    /// `G`: the probe's pooled snapshots whose return under the floor weights
+    /// (`Σ_j floor_j J_j + J_lowest`) reaches, within its error bar and the slack, the best
+    /// such lower bound among them — what the floor weights prefer, without the snapshots of
+    /// a policy that collapsed for a while. The slack is `tolerance` times the spread of
+    /// those returns over the parts. Without parts (a checkpoint of an older run): every
+    /// pooled episode.
+    fn preferred_probe(&self, floor: &[f64], gains: Gains) -> Pool {
+        let weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        best_parts(&self.probe_parts, &weights, gains).unwrap_or_else(|| self.probe.clone())
+    }
+
+    /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
+    /// lowest-priority return reaches, within its error bar and the slack, the best lower
+    /// bound among them; without parts, every pooled episode.
+    fn cheapest_constrained(&self, gains: Gains) -> Pool {
+        let k = self.log_weights.len();
+        let weights: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
+        best_parts(&self.constrained_parts, &weights, gains)
+            .unwrap_or_else(|| self.constrained.clone())
+    }
+}
+
+/// Keeps the best single-episode return of each objective of `returns` in `best`.
+fn remember_best(best: &mut Vec<f64>, returns: &[Vec<f64>]) {
+    for r in returns {
+        if best.len() != r.len() {
+            *best = vec![f64::NEG_INFINITY; r.len()];
+        }
+        for (b, x) in best.iter_mut().zip(r) {
+            *b = b.max(*x);
+        }
+    }
+}
+
+/// The pool of those `parts` whose return under `weights` (`Σ_j weights_j J_j`), plus `z`
+/// standard errors, reaches the best such lower bound among them less the slack
+/// (`tolerance` times the spread of the parts' weighted means); `None` without parts.
+fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Option<Pool> {
+    let scalar = |p: &Pool| -> Option<(f64, f64)> {
+        let s = p.snapshot()?;
+        let mean = weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum::<f64>();
+        let var = weights
+            .iter()
+            .zip(&s.se)
+            .map(|(w, e)| (w * e).powi(2))
+            .sum::<f64>();
+        Some((mean, var.sqrt()))
+    };
+    let scored: Vec<(&Pool, f64, f64)> = parts
+        .iter()
+        .filter_map(|p| scalar(p).map(|(m, se)| (p, m, se)))
+        .collect();
+    if scored.is_empty() {
+        return None;
+    }
+    let best = scored
+        .iter()
+        .map(|(_, m, se)| m - gains.z * se)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = scored
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, m, _)| {
+            (lo.min(*m), hi.max(*m))
+        });
+    let slack = gains.tolerance * (hi - lo);
+    let mut pool = Pool::default();
+    for (p, m, se) in scored {
+        if m + gains.z * se >= best - slack {
+            pool.merge(p);
+        }
+    }
+    Some(pool)
 }
 
 const NO_ESTIMATE: Estimate = Estimate {
@@ -568,7 +818,11 @@ mod tests {
         measuring: true,
         pooling: false,
     };
-    const CONTROL: Phase = Phase::Control { pooling: false };
+    const CONTROL: Phase = Phase::Control {
+        pooling: false,
+        can_retry: false,
+        boost: 3.0,
+    };
 
     #[test]
     fn snapshot_means_and_standard_errors_match_hand_values() {
@@ -600,8 +854,15 @@ mod tests {
             HOLD,
             &floor,
             gains(),
+            0.5,
         );
-        c.step(&episodes(&[0.0, -5.0], &[0.01, 0.1]), HOLD, &floor, gains());
+        c.step(
+            &episodes(&[0.0, -5.0], &[0.01, 0.1]),
+            HOLD,
+            &floor,
+            gains(),
+            0.5,
+        );
         assert!((c.weights()[0] - 20.0).abs() < 1e-9, "held");
         // best = −0.02, ε = 0.5: a policy at 0 is well inside → e = −1, log w falls by η.
         let step = c.step(
@@ -609,6 +870,7 @@ mod tests {
             CONTROL,
             &floor,
             gains(),
+            0.5,
         );
         assert_eq!(step.errors, vec![-1.0]);
         assert!((c.weights()[0] - 20.0 * (-0.1f64).exp()).abs() < 1e-9);
@@ -618,6 +880,7 @@ mod tests {
             CONTROL,
             &floor,
             gains(),
+            0.5,
         );
         assert!((c.weights()[0] - 20.0).abs() < 1e-9);
         // A policy just at the constraint moves it little: e = (−0.52 − (−0.5 + 0.02))/0.5.
@@ -626,6 +889,7 @@ mod tests {
             CONTROL,
             &floor,
             gains(),
+            0.5,
         );
         assert!(
             (step.errors[0] - (-0.04 / 0.5)).abs() < 1e-9,
@@ -638,18 +902,25 @@ mod tests {
     fn the_weight_never_goes_below_its_floor_and_no_evidence_changes_nothing() {
         let mut c = Controller::new(&[3.0], &[3.0]);
         let floor = [2.0];
-        c.step(&episodes(&[-1.0, 0.0], &[0.0, 0.0]), HOLD, &floor, gains());
+        c.step(
+            &episodes(&[-1.0, 0.0], &[0.0, 0.0]),
+            HOLD,
+            &floor,
+            gains(),
+            0.5,
+        );
         for _ in 0..50 {
             c.step(
                 &episodes(&[0.0, 0.0], &[0.0, 0.0]),
                 CONTROL,
                 &floor,
                 gains(),
+                0.5,
             );
         }
         assert!((c.weights()[0] - 2.0).abs() < 1e-9, "{:?}", c.weights());
         let before = c.clone();
-        c.step(&[], CONTROL, &floor, gains());
+        c.step(&[], CONTROL, &floor, gains(), 0.5);
         assert_eq!(c.weights(), before.weights());
     }
 
@@ -662,9 +933,10 @@ mod tests {
             Phase::Probe { pooling: true },
             &floor,
             gains(),
+            0.5,
         );
         assert!((c.weights()[0] - 0.5).abs() < 1e-12);
-        c.step(&[], HOLD, &floor, gains());
+        c.step(&[], HOLD, &floor, gains(), 0.5);
         assert!((c.weights()[0] - 20.0).abs() < 1e-9, "{:?}", c.weights());
     }
 
@@ -695,10 +967,20 @@ mod tests {
                 let phase = match t {
                     0..40 => Phase::Probe { pooling: t >= 20 },
                     40..60 => HOLD,
-                    60..250 => Phase::Control { pooling: t >= 155 },
+                    60..250 => Phase::Control {
+                        pooling: t >= 155,
+                        can_retry: false,
+                        boost: 3.0,
+                    },
                     _ => Phase::Settled,
                 };
-                c.step(&episodes(&ret, &[0.005, 0.005]), phase, &floor, gains());
+                c.step(
+                    &episodes(&ret, &[0.005, 0.005]),
+                    phase,
+                    &floor,
+                    gains(),
+                    t as f64 / 300.0,
+                );
             }
             let e = c.estimates().unwrap()[0];
             assert!(e.low <= e.estimate && e.estimate <= e.high, "{e:?}");
