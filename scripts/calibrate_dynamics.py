@@ -21,9 +21,9 @@ speed (km/h), heading (rad) and position after each 0.1 s step. Protocols:
 ``fit`` (numpy only, no MetaDrive needed) reads that file and prints what
 ``crates/drive/src/vehicle.rs`` uses: the acceleration per unit throttle, the coasting
 deceleration, the braking deceleration at each brake level, the steering model's yaw-rate
-gain, understeer, lateral-acceleration limit and response time, and the tyre-scrub model's
-three constants (fitted by simulating the native model, in ``native_speeds``, on the steering,
-zigzag and noise protocols, with the constants above). Run it again after ``record`` with another MetaDrive version
+gain, understeer and lateral-acceleration limit, and — fitted together by simulating the native
+model (``native_trace``) on the steering, zigzag and noise protocols with the constants above —
+the yaw rate's time constant and the tyre-scrub model's three constants. Run it again after ``record`` with another MetaDrive version
 to recalibrate.
 """
 
@@ -38,6 +38,7 @@ HERE = Path(__file__).resolve().parent
 DT = 0.1
 WHEELBASE = 2.469
 MAX_STEER = math.radians(40.0)
+STEER_DELAY_SUBSTEPS = 2  # crates/drive/src/vehicle.rs: the yaw dynamics see a new steering late
 
 STRAIGHT = {
     "name": "calibration", "lanes": 8, "lane_width": 3.5, "horizon": 5000,
@@ -90,7 +91,8 @@ def record():
         if reach is not None:
             while car.speed_km_h < reach:
                 md.step(np.array([0.0, 1.0], dtype=np.float32))
-        start = {"speed_kmh": float(car.speed_km_h), "heading": float(car.heading_theta)}
+        start = {"speed_kmh": float(car.speed_km_h), "heading": float(car.heading_theta),
+                 "x": float(car.position[0]), "y": float(car.position[1])}
         for a in actions:
             md.step(np.array(a, dtype=np.float32))
             steps.append([round(float(car.speed_km_h), 4), round(float(car.heading_theta), 6),
@@ -184,82 +186,98 @@ def fit(path=None):
             lat.append(float(np.max(np.abs(v[1:] * yaw))))
     print("LATERAL_LIMIT = %.3f     # m/s²: largest v · yaw rate (%s)" % (
         max(lat), ", ".join("%.2f" % a for a in lat)))
-    # Response: a first-order lag on the yaw rate whose time constant is the area the response
-    # lacks, tau = DT · sum(1 - rise_k), over the small inputs.
-    deficit = [float(np.sum(1.0 - np.clip(r[3], 0.0, 1.0))) for r in small]
-    tau = DT * float(np.median(deficit))
-    print("YAW_RESPONSE_S = %.4f    # s: first-order time constant of the yaw rate" % tau)
     model = {"accel": accel, "coast": float(np.mean(coast)), "gain": g0, "understeer": k_us,
-             "lateral": max(lat), "tau": tau}
-    fit_scrub(runs, model)
+             "lateral": max(lat)}
+    fit_response(runs, model)
 
 
-def native_speeds(run, model, scrub):
-    """Speeds (km/h) of the native vehicle model (crates/drive/src/vehicle.rs, without braking)
-    replaying ``run``'s actions from its start, with scrub constants ``(C_s, mu_f, s_f)``."""
-    stiffness, grip, share = scrub
-    v = run["start"]["speed_kmh"] / 3.6
-    yaw, h = 0.0, DT / 5
-    follow = 1.0 - math.exp(-h / model["tau"])
+def native_trace(run, model, params):
+    """Speed (km/h), heading, x and y after each step of the native vehicle model
+    (crates/drive/src/vehicle.rs, without braking) replaying ``run``'s actions from its start,
+    with ``params = (tau, C_s, mu_f, s_f)``: the yaw rate's time constant and the tyre scrub's
+    three constants."""
+    tau, stiffness, grip, share = params
+    v, psi = run["start"]["speed_kmh"] / 3.6, run["start"]["heading"]
+    x, y = run["start"].get("x", 0.0), run["start"].get("y", 0.0)
+    yaw, h, previous = 0.0, DT / 5, 0.0
+    follow = 1.0 - math.exp(-h / tau)
     out = []
     for steer, throttle in run["actions"]:
         d = steer * MAX_STEER
-        sin_d, cos_d, tan_d = math.sin(d), math.cos(d), math.tan(d)
-        cos_b0 = math.cos(math.atan(0.5 * tan_d))
-        for _ in range(5):
+        sin_d, cos_d = math.sin(d), math.cos(d)
+        for i in range(5):
+            tan_d = math.tan(previous if i < STEER_DELAY_SUBSTEPS else d)
+            cos_b0 = math.cos(math.atan(0.5 * tan_d))
             if throttle > 0 and v <= 80.0 / 3.6:
                 accel = throttle * model["accel"]
             else:
                 accel = -model["coast"] if v > 0 else 0.0
-            scrub_a = 0.0
+            tan_eff, scrub = tan_d, 0.0
             if v >= 0.5:
                 k = yaw * WHEELBASE * (1 + model["understeer"] * v * v) / (model["gain"] * v)
                 k = min(max(k, -1.9), 1.9)
-                t = k / math.sqrt(1 - 0.25 * k * k)
-                norm = math.sqrt(1 + t * t)
-                sin_a = sin_d / norm - cos_d * t / norm
+                tan_eff = k / math.sqrt(1 - 0.25 * k * k)
+                norm = math.sqrt(1 + tan_eff * tan_eff)
+                sin_a = sin_d / norm - cos_d * tan_eff / norm
                 demand = stiffness * v * abs(sin_a)
-                scrub_a = math.copysign(min(demand, grip), sin_a) * sin_d
+                scrub = math.copysign(min(demand, grip), sin_a) * sin_d
                 if demand > grip and throttle > 0:
-                    scrub_a += share * (1 - grip / demand) * throttle * model["accel"]
+                    scrub += share * (1 - grip / demand) * throttle * model["accel"]
             target = model["gain"] * v * cos_b0 * tan_d / (
                 WHEELBASE * (1 + model["understeer"] * v * v))
             if v * abs(target) > model["lateral"]:
                 target *= model["lateral"] / (v * abs(target))
             yaw += (target - yaw) * follow
-            v = max(0.0, v + (accel - scrub_a) * h)
-        out.append(v * 3.6)
+            direction = psi + math.atan(0.5 * tan_eff)
+            x += v * math.cos(direction) * h
+            y += v * math.sin(direction) * h
+            psi += yaw * h
+            v = max(0.0, v + (accel - scrub) * h)
+        previous = d
+        out.append((v * 3.6, psi, x, y))
     return np.array(out)
 
 
-def fit_scrub(runs, model):
-    """The tyre-scrub constants that make the native speeds closest (RMS) to MetaDrive's on the
-    steering, zigzag and noise protocols: a coordinate search, each constant in turn on a
-    shrinking grid."""
+def fit_response(runs, model):
+    """The yaw rate's time constant and the tyre-scrub constants that bring the native model
+    closest to MetaDrive on the steering, zigzag and noise protocols: the sum of the RMS errors
+    of speed (km/h), heading (rad, × 20) and position (m), minimised by a coordinate search
+    (each constant in turn on a shrinking grid)."""
     chosen = [r for n, r in runs.items() if n.startswith(("steer-", "zigzag-", "noise-"))]
+    recorded = []
+    for r in chosen:
+        md = np.array(r["steps"], dtype=float)
+        md[:, 1] = np.unwrap(md[:, 1])
+        recorded.append(md)
 
-    def rms(scrub):
-        errors = [native_speeds(r, model, scrub) - np.array([s[0] for s in r["steps"]])
-                  for r in chosen]
-        return float(np.sqrt(np.mean([np.mean(e ** 2) for e in errors])))
+    def errors(params):
+        out = []
+        for r, md in zip(chosen, recorded):
+            nat = native_trace(r, model, params)
+            out.append((np.mean((nat[:, 0] - md[:, 0]) ** 2), np.mean((nat[:, 1] - md[:, 1]) ** 2),
+                        np.mean(np.sum((nat[:, 2:] - md[:, 2:]) ** 2, axis=1))))
+        return np.sqrt(np.mean(np.array(out), axis=0))
 
-    params, spans = [8.0, 5.0, 0.5], [6.0, 3.0, 0.4]
-    for _ in range(6):
-        for i in range(3):
+    def score(params):
+        speed, heading, position = errors(params)
+        return speed + 20.0 * heading + position
+
+    params, spans = [0.15, 7.0, 5.0, 0.5], [0.08, 4.0, 2.0, 0.3]
+    for _ in range(5):
+        for i in range(4):
             grid = params[i] + spans[i] * np.linspace(-1.0, 1.0, 9)
-            grid = grid[grid > 0]
-            scores = [rms(params[:i] + [g] + params[i + 1:]) for g in grid]
+            grid = grid[grid > 0.005]
+            scores = [score(params[:i] + [g] + params[i + 1:]) for g in grid]
             params[i] = float(grid[int(np.argmin(scores))])
             spans[i] *= 0.4
-    finals = [abs(native_speeds(r, model, params)[-1] - r["steps"][-1][0]) for r in chosen]
-    before = [abs(native_speeds(r, model, (0.0, 0.0, 0.0))[-1] - r["steps"][-1][0]) for r in chosen]
-    print("SCRUB_STIFFNESS = %.3f    # 1/s: front lateral demand per unit slip speed" % params[0])
-    print("FRONT_GRIP = %.3f         # m/s²: largest front lateral force per unit mass" % params[1])
-    print("FRONT_DRIVE_SHARE = %.3f  # engine share lost while the front tyres slide" % params[2])
-    print("  speed RMS %.2f km/h (no scrub: %.2f); final speed |error| mean %.2f, max %.2f km/h"
-          " (no scrub: %.2f, %.2f) over %d protocols" % (
-              rms(params), rms((0.0, 0.0, 0.0)), np.mean(finals), np.max(finals),
-              np.mean(before), np.max(before), len(chosen)))
+    without = [params[0], 0.0, 0.0, 0.0]
+    print("YAW_RESPONSE_S = %.4f    # s: time constant of the yaw rate (after a %d-substep delay)"
+          % (params[0], STEER_DELAY_SUBSTEPS))
+    print("SCRUB_STIFFNESS = %.3f    # 1/s: front lateral demand per unit slip speed" % params[1])
+    print("FRONT_GRIP = %.3f         # m/s²: largest front lateral force per unit mass" % params[2])
+    print("FRONT_DRIVE_SHARE = %.3f  # engine share lost while the front tyres slide" % params[3])
+    print("  RMS error over %d protocols: speed %.2f km/h, heading %.3f rad, position %.2f m"
+          " (without the scrub: %.2f, %.3f, %.2f)" % (len(chosen), *errors(params), *errors(without)))
 
 
 if __name__ == "__main__":

@@ -10,11 +10,18 @@
 //! a      = throttle · A                       if throttle > 0 and v ≤ v_max
 //!        = −a_coast                           if throttle = 0, or throttle > 0 above v_max
 //!        = −a_brake(−throttle)                if throttle < 0  (no reverse: v stops at 0)
-//! β      = atan(½ · tan δ)                    slip angle at the centre (l_r = L/2)
-//! ψ̇*     = g · v · cos β · tan δ / (L · (1 + K v²)),  clamped to |v · ψ̇*| ≤ a_lat
+//! δ'     = the previous step's δ for the first d = 2 substeps, then δ   (the car turns in late)
+//! ψ̇*     = g · v · cos β(δ') · tan δ' / (L · (1 + K v²)),  clamped to |v · ψ̇*| ≤ a_lat
 //! ψ̇     += (ψ̇* − ψ̇) · (1 − e^(−h/τ))        the yaw rate follows with time constant τ
+//! δ_eff  = the steering whose steady yaw rate is the current ψ̇   (δ' while standing)
+//! β      = atan(½ · tan δ_eff)                slip angle at the centre (l_r = L/2): the body
+//!                                             slips as the car turns, not as the wheels turn
 //! x     += v · cos(ψ + β) · h,   y += v · sin(ψ + β) · h,   ψ += ψ̇ · h,   v += (a − a_scrub) · h
 //! ```
+//!
+//! The delay `d` and the lag `τ` reproduce MetaDrive's turn-in: after a step of steering the
+//! heading has moved by 23 % of its steady rate in the first step and 78 % in the second, so a
+//! steering that flips every step turns the car with the *previous* step's sign.
 //!
 //! **Tyre scrub.** A steering angle the car's rotation has not caught up with makes the front
 //! tyres slide sideways, and a sliding tyre both brakes the car and loses grip for the engine.
@@ -30,10 +37,12 @@
 //!                                                         front wheels' share s_f of the engine is lost)
 //! ```
 //!
-//! `C_s`, `μ_f` and `s_f` are fitted to MetaDrive's speed under zigzag and random steering
-//! (±0.1…1, held 1 or 3 steps, at 30 and 60 km/h, throttle 0, ½ and 1) and steady steering: the
-//! final speed after 4 s is within 0.7 km/h of MetaDrive's on average (4.4 km/h at worst), against
-//! 18 km/h (65 km/h at worst) without the term.
+//! `τ`, `C_s`, `μ_f` and `s_f` are fitted together to MetaDrive's speed, heading and position
+//! under zigzag and random steering (±0.1…1, held 1 or 3 steps, at 30 and 60 km/h, throttle 0,
+//! ½ and 1) and steady steering: RMS errors over the 4 s protocols of 0.56 km/h, 0.041 rad and
+//! 0.67 m, against 15.9 km/h and 7.3 m without the scrub. Replaying a noisy trained policy's
+//! actions (steering changing by 0.63 per step on average), the per-step heading change is
+//! half as far from MetaDrive's as without the delay and the refit.
 //!
 //! MetaDrive's car is a Bullet ray-cast vehicle (here its static default: 800 N engine force and
 //! brake 150 per wheel, 1100 kg). Its engine force has no drag or rolling resistance against
@@ -80,14 +89,17 @@ pub const YAW_GAIN: f64 = 0.9857;
 pub const UNDERSTEER: f64 = 0.000119;
 /// Largest lateral acceleration `v · ψ̇` (m/s²).
 pub const LATERAL_LIMIT: f64 = 8.564;
+/// Substeps (of 0.02 s) before the yaw dynamics see a new steering angle: MetaDrive's car
+/// turns in late, so a steering that flips every step turns it in step with the previous one.
+pub const STEER_DELAY_SUBSTEPS: usize = 2;
 /// Time constant of the yaw rate's response to steering (s).
-pub const YAW_RESPONSE_S: f64 = 0.1045;
+pub const YAW_RESPONSE_S: f64 = 0.1557;
 /// Front lateral-force demand per unit of slip speed `v · |sin α|` (1/s) — the scrub model.
-pub const SCRUB_STIFFNESS: f64 = 10.504;
+pub const SCRUB_STIFFNESS: f64 = 7.067;
 /// Largest lateral force (per unit mass, m/s²) the front tyres deliver.
-pub const FRONT_GRIP: f64 = 5.071;
+pub const FRONT_GRIP: f64 = 5.000;
 /// Share of the engine force on the front wheels, lost while they slide.
-pub const FRONT_DRIVE_SHARE: f64 = 0.487;
+pub const FRONT_DRIVE_SHARE: f64 = 0.516;
 /// Environment step (s).
 pub const DT: f64 = 0.1;
 /// Physics substeps per environment step.
@@ -105,18 +117,23 @@ pub fn brake_decel(b: f64) -> f64 {
     BRAKE_TABLE[BRAKE_TABLE.len() - 1].1
 }
 
-/// The tyre scrub's deceleration `a_scrub` (m/s², see the module doc) at speed `v`, steering
-/// angle `δ` (given as its sine and cosine) and yaw rate `ψ̇`.
-fn front_scrub(v: f64, sin_d: f64, cos_d: f64, yaw_rate: f64, throttle: f64) -> f64 {
-    if v < 0.5 {
-        return 0.0;
-    }
-    // δ_eff: the steady yaw rate is ψ̇ = g · v · t / (L · (1 + K v²) · √(1 + t²/4)) with
-    // t = tan δ, so t = k / √(1 − k²/4) for k = ψ̇ · L · (1 + K v²) / (g · v).
+/// Below this speed (m/s) the car counts as standing: no scrub, and the body slip follows the
+/// steering.
+const MOVING_SPEED: f64 = 0.5;
+
+/// `tan δ_eff`: the tangent of the steering angle whose steady yaw rate is `yaw_rate` at speed
+/// `v`. The steady yaw rate is `ψ̇ = g · v · t / (L · (1 + K v²) · √(1 + t²/4))` with `t = tan δ`,
+/// so `t = k / √(1 − k²/4)` for `k = ψ̇ · L · (1 + K v²) / (g · v)`.
+fn effective_steer_tan(v: f64, yaw_rate: f64) -> f64 {
     let k = (yaw_rate * WHEELBASE * (1.0 + UNDERSTEER * v * v) / (YAW_GAIN * v)).clamp(-1.9, 1.9);
-    let t = k / (1.0 - 0.25 * k * k).sqrt();
-    let norm = (1.0 + t * t).sqrt();
-    let sin_alpha = sin_d / norm - cos_d * t / norm; // sin(δ − δ_eff)
+    k / (1.0 - 0.25 * k * k).sqrt()
+}
+
+/// The tyre scrub's deceleration `a_scrub` (m/s², see the module doc) at speed `v`, steering
+/// angle `δ` (given as its sine and cosine) and `tan δ_eff`.
+fn front_scrub(v: f64, sin_d: f64, cos_d: f64, tan_eff: f64, throttle: f64) -> f64 {
+    let norm = (1.0 + tan_eff * tan_eff).sqrt();
+    let sin_alpha = sin_d / norm - cos_d * tan_eff / norm; // sin(δ − δ_eff)
     let demand = SCRUB_STIFFNESS * v * sin_alpha.abs();
     let force = demand.min(FRONT_GRIP).copysign(sin_alpha);
     let mut scrub = force * sin_d;
@@ -166,11 +183,16 @@ impl VehicleState {
             }
         };
         let (steer, throttle) = (clean(steer), clean(throttle));
+        let previous = self.steering;
         self.steering = steer * MAX_STEER;
         let (sin_d, cos_d) = self.steering.sin_cos();
-        let tan_d = self.steering.tan();
-        let beta0 = (0.5 * tan_d).atan();
-        let cos_b0 = beta0.cos();
+        // What the yaw dynamics see: tan δ and cos β₀ of the previous step's steering for the
+        // first STEER_DELAY_SUBSTEPS substeps, then of this step's.
+        let yaw_input = |d: f64| {
+            let t = d.tan();
+            (t, (0.5 * t).atan().cos())
+        };
+        let (delayed, current) = (yaw_input(previous), yaw_input(self.steering));
         let h = DT / SUBSTEPS as f64;
         let follow = 1.0 - (-h / YAW_RESPONSE_S).exp();
         let brake = if throttle < 0.0 {
@@ -178,7 +200,12 @@ impl VehicleState {
         } else {
             0.0
         };
-        for _ in 0..SUBSTEPS {
+        for i in 0..SUBSTEPS {
+            let (tan_d, cos_b0) = if i < STEER_DELAY_SUBSTEPS {
+                delayed
+            } else {
+                current
+            };
             let v = self.speed;
             let accel = if throttle > 0.0 && v <= MAX_SPEED {
                 throttle * ACCEL_PER_THROTTLE
@@ -191,19 +218,22 @@ impl VehicleState {
             } else {
                 -brake
             };
-            let scrub = front_scrub(v, sin_d, cos_d, self.yaw_rate, throttle);
+            // The body slips as the car turns, not as the wheels turn: β from δ_eff.
+            let (tan_eff, scrub) = if v >= MOVING_SPEED {
+                let tan_eff = effective_steer_tan(v, self.yaw_rate);
+                (tan_eff, front_scrub(v, sin_d, cos_d, tan_eff, throttle))
+            } else {
+                (tan_d, 0.0)
+            };
             let mut target =
                 YAW_GAIN * v * cos_b0 * tan_d / (WHEELBASE * (1.0 + UNDERSTEER * v * v));
-            let mut beta = beta0;
             let lat = v * target.abs();
             if lat > LATERAL_LIMIT {
-                // Friction limit: the tyres cannot turn the car harder; scale the slip with it.
-                let k = LATERAL_LIMIT / lat;
-                target *= k;
-                beta *= k;
+                // Friction limit: the tyres cannot turn the car harder.
+                target *= LATERAL_LIMIT / lat;
             }
             self.yaw_rate += (target - self.yaw_rate) * follow;
-            let dir = self.heading + beta;
+            let dir = self.heading + (0.5 * tan_eff).atan();
             self.x += v * dir.cos() * h;
             self.y += v * dir.sin() * h;
             self.heading += self.yaw_rate * h;
@@ -264,11 +294,15 @@ mod tests {
             speed: 20.0,
             ..Default::default()
         };
+        let mut largest: f64 = 0.0;
         for _ in 0..10 {
             v.step(1.0, 0.0);
+            largest = largest.max(v.speed * v.yaw_rate);
         }
+        // The tyres' limit caps the lateral acceleration, and a full lock reaches it.
+        assert!(largest <= LATERAL_LIMIT + 1e-9, "{largest}");
         assert!(
-            (v.speed * v.yaw_rate - LATERAL_LIMIT).abs() < 0.3,
+            v.speed * v.yaw_rate > 0.9 * LATERAL_LIMIT,
             "{}",
             v.speed * v.yaw_rate
         );
@@ -276,21 +310,44 @@ mod tests {
     }
 
     #[test]
-    fn the_yaw_rate_follows_the_steering_with_a_lag() {
+    fn the_car_turns_in_late_as_metadrive_does() {
+        // MetaDrive 0.4.3 (scripts/data, steer-0.1-30): steering 0.1 from a straight at
+        // 30.4 km/h moves the heading by 23 % of its steady per-step change in the first step
+        // and by 78 % in the second. The joint fit (delay + lag, the value that matters on a
+        // noisy policy's steering) turns in slower still, 13 % and 52 %; without the delay the
+        // first step was 36 %.
         let mut v = VehicleState {
-            speed: 8.0,
+            speed: 30.4 / 3.6,
             ..Default::default()
         };
-        v.step(0.1, 0.0);
-        let first = v.yaw_rate;
-        for _ in 0..10 {
-            v.step(0.1, 0.0);
+        let mut turns = Vec::new();
+        for _ in 0..15 {
+            let before = v.heading;
+            v.step(0.1, 0.05);
+            turns.push(v.heading - before);
         }
-        assert!(
-            first > 0.3 * v.yaw_rate && first < 0.9 * v.yaw_rate,
-            "{first} {}",
-            v.yaw_rate
-        );
+        let steady = turns[14];
+        let (first, second) = (turns[0] / steady, turns[1] / steady);
+        assert!((0.1..0.3).contains(&first), "{first}");
+        assert!((0.45..0.9).contains(&second), "{second}");
+    }
+
+    #[test]
+    fn a_steering_that_flips_every_step_turns_the_car_with_the_previous_sign() {
+        // MetaDrive (zigzag-1-1-60-1): from the third step on, the heading moves the way the
+        // previous step steered.
+        let mut v = VehicleState {
+            speed: 60.0 / 3.6,
+            ..Default::default()
+        };
+        for i in 0..12 {
+            let steer = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let before = v.heading;
+            v.step(steer, 1.0);
+            if i >= 2 {
+                assert!((v.heading - before) * -steer > 0.0, "step {}", i + 1);
+            }
+        }
     }
 
     #[test]
