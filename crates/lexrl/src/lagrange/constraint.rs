@@ -513,7 +513,7 @@ impl Controller {
     /// episode seen was better than `G` on one of them by more than the slack — a behaviour
     /// better on it may exist, and a fresh safety-first learner may find it. (On noisy
     /// rewards a lucky episode is enough: the second hold is then a waste of budget, and
-    /// [`Controller::settle`] hands the rest of training to a fresh learner at the floor.)
+    /// the settle hands the rest of training to a fresh learner at the floor.)
     fn fell_to_probe(&self, s: &Snapshot, gains: Gains) -> bool {
         let Some(g) = self.probe.snapshot() else {
             return false;
