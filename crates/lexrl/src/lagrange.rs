@@ -1368,6 +1368,45 @@ mod tests {
         );
     }
 
+    /// A second hold that finds nothing safer either ends on the floor; the policy carries on
+    /// unless it is no safer than the probe and worse at the task (the boosted learner of a
+    /// noisy toy that learned to stand still), which is handed over to fresh networks.
+    #[test]
+    fn a_failed_second_hold_hands_a_policy_that_avoids_the_task_to_a_fresh_learner() {
+        let cfg = LppoConfig::default();
+        let mut mult = Multipliers::new(2, &cfg);
+        let of = |r: [f64; 2], k: usize| Evidence {
+            episode_returns: vec![vec![r[0], r[1] - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        };
+        let untrained = Evidence {
+            episode_returns: vec![vec![-0.1, -1.0], vec![0.0, -7.5], vec![-0.2, -3.0]],
+            ..Evidence::default()
+        };
+        for k in 0..70 {
+            let e = if k < 5 {
+                untrained.clone()
+            } else {
+                of([-0.1, -1.0], k)
+            };
+            mult.update_with(&cfg, &e, k as f64 / 100.0);
+            if k == 19 {
+                mult.restart(&cfg);
+            }
+        }
+        assert!(mult.take_restart_request(), "the second restart at 0.31");
+        for (now, restarts) in [
+            ([-0.1, -7.5], true),
+            ([0.0, -7.5], false),
+            ([-0.1, -1.0], false),
+        ] {
+            let mut m = mult.clone();
+            m.update_with(&cfg, &of(now, 70), 0.7);
+            assert!(m.threshold_report(&cfg)[0].floored);
+            assert_eq!(m.take_restart_request(), restarts, "settling on {now:?}");
+        }
+    }
+
     /// `G` is what the floor prefers and `S` the cheapest safe behaviour: a probe that
     /// collapses for a while, a constrained policy that still wanders on the safe route, and
     /// one that flips to the greedy route (breaking the constraint) are left out of the pools,

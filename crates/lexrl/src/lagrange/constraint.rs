@@ -26,9 +26,10 @@
 //!    the rest of training, or at the floor where `G` was not less safe than `S` by more
 //!    than the error bars and the slack `ε_j` (the floor already gave a safe learner). The
 //!    policy carries on from the controlled one, which is already close to the optimum —
-//!    except after a second hold that ends on the floor: that hold found nothing safer (on
-//!    noisy rewards a lucky episode can ask for it), its boosted learner may have learned
-//!    to avoid the task, and fresh networks at the floor take the rest of training.
+//!    except after a second hold that ends on the floor with a policy no safer than `G` and
+//!    worse at the lowest priority: that hold found nothing safer (on noisy rewards a lucky
+//!    episode can ask for it), its boosted learner learned to avoid the task, and fresh
+//!    networks at the floor take the rest of training.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
@@ -471,7 +472,7 @@ impl Controller {
             }
             Phase::Settled => {
                 if self.estimates.is_none() {
-                    self.settle(floor, gains);
+                    self.settle(floor, gains, snapshot.as_ref());
                 }
             }
         }
@@ -513,7 +514,8 @@ impl Controller {
     /// episode seen was better than `G` on one of them by more than the slack — a behaviour
     /// better on it may exist, and a fresh safety-first learner may find it. (On noisy
     /// rewards a lucky episode is enough: the second hold is then a waste of budget, and
-    /// the settle hands the rest of training to a fresh learner at the floor.)
+    /// the settle hands a policy that learned to avoid the task to a fresh learner at the
+    /// floor.)
     fn fell_to_probe(&self, s: &Snapshot, gains: Gains) -> bool {
         let Some(g) = self.probe.snapshot() else {
             return false;
@@ -558,7 +560,7 @@ impl Controller {
 
     /// Reads the estimates off the second half of the control phase and the two pooled
     /// policies, and fixes the weights.
-    fn settle(&mut self, floor: &[f64], gains: Gains) {
+    fn settle(&mut self, floor: &[f64], gains: Gains, now: Option<&Snapshot>) {
         let k = self.log_weights.len();
         let window = &self.history[self.history.len() / 2..];
         let controller: Vec<Estimate> = (0..k)
@@ -600,17 +602,21 @@ impl Controller {
             };
             self.log_weights[j] = w.max(MIN_WEIGHT).ln();
         }
-        // After a second hold that found nothing safer than the probe either, the policy that
-        // the controller relaxed is of no use (at the boosted weight it may have learned to
-        // avoid the task altogether): a fresh learner at the floor takes the rest of
-        // training, as the probe did.
-        if self.retried_at.is_some()
-            && estimates
-                .iter()
-                .zip(floor)
-                .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f)
-        {
-            self.restart_requested = true;
+        // After a second hold that found nothing safer than the probe either, a policy that
+        // is no safer than the probe and worse at the lowest priority (at the boosted weight
+        // it may have learned to avoid the task altogether) is of no use: a fresh learner at
+        // the floor takes the rest of training, as the probe did.
+        let floored = estimates
+            .iter()
+            .zip(floor)
+            .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f);
+        if self.retried_at.is_some() && floored {
+            if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
+                let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
+                let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(slack[j]));
+                let slower = g.mean[k] - s.mean[k] > apart(k);
+                self.restart_requested = !safer && slower;
+            }
         }
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
