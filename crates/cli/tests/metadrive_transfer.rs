@@ -4,26 +4,19 @@
 //! `metadrive-simulator==0.4.3`; without one it prints "skipped: …" and passes.
 
 use std::path::PathBuf;
-use std::process::Command;
 
 mod common;
 use common::{bin, run_dir_of};
 
 #[test]
 fn a_natively_trained_policy_evaluates_on_metadrive() {
-    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_metadrive = Command::new(&python)
-        .args(["-c", "import metadrive"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_metadrive {
-        println!(
-            "skipped: `{python}` cannot import metadrive (pip install metadrive-simulator==0.4.3)"
-        );
+    // The same check as the parity tests: `$SAFE_EMBED_PYTHON` must import metadrive.
+    if let Err(why) = se_drive::parity::MetaDrive::from_env() {
+        println!("skipped: {why}");
         return;
     }
     // The adapter's package, from this checkout (`pip install -e python/` does the same).
-    let python_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
+    let python_dir = se_drive::parity::python_dir();
     let dir: PathBuf =
         std::env::temp_dir().join(format!("se-cli-md-transfer-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

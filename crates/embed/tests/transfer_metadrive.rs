@@ -4,7 +4,6 @@
 //! opening MetaDrive. Runs with `$SAFE_EMBED_PYTHON` pointing at a venv with
 //! `metadrive-simulator==0.4.3`; without one it prints "skipped: …" and passes.
 
-use std::process::Command;
 use std::time::Instant;
 
 use se_embed::experiment::ExperimentConfig;
@@ -13,23 +12,17 @@ use se_embed::stage::StageContext;
 
 #[test]
 fn natively_trained_policies_are_evaluated_on_metadrive_and_reported() {
-    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_metadrive = Command::new(&python)
-        .args(["-c", "import metadrive"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_metadrive {
-        println!(
-            "skipped: `{python}` cannot import metadrive (pip install metadrive-simulator==0.4.3)"
-        );
+    // The same check as the parity tests: `$SAFE_EMBED_PYTHON` must import metadrive.
+    if let Err(why) = se_drive::parity::MetaDrive::from_env() {
+        println!("skipped: {why}");
         return;
     }
     // The adapter's package, from this checkout (`pip install -e python/` does the same). The
     // only test of this binary, so setting the variable races with nothing.
-    let python_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
+    let python_dir = se_drive::parity::python_dir();
     let path = match std::env::var("PYTHONPATH") {
-        Ok(p) if !p.is_empty() => format!("{python_dir}:{p}"),
-        _ => python_dir.to_string(),
+        Ok(p) if !p.is_empty() => format!("{}:{p}", python_dir.display()),
+        _ => python_dir.display().to_string(),
     };
     std::env::set_var("PYTHONPATH", path);
 
