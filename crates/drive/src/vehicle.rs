@@ -41,8 +41,9 @@
 //! under zigzag and random steering (±0.1…1, held 1 or 3 steps, at 30 and 60 km/h, throttle 0,
 //! ½ and 1) and steady steering: RMS errors over the 4 s protocols of 0.56 km/h, 0.041 rad and
 //! 0.67 m, against 15.9 km/h and 7.3 m without the scrub. Replaying a noisy trained policy's
-//! actions (steering changing by 0.63 per step on average), the per-step heading change is
-//! half as far from MetaDrive's as without the delay and the refit.
+//! actions (steering changing by 0.63 per step on average; `examples/parity`), the yaw-rate
+//! entry of the observation, the per-step heading change, differs from MetaDrive's by 0.12 on
+//! average, against 0.18 without the delay and the refit.
 //!
 //! MetaDrive's car is a Bullet ray-cast vehicle (here its static default: 800 N engine force and
 //! brake 150 per wheel, 1100 kg). Its engine force has no drag or rolling resistance against
