@@ -1254,6 +1254,22 @@ mod tests {
     /// greedy behaviour, the measurement phase the safe one; their exchange rate is `w* = 10`
     /// (lex-corridor-hard's returns), the settled weight `1.5 × ŵ_hi`, and the state survives
     /// a JSON round trip (checkpoints) with its NaNs.
+    /// Update `k`'s evidence from the greedy behaviour (safety −0.1, task ≈ −1) and from the
+    /// safe one (safety 0, task ≈ −2): four episodes each, the task wobbling by 0.01.
+    fn greedy(k: usize) -> Evidence {
+        Evidence {
+            episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        }
+    }
+
+    fn safe(k: usize) -> Evidence {
+        Evidence {
+            episode_returns: vec![vec![0.0, -2.0 - 0.01 * (k % 2) as f64]; 4],
+            ..Evidence::default()
+        }
+    }
+
     #[test]
     fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
         let cfg = LppoConfig::default();
@@ -1265,14 +1281,6 @@ mod tests {
             vec![2.0, 1.0],
             "the probe runs at the floor"
         );
-        let greedy = |k: usize| Evidence {
-            episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
-            ..Evidence::default()
-        };
-        let safe = |k: usize| Evidence {
-            episode_returns: vec![vec![0.0, -2.0 - 0.01 * (k % 2) as f64]; 4],
-            ..Evidence::default()
-        };
         for k in 0..20 {
             mult.update_with(&cfg, &greedy(k), k as f64 / 100.0);
         }
@@ -1314,14 +1322,6 @@ mod tests {
     fn a_held_policy_that_learned_the_probe_gets_a_second_restart_and_a_boosted_hold() {
         let cfg = LppoConfig::default();
         let mut mult = Multipliers::new(2, &cfg);
-        let greedy = |k: usize| Evidence {
-            episode_returns: vec![vec![-0.1, -1.0 - 0.01 * (k % 2) as f64]; 4],
-            ..Evidence::default()
-        };
-        let safe = |k: usize| Evidence {
-            episode_returns: vec![vec![0.0, -2.0 - 0.01 * (k % 2) as f64]; 4],
-            ..Evidence::default()
-        };
         // The untrained probe: a wanderer that never reaches the hazard (0, −7.5).
         let untrained = Evidence {
             episode_returns: vec![vec![-0.1, -1.0], vec![0.0, -7.5], vec![-0.2, -3.0]],
