@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use se_run::config::text_hash;
 use serde::{Deserialize, Serialize};
 
 use crate::model::Report;
@@ -36,15 +37,6 @@ pub struct DesignedReward {
     pub provenance: Provenance,
 }
 
-fn fnv(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
 /// The designed reward of an `embed` or `approx` experiment directory.
 pub fn designed_reward(dir: &Path) -> Result<DesignedReward> {
     let path = dir.join("report.json");
@@ -71,7 +63,7 @@ pub fn designed_reward(dir: &Path) -> Result<DesignedReward> {
             experiment: report.name.clone(),
             env: report.source_env.clone(),
             seeds: report.seeds.clone(),
-            config_hash: fnv(&report.config_toml),
+            config_hash: text_hash(&report.config_toml),
             created_unix: report.created_unix,
             weights_per_seed: report.weights.per_seed.clone(),
             margin: report.weights.margin,

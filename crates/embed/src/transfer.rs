@@ -20,6 +20,7 @@ use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context, Result};
 use se_lexrl::eval::EvalSummary;
+use se_run::config::parts_hash;
 use se_run::evaluate::{evaluate_run, EvalRequest};
 use se_run::layers::load_resolved;
 use se_run::registry::{config_for_env, make_eval_vec_env, make_raw_vec_env};
@@ -75,20 +76,6 @@ impl NativeRuns<'_> {
     }
 }
 
-/// A 64-bit FNV-1a hash, as hex.
-fn fnv(parts: &[&[u8]]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for part in parts {
-        for b in *part {
-            h ^= *b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-        h ^= 0xff;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
 /// A fingerprint of the policy a run reports (`policy/`'s files).
 pub fn policy_fingerprint(run_dir: &Path) -> Result<String> {
     let policy = run_dir.join("policy");
@@ -96,7 +83,10 @@ pub fn policy_fingerprint(run_dir: &Path) -> Result<String> {
         let p = policy.join(name);
         std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))
     };
-    Ok(fnv(&[&read("policy.json")?, &read("policy.safetensors")?]))
+    Ok(parts_hash(&[
+        &read("policy.json")?,
+        &read("policy.safetensors")?,
+    ]))
 }
 
 /// What decides an evaluation's result: the env and its settings, the episodes, sampled or
@@ -114,7 +104,7 @@ fn evaluation_key(
         target.eval.num_envs,
         toml::to_string(&target.env_config).unwrap_or_default()
     );
-    fnv(&[settings.as_bytes(), policy.as_bytes()])
+    parts_hash(&[settings.as_bytes(), policy.as_bytes()])
 }
 
 /// Evaluates `run`'s policy on `env` into `out/evaluation.json`, or reuses the record there

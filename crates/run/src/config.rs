@@ -298,10 +298,38 @@ pub fn config_hash(cfg: &RunConfig) -> String {
 
 /// [`config_hash`] of a config's TOML text as it is (a `config.toml` file's).
 pub fn text_hash(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
+    format!("{:016x}", fnv1a(FNV_OFFSET, text.as_bytes()))
+}
+
+/// A short stable hash of several byte strings (FNV-1a, each part followed by a separator byte
+/// so that moving bytes between parts changes it), e.g. a stage key from settings and files.
+pub fn parts_hash(parts: &[&[u8]]) -> String {
+    let h = parts
+        .iter()
+        .fold(FNV_OFFSET, |h, part| fnv1a(fnv1a(h, part), &[0xff]));
     format!("{h:016x}")
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a: `h` continued over `bytes`.
+fn fnv1a(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hashes_are_fnv1a() {
+        // The published FNV-1a 64-bit test vectors.
+        assert_eq!(text_hash(""), "cbf29ce484222325");
+        assert_eq!(text_hash("a"), "af63dc4c8601ec8c");
+        assert_eq!(text_hash("foobar"), "85944171f73967e8");
+        // Parts are separated: moving a byte from one part to the next changes the hash.
+        assert_ne!(parts_hash(&[b"ab", b"c"]), parts_hash(&[b"a", b"bc"]));
+    }
 }
