@@ -150,7 +150,8 @@ pub struct LppoConfig {
     /// [`Signal::Frontier`]: the exploration phase runs at `λ = 0`, and at its end the
     /// trainer starts learning again from freshly initialised networks (the probe's policy
     /// has settled on what the base coefficients prefer and would not leave it). The probe's
-    /// env steps count in the run's budget.
+    /// env steps count in the run's budget. [`Signal::Constraint`]: the same restart after
+    /// its probe; without it the probe runs on the networks the rest of training keeps.
     pub restart: bool,
     /// [`Signal::Frontier`] with `restart`: the fresh policy starts at this multiple of the
     /// target weights and relaxes towards them at rate `eta`. [`Signal::Constraint`]: the
@@ -292,6 +293,11 @@ impl LppoConfig {
         if self.signal == Signal::Constraint && self.tolerance <= 0.0 {
             return Err("lppo.tolerance must be > 0 for signal = \"constraint\"".into());
         }
+        if self.signal == Signal::Constraint && self.explore_frac <= 0.0 {
+            return Err(
+                "signal = \"constraint\" with lppo.explore_frac = 0: the rule needs its probe at the floor (explore_frac > 0); without it it never measures the probe policy and its weight is always the floor".into(),
+            );
+        }
         if self.signal == Signal::Constraint
             && self.settle_frac + 1e-12 < self.explore_frac + self.hold_frac
         {
@@ -325,6 +331,18 @@ impl LppoConfig {
         } else {
             Vec::new()
         }
+    }
+
+    /// Whether the rule starts with a probe at the floor for `explore_frac` of training: the
+    /// frontier rule with `restart`, the constraint rule always (without `restart` the policy
+    /// carries on from the probe's networks).
+    pub fn probes_first(&self) -> bool {
+        self.explore_frac > 0.0
+            && match self.signal {
+                Signal::Frontier => self.restart,
+                Signal::Constraint => true,
+                _ => false,
+            }
     }
 
     /// Whether the trainer re-initialises its networks once `explore_frac` of training is done.
@@ -432,8 +450,8 @@ impl Multipliers {
             cfg.beta.clone()
         };
         let k = m.saturating_sub(1);
-        // A probe that is followed by a restart explores on the base coefficients.
-        let start = if cfg.restarts_after_exploring() {
+        // A probe explores on the floor coefficients.
+        let start = if cfg.probes_first() {
             f64::NEG_INFINITY // raised to the floor below
         } else {
             cfg.lambda_init
@@ -713,7 +731,7 @@ impl Multipliers {
         let floor = self.floor();
         let warm = cfg.warmup_factor(progress) >= 1.0;
         let warmup_end = cfg.warmup_hold + cfg.warmup_ramp;
-        let probe_end = if cfg.restarts_after_exploring() {
+        let probe_end = if cfg.probes_first() {
             cfg.explore_frac
         } else {
             0.0
@@ -729,9 +747,12 @@ impl Multipliers {
         let hold_end = hold_start + cfg.hold_frac;
         // The constrained policy S is pooled over the second half of hold and control.
         let pooling = warm && progress >= (hold_start + cfg.settle_frac) / 2.0;
+        // The probe measures what the floor weights prefer: the actor learns at them once any
+        // warm-up is over, and throughout when every floor is 0 (the warm-up scales 0 to 0).
+        let at_floor = warm || floor.iter().all(|&f| f == 0.0);
         let phase = if progress < probe_end {
             Phase::Probe {
-                pooling: warm && progress >= probe_end / 2.0,
+                pooling: at_floor && progress >= probe_end / 2.0,
             }
         } else if progress >= cfg.settle_frac {
             Phase::Settled
@@ -1311,6 +1332,77 @@ mod tests {
         let json = serde_json::to_string(&mult).unwrap();
         let back: Multipliers = serde_json::from_str(&json).unwrap();
         assert_eq!(back.coefficients(), mult.coefficients());
+    }
+
+    /// A floor of 0 and a warm-up that lasts past the probe (the fresh networks learn the
+    /// task alone first): the probe's actor learns at the floor all along (the warm-up scales
+    /// 0 to 0), so `G` is pooled and the rate measured; before, `G` waited for the warm-up's
+    /// end, stayed empty, and the weight was "floored" at 0.
+    #[test]
+    fn a_probe_at_a_zero_floor_is_measured_during_a_longer_warm_up() {
+        let cfg = LppoConfig {
+            floor: vec![0.0],
+            warmup_hold: 0.4,
+            warmup_ramp: 0.2,
+            settle_frac: 0.9,
+            ..LppoConfig::default()
+        };
+        cfg.validate(2).unwrap();
+        let mut mult = Multipliers::new(2, &cfg);
+        for k in 0..20 {
+            mult.update_with(&cfg, &greedy(k), k as f64 / 100.0);
+        }
+        mult.restart(&cfg);
+        for k in 20..=90 {
+            mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
+        }
+        let report = &mult.threshold_report(&cfg)[0];
+        assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+        assert!(!report.floored, "{report:?}");
+    }
+
+    #[test]
+    fn the_constraint_rule_refuses_to_run_without_its_probe() {
+        let cfg = LppoConfig {
+            explore_frac: 0.0,
+            ..LppoConfig::default()
+        };
+        let err = cfg.validate(2).unwrap_err();
+        assert!(
+            err.contains("lppo.explore_frac") && err.contains("probe"),
+            "{err}"
+        );
+    }
+
+    /// `restart = false`: the probe runs on the networks the rest of training keeps (a driver
+    /// the probe made competent stays one); no restart point, and the rate is measured as
+    /// with the restart. Before, the rule had no probe without the restart, and the weight
+    /// was always "floored".
+    #[test]
+    fn without_the_restart_the_constraint_rule_probes_on_the_same_networks() {
+        let cfg = LppoConfig {
+            restart: false,
+            ..LppoConfig::default()
+        };
+        cfg.validate(2).unwrap();
+        assert!(cfg.restart_points().is_empty());
+        let mut mult = Multipliers::new(2, &cfg);
+        assert_eq!(
+            mult.coefficients(),
+            vec![2.0, 1.0],
+            "the probe at the floor"
+        );
+        for k in 0..20 {
+            mult.update_with(&cfg, &greedy(k), k as f64 / 100.0);
+            assert_eq!(mult.coefficients(), vec![2.0, 1.0]);
+        }
+        for k in 20..=70 {
+            mult.update_with(&cfg, &safe(k), k as f64 / 100.0);
+            assert!(!mult.take_restart_request(), "no restart at {k}");
+        }
+        let report = &mult.threshold_report(&cfg)[0];
+        assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+        assert!(!report.floored, "{report:?}");
     }
 
     /// lex-corridor-hard's failure mode: the fresh learner at the start weight takes the
