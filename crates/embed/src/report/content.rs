@@ -188,7 +188,13 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
             mean: w.mean.get(o).copied(),
             std: w.std.get(o).copied(),
         };
-        mean_std(Some(&ms), 1.0, None)
+        match (ms.mean, ms.std) {
+            // Weights below a zero floor: as `number` shows them.
+            (Some(m), Some(s)) if m != 0.0 && m.abs() < 0.01 => {
+                format!("{} ± {}", number(m, 3), number(s, 3))
+            }
+            _ => mean_std(Some(&ms), 1.0, None),
+        }
     }));
     rows.push(row);
     let mut row = vec!["cv".to_string()];
@@ -822,10 +828,15 @@ fn decimals_for(v: f64) -> usize {
     }
 }
 
-/// A number with at most `max_decimals`, trailing zeros kept to the magnitude's choice.
+/// A number with at most `max_decimals`, trailing zeros kept to the magnitude's choice; a
+/// nonzero value below 0.01 in scientific notation with three significant digits (weights
+/// measured below a zero floor are 1e-6 to 1e-3, which three decimals would show as 0.000).
 fn number(v: f64, max_decimals: usize) -> String {
     if !v.is_finite() {
         return MISSING.into();
+    }
+    if v != 0.0 && v.abs() < 0.01 {
+        return format!("{v:.2e}");
     }
     let d = decimals_for(v).min(max_decimals);
     format!("{v:.d$}")
@@ -878,5 +889,11 @@ mod tests {
         };
         assert_eq!(mean_std(Some(&ms), 100.0, Some(1)), "98.7 ± 1.5");
         assert_eq!(mean_std(None, 1.0, None), MISSING);
+        assert_eq!(number(2.1234, 3), "2.12");
+        assert_eq!(number(0.186, 3), "0.186");
+        assert_eq!(number(0.0, 3), "0.000");
+        assert_eq!(number(0.0025200619, 3), "2.52e-3");
+        assert_eq!(number(3.2659e-5, 3), "3.27e-5");
+        assert_eq!(number(f64::NAN, 3), MISSING);
     }
 }

@@ -25,9 +25,7 @@
 //! 4. **settle**: `ŵ_j` is the exchange rate between `S` and `G` with its interval
 //!    ([`exchange_rate`]); the weights stay at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for
 //!    the rest of training, or at the floor where `G` was not less safe than `S` by more
-//!    than the error bars and the slack `ε_j` (the floor already gave a safe learner). Where
-//!    `S` beats `G` under the floor weights themselves, the probe stopped before it learned
-//!    what the floor prefers, and the controller's own estimate stands in for the rate. The
+//!    than the error bars and the slack `ε_j` (the floor already gave a safe learner). The
 //!    policy carries on from the controlled one, which is already close to the optimum —
 //!    except after a second hold that ends on the floor with a policy no safer than `G` and
 //!    worse at the lowest priority: that hold found nothing safer (on noisy rewards a lucky
@@ -582,24 +580,14 @@ impl Controller {
         let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
         let probe = self.preferred_probe(floor, gains);
         let constrained = self.cheapest_constrained(gains);
-        let (rate, probe_beaten) = match (constrained.snapshot(), probe.snapshot()) {
-            (Some(s), Some(g)) => (
-                exchange_rate(&s, &g, floor, &slack, gains),
-                beats_at_the_floor(&s, &g, floor, gains),
-            ),
-            _ => (vec![NO_ESTIMATE; k], false),
+        let rate = match (constrained.snapshot(), probe.snapshot()) {
+            (Some(s), Some(g)) => exchange_rate(&s, &g, floor, &slack, gains),
+            _ => vec![NO_ESTIMATE; k],
         };
         // The exchange rate between the two measured policies is the estimate; where the
         // probe was not significantly less safe than the constrained policy (NaN: no
         // trade-off seen), the floor weight already gave a safe learner and the floor stands.
-        // A probe that `S` beats under the floor weights themselves had not learned what the
-        // floor prefers (it stopped before converging), so neither the rate nor "the floor
-        // gave a safe learner" follows from it: the controller's own estimate stands in.
-        let estimates = if probe_beaten {
-            controller.clone()
-        } else {
-            rate.clone()
-        };
+        let estimates = rate.clone();
         for (j, e) in estimates.iter().enumerate() {
             let on_floor = !e.estimate.is_finite() || e.estimate <= floor[j];
             // The upper end of the interval: the weight at which the threshold is covered.
@@ -658,20 +646,6 @@ impl Controller {
         best_parts(&self.constrained_parts, &weights, gains)
             .unwrap_or_else(|| self.constrained.clone())
     }
-}
-
-/// Is `s` better than `g` under the floor weights (`Σ_j floor_j J_j + J_lowest`) by more
-/// than `z` standard errors of the difference? Then `g` is not what the floor prefers.
-fn beats_at_the_floor(s: &Snapshot, g: &Snapshot, floor: &[f64], gains: Gains) -> bool {
-    let weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-    let diff: f64 = (0..weights.len())
-        .map(|j| weights[j] * (s.mean[j] - g.mean[j]))
-        .sum();
-    let se = (0..weights.len())
-        .map(|j| (weights[j] * s.se[j].hypot(g.se[j])).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    diff > gains.z * se
 }
 
 /// Keeps the best single-episode return of each objective of `returns` in `best`.
@@ -1035,55 +1009,6 @@ mod tests {
                 assert!((own.estimate / w_star - 1.0).abs() < 0.25, "{own:?}");
             }
         }
-    }
-
-    /// The threshold learner above (`w* = 4`) behind a probe stopped before it learned what
-    /// a floor of 0 prefers: the probe (−2, −6) is less safe *and* worse at the task than the
-    /// constrained policy. Their rate is 0 and would leave the weight on the floor, with no
-    /// safety weight at all; the controller's own estimate, which finds `w*` for this
-    /// learner, stands in.
-    #[test]
-    fn a_probe_beaten_under_the_floor_weights_leaves_the_estimate_to_the_controller() {
-        let w_star: f64 = 4.0;
-        let mut c = Controller::new(&[0.0], &[20.0]);
-        let floor = [0.0];
-        let mut safety: f64 = -1.0;
-        for t in 0..300 {
-            let target = if c.weights()[0] > w_star { 0.0 } else { -1.0 };
-            safety += 0.2 * (target - safety);
-            let ret = if t < 40 {
-                [-2.0, -6.0]
-            } else {
-                [safety, -5.0 - 4.0 * safety]
-            };
-            let phase = match t {
-                0..40 => Phase::Probe { pooling: t >= 20 },
-                40..60 => HOLD,
-                60..250 => Phase::Control {
-                    pooling: t >= 155,
-                    can_retry: false,
-                    boost: 3.0,
-                },
-                _ => Phase::Settled,
-            };
-            c.step(
-                &episodes(&ret, &[0.005, 0.005]),
-                phase,
-                &floor,
-                gains(),
-                t as f64 / 300.0,
-            );
-        }
-        let rate = c.rate().unwrap()[0];
-        assert!(rate.estimate.abs() < 1e-9, "the pair's rate: {rate:?}");
-        let e = c.estimates().unwrap()[0];
-        assert_eq!(e, c.controller_estimates().unwrap()[0]);
-        assert!((e.estimate / w_star - 1.0).abs() < 0.25, "{e:?}");
-        assert!(
-            (c.weights()[0] - 1.5 * e.high).abs() < 1e-9,
-            "{:?}",
-            c.weights()
-        );
     }
 
     #[test]
