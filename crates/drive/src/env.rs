@@ -17,10 +17,11 @@ use se_env::state::RngSnapshot;
 use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::geometry::RoadPoint;
+use crate::randomisation::VehicleRandomisation;
 use crate::rewards;
 use crate::scenario::Scenario;
 use crate::sensors::{self, BeamRing, EgoInputs, Route, OBS_DIM};
-use crate::vehicle::{VehicleState, CAR_LENGTH, CAR_WIDTH};
+use crate::vehicle::{VehicleParams, VehicleState, CAR_LENGTH, CAR_WIDTH};
 
 /// Which reward vector the env exposes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -128,6 +129,9 @@ pub struct DriveConfig {
     pub jitter: Jitter,
     /// Training aid: start a share of episodes anywhere on the track (off by default).
     pub exploring_starts: ExploringStarts,
+    /// Training aid: each episode drives a car whose yaw and scrub constants vary around the
+    /// fitted ones ([`VehicleRandomisation`]; off by default).
+    pub vehicle_randomisation: VehicleRandomisation,
     /// Overrides the scenario's `T_max`.
     pub horizon: Option<usize>,
 }
@@ -271,8 +275,11 @@ pub struct DriveEnv {
     soft_terms: SoftTerms,
     jitter: Jitter,
     exploring_starts: ExploringStarts,
+    vehicle_randomisation: VehicleRandomisation,
     horizon: usize,
     rng: ChaCha8Rng,
+    /// This episode's car constants (the fitted ones unless randomised).
+    vehicle: VehicleParams,
     car: VehicleState,
     road_point: RoadPoint,
     /// The car's heading before the last step (the yaw-rate value's reference).
@@ -309,8 +316,10 @@ impl DriveEnv {
             soft_terms: cfg.soft_terms,
             jitter: cfg.jitter,
             exploring_starts: cfg.exploring_starts,
+            vehicle_randomisation: cfg.vehicle_randomisation,
             horizon,
             rng: ChaCha8Rng::seed_from_u64(0),
+            vehicle: VehicleParams::METADRIVE,
             car: VehicleState::default(),
             road_point: RoadPoint::default(),
             heading_before: 0.0,
@@ -369,7 +378,17 @@ impl DriveEnv {
         self.road_point = self.scenario.road.project(car.position());
     }
 
+    /// The car constants of this episode.
+    pub fn vehicle(&self) -> &VehicleParams {
+        &self.vehicle
+    }
+
     fn place_car(&mut self) {
+        if !self.vehicle_randomisation.is_off() {
+            self.vehicle = self
+                .vehicle_randomisation
+                .draw(&VehicleParams::METADRIVE, &mut self.rng);
+        }
         let x = self.exploring_starts;
         if x.fraction > 0.0 && self.rng.random::<f64>() < x.fraction {
             if let Some(car) = self.exploring_start(x) {
@@ -584,7 +603,8 @@ impl DriveEnv {
         self.last_action = [clean(steer), clean(throttle)];
         let s_before = self.road_point.s;
         self.heading_before = self.car.heading;
-        self.car.step(steer as f64, throttle as f64);
+        self.car
+            .step_with(&self.vehicle, steer as f64, throttle as f64);
         self.t += 1;
         let road = &self.scenario.road;
         self.road_point = road.project_from(self.car.position(), self.road_point.block);
@@ -687,6 +707,7 @@ impl Env for DriveEnv {
         let snapshot = Snapshot {
             rng: RngSnapshot::of(&self.rng),
             car: self.car,
+            vehicle: self.vehicle,
             road_point: self.road_point,
             heading_before: self.heading_before,
             last_action: self.last_action,
@@ -703,6 +724,7 @@ impl Env for DriveEnv {
         })?;
         self.rng = s.rng.restore();
         self.car = s.car;
+        self.vehicle = s.vehicle;
         self.road_point = s.road_point;
         self.heading_before = s.heading_before;
         self.last_action = s.last_action;
@@ -718,6 +740,9 @@ impl Env for DriveEnv {
 struct Snapshot {
     rng: RngSnapshot,
     car: VehicleState,
+    /// The episode's car constants (older snapshots, without them, drove the fitted car).
+    #[serde(default)]
+    vehicle: VehicleParams,
     road_point: RoadPoint,
     heading_before: f64,
     last_action: [f32; 2],

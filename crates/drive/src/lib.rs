@@ -13,13 +13,15 @@
 //! * [`render`] — top-down SVG/PNG pictures of a track with trajectories, and the JSON-lines
 //!   trajectory format;
 //! * [`mod@bench`] — env steps per second, single-threaded and vectorised;
-//! * [`parity`] — the same actions replayed in MetaDrive 0.4.3 and natively, compared.
+//! * [`parity`] — the same actions replayed in MetaDrive 0.4.3 and natively, compared;
+//! * [`randomisation`] — a training world whose car varies around the fitted one.
 
 pub mod bench;
 pub mod env;
 pub mod geometry;
 pub mod obstacles;
 pub mod parity;
+pub mod randomisation;
 pub mod render;
 pub mod rewards;
 pub mod scenario;
@@ -31,5 +33,6 @@ pub use env::{
     DriveConfig, DriveEnv, EpisodeMetrics, ExploringStarts, Jitter, ObjectiveSet, SoftTerms,
     StepInfo, StepRecord,
 };
+pub use randomisation::VehicleRandomisation;
 pub use scenario::{Obstacle, ObstacleKind, Scenario, ScenarioError, Spawn};
-pub use vehicle::VehicleState;
+pub use vehicle::{VehicleParams, VehicleState};

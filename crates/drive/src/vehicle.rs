@@ -55,6 +55,10 @@
 //! braking at 30 and 60 km/h, steering at 15–50 km/h, in `scripts/data/`) and fits them; the
 //! geometry is MetaDrive's: length 4.515 m, width 1.852 m, wheelbase L = 2.469 m, δ_max = 40°,
 //! v_max = 80 km/h.
+//!
+//! The yaw and scrub constants are also gathered in [`VehicleParams`]: [`VehicleState::step`]
+//! drives the fitted car ([`VehicleParams::METADRIVE`]), [`VehicleState::step_with`] any other
+//! (a training world with a randomised car, [`crate::randomisation`]).
 
 use crate::geometry::Vec2;
 
@@ -106,6 +110,42 @@ pub const DT: f64 = 0.1;
 /// Physics substeps per environment step.
 pub const SUBSTEPS: usize = 5;
 
+/// The constants of the yaw and scrub model that a randomised training world varies
+/// (`DriveConfig::vehicle_randomisation`); [`VehicleParams::METADRIVE`] holds the fitted ones.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VehicleParams {
+    /// Time constant of the yaw rate's response to steering (s).
+    pub yaw_response_s: f64,
+    /// Substeps before the yaw dynamics see a new steering angle.
+    pub steer_delay_substeps: usize,
+    /// Steady yaw rate over the kinematic one at low speed.
+    pub yaw_gain: f64,
+    /// Largest lateral acceleration `v · ψ̇` (m/s²).
+    pub lateral_limit: f64,
+    /// Front lateral-force demand per unit of slip speed (1/s).
+    pub scrub_stiffness: f64,
+    /// Largest lateral force (per unit mass, m/s²) the front tyres deliver.
+    pub front_grip: f64,
+}
+
+impl VehicleParams {
+    /// The constants fitted to MetaDrive 0.4.3 (the module doc).
+    pub const METADRIVE: VehicleParams = VehicleParams {
+        yaw_response_s: YAW_RESPONSE_S,
+        steer_delay_substeps: STEER_DELAY_SUBSTEPS,
+        yaw_gain: YAW_GAIN,
+        lateral_limit: LATERAL_LIMIT,
+        scrub_stiffness: SCRUB_STIFFNESS,
+        front_grip: FRONT_GRIP,
+    };
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        VehicleParams::METADRIVE
+    }
+}
+
 /// Braking deceleration (m/s²) at brake level `b ∈ [0, 1]`, from [`BRAKE_TABLE`].
 pub fn brake_decel(b: f64) -> f64 {
     let b = b.clamp(0.0, 1.0);
@@ -125,21 +165,28 @@ const MOVING_SPEED: f64 = 0.5;
 /// `tan δ_eff`: the tangent of the steering angle whose steady yaw rate is `yaw_rate` at speed
 /// `v`. The steady yaw rate is `ψ̇ = g · v · t / (L · (1 + K v²) · √(1 + t²/4))` with `t = tan δ`,
 /// so `t = k / √(1 − k²/4)` for `k = ψ̇ · L · (1 + K v²) / (g · v)`.
-fn effective_steer_tan(v: f64, yaw_rate: f64) -> f64 {
-    let k = (yaw_rate * WHEELBASE * (1.0 + UNDERSTEER * v * v) / (YAW_GAIN * v)).clamp(-1.9, 1.9);
+fn effective_steer_tan(p: &VehicleParams, v: f64, yaw_rate: f64) -> f64 {
+    let k = (yaw_rate * WHEELBASE * (1.0 + UNDERSTEER * v * v) / (p.yaw_gain * v)).clamp(-1.9, 1.9);
     k / (1.0 - 0.25 * k * k).sqrt()
 }
 
 /// The tyre scrub's deceleration `a_scrub` (m/s², see the module doc) at speed `v`, steering
 /// angle `δ` (given as its sine and cosine) and `tan δ_eff`.
-fn front_scrub(v: f64, sin_d: f64, cos_d: f64, tan_eff: f64, throttle: f64) -> f64 {
+fn front_scrub(
+    p: &VehicleParams,
+    v: f64,
+    sin_d: f64,
+    cos_d: f64,
+    tan_eff: f64,
+    throttle: f64,
+) -> f64 {
     let norm = (1.0 + tan_eff * tan_eff).sqrt();
     let sin_alpha = sin_d / norm - cos_d * tan_eff / norm; // sin(δ − δ_eff)
-    let demand = SCRUB_STIFFNESS * v * sin_alpha.abs();
-    let force = demand.min(FRONT_GRIP).copysign(sin_alpha);
+    let demand = p.scrub_stiffness * v * sin_alpha.abs();
+    let force = demand.min(p.front_grip).copysign(sin_alpha);
     let mut scrub = force * sin_d;
-    if demand > FRONT_GRIP && throttle > 0.0 {
-        scrub += FRONT_DRIVE_SHARE * (1.0 - FRONT_GRIP / demand) * throttle * ACCEL_PER_THROTTLE;
+    if demand > p.front_grip && throttle > 0.0 {
+        scrub += FRONT_DRIVE_SHARE * (1.0 - p.front_grip / demand) * throttle * ACCEL_PER_THROTTLE;
     }
     scrub
 }
@@ -174,8 +221,13 @@ impl VehicleState {
     }
 
     /// Advances the state by one environment step under `[steer, throttle]` (each clamped to
-    /// `[−1, 1]`; non-finite values count as 0).
+    /// `[−1, 1]`; non-finite values count as 0), with the car fitted to MetaDrive.
     pub fn step(&mut self, steer: f64, throttle: f64) {
+        self.step_with(&VehicleParams::METADRIVE, steer, throttle);
+    }
+
+    /// [`VehicleState::step`] for a car with other yaw and scrub constants.
+    pub fn step_with(&mut self, p: &VehicleParams, steer: f64, throttle: f64) {
         let clean = |a: f64| {
             if a.is_finite() {
                 a.clamp(-1.0, 1.0)
@@ -195,14 +247,14 @@ impl VehicleState {
         };
         let (delayed, current) = (yaw_input(previous), yaw_input(self.steering));
         let h = DT / SUBSTEPS as f64;
-        let follow = 1.0 - (-h / YAW_RESPONSE_S).exp();
+        let follow = 1.0 - (-h / p.yaw_response_s).exp();
         let brake = if throttle < 0.0 {
             brake_decel(-throttle)
         } else {
             0.0
         };
         for i in 0..SUBSTEPS {
-            let (tan_d, cos_b0) = if i < STEER_DELAY_SUBSTEPS {
+            let (tan_d, cos_b0) = if i < p.steer_delay_substeps {
                 delayed
             } else {
                 current
@@ -221,17 +273,17 @@ impl VehicleState {
             };
             // The body slips as the car turns, not as the wheels turn: β from δ_eff.
             let (tan_eff, scrub) = if v >= MOVING_SPEED {
-                let tan_eff = effective_steer_tan(v, self.yaw_rate);
-                (tan_eff, front_scrub(v, sin_d, cos_d, tan_eff, throttle))
+                let tan_eff = effective_steer_tan(p, v, self.yaw_rate);
+                (tan_eff, front_scrub(p, v, sin_d, cos_d, tan_eff, throttle))
             } else {
                 (tan_d, 0.0)
             };
             let mut target =
-                YAW_GAIN * v * cos_b0 * tan_d / (WHEELBASE * (1.0 + UNDERSTEER * v * v));
+                p.yaw_gain * v * cos_b0 * tan_d / (WHEELBASE * (1.0 + UNDERSTEER * v * v));
             let lat = v * target.abs();
-            if lat > LATERAL_LIMIT {
+            if lat > p.lateral_limit {
                 // Friction limit: the tyres cannot turn the car harder.
-                target *= LATERAL_LIMIT / lat;
+                target *= p.lateral_limit / lat;
             }
             self.yaw_rate += (target - self.yaw_rate) * follow;
             let dir = self.heading + (0.5 * tan_eff).atan();

@@ -519,7 +519,7 @@ mod tests {
     }
 
     #[test]
-    fn paper_metadrive_is_paper_with_a_transfer_section() {
+    fn paper_metadrive_is_paper_with_a_transfer_section_and_a_randomised_car() {
         let (paper, _) = ExperimentConfig::load("paper").unwrap();
         let (md, _) = ExperimentConfig::load("paper-metadrive").unwrap();
         let t = md.transfer.clone().expect("a [transfer] section");
@@ -530,9 +530,15 @@ mod tests {
         );
         assert_eq!(md.transfer_episodes(), 100);
         assert_eq!(md.name, "paper-metadrive");
+        let mut env_config = md.env_config.clone();
+        assert!(
+            env_config.remove("vehicle_randomisation").is_some(),
+            "paper-metadrive trains on a randomised car"
+        );
         let stripped = ExperimentConfig {
             name: paper.name.clone(),
             transfer: None,
+            env_config,
             ..md
         };
         assert_eq!(stripped, paper);

@@ -87,7 +87,7 @@ pub static FAMILIES: &[EnvFamily] = &[
         },
         make: make_drive,
         check_env_config: check_drive_config,
-        training_only: &["exploring_starts"],
+        training_only: &["exploring_starts", "vehicle_randomisation"],
         preset: |_| None,
         renames_objectives: false,
     },
@@ -166,6 +166,9 @@ fn make_toy(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
 
 fn check_drive_config(env_config: &Table) -> Result<()> {
     let cfg: DriveConfig = read_env_config(env_config, "drive")?;
+    if let Err((key, msg)) = cfg.vehicle_randomisation.check() {
+        return Err(anyhow!("env_config.vehicle_randomisation.{key} = {msg}"));
+    }
     let max = se_drive::scenario::MAX_HORIZON;
     match cfg.horizon {
         Some(h) if !(1..=max).contains(&h) => Err(anyhow!(

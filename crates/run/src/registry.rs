@@ -128,6 +128,46 @@ mod tests {
         assert_eq!(plain, eval, "evaluation starts where the task does");
     }
 
+    /// The observations along a steady left turn at full throttle.
+    fn turning_observations(env: &mut dyn VecEnv) -> Vec<f32> {
+        env.reset(3).unwrap();
+        let n = env.num_envs();
+        for _ in 0..15 {
+            env.step(&[0.3, 1.0].repeat(n)).unwrap();
+        }
+        env.observations().to_vec()
+    }
+
+    #[test]
+    fn evaluation_envs_drive_the_fitted_car_even_with_vehicle_randomisation() {
+        let mut cfg = RunConfig::default();
+        let plain = turning_observations(
+            make_raw_vec_env("drive:turns", 2, &cfg, false)
+                .unwrap()
+                .as_mut(),
+        );
+        cfg.env_config =
+            toml::from_str("[vehicle_randomisation]\nyaw_gain = 0.2\nlateral_limit = 0.2").unwrap();
+        let training = turning_observations(
+            make_raw_vec_env("drive:turns", 2, &cfg, false)
+                .unwrap()
+                .as_mut(),
+        );
+        assert_ne!(plain, training, "the training envs drive other cars");
+        let eval =
+            turning_observations(make_eval_vec_env("drive:turns", 2, &cfg).unwrap().as_mut());
+        assert_eq!(plain, eval, "evaluation drives the fitted car");
+        cfg.env_config = toml::from_str("[vehicle_randomisation]\nscrub = 2.0").unwrap();
+        let err = make_raw_vec_env("drive:turns", 2, &cfg, false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("env_config.vehicle_randomisation.scrub = 2") && err.contains("[0, 0.9]"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn env_settings_do_not_cross_families_and_the_targets_preset_applies() {
         let mut cfg = RunConfig {
