@@ -105,7 +105,7 @@ pub static FAMILIES: &[EnvFamily] = &[
             // a 2-core machine has cores (raise ppo.num_envs together with --workers).
             _ if env.starts_with("gym:safe_embed.metadrive:") => Some(
                 "[ppo]\nnum_envs = 2\nn_steps = 1024\n[eval]\nnum_envs = 2\n\
-                 [env_config]\nenvs_per_worker = 1\n",
+                 [selection]\nnum_envs = 2\n[env_config]\nenvs_per_worker = 1\n",
             ),
             _ => None,
         },
@@ -238,11 +238,24 @@ mod tests {
             let t: Table = toml::from_str(text).unwrap();
             for key in t.keys() {
                 assert!(
-                    ["ppo", "eval", "env_config"].contains(&key.as_str()),
+                    ["ppo", "eval", "selection", "env_config"].contains(&key.as_str()),
                     "{key}"
                 );
             }
         }
         assert!(preset("drive:turns").is_none());
+    }
+
+    #[test]
+    fn the_metadrive_preset_asks_for_no_more_envs_than_its_two_workers() {
+        // MetaDrive allows one simulator per process: training, evaluation and selection
+        // (a fine-tune with `[selection]`) each run on the two workers.
+        let t: Table =
+            toml::from_str(preset("gym:safe_embed.metadrive:Turns-v0").unwrap()).unwrap();
+        for section in ["ppo", "eval", "selection"] {
+            let n = t[section]["num_envs"].as_integer();
+            assert_eq!(n, Some(2), "[{section}] num_envs");
+        }
+        assert_eq!(t["env_config"]["envs_per_worker"].as_integer(), Some(1));
     }
 }
