@@ -69,6 +69,14 @@ impl std::str::FromStr for SoftTerms {
     }
 }
 
+/// How close (m) a corner of the car may come to the road's edge before the car counts as out
+/// of road. MetaDrive ends the episode when the car's body touches the edge line's ghost box
+/// (0.0375 m each side of the edge) within Bullet's collision margin (0.04 m): drifting slowly
+/// to the right from the lane centre (steering −0.02 and −0.005), its episodes end when the
+/// native car's outermost corner is 0.070–0.115 m and 0.058–0.073 m inside the edge
+/// (`examples/parity turns DRIFT.jsonl`; docs/drive-learning.md, "The edge, measured again").
+pub const EDGE_CONTACT_M: f64 = 0.07;
+
 /// Random perturbation of the spawn pose, uniform in `±` each value (0 = off).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -568,13 +576,15 @@ impl DriveEnv {
         );
     }
 
-    /// Whether any corner of the car is off the carriageway.
+    /// Whether the car touches the road's edge: a corner within [`EDGE_CONTACT_M`] of it, or
+    /// beyond it.
     fn out_of_road(&self) -> bool {
         let road = &self.scenario.road;
-        self.car
-            .corners()
-            .iter()
-            .any(|&c| !road.on_road(road.project_from(c, self.road_point.block)))
+        let limit = road.half_width() - EDGE_CONTACT_M;
+        self.car.corners().iter().any(|&c| {
+            let rp = road.project_from(c, self.road_point.block);
+            rp.s < 0.0 || rp.t.abs() > limit
+        })
     }
 
     /// Whether the car's footprint touches an obstacle.

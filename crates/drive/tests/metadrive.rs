@@ -174,3 +174,34 @@ fn random_actions_agree_with_metadrive() {
         }
     }
 }
+
+#[test]
+fn drifting_off_the_road_ends_the_episode_on_the_same_step_as_metadrive() {
+    let Some(md) =
+        metadrive("drifting_off_the_road_ends_the_episode_on_the_same_step_as_metadrive")
+    else {
+        return;
+    };
+    // 40 steps at throttle ½ from the spawn, then coasting with a slight right steering until
+    // the car leaves the road on the right: MetaDrive ends the episode when the body touches
+    // the edge line, about 7 cm before a corner reaches the edge (before that was modelled
+    // the native car left 2 and 4 steps later).
+    let sc = scenario("turns");
+    for steer in [-0.02, -0.005] {
+        let actions: Vec<[f32; 2]> = (0..200)
+            .map(|i| if i < 40 { [0.0, 0.5] } else { [steer, 0.0] })
+            .collect();
+        let native = parity::native_trace(&sc, &actions);
+        let theirs = md.replay("turns", &actions, false).unwrap().steps;
+        let (a, b) = (native.last().unwrap(), theirs.last().unwrap());
+        assert!(
+            a.out_of_road && b.out_of_road,
+            "steer {steer}: both leave the road"
+        );
+        let (n, m) = (native.len() as i64, theirs.len() as i64);
+        assert!(
+            (n - m).abs() <= 1,
+            "steer {steer}: native {n} frames, MetaDrive {m}"
+        );
+    }
+}
