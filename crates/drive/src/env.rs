@@ -69,12 +69,12 @@ impl std::str::FromStr for SoftTerms {
     }
 }
 
-/// How close (m) a corner of the car may come to the road's edge before the car counts as out
-/// of road. MetaDrive ends the episode when the car's body touches the edge line's ghost box
-/// (0.0375 m each side of the edge) within Bullet's collision margin (0.04 m): drifting slowly
-/// to the right from the lane centre (steering −0.02 and −0.005), its episodes end when the
-/// native car's outermost corner is 0.070–0.115 m and 0.058–0.073 m inside the edge
-/// (`examples/parity turns DRIFT.jsonl`; docs/drive-learning.md, "The edge, measured again").
+/// MetaDrive's edge contact (m): MetaDrive ends the episode when the car's body touches the
+/// edge line's ghost box (0.0375 m each side of the edge) within Bullet's collision margin
+/// (0.04 m). Drifting slowly to the right from the lane centre (steering −0.02 and −0.005), its
+/// episodes end when the native car's outermost corner is 0.070–0.115 m and 0.058–0.073 m inside
+/// the edge (`examples/parity turns DRIFT.jsonl`; docs/drive-learning.md, "The edge, measured
+/// again"). `DriveConfig::edge_contact_m` set to this reproduces it; the default is 0.
 pub const EDGE_CONTACT_M: f64 = 0.07;
 
 /// Random perturbation of the spawn pose, uniform in `±` each value (0 = off).
@@ -140,6 +140,10 @@ pub struct DriveConfig {
     /// Training aid: each episode drives a car whose yaw and scrub constants vary around the
     /// fitted ones ([`VehicleRandomisation`]; off by default).
     pub vehicle_randomisation: VehicleRandomisation,
+    /// The car is out of road once a corner is this close (m) to the road's edge: 0 (the
+    /// default, the rule the presets were measured with) when it crosses the edge,
+    /// [`EDGE_CONTACT_M`] as in MetaDrive.
+    pub edge_contact_m: f64,
     /// Overrides the scenario's `T_max`.
     pub horizon: Option<usize>,
 }
@@ -284,6 +288,7 @@ pub struct DriveEnv {
     jitter: Jitter,
     exploring_starts: ExploringStarts,
     vehicle_randomisation: VehicleRandomisation,
+    edge_contact_m: f64,
     horizon: usize,
     rng: ChaCha8Rng,
     /// This episode's car constants (the fitted ones unless randomised).
@@ -325,6 +330,7 @@ impl DriveEnv {
             jitter: cfg.jitter,
             exploring_starts: cfg.exploring_starts,
             vehicle_randomisation: cfg.vehicle_randomisation,
+            edge_contact_m: cfg.edge_contact_m,
             horizon,
             rng: ChaCha8Rng::seed_from_u64(0),
             vehicle: VehicleParams::METADRIVE,
@@ -576,11 +582,11 @@ impl DriveEnv {
         );
     }
 
-    /// Whether the car touches the road's edge: a corner within [`EDGE_CONTACT_M`] of it, or
-    /// beyond it.
+    /// Whether the car touches the road's edge: a corner beyond it, or within
+    /// `edge_contact_m` of it.
     fn out_of_road(&self) -> bool {
         let road = &self.scenario.road;
-        let limit = road.half_width() - EDGE_CONTACT_M;
+        let limit = road.half_width() - self.edge_contact_m;
         self.car.corners().iter().any(|&c| {
             let rp = road.project_from(c, self.road_point.block);
             rp.s < 0.0 || rp.t.abs() > limit

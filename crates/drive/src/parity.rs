@@ -238,9 +238,14 @@ pub fn metadrive_y_offset(scenario: &Scenario) -> f64 {
 }
 
 /// The native frames of `actions` replayed from the spawn (`reset(Some(0))`), stopping at
-/// the end of the episode.
+/// the end of the episode; the car leaves the road as MetaDrive's does
+/// ([`crate::env::EDGE_CONTACT_M`]).
 pub fn native_trace(scenario: &Arc<Scenario>, actions: &[[f32; 2]]) -> Vec<Frame> {
-    let mut env = DriveEnv::new(scenario.clone(), &DriveConfig::default());
+    let cfg = DriveConfig {
+        edge_contact_m: crate::env::EDGE_CONTACT_M,
+        ..DriveConfig::default()
+    };
+    let mut env = DriveEnv::new(scenario.clone(), &cfg);
     let mut obs = vec![0.0f32; OBS_DIM];
     let mut reward = vec![0.0f32; env.spec().objectives.len()];
     env.reset(Some(0), &mut obs);

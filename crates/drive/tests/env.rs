@@ -130,18 +130,29 @@ fn a_crash_terminates_with_minus_2000_on_safety_and_on_hard() {
 }
 
 #[test]
-fn the_car_is_out_of_road_once_a_corner_is_within_7_cm_of_the_edge_as_in_metadrive() {
+fn with_metadrives_edge_contact_a_corner_within_7_cm_of_the_edge_is_out_of_road() {
     use se_drive::env::EDGE_CONTACT_M;
     use se_drive::vehicle::CAR_WIDTH;
     assert_eq!(EDGE_CONTACT_M, 0.07);
-    for (gap, out) in [(0.10, false), (0.075, false), (0.065, true), (0.02, true)] {
-        let mut env = make(STRAIGHT, DriveConfig::default());
-        let edge = env.scenario().road.half_width();
-        // Standing, straight, its right side `gap` inside the right edge.
-        place(&mut env, 100.0, -(edge - CAR_WIDTH / 2.0 - gap), 0.0);
-        let (status, _) = step(&mut env, [0.0, 0.0]);
-        assert_eq!(env.last_record().out_of_road, out, "gap {gap} m");
-        assert_eq!(status.terminated, out, "gap {gap} m");
+    let cases = [
+        (0.0, [(0.02, false), (-0.01, true)]),
+        (EDGE_CONTACT_M, [(0.075, false), (0.065, true)]),
+    ];
+    for (contact, gaps) in cases {
+        for (gap, out) in gaps {
+            let cfg = DriveConfig {
+                edge_contact_m: contact,
+                ..Default::default()
+            };
+            let mut env = make(STRAIGHT, cfg);
+            let edge = env.scenario().road.half_width();
+            // Standing, straight, its right side `gap` inside the right edge.
+            place(&mut env, 100.0, -(edge - CAR_WIDTH / 2.0 - gap), 0.0);
+            let (status, _) = step(&mut env, [0.0, 0.0]);
+            let what = format!("edge contact {contact}, gap {gap} m");
+            assert_eq!(env.last_record().out_of_road, out, "{what}");
+            assert_eq!(status.terminated, out, "{what}");
+        }
     }
 }
 

@@ -166,6 +166,13 @@ fn make_toy(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
 
 fn check_drive_config(env_config: &Table) -> Result<()> {
     let cfg: DriveConfig = read_env_config(env_config, "drive")?;
+    if !(0.0..=0.5).contains(&cfg.edge_contact_m) {
+        return Err(anyhow!(
+            "env_config.edge_contact_m = {}: expected metres in [0, 0.5] (MetaDrive's is {})",
+            cfg.edge_contact_m,
+            se_drive::env::EDGE_CONTACT_M
+        ));
+    }
     if let Err((key, msg)) = cfg.vehicle_randomisation.check() {
         return Err(anyhow!("env_config.vehicle_randomisation.{key} = {msg}"));
     }

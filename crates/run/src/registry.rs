@@ -169,6 +169,24 @@ mod tests {
     }
 
     #[test]
+    fn an_edge_contact_outside_half_a_metre_is_refused_by_name() {
+        let mut cfg = RunConfig {
+            env_config: toml::from_str("edge_contact_m = 0.9").unwrap(),
+            ..RunConfig::default()
+        };
+        let err = make_raw_vec_env("drive:turns", 1, &cfg, false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("env_config.edge_contact_m = 0.9") && err.contains("0.07"),
+            "{err}"
+        );
+        cfg.env_config = toml::from_str("edge_contact_m = 0.07").unwrap();
+        make_raw_vec_env("drive:turns", 1, &cfg, false).unwrap();
+    }
+
+    #[test]
     fn env_settings_do_not_cross_families_and_the_targets_preset_applies() {
         let mut cfg = RunConfig {
             env: "drive:turns".into(),
