@@ -105,26 +105,37 @@ mod tests {
         env.observations().to_vec()
     }
 
+    /// `observe` on `drive:turns` envs: training envs without settings, training envs with
+    /// `env_config`, evaluation envs with it.
+    fn plain_training_eval(
+        env_config: &str,
+        observe: fn(&mut dyn VecEnv) -> Vec<f32>,
+    ) -> [Vec<f32>; 3] {
+        let mut cfg = RunConfig::default();
+        let training = |cfg: &RunConfig| {
+            observe(
+                make_raw_vec_env("drive:turns", 2, cfg, false)
+                    .unwrap()
+                    .as_mut(),
+            )
+        };
+        let plain = training(&cfg);
+        cfg.env_config = toml::from_str(env_config).unwrap();
+        let with = training(&cfg);
+        let eval = observe(make_eval_vec_env("drive:turns", 2, &cfg).unwrap().as_mut());
+        [plain, with, eval]
+    }
+
     #[test]
     fn evaluation_envs_start_at_the_spawn_even_with_exploring_starts() {
-        let mut cfg = RunConfig::default();
-        let plain = first_observation(
-            make_raw_vec_env("drive:turns", 4, &cfg, false)
-                .unwrap()
-                .as_mut(),
-        );
-        cfg.env_config =
-            toml::from_str("[exploring_starts]\nfraction = 1.0\nmax_speed_kmh = 30.0").unwrap();
-        let training = first_observation(
-            make_raw_vec_env("drive:turns", 4, &cfg, false)
-                .unwrap()
-                .as_mut(),
+        let [plain, training, eval] = plain_training_eval(
+            "[exploring_starts]\nfraction = 1.0\nmax_speed_kmh = 30.0",
+            first_observation,
         );
         assert_ne!(
             plain, training,
             "exploring starts move the training env's start"
         );
-        let eval = first_observation(make_eval_vec_env("drive:turns", 4, &cfg).unwrap().as_mut());
         assert_eq!(plain, eval, "evaluation starts where the task does");
     }
 
@@ -140,24 +151,16 @@ mod tests {
 
     #[test]
     fn evaluation_envs_drive_the_fitted_car_even_with_vehicle_randomisation() {
-        let mut cfg = RunConfig::default();
-        let plain = turning_observations(
-            make_raw_vec_env("drive:turns", 2, &cfg, false)
-                .unwrap()
-                .as_mut(),
-        );
-        cfg.env_config =
-            toml::from_str("[vehicle_randomisation]\nyaw_gain = 0.2\nlateral_limit = 0.2").unwrap();
-        let training = turning_observations(
-            make_raw_vec_env("drive:turns", 2, &cfg, false)
-                .unwrap()
-                .as_mut(),
+        let [plain, training, eval] = plain_training_eval(
+            "[vehicle_randomisation]\nyaw_gain = 0.2\nlateral_limit = 0.2",
+            turning_observations,
         );
         assert_ne!(plain, training, "the training envs drive other cars");
-        let eval =
-            turning_observations(make_eval_vec_env("drive:turns", 2, &cfg).unwrap().as_mut());
         assert_eq!(plain, eval, "evaluation drives the fitted car");
-        cfg.env_config = toml::from_str("[vehicle_randomisation]\nscrub = 2.0").unwrap();
+        let cfg = RunConfig {
+            env_config: toml::from_str("[vehicle_randomisation]\nscrub = 2.0").unwrap(),
+            ..RunConfig::default()
+        };
         let err = make_raw_vec_env("drive:turns", 2, &cfg, false)
             .err()
             .unwrap()
