@@ -586,10 +586,11 @@ impl DriveEnv {
     /// `edge_contact_m` of it.
     fn out_of_road(&self) -> bool {
         let road = &self.scenario.road;
-        let limit = road.half_width() - self.edge_contact_m;
         self.car.corners().iter().any(|&c| {
-            let rp = road.project_from(c, self.road_point.block);
-            rp.s < 0.0 || rp.t.abs() > limit
+            !road.on_road(
+                road.project_from(c, self.road_point.block),
+                self.edge_contact_m,
+            )
         })
     }
 

@@ -487,9 +487,10 @@ impl Road {
         }
     }
 
-    /// Whether road coordinates `(s, t)` lie on the carriageway.
-    pub fn on_road(&self, rp: RoadPoint) -> bool {
-        rp.s >= 0.0 && rp.t.abs() <= self.half_width()
+    /// Whether road coordinates `(s, t)` lie on the carriageway, at least `margin` (m) inside
+    /// its edges.
+    pub fn on_road(&self, rp: RoadPoint, margin: f64) -> bool {
+        rp.s >= 0.0 && rp.t.abs() <= self.half_width() - margin
     }
 
     /// Indices into [`Road::edges`] of edge pieces whose block lies within `range` of `p`.
