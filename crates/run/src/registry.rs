@@ -157,35 +157,36 @@ mod tests {
         );
         assert_ne!(plain, training, "the training envs drive other cars");
         assert_eq!(plain, eval, "evaluation drives the fitted car");
-        let cfg = RunConfig {
-            env_config: toml::from_str("[vehicle_randomisation]\nscrub = 2.0").unwrap(),
-            ..RunConfig::default()
-        };
-        let err = make_raw_vec_env("drive:turns", 2, &cfg, false)
-            .err()
-            .unwrap()
-            .to_string();
+        let err = drive_config_error("[vehicle_randomisation]\nscrub = 2.0");
         assert!(
             err.contains("env_config.vehicle_randomisation.scrub = 2") && err.contains("[0, 0.9]"),
             "{err}"
         );
     }
 
-    #[test]
-    fn an_edge_contact_outside_half_a_metre_is_refused_by_name() {
-        let mut cfg = RunConfig {
-            env_config: toml::from_str("edge_contact_m = 0.9").unwrap(),
+    /// The error a `drive:turns` env with `env_config` is refused with.
+    fn drive_config_error(env_config: &str) -> String {
+        let cfg = RunConfig {
+            env_config: toml::from_str(env_config).unwrap(),
             ..RunConfig::default()
         };
-        let err = make_raw_vec_env("drive:turns", 1, &cfg, false)
+        make_raw_vec_env("drive:turns", 1, &cfg, false)
             .err()
-            .unwrap()
-            .to_string();
+            .expect("the setting is refused")
+            .to_string()
+    }
+
+    #[test]
+    fn an_edge_contact_outside_half_a_metre_is_refused_by_name() {
+        let err = drive_config_error("edge_contact_m = 0.9");
         assert!(
             err.contains("env_config.edge_contact_m = 0.9") && err.contains("0.07"),
             "{err}"
         );
-        cfg.env_config = toml::from_str("edge_contact_m = 0.07").unwrap();
+        let cfg = RunConfig {
+            env_config: toml::from_str("edge_contact_m = 0.07").unwrap(),
+            ..RunConfig::default()
+        };
         make_raw_vec_env("drive:turns", 1, &cfg, false).unwrap();
     }
 
