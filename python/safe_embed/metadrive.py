@@ -63,6 +63,10 @@ OBJECTIVES = ["safety", "task"]
 # The same per-episode metrics as the native `drive:` simulator reports.
 EPISODE_METRICS = ["crash_free", "out_of_road", "crashed", "goal_reached", "steps_to_goal",
                    "speed_kmh", "r_r_norm", "r_c_norm", "distance_m"]
+# Per-step values for trajectories (``eval --trajectories``), named as the native simulator
+# names them, in its frame (see ``PaperMetaDrive.step_info``).
+STEP_INFO = ["x", "y", "heading", "speed_kmh", "s", "t", "lane", "r_c", "r_r", "r_ms", "crashed",
+             "out_of_road", "goal", "steer", "throttle"]
 
 
 def paper_rewards(speed_kmh, progress_m, lateral_in_lane, lateral_to_rightmost, lane_width,
@@ -336,13 +340,15 @@ class PaperMetaDrive(gymnasium.Env):
     """The paper's MetaDrive env with reward vector ``[safety, task]``.
 
     ``reset(seed=...)`` accepts any seed (the environment is deterministic: one map, no
-    traffic); ``info`` carries every reward term as ``paper_<term>`` and MetaDrive's flags, and
-    on the step that ends an episode ``info["episode_metrics"]`` (names in
+    traffic); ``info`` carries every reward term as ``paper_<term>`` and MetaDrive's flags, on
+    every step ``info["step_info"]`` (names in ``step_info_names``: see ``step_info``), and on
+    the step that ends an episode ``info["episode_metrics"]`` (names in
     ``episode_metric_names``, as the native simulator's).
     """
 
     objective_names = OBJECTIVES
     episode_metric_names = EPISODE_METRICS
+    step_info_names = STEP_INFO
     metadata = {"render_modes": []}
 
     def __init__(self, scenario="turns", offline_assets=True, **config_overrides):
@@ -382,9 +388,49 @@ class PaperMetaDrive(gymnasium.Env):
         st["r_r"] += info["paper_r_r"] / MAX_R_R
         st["r_c"] += info["paper_r_c"] / MAX_R_C
         st["distance"] += info["paper_progress_m"]
+        info["step_info"] = self.step_info(info, action)
         if terminated or truncated:
             info["episode_metrics"] = self.episode_metrics(info)
         return obs, reward, bool(terminated), bool(truncated), info
+
+    def step_info(self, info, action):
+        """This step in the native simulator's terms, so that trajectories of both can be read
+        (and drawn) alike: ``x``, ``y`` in the native frame (whose reference line is the
+        carriageway's centre; MetaDrive's is the rightmost lane's centre, so only ``y``
+        shifts), ``heading`` (rad), ``speed_kmh``; ``s``, the distance along the route
+        (MetaDrive's travelled length, counted from the start of the road as the native ``s``
+        is, but measured along the leftmost lane: each curve moves it from the native arc
+        length by its angle x half the carriageway's width less half a lane); ``t``, the lateral offset from the carriageway's centre (left
+        positive) and ``lane`` (0 = leftmost); the soft reward terms; the end flags; and the
+        action taken."""
+        md = self.env
+        vehicle = md.agent
+        navigation = vehicle.navigation
+        lanes = int(self.scenario["lanes"])
+        width = float(self.scenario.get("lane_width", 3.5))
+        rightmost = (0.5 - lanes / 2.0) * width
+        ref_lanes = navigation.current_ref_lanes
+        _, lateral_right = ref_lanes[-1].local_coordinates(vehicle.position)
+        lane = vehicle.lane
+        lane_index = ref_lanes.index(lane) if lane in ref_lanes else float("nan")
+        steer, throttle = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(-1)[:2])
+        return {
+            "x": float(vehicle.position[0]),
+            "y": float(vehicle.position[1]) + rightmost,
+            "heading": float(vehicle.heading_theta),
+            "speed_kmh": info["paper_speed_kmh"],
+            "s": float(navigation.travelled_length),
+            "t": rightmost - float(lateral_right),
+            "lane": lane_index,
+            "r_c": info["paper_r_c"],
+            "r_r": info["paper_r_r"],
+            "r_ms": info["paper_r_ms"],
+            "crashed": float(bool(info["paper_crashed"])),
+            "out_of_road": float(bool(info.get("out_of_road", False))),
+            "goal": float(bool(info.get("arrive_dest", False))),
+            "steer": steer,
+            "throttle": throttle,
+        }
 
     def episode_metrics(self, info):
         """The native simulator's per-episode metrics, from this episode's statistics."""

@@ -9,7 +9,7 @@ protocol version) and talks to it over stdin/stdout. The full protocol is docume
 * Requests: INIT (JSON: env id, number of envs, gymnasium.make kwargs, objective source),
   RESET (``u64`` seed per env), STEP (``f32`` action rows), BENCH (``u32`` steps), CLOSE.
 * Replies: SPEC (spaces and objective names), OBS (``f32`` rows), STEPPED (observations, final
-  observations, reward vectors, ``u8`` flags), BENCHED (seconds, env steps), ERROR (traceback).
+  observations, reward vectors, ``u8`` flags, episode metrics, step info), BENCHED (seconds, env steps), ERROR (traceback).
 
 The worker ignores SIGINT and SIGTERM (the bridge decides when it ends: it exits at end of
 input) and never writes anything but frames to the protocol stream: file descriptor 1 is
@@ -254,7 +254,10 @@ class Worker:
             )
         names = find_attribute(env, "episode_metric_names")
         self.metric_names = [str(name) for name in names] if names is not None else []
+        names = find_attribute(env, "step_info_names")
+        self.info_names = [str(name) for name in names] if names is not None else []
         self.n, self.d, self.a, self.m, self.k = n, d, a, m, len(self.metric_names)
+        self.j = len(self.info_names)
         self.allocate()
 
         parts = [struct.pack("<I", d), flat_space.low.astype("<f4").reshape(-1).tobytes(),
@@ -276,6 +279,10 @@ class Worker:
         for name in self.metric_names:
             encoded = name.encode("utf-8")
             parts.append(struct.pack("<I", len(encoded)) + encoded)
+        parts.append(struct.pack("<I", self.j))
+        for name in self.info_names:
+            encoded = name.encode("utf-8")
+            parts.append(struct.pack("<I", len(encoded)) + encoded)
         self.send(SPEC, b"".join(parts))
 
     def allocate(self):
@@ -285,8 +292,8 @@ class Worker:
         self.obs_reply[:5] = struct.pack("<IB", len(self.obs_reply) - 4, OBS)
         self.reset_rows = np.frombuffer(self.obs_reply, "<f4", n * d, 5).reshape(n, d)
 
-        k = self.k
-        size = 5 + 4 * n * d * 2 + 4 * n * m + n + 8 * n * k
+        k, j = self.k, self.j
+        size = 5 + 4 * n * d * 2 + 4 * n * m + n + 8 * n * k + 8 * n * j
         self.step_reply = bytearray(size)
         self.step_reply[:5] = struct.pack("<IB", size - 4, STEPPED)
         offset = 5
@@ -299,6 +306,8 @@ class Worker:
         self.flag_bytes = memoryview(self.step_reply)[offset:offset + n]
         offset += n
         self.metric_rows = np.frombuffer(self.step_reply, "<f8", n * k, offset).reshape(n, k)
+        offset += 8 * n * k
+        self.info_rows = np.frombuffer(self.step_reply, "<f8", n * j, offset).reshape(n, j)
         self.obs_flat = self.obs_rows.reshape(-1)
         self.reward_flat = self.reward_rows.reshape(-1)
         # Per-step scratch lists, reused.
@@ -321,6 +330,14 @@ class Worker:
         row = self.metric_rows[i]
         for j, name in enumerate(self.metric_names):
             value = metrics.get(name) if metrics is not None else None
+            row[j] = np.nan if value is None else float(value)
+
+    def write_step_info(self, i, info):
+        """This step's values of ``info["step_info"]`` (NaN where absent)."""
+        values = info.get("step_info") if isinstance(info, dict) else None
+        row = self.info_rows[i]
+        for j, name in enumerate(self.info_names):
+            value = values.get(name) if values is not None else None
             row[j] = np.nan if value is None else float(value)
 
     def reset(self, body):
@@ -353,6 +370,8 @@ class Worker:
                 rewards[i] = reward
             else:
                 obs, terminated, truncated, rewards[i] = source.split(result)
+            if self.j:
+                self.write_step_info(i, result[-1])
             if terminated or truncated:
                 flags[i] = (TERMINATED if terminated else 0) | (TRUNCATED if truncated else 0)
                 # Copied before the reset, which may reuse the env's observation buffer.

@@ -13,7 +13,10 @@
 //!   `reward` (scalar ones); [`GymConfig::objective_names`] renames them.
 //! * Episode metrics: an env may name them in an `episode_metric_names` attribute and report
 //!   them in `info["episode_metrics"]` on the step that ends an episode (the MetaDrive adapter
-//!   reports the native `drive:` metrics); otherwise there are none. No step info.
+//!   reports the native `drive:` metrics); otherwise there are none.
+//! * Step info (what `eval --trajectories` records per step): names in a `step_info_names`
+//!   attribute, values in `info["step_info"]` on every step (the MetaDrive adapter reports the
+//!   native simulator's pose, road coordinates, soft terms, flags and action, in its frame).
 //! * Spaces: Box and Discrete actions; Box observations (Dict, Tuple and Discrete observations
 //!   are flattened with `gymnasium.spaces.flatten`).
 //! * Failures: a worker that raises, dies or stops answering for [`GymConfig::timeout_s`] is a

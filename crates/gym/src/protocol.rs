@@ -28,7 +28,7 @@
 //! |------|---------|------|
 //! | 0x81 | SPEC    | see below; reply to INIT |
 //! | 0x82 | OBS     | `f32 obs[n × d]`; reply to RESET |
-//! | 0x83 | STEPPED | `f32 obs[n × d]`, `f32 final_obs[n × d]`, `f32 reward[n × m]`, `u8 flags[n]`, `f64 metrics[n × k]`; reply to STEP |
+//! | 0x83 | STEPPED | `f32 obs[n × d]`, `f32 final_obs[n × d]`, `f32 reward[n × m]`, `u8 flags[n]`, `f64 metrics[n × k]`, `f64 step_info[n × j]`; reply to STEP |
 //! | 0x84 | BENCHED | `f64 seconds`, `u64 env_steps`; reply to BENCH |
 //! | 0xFF | ERROR   | UTF-8 text: the Python traceback, naming the worker and env id; reply to any request that raised |
 //!
@@ -43,6 +43,7 @@
 //! i64 max_episode_steps                           −1 = none
 //! u32 len; u8 utf8[len]                           how rewards are read ("vector reward", …)
 //! u32 k; k × (u32 len; u8 utf8[len])              episode metric names
+//! u32 j; j × (u32 len; u8 utf8[len])              step info names
 //! ```
 //!
 //! STEPPED `flags[i]`: bit 0 = terminated, bit 1 = truncated. A worker auto-resets an env whose
@@ -51,6 +52,10 @@
 //! `metrics[i]` are the finished episode's metrics, where `flags[i] != 0`: an env declares
 //! their names in an `episode_metric_names` attribute and reports them in
 //! `info["episode_metrics"]` (a dict) on the step that ends the episode; missing ones are NaN.
+//! `step_info[i]` describe env `i`'s last step (for an episode that ended, its final step, before
+//! the reset): an env declares their names in a `step_info_names` attribute and reports them in
+//! `info["step_info"]` (a dict) on every step; missing ones are NaN. Trajectories
+//! (`eval --trajectories`) record them.
 //!
 //! An ERROR reply leaves the worker alive but the bridge treats it as fatal for the vector env.
 
@@ -138,6 +143,8 @@ pub struct WorkerSpec {
     pub reward_source: String,
     /// Names of the per-episode metrics the env reports.
     pub metrics: Vec<String>,
+    /// Names of the per-step values the env reports (for trajectories).
+    pub step_info: Vec<String>,
 }
 
 impl WorkerSpec {
@@ -173,6 +180,10 @@ impl WorkerSpec {
         for name in &self.metrics {
             put_str(&mut out, name);
         }
+        out.extend_from_slice(&(self.step_info.len() as u32).to_le_bytes());
+        for name in &self.step_info {
+            put_str(&mut out, name);
+        }
         out
     }
 
@@ -197,6 +208,10 @@ impl WorkerSpec {
         let metrics = (0..k)
             .map(|_| r.string("metric name"))
             .collect::<Result<Vec<_>, _>>()?;
+        let j = r.u32("step info count")? as usize;
+        let step_info = (0..j)
+            .map(|_| r.string("step info name"))
+            .collect::<Result<Vec<_>, _>>()?;
         if r.at != body.len() {
             return Err(format!(
                 "{} trailing bytes after the SPEC body",
@@ -210,6 +225,7 @@ impl WorkerSpec {
             max_episode_steps: usize::try_from(limit).ok(),
             reward_source,
             metrics,
+            step_info,
         })
     }
 }
@@ -286,6 +302,7 @@ mod tests {
             max_episode_steps: Some(200),
             reward_source: "vector reward".into(),
             metrics: vec!["crash_free".into()],
+            step_info: vec!["x".into(), "speed_kmh".into()],
         };
         assert_eq!(WorkerSpec::decode(&spec.encode()).unwrap(), spec);
         let boxed = WorkerSpec {
@@ -305,9 +322,10 @@ mod tests {
             max_episode_steps: None,
             reward_source: "scalar reward".into(),
             metrics: Vec::new(),
+            step_info: Vec::new(),
         };
         let bytes = spec.encode();
-        let err = WorkerSpec::decode(&bytes[..bytes.len() - 24]).unwrap_err();
+        let err = WorkerSpec::decode(&bytes[..bytes.len() - 28]).unwrap_err();
         assert!(err.contains("max_episode_steps"), "{err}");
     }
 

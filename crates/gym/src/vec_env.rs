@@ -24,7 +24,8 @@ const STARTUP_TIMEOUT_S: u64 = 30;
 /// continuing its random stream) and reports the observation the old episode ended on, which
 /// [`VecEnv::final_observation`] returns. Episode metrics are those the env declares in an
 /// `episode_metric_names` attribute and reports in `info["episode_metrics"]` (none otherwise);
-/// no step info.
+/// step info (what trajectories record) is what it declares in `step_info_names` and reports
+/// in `info["step_info"]` on every step.
 ///
 /// After any error (a worker raised, died, timed out, or returned a non-finite value) the env
 /// is unusable: later calls return an error saying so. Dropping it ends every worker.
@@ -45,6 +46,8 @@ pub struct GymVecEnv {
     returns: Vec<f64>,
     /// The metrics of the episodes that ended at the last step (`num_envs × metrics`).
     metrics: Vec<f64>,
+    /// The step info of the last step (`num_envs × step_info`).
+    step_info: Vec<f64>,
     lengths: Vec<usize>,
     /// Finished episodes not yet drained, per env.
     finished: Vec<VecDeque<Episode>>,
@@ -144,11 +147,12 @@ impl GymVecEnv {
             action: spec.action,
             objectives,
             metrics: spec.metrics,
-            step_info: Vec::new(),
+            step_info: spec.step_info,
             max_episode_steps: spec.max_episode_steps,
         };
         let (d, m) = (env_spec.obs_dim(), env_spec.num_objectives());
         let k = env_spec.metrics.len();
+        let j = env_spec.step_info.len();
         Ok(GymVecEnv {
             id: id.to_string(),
             reward_source: spec.reward_source,
@@ -162,6 +166,7 @@ impl GymVecEnv {
             truncated: vec![false; num_envs],
             returns: vec![0.0; num_envs * m],
             metrics: vec![0.0; num_envs * k],
+            step_info: vec![0.0; num_envs * j],
             lengths: vec![0; num_envs],
             finished: (0..num_envs).map(|_| VecDeque::new()).collect(),
             steps: 0,
@@ -304,6 +309,7 @@ impl GymVecEnv {
         );
         let n = self.terminated.len();
         let n_metrics = self.spec.metrics.len();
+        let n_info = self.spec.step_info.len();
         if actions.len() != n * a {
             return Err(GymError::Config {
                 env_id: self.id.clone(),
@@ -324,7 +330,7 @@ impl GymVecEnv {
         for (worker, block) in self.workers.iter_mut().zip(&self.blocks) {
             let body = worker.receive(protocol::STEP, protocol::STEPPED, deadline, timeout_s)?;
             let k = block.len();
-            let expected = k * (8 * d + 4 * m + 1 + 8 * n_metrics);
+            let expected = k * (8 * d + 4 * m + 1 + 8 * n_metrics + 8 * n_info);
             if body.len() != expected {
                 let detail = format!("STEPPED body has {} bytes, expected {expected}", body.len());
                 return Err(worker.protocol_error("answering STEP", detail));
@@ -332,7 +338,8 @@ impl GymVecEnv {
             let (obs, rest) = body.split_at(4 * k * d);
             let (final_obs, rest) = rest.split_at(4 * k * d);
             let (rewards, rest) = rest.split_at(4 * k * m);
-            let (flags, metrics) = rest.split_at(k);
+            let (flags, rest) = rest.split_at(k);
+            let (metrics, step_info) = rest.split_at(8 * k * n_metrics);
             protocol::get_f32s(obs, &mut self.obs[block.start * d..block.end * d]);
             protocol::get_f32s(
                 final_obs,
@@ -342,6 +349,10 @@ impl GymVecEnv {
             protocol::get_f64s(
                 metrics,
                 &mut self.metrics[block.start * n_metrics..block.end * n_metrics],
+            );
+            protocol::get_f64s(
+                step_info,
+                &mut self.step_info[block.start * n_info..block.end * n_info],
             );
             for (i, &flag) in block.clone().zip(flags) {
                 self.terminated[i] = flag & protocol::TERMINATED != 0;
@@ -461,10 +472,11 @@ impl VecEnv for GymVecEnv {
         }
     }
 
+    /// The workers always send the step info their envs declare (none for most envs).
     fn record_step_info(&mut self, _on: bool) {}
 
     fn step_info(&self) -> &[f64] {
-        &[]
+        &self.step_info
     }
 }
 

@@ -264,6 +264,30 @@ fn info_cost_maps_cost_to_safety() {
 }
 
 #[test]
+fn step_info_describes_each_envs_last_step_and_the_final_one_before_the_reset() {
+    let Some(py) = python() else { return };
+    let mut env = GymVecEnv::new(&test_env("InfoCost-v0"), 2, &config(py)).unwrap();
+    assert_eq!(env.spec().step_info, vec!["t", "action", "unreported"]);
+    env.reset(1).unwrap();
+    env.record_step_info(true);
+    for t in 1..=4 {
+        env.step(&[0.25, -0.5]).unwrap();
+        let info = env.step_info();
+        assert_eq!(info.len(), 6);
+        // Episodes last 3 steps; the fourth step is the first of the next episode.
+        let expected_t = if t <= 3 { t } else { t - 3 } as f64;
+        assert_eq!(
+            [info[0], info[1], info[3], info[4]],
+            [expected_t, 0.25, expected_t, -0.5]
+        );
+        assert!(info[2].is_nan() && info[5].is_nan(), "unreported is NaN");
+    }
+    // Envs that declare none report none.
+    let plain = GymVecEnv::new(&test_env("NamedVector-v0"), 1, &config(py)).unwrap();
+    assert!(plain.spec().step_info.is_empty());
+}
+
+#[test]
 fn objective_names_attribute_names_a_vector_reward() {
     let Some(py) = python() else { return };
     check_safety_and_task(&test_env("NamedVector-v0"), &config(py), "vector reward");
@@ -503,10 +527,31 @@ fn metadrive_adapter_gives_the_paper_rewards_deterministically() {
     assert_eq!(env.spec().objectives, vec!["safety", "task"]);
     assert_eq!(env.spec().action, Space::uniform_box(2, -1.0, 1.0));
     env.reset(0).unwrap();
+    env.record_step_info(true);
+    let info_names = env.spec().step_info.clone();
+    let j = info_names.len();
+    let info_index = |name: &str| info_names.iter().position(|n| n == name).unwrap();
+    let (x, y, s, t_lat, lane, crashed) = (
+        info_index("x"),
+        info_index("y"),
+        info_index("s"),
+        info_index("t"),
+        info_index("lane"),
+        info_index("crashed"),
+    );
     // Full throttle straight ahead in the right lane runs into the broken-down car at s = 80 m.
     let mut episodes = Vec::new();
     for t in 0..300 {
         env.step(&[0.0, 1.0, 0.0, 1.0]).unwrap();
+        // The step info is in the native frame: on the first straight s = x, and the right
+        // lane's centre is 1.75 m right of the carriageway's.
+        let info = env.step_info()[..j].to_vec();
+        assert!((info[s] - info[x]).abs() < 1e-6, "{info:?}");
+        assert!(
+            (info[y] + 1.75).abs() < 0.02 && (info[t_lat] + 1.75).abs() < 0.02,
+            "{info:?}"
+        );
+        assert_eq!(info[lane], 1.0);
         let r = env.rewards().to_vec();
         assert_eq!(
             r[..2],
@@ -523,6 +568,11 @@ fn metadrive_adapter_gives_the_paper_rewards_deterministically() {
         episodes.extend(drain(&mut env));
         if !episodes.is_empty() {
             assert_eq!(r[0], -2000.0, "a crash costs exactly -2000 on safety");
+            assert_eq!(
+                info[crashed], 1.0,
+                "the final step's info, before the reset"
+            );
+            assert!((70.0..80.0).contains(&info[x]), "{info:?}");
             assert!(env.terminated()[0] && env.terminated()[1]);
             break;
         }

@@ -59,13 +59,16 @@ class SafetyTuple(Counting):
 
 
 class InfoCost(Counting):
-    """Also reports episode metrics: ``length`` (and never ``unreported``, which is NaN)."""
+    """Also reports episode metrics: ``length`` (and never ``unreported``, which is NaN), and
+    step info: ``t`` and the action (and never ``unreported``)."""
 
     episode_metric_names = ["length", "unreported"]
+    step_info_names = ["t", "action", "unreported"]
 
     def step(self, action):
         reward, cost, terminated, truncated = self.advance(action)
-        info = {"cost": cost, "speed": 10.0 * self.t, "progress": 0.5 * self.t}
+        info = {"cost": cost, "speed": 10.0 * self.t, "progress": 0.5 * self.t,
+                "step_info": {"t": self.t, "action": float(np.asarray(action).reshape(-1)[0])}}
         if terminated or truncated:
             info["episode_metrics"] = {"length": self.t}
         return self.obs(), reward, terminated, truncated, info
