@@ -16,7 +16,10 @@ speed (km/h), heading (rad) and position after each 0.1 s step. Protocols:
 * ``zigzag-<s>-<p>-<v>-<t>``: full throttle up to ``v`` km/h, then steering ``+s`` and ``-s``
   alternately for ``p`` steps each, with throttle ``t``;
 * ``noise-<sigma>-<v>-<t>``: the same with Gaussian steering (std ``sigma``, clipped to ±1; the
-  steering of a noisy policy).
+  steering of a noisy policy);
+* ``bias-<m>-<sigma>-<v>-<k>``: full throttle up to ``v`` km/h, then 30 steps of steering
+  ``m`` plus Gaussian noise (std ``sigma``, clipped; ``k`` numbers four draws) with throttle ½:
+  a noisy policy holding a curve.
 
 ``fit`` (numpy only, no MetaDrive needed) reads that file and prints what
 ``crates/drive/src/vehicle.rs`` uses: the acceleration per unit throttle, the coasting
@@ -73,6 +76,15 @@ def protocols():
                 noise = [[round(float(np.clip(rng.normal(0.0, sigma), -1.0, 1.0)), 4), t]
                          for _ in range(40)]
                 out.append(("noise-%g-%g-%g" % (sigma, v, t), noise, v))
+    # A steering held on average but jittering, as a noisy policy's does in a curve.
+    rng = np.random.default_rng(1)
+    for mean in [0.05, 0.1, -0.1]:
+        for sigma in [0.3, 0.6]:
+            for v in [25.0, 45.0]:
+                for rep in range(4):
+                    jitter = [[round(float(np.clip(mean + rng.normal(0.0, sigma), -1.0, 1.0)), 4),
+                               0.5] for _ in range(30)]
+                    out.append(("bias-%g-%g-%g-%d" % (mean, sigma, v, rep), jitter, v))
     return out
 
 
@@ -278,6 +290,21 @@ def fit_response(runs, model):
     print("FRONT_DRIVE_SHARE = %.3f  # engine share lost while the front tyres slide" % params[3])
     print("  RMS error over %d protocols: speed %.2f km/h, heading %.3f rad, position %.2f m"
           " (without the scrub: %.2f, %.3f, %.2f)" % (len(chosen), *errors(params), *errors(without)))
+    # Not fitted, reported: a held steering with noise on it (a noisy policy in a curve).
+    held = [(n, r) for n, r in runs.items() if n.startswith("bias-")]
+    for sigma in sorted({n.split("-")[-3] for n, _ in held}):
+        excess = []
+        for name, run in held:
+            if name.split("-")[-3] != sigma:
+                continue
+            mean = float(name[len("bias-"):].rsplit("-", 3)[0])
+            turned_md = np.unwrap([run["start"]["heading"]] + [st[1] for st in run["steps"]])
+            turned_md = turned_md[-1] - turned_md[0]
+            turned = native_trace(run, model, params)[-1, 1] - run["start"]["heading"]
+            excess.append(math.copysign(1.0, mean) * (turned - turned_md))
+        print("  held steering + noise std %s over 3 s: the model turns %.3f ± %.3f rad more than"
+              " MetaDrive towards the held side (%d runs)" % (
+                  sigma, np.mean(excess), np.std(excess) / math.sqrt(len(excess)), len(excess)))
 
 
 if __name__ == "__main__":
