@@ -519,7 +519,8 @@ mod tests {
     }
 
     #[test]
-    fn paper_metadrive_is_paper_with_a_transfer_section_and_a_randomised_car() {
+    fn paper_metadrive_is_paper_with_transfer_a_randomised_car_metadrives_edge_and_no_entropy_bonus(
+    ) {
         let (paper, _) = ExperimentConfig::load("paper").unwrap();
         let (md, _) = ExperimentConfig::load("paper-metadrive").unwrap();
         let t = md.transfer.clone().expect("a [transfer] section");
@@ -535,10 +536,25 @@ mod tests {
             env_config.remove("vehicle_randomisation").is_some(),
             "paper-metadrive trains on a randomised car"
         );
+        assert_eq!(
+            env_config.remove("edge_contact_m"),
+            Some(toml::Value::Float(se_drive::env::EDGE_CONTACT_M)),
+            "MetaDrive's edge"
+        );
+        // No entropy bonus in either stage; paper's is 0.01.
+        let without_bonus = |stage: &Table, paper_stage: &Table| {
+            let mut stage = stage.clone();
+            let ppo = stage["ppo"].as_table_mut().unwrap();
+            assert_eq!(ppo["ent_coef"].as_float(), Some(0.0));
+            ppo.insert("ent_coef".into(), paper_stage["ppo"]["ent_coef"].clone());
+            stage
+        };
         let stripped = ExperimentConfig {
             name: paper.name.clone(),
             transfer: None,
             env_config,
+            lppo: without_bonus(&md.lppo, &paper.lppo),
+            ppo: without_bonus(&md.ppo, &paper.ppo),
             ..md
         };
         assert_eq!(stripped, paper);
