@@ -412,12 +412,16 @@ pub struct ThresholdReport {
     pub controller: Option<Estimate>,
 }
 
+/// The smallest weight a multiplier rule uses: a floor of 0 (`lppo.floor = [0.0]`) means this.
+pub const MIN_WEIGHT: f64 = 1e-6;
+
 /// Whether a weight was set by its floor rather than measured: it sits on the floor (within
-/// 1 %: a rule's final average may sit a hair above it), or the rule's own threshold estimate
-/// is at or below the floor — then the floor is the rule's target, and whatever the weight
-/// still carries above it (a multiplier relaxing towards the floor) is not a measurement.
+/// 1 %: a rule's final average may sit a hair above it; a floor of 0 is [`MIN_WEIGHT`]), or the
+/// rule's own threshold estimate is at or below the floor — then the floor is the rule's
+/// target, and whatever the weight still carries above it (a multiplier relaxing towards the
+/// floor) is not a measurement.
 pub fn set_by_floor(weight: f64, estimate: f64, floor: f64) -> bool {
-    weight <= floor * 1.01 + 1e-12 || estimate <= floor
+    weight <= floor.max(MIN_WEIGHT) * 1.01 || estimate <= floor
 }
 
 /// What one rollout tells the multipliers, every vector in **priority order**.
@@ -984,6 +988,10 @@ mod tests {
         assert!(!set_by_floor(12.19, 8.03, 2.0));
         // No estimate (NaN) and above the floor: not set by it.
         assert!(!set_by_floor(3.0, f64::NAN, 2.0));
+        // A floor of 0 is the smallest weight the rules use: a weight there with no estimate
+        // (the probe was no less safe: no trade-off seen) was set by the floor.
+        assert!(set_by_floor(MIN_WEIGHT, f64::NAN, 0.0));
+        assert!(!set_by_floor(0.05, f64::NAN, 0.0));
     }
     use super::*;
 

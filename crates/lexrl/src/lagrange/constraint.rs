@@ -76,8 +76,9 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The smallest and largest weight the controller moves to.
-const MIN_WEIGHT: f64 = 1e-6;
+use super::MIN_WEIGHT;
+
+/// The largest weight the controller moves to (the smallest is [`MIN_WEIGHT`]).
 const MAX_WEIGHT: f64 = 1e6;
 /// Batches of the estimation window (the t-interval has `BATCHES − 1` degrees of freedom).
 const BATCHES: usize = 5;
