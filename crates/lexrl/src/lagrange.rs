@@ -412,6 +412,14 @@ pub struct ThresholdReport {
     pub controller: Option<Estimate>,
 }
 
+impl ThresholdReport {
+    /// Whether the weight was set by its floor, by today's [`set_by_floor`] (a run's stored
+    /// `floored` is the answer of the code that trained it).
+    pub fn set_by_floor(&self) -> bool {
+        set_by_floor(self.weight, self.estimate, self.floor)
+    }
+}
+
 /// The smallest weight a multiplier rule uses: a floor of 0 (`lppo.floor = [0.0]`) means this.
 pub const MIN_WEIGHT: f64 = 1e-6;
 

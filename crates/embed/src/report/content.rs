@@ -257,7 +257,12 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64]) -> Option<Block> {
                 interval,
                 number(t.weight, 3),
                 number(t.floor, 3),
-                if t.floored { "floored" } else { "measured" }.into(),
+                if t.set_by_floor() {
+                    "floored"
+                } else {
+                    "measured"
+                }
+                .into(),
             ]);
         }
     }
@@ -666,7 +671,11 @@ fn comparison(report: &Report, b: &mut Vec<Block>) {
                 Some(format!(
                     "seed {seed}: {}{interval}, {}, {} × AE",
                     number(t.weight, 3),
-                    if t.floored { "floored" } else { "measured" },
+                    if t.set_by_floor() {
+                        "floored"
+                    } else {
+                        "measured"
+                    },
                     number(t.weight / ae, 3)
                 ))
             })
