@@ -166,6 +166,14 @@ def detect_source(env, requested, probe_result):
     )
 
 
+def write_named(row, names, info, key):
+    """``row[j]`` = ``info[key][names[j]]`` as a float, NaN where the dict or the name is absent."""
+    values = info.get(key) if isinstance(info, dict) else None
+    for j, name in enumerate(names):
+        value = values.get(name) if values is not None else None
+        row[j] = np.nan if value is None else float(value)
+
+
 class Worker:
     """The envs of one worker process and the buffers its replies are written from."""
 
@@ -326,19 +334,11 @@ class Worker:
 
     def write_metrics(self, i, info):
         """The finished episode's metrics from ``info["episode_metrics"]`` (NaN where absent)."""
-        metrics = info.get("episode_metrics") if isinstance(info, dict) else None
-        row = self.metric_rows[i]
-        for j, name in enumerate(self.metric_names):
-            value = metrics.get(name) if metrics is not None else None
-            row[j] = np.nan if value is None else float(value)
+        write_named(self.metric_rows[i], self.metric_names, info, "episode_metrics")
 
     def write_step_info(self, i, info):
         """This step's values of ``info["step_info"]`` (NaN where absent)."""
-        values = info.get("step_info") if isinstance(info, dict) else None
-        row = self.info_rows[i]
-        for j, name in enumerate(self.info_names):
-            value = values.get(name) if values is not None else None
-            row[j] = np.nan if value is None else float(value)
+        write_named(self.info_rows[i], self.info_names, info, "step_info")
 
     def reset(self, body):
         seeds = np.frombuffer(body, "<u8", self.n)
