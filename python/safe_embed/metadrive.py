@@ -330,6 +330,8 @@ def _paper_env_class():
             info["paper_speed_kmh"] = float(vehicle.speed_km_h)
             info["paper_progress_m"] = float(long_now - long_last)
             info["paper_crashed"] = crashed
+            info["paper_lateral_to_rightmost"] = float(lateral_right)
+            info["paper_lane"] = ref_lanes.index(lane) if vehicle.lane in ref_lanes else float("nan")
             info["route_completion"] = navigation.route_completion
             return terms["task"], info
 
@@ -403,25 +405,19 @@ class PaperMetaDrive(gymnasium.Env):
         length by its angle x half the carriageway's width less half a lane); ``t``, the lateral offset from the carriageway's centre (left
         positive) and ``lane`` (0 = leftmost); the soft reward terms; the end flags; and the
         action taken."""
-        md = self.env
-        vehicle = md.agent
-        navigation = vehicle.navigation
+        vehicle = self.env.agent
         lanes = int(self.scenario["lanes"])
         width = float(self.scenario.get("lane_width", 3.5))
         rightmost = (0.5 - lanes / 2.0) * width
-        ref_lanes = navigation.current_ref_lanes
-        _, lateral_right = ref_lanes[-1].local_coordinates(vehicle.position)
-        lane = vehicle.lane
-        lane_index = ref_lanes.index(lane) if lane in ref_lanes else float("nan")
         steer, throttle = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(-1)[:2])
         return {
             "x": float(vehicle.position[0]),
             "y": float(vehicle.position[1]) + rightmost,
             "heading": float(vehicle.heading_theta),
             "speed_kmh": info["paper_speed_kmh"],
-            "s": float(navigation.travelled_length),
-            "t": rightmost - float(lateral_right),
-            "lane": lane_index,
+            "s": float(vehicle.navigation.travelled_length),
+            "t": rightmost - info["paper_lateral_to_rightmost"],
+            "lane": info["paper_lane"],
             "r_c": info["paper_r_c"],
             "r_r": info["paper_r_r"],
             "r_ms": info["paper_r_ms"],
