@@ -7,9 +7,14 @@
                              the reference line, t < 0 = right)
   deciles PROGRESS.csv COL   the mean of column COL (e.g. metric/crash_free) over each tenth
                              of a run's updates
+  profile A.jsonl B.jsonl    the lateral offset t (mean and standard deviation over the
+                             episodes) per 20 m of road in two trajectory files, e.g. one
+                             policy's native and MetaDrive episodes, and the median ratio of
+                             their spreads
 """
 import csv
 import json
+import statistics
 import sys
 from collections import Counter, defaultdict
 
@@ -31,6 +36,29 @@ def failures(path):
     )
     for (s, kind, side), n in sorted(places.items()):
         print(f"  s ≈ {s:4d} m  {kind:11s}  {side:5s}  {n}")
+
+
+def profile(path_a, path_b, bin_m=20.0):
+    def by_bin(path):
+        bins = defaultdict(list)
+        for line in open(path):
+            step = json.loads(line)
+            bins[int(step["s"] // bin_m)].append(step["t"])
+        return bins
+
+    a, b = by_bin(path_a), by_bin(path_b)
+    print(f"   s (m)   t mean / sd: {path_a}   {path_b}   difference of the means")
+    ratios = []
+    for k in sorted(set(a) & set(b)):
+        if len(a[k]) < 20 or len(b[k]) < 20:
+            continue
+        ma, sa = statistics.mean(a[k]), statistics.pstdev(a[k])
+        mb, sb = statistics.mean(b[k]), statistics.pstdev(b[k])
+        if sa > 0:
+            ratios.append(sb / sa)
+        print(f"  {k * bin_m:6.0f}   {ma:6.2f} / {sa:4.2f}   {mb:6.2f} / {sb:4.2f}   {mb - ma:+.2f}")
+    if ratios:
+        print(f"median spread ratio (second / first): {statistics.median(ratios):.3f}")
 
 
 def deciles(path, column):
@@ -57,5 +85,7 @@ if __name__ == "__main__":
         failures(sys.argv[2])
     elif len(sys.argv) == 4 and sys.argv[1] == "deciles":
         deciles(sys.argv[2], sys.argv[3])
+    elif len(sys.argv) == 4 and sys.argv[1] == "profile":
+        profile(sys.argv[2], sys.argv[3])
     else:
         sys.exit(__doc__)
