@@ -402,9 +402,9 @@ class PaperMetaDrive(gymnasium.Env):
         shifts), ``heading`` (rad), ``speed_kmh``; ``s``, the distance along the route
         (MetaDrive's travelled length, counted from the start of the road as the native ``s``
         is, but measured along the leftmost lane: each curve moves it from the native arc
-        length by its angle x half the carriageway's width less half a lane); ``t``, the lateral offset from the carriageway's centre (left
-        positive) and ``lane`` (0 = leftmost); the soft reward terms; the end flags; and the
-        action taken."""
+        length by its angle x half the carriageway's width less half a lane); ``t``, the
+        lateral offset from the carriageway's centre (left positive) and ``lane`` (0 =
+        leftmost); the soft reward terms; the end flags; and the action taken."""
         vehicle = self.env.agent
         lanes = int(self.scenario["lanes"])
         width = float(self.scenario.get("lane_width", 3.5))

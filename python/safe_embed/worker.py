@@ -9,7 +9,8 @@ protocol version) and talks to it over stdin/stdout. The full protocol is docume
 * Requests: INIT (JSON: env id, number of envs, gymnasium.make kwargs, objective source),
   RESET (``u64`` seed per env), STEP (``f32`` action rows), BENCH (``u32`` steps), CLOSE.
 * Replies: SPEC (spaces and objective names), OBS (``f32`` rows), STEPPED (observations, final
-  observations, reward vectors, ``u8`` flags, episode metrics, step info), BENCHED (seconds, env steps), ERROR (traceback).
+  observations, reward vectors, ``u8`` flags, episode metrics, step info), BENCHED (seconds,
+  env steps), ERROR (traceback).
 
 The worker ignores SIGINT and SIGTERM (the bridge decides when it ends: it exits at end of
 input) and never writes anything but frames to the protocol stream: file descriptor 1 is
@@ -166,6 +167,17 @@ def detect_source(env, requested, probe_result):
     )
 
 
+def pack_string(text):
+    """``u32 len; u8 utf8[len]``."""
+    encoded = str(text).encode("utf-8")
+    return struct.pack("<I", len(encoded)) + encoded
+
+
+def pack_names(names):
+    """``u32 count`` and each name as ``pack_string``."""
+    return struct.pack("<I", len(names)) + b"".join(pack_string(name) for name in names)
+
+
 def write_named(row, names, info, key):
     """``row[j]`` = ``info[key][names[j]]`` as a float, NaN where the dict or the name is absent."""
     values = info.get(key) if isinstance(info, dict) else None
@@ -275,22 +287,12 @@ class Worker:
                       act_space.high.astype("<f4").reshape(-1).tobytes()]
         else:
             parts.append(struct.pack("<BI", 1, int(act_space.n)))
-        parts.append(struct.pack("<I", m))
-        for name in self.source.names:
-            encoded = str(name).encode("utf-8")
-            parts.append(struct.pack("<I", len(encoded)) + encoded)
+        parts.append(pack_names(self.source.names))
         limit = env.spec.max_episode_steps if env.spec is not None else None
         parts.append(struct.pack("<q", -1 if limit is None else int(limit)))
-        encoded = self.source.describe().encode("utf-8")
-        parts.append(struct.pack("<I", len(encoded)) + encoded)
-        parts.append(struct.pack("<I", self.k))
-        for name in self.metric_names:
-            encoded = name.encode("utf-8")
-            parts.append(struct.pack("<I", len(encoded)) + encoded)
-        parts.append(struct.pack("<I", self.j))
-        for name in self.info_names:
-            encoded = name.encode("utf-8")
-            parts.append(struct.pack("<I", len(encoded)) + encoded)
+        parts.append(pack_string(self.source.describe()))
+        parts.append(pack_names(self.metric_names))
+        parts.append(pack_names(self.info_names))
         self.send(SPEC, b"".join(parts))
 
     def allocate(self):
