@@ -141,8 +141,8 @@ pub struct DriveConfig {
     /// fitted ones ([`VehicleRandomisation`]; off by default).
     pub vehicle_randomisation: VehicleRandomisation,
     /// The car is out of road once a corner is this close (m) to the road's edge: 0 (the
-    /// default, the rule the presets were measured with) when it crosses the edge,
-    /// [`EDGE_CONTACT_M`] as in MetaDrive.
+    /// default, the rule `quick`, `paper` and `three` were measured with) when it crosses the
+    /// edge, [`EDGE_CONTACT_M`] as in MetaDrive (`paper-metadrive`).
     pub edge_contact_m: f64,
     /// Overrides the scenario's `T_max`.
     pub horizon: Option<usize>,
