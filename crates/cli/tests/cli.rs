@@ -564,3 +564,69 @@ fn selection_leaves_training_alone_and_reports_the_best_candidate() {
     std::fs::remove_dir_all(&plain_root).unwrap();
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn selection_on_the_training_env_drives_the_randomised_car_and_training_stays_the_same() {
+    // Two updates of a drive:turns run, a candidate after each; what a candidate records
+    // depends on which car selection drives, nothing else does.
+    let run = |name: &str, extra: &[&str]| {
+        let dir = temp_dir(name);
+        let mut args = vec![
+            "--env",
+            "drive:turns",
+            "--weights",
+            "safety=2,task=1",
+            "--steps",
+            "256",
+            "--seed",
+            "5",
+            "--set",
+            "ppo.num_envs=2",
+            "--set",
+            "ppo.n_steps=64",
+            "--set",
+            "ppo.minibatch_size=64",
+            "--set",
+            "run.tensorboard=false",
+            "--set",
+            "eval.episodes=2",
+            "--set",
+            "selection.every=1",
+            "--set",
+            "selection.episodes=3",
+            "--set",
+            "selection.num_envs=3",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = train(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let run = expect_run_dir(&dir);
+        let returns = |update: u32| -> String {
+            let file = run.join(format!("selection/update-{update:06}/returns.json"));
+            let rec: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+            rec["returns"].to_string()
+        };
+        let out = (
+            csv_without_time(&run.join("progress.csv")),
+            [returns(1), returns(2)],
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        out
+    };
+    let randomised = ["--set", "env_config.vehicle_randomisation.yaw_gain=0.3"];
+    let on_training = ["--set", "selection.training_env=true"];
+    let (fitted_progress, fitted) = run("sel-fitted", &randomised);
+    let both: Vec<&str> = randomised.iter().chain(&on_training).copied().collect();
+    let (training_progress, training) = run("sel-training", &both);
+    assert_eq!(fitted_progress, training_progress, "selection only reads the policy");
+    for (a, b) in fitted.iter().zip(&training) {
+        assert_ne!(a, b, "the randomised car drives differently from the fitted one");
+    }
+    // Without randomisation the training env is the evaluation env: the same candidates.
+    let (_, plain) = run("sel-plain", &on_training);
+    let (_, plain_eval) = run("sel-plain-eval", &[]);
+    assert_eq!(plain, plain_eval);
+}

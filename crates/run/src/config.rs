@@ -163,6 +163,11 @@ pub struct SelectionConfig {
     pub seed_offset: u64,
     /// Parallel selection envs.
     pub num_envs: usize,
+    /// Score candidates on the env as it is trained, its training-only settings kept (the
+    /// driving simulator's randomised car and exploring starts), instead of on the evaluation
+    /// env: a run whose policy must hold on other dynamics then keeps the candidate that holds
+    /// across the cars it trained on, not the one that suits the fitted car best.
+    pub training_env: bool,
 }
 
 impl Default for SelectionConfig {
@@ -174,6 +179,7 @@ impl Default for SelectionConfig {
             deterministic: false,
             seed_offset: 2_000_000,
             num_envs: 10,
+            training_env: false,
         }
     }
 }

@@ -8,7 +8,9 @@
 //! its `best_model`) is to evaluate the policy every few updates on separate episodes and keep
 //! the best. Here every `every` updates from `start` (a fraction of training) on, and once more
 //! after the last update, the current policy runs `episodes` episodes on the raw env with
-//! their own seeds (never the final evaluation's); it is saved with its mean return per
+//! their own seeds (never the final evaluation's) — the evaluation env, or with
+//! `training_env` the env as trained (a randomised car, so the kept candidate is the one that
+//! holds across cars); it is saved with its mean return per
 //! objective as a *candidate* in `selection/update-<n>/`. After training the candidate with
 //! the highest score — the mean return under the reward the run learns: the scalarisation's
 //! weights, LPPO's final weights, or the single objective — becomes `policy/`; the last
@@ -29,7 +31,7 @@ use se_runlog::write_json_atomic;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Algo, RunConfig};
-use crate::registry::make_eval_vec_env;
+use crate::registry::{make_eval_vec_env, make_raw_vec_env};
 
 /// The directory of a run that holds its candidates.
 pub const CANDIDATES_DIR: &str = "selection";
@@ -77,7 +79,11 @@ impl Selector {
         if v.is_off() {
             return Ok(None);
         }
-        let env = make_eval_vec_env(&cfg.env, v.num_envs, cfg)?;
+        let env = if v.training_env {
+            make_raw_vec_env(&cfg.env, v.num_envs, cfg, true)?
+        } else {
+            make_eval_vec_env(&cfg.env, v.num_envs, cfg)?
+        };
         let first = (v.start * trainer.total_updates() as f64).ceil() as u64;
         Ok(Some(Selector {
             cfg: cfg.clone(),
