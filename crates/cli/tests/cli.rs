@@ -621,9 +621,15 @@ fn selection_on_the_training_env_drives_the_randomised_car_and_training_stays_th
     let (fitted_progress, fitted) = run("sel-fitted", &randomised);
     let both: Vec<&str> = randomised.iter().chain(&on_training).copied().collect();
     let (training_progress, training) = run("sel-training", &both);
-    assert_eq!(fitted_progress, training_progress, "selection only reads the policy");
+    assert_eq!(
+        fitted_progress, training_progress,
+        "selection only reads the policy"
+    );
     for (a, b) in fitted.iter().zip(&training) {
-        assert_ne!(a, b, "the randomised car drives differently from the fitted one");
+        assert_ne!(
+            a, b,
+            "the randomised car drives differently from the fitted one"
+        );
     }
     // Without randomisation the training env is the evaluation env: the same candidates.
     let (_, plain) = run("sel-plain", &on_training);
