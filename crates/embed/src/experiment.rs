@@ -519,7 +519,7 @@ mod tests {
     }
 
     #[test]
-    fn paper_metadrive_is_paper_with_transfer_a_randomised_car_metadrives_edge_and_no_entropy_bonus(
+    fn paper_metadrive_is_paper_with_transfer_a_randomised_car_metadrives_edge_no_entropy_bonus_and_robust_selection(
     ) {
         let (paper, _) = ExperimentConfig::load("paper").unwrap();
         let (md, _) = ExperimentConfig::load("paper-metadrive").unwrap();
@@ -541,12 +541,18 @@ mod tests {
             Some(toml::Value::Float(se_drive::env::EDGE_CONTACT_M)),
             "MetaDrive's edge"
         );
-        // No entropy bonus in either stage; paper's is 0.01.
+        // No entropy bonus in either stage (paper's is 0.01), and selection candidates drive
+        // the randomised car (paper's the fitted one).
         let without_bonus = |stage: &Table, paper_stage: &Table| {
             let mut stage = stage.clone();
             let ppo = stage["ppo"].as_table_mut().unwrap();
             assert_eq!(ppo["ent_coef"].as_float(), Some(0.0));
             ppo.insert("ent_coef".into(), paper_stage["ppo"]["ent_coef"].clone());
+            let selection = stage["selection"].as_table_mut().unwrap();
+            assert_eq!(
+                selection.remove("training_env").and_then(|v| v.as_bool()),
+                Some(true)
+            );
             stage
         };
         let stripped = ExperimentConfig {

@@ -166,7 +166,9 @@ pub struct SelectionConfig {
     /// Score candidates on the env as it is trained, its training-only settings kept (the
     /// driving simulator's randomised car and exploring starts), instead of on the evaluation
     /// env: a run whose policy must hold on other dynamics then keeps the candidate that holds
-    /// across the cars it trained on, not the one that suits the fitted car best.
+    /// across the cars it trained on, not the one that suits the fitted car best. Written
+    /// only when on, so the config hash of runs without it stays what it was.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub training_env: bool,
 }
 
@@ -337,5 +339,23 @@ mod tests {
         assert_eq!(text_hash("foobar"), "85944171f73967e8");
         // Parts are separated: moving a byte from one part to the next changes the hash.
         assert_ne!(parts_hash(&[b"ab", b"c"]), parts_hash(&[b"a", b"bc"]));
+    }
+
+    #[test]
+    fn selection_on_the_training_env_is_written_only_when_on() {
+        // Runs from before the key keep their config hash (and an embed its finished stages).
+        let mut cfg = RunConfig {
+            selection: SelectionConfig {
+                every: 4,
+                ..SelectionConfig::default()
+            },
+            ..RunConfig::default()
+        };
+        assert!(!to_toml(&cfg).contains("training_env"));
+        cfg.selection.training_env = true;
+        let text = to_toml(&cfg);
+        assert!(text.contains("training_env = true"), "{text}");
+        let back: RunConfig = toml::from_str(&text).unwrap();
+        assert!(back.selection.training_env);
     }
 }
