@@ -155,6 +155,7 @@ fn optional_keys(section: &str) -> &'static [&'static str] {
     match section {
         "" => &["allow_negative_weights"],
         "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
+        "selection" => &["training_env"],
         _ => &[],
     }
 }
