@@ -13,7 +13,6 @@
 //! `SAFE_EMBED_PYTHON=/path/to/venv/bin/python cargo run --release -p se-drive --example
 //! glancing -- [THROTTLE] [STEPS]` (defaults 0.5 and 12 bisection steps).
 
-use std::path::Path;
 use std::sync::Arc;
 
 use se_drive::parity::{self, MetaDrive};
@@ -125,5 +124,5 @@ fn main() {
             println!("{name}, cone on the car's {which}: touched at {lo:.4} m, clear at {hi:.4} m");
         }
     }
-    let _ = std::fs::remove_dir_all(Path::new(&dir));
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -9,9 +9,9 @@
 //! the best. Here every `every` updates from `start` (a fraction of training) on, and once more
 //! after the last update, the current policy runs `episodes` episodes on the raw env with
 //! their own seeds (never the final evaluation's) — the evaluation env, or with
-//! `training_env` the env as trained (a randomised car, so the kept candidate is the one that
-//! holds across cars); it is saved with its mean return per
-//! objective as a *candidate* in `selection/update-<n>/`. After training the candidate with
+//! `training_env` the env as trained (a randomised car, so the kept candidate is the one
+//! that holds across cars); it is saved with its mean return per objective as a
+//! *candidate* in `selection/update-<n>/`. After training the candidate with
 //! the highest score — the mean return under the reward the run learns: the scalarisation's
 //! weights, LPPO's final weights, or the single objective — becomes `policy/`; the last
 //! update's policy is kept in `policy-last/`. Candidates are files, so a resumed run chooses
