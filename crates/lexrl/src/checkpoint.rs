@@ -15,7 +15,7 @@ use se_env::{Episode, VecEnv};
 use se_nn::io::{load_safetensors, save_safetensors, write_atomic};
 use serde::{Deserialize, Serialize};
 
-use crate::lagrange::Multipliers;
+use crate::lagrange::SavedMultipliers;
 use crate::optimise::Optimisers;
 use crate::policy::Policy;
 use crate::rollout::HeldNoise;
@@ -52,7 +52,8 @@ struct TrainerJson {
     rng_stream: u64,
     rng_word_pos: String,
     window: Vec<SavedEpisode>,
-    multipliers: Option<Multipliers>,
+    /// LPPO's multipliers (`null` for PPO).
+    multipliers: Option<SavedMultipliers>,
     coefficient_history: Vec<Vec<f64>>,
     env_state_saved: bool,
     /// Held exploration noise (`ppo.noise_repeat > 1`).
@@ -163,7 +164,7 @@ impl Trainer {
             rng_stream: rng.stream,
             rng_word_pos: rng.word_pos.to_string(),
             window: state.window.episodes().map(SavedEpisode::new).collect(),
-            multipliers: state.multipliers.clone(),
+            multipliers: state.multipliers.as_ref().map(|m| m.saved()),
             coefficient_history: state.coefficient_history.clone(),
             env_state_saved: env_state.is_some(),
             noise: state.noise.clone(),
@@ -289,11 +290,13 @@ impl Trainer {
             state.window.push(e.into_episode());
         }
         state.window.total = saved.episodes_total;
-        if state.multipliers.is_some() {
-            state.multipliers =
-                Some(saved.multipliers.ok_or_else(|| {
-                    io_err(dir, "checkpoint has no multipliers (was it a PPO run?)")
-                })?);
+        if let Some(multipliers) = state.multipliers.as_mut() {
+            let record = saved.multipliers.ok_or_else(|| {
+                io_err(dir, "checkpoint has no multipliers (was it a PPO run?)")
+            })?;
+            multipliers
+                .restore(&record)
+                .map_err(|e| io_err(&dir.join("trainer.json"), e))?;
             state.coefficient_history = saved.coefficient_history;
         }
         if saved.noise.values.len() == state.noise.values.len()

@@ -1,8 +1,8 @@
 //! The lexicographic bookkeeping of an LPPO run around the multiplier rules of
 //! [`crate::lagrange`]: the priority order (env objective index ↔ priority), the evidence one
 //! update hands the multipliers, the coefficients the actor learns with (warm-up included),
-//! the network restart after the frontier rule's exploration phase, and the weights a run
-//! reports at its end.
+//! and the weights a run reports at its end. (Whether the networks restart is the rule's
+//! call: [`crate::lagrange::Rule::restart`].)
 //!
 //! [`crate::lagrange`] works in priority order; the rest of the trainer in the env's objective
 //! order. The conversions between the two live here.
@@ -10,7 +10,7 @@
 use se_env::{EnvSpec, Episode};
 
 use crate::episodes::EpisodeWindow;
-use crate::lagrange::{Evidence, LppoConfig, MultiplierStep, Multipliers, Signal};
+use crate::lagrange::{Evidence, LppoConfig, MultiplierStep, Multipliers, ThresholdReport};
 use crate::optimise::LearnStats;
 use crate::progress::Records;
 use crate::TrainError;
@@ -62,9 +62,10 @@ impl Lexicographic {
         coefs
     }
 
-    /// What one update tells the multipliers (priority order): the signal of the configured
-    /// rule (surrogate loss `K_j`, or the negated recent mean return), the return vectors of the
-    /// episodes that finished in the rollout, and the advantages' second moments.
+    /// What one update tells the multipliers (priority order): the surrogate losses `K_j`
+    /// and recent mean returns of the higher priorities, the return vectors of the episodes
+    /// that finished in the rollout, and the advantages' second moments. Each rule reads what
+    /// it needs.
     pub fn evidence(
         &self,
         stats: &LearnStats,
@@ -72,16 +73,10 @@ impl Lexicographic {
         finished: &[Episode],
     ) -> Evidence {
         let order = &self.order;
-        let signals = order[..order.len() - 1]
-            .iter()
-            .map(|&j| match self.cfg.signal {
-                Signal::Loss => stats.surrogates[j],
-                Signal::Return => -window.mean_return(j),
-                Signal::Frontier | Signal::Alignment | Signal::Constraint => f64::NAN,
-            })
-            .collect();
+        let ranked = &order[..order.len() - 1];
         Evidence {
-            signals,
+            surrogates: ranked.iter().map(|&j| stats.surrogates[j]).collect(),
+            mean_returns: ranked.iter().map(|&j| window.mean_return(j)).collect(),
             episode_returns: finished
                 .iter()
                 .map(|e| order.iter().map(|&j| e.returns[j]).collect())
@@ -96,16 +91,6 @@ impl Lexicographic {
                 })
                 .collect(),
         }
-    }
-
-    /// Does the update that took training from `before` to `after` (fractions of the run) end
-    /// a phase of the multiplier rule (the probe of the frontier and constraint rules), after
-    /// which the networks learn again from scratch (`lppo.restart`)?
-    pub fn restarts_between(&self, before: f64, after: f64) -> bool {
-        self.cfg
-            .restart_points()
-            .iter()
-            .any(|&p| before < p && after >= p)
     }
 
     /// The coefficients averaged over the last `final_average_frac` of `history` (env order;
@@ -140,17 +125,14 @@ impl Lexicographic {
     }
 
     /// The rule's threshold report per higher priority, as `(objective index, report)`.
-    pub fn threshold_report(
-        &self,
-        multipliers: &Multipliers,
-    ) -> Vec<(usize, crate::lagrange::ThresholdReport)> {
-        let r = multipliers.threshold_report(&self.cfg);
+    pub fn threshold_report(&self, multipliers: &Multipliers) -> Vec<(usize, ThresholdReport)> {
+        let r = multipliers.threshold_report();
         self.order.iter().copied().zip(r).collect()
     }
 
     /// The frontier rule's threshold estimates as `(objective index, ŵ_j)`.
     pub fn threshold_estimates(&self, multipliers: &Multipliers) -> Option<Vec<(usize, f64)>> {
-        let w = multipliers.threshold_estimates(&self.cfg)?;
+        let w = multipliers.threshold_estimates()?;
         Some(self.order.iter().copied().zip(w).collect())
     }
 
@@ -179,7 +161,7 @@ impl Lexicographic {
         let by_priority = self.priority_names(spec);
         let ranked = &by_priority[..by_priority.len() - 1];
         rec.record_each("coef", objectives, self.coefficients(multipliers));
-        rec.record_each("lambda", ranked, multipliers.lambdas.iter().copied());
+        rec.record_each("lambda", ranked, multipliers.lambdas().iter().copied());
         rec.record("tau", step.tau);
         rec.record("warmup", self.cfg.warmup_factor(progress));
         rec.record_each("surrogate", objectives, stats.surrogates.iter().copied());
@@ -187,7 +169,7 @@ impl Lexicographic {
     }
 
     /// Priority-order values → env objective order.
-    fn to_env_order(&self, prio: &[f64]) -> Vec<f64> {
+    pub fn to_env_order(&self, prio: &[f64]) -> Vec<f64> {
         let mut out = vec![0.0; prio.len()];
         for (k, &j) in self.order.iter().enumerate() {
             out[j] = prio[k];

@@ -15,7 +15,7 @@ use se_env::{EnvSpec, VecEnv};
 
 use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
-use crate::lagrange::{Combine, LppoConfig, Multipliers};
+use crate::lagrange::{Combine, LppoConfig, Multipliers, ThresholdReport};
 use crate::lexicographic::Lexicographic;
 use crate::optimise::{self, LearnSettings};
 use crate::policy::{Policy, PolicyWorkspace};
@@ -138,19 +138,18 @@ impl Trainer {
         s.updates += 1;
         let after = s.updates as f64 / total_updates as f64;
 
-        // Lexicographic bookkeeping: the multipliers move on this update's evidence; at the
-        // end of the frontier and constraint rules' exploration phase, and when the constraint
-        // rule asks for it (a second hold, or the floor's learner after it), the networks
-        // start again.
+        // Lexicographic bookkeeping: the multipliers move on this update's evidence, and when
+        // the rule says so (the end of a probe, the constraint rule's second hold, …) the
+        // networks start again.
         let mut multiplier_step = None;
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
             let evidence = lex.evidence(&stats, &s.window, &finished);
-            multiplier_step = Some(multipliers.update_with(&lex.cfg, &evidence, progress));
-            s.coefficient_history.push(lex.coefficients(multipliers));
-            if lex.restarts_between(progress, after) || multipliers.take_restart_request() {
-                multipliers.restart(&lex.cfg);
+            let step = multipliers.update(&evidence, progress, after);
+            s.coefficient_history.push(lex.to_env_order(&step.coefficients));
+            if step.restart {
                 s.restart_networks(&self.spec, &self.cfg.ppo);
             }
+            multiplier_step = Some(step);
         }
         let elapsed = start.elapsed().as_secs_f64();
         s.wall_s += elapsed;
@@ -267,7 +266,7 @@ impl Trainer {
     /// Per higher priority `(objective index, report)`: the rule's threshold estimate with
     /// its interval, the weight used, the floor and whether the weight sits on it (see
     /// `Multipliers::threshold_report`); `None` for PPO.
-    pub fn threshold_report(&self) -> Option<Vec<(usize, crate::lagrange::ThresholdReport)>> {
+    pub fn threshold_report(&self) -> Option<Vec<(usize, ThresholdReport)>> {
         let (lex, multipliers) = self.lexicographic()?;
         Some(lex.threshold_report(multipliers))
     }

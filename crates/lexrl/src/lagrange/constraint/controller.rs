@@ -1,0 +1,614 @@
+//! The constraint rule's controller: its state (saved in checkpoints), one step per rollout
+//! in the phase the rule's schedule gives ([`Phase`]), the PID-style Lagrangian in log space,
+//! the second restart and hold, and the settle that reads the estimates off the two pooled
+//! policies (the rule's doc, [`super`], says why).
+
+use serde::{Deserialize, Serialize};
+
+use super::measure::{
+    best_parts, exchange_rate, log_mean_interval, remember_best, Pool, Snapshot, NO_ESTIMATE,
+};
+use super::Gains;
+use crate::lagrange::{Estimate, MIN_WEIGHT};
+
+/// The largest weight the controller moves to (the smallest is [`MIN_WEIGHT`]).
+const MAX_WEIGHT: f64 = 1e6;
+
+/// Where in training the controller is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Phase {
+    /// Weights at the floor; returns are pooled into `G` when `pooling`.
+    Probe { pooling: bool },
+    /// Weights at their start; `best` is measured once `measuring`; returns are pooled into
+    /// `S` when `pooling`.
+    Hold { measuring: bool, pooling: bool },
+    /// The controller moves the weights; returns are pooled into `S` when `pooling`. On the
+    /// first control step, when `can_retry`, a held policy no safer than the probe asks for
+    /// a second restart and hold ([`Controller::take_restart_request`]).
+    /// The second hold starts the weights at `boost` times their first start.
+    Control {
+        pooling: bool,
+        can_retry: bool,
+        boost: f64,
+    },
+    /// Weights fixed at the estimate.
+    Settled,
+}
+
+/// The controller's state, one entry per multiplier (priority order; saved in checkpoints).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Controller {
+    /// The weights the ramp ends at.
+    start: Vec<f64>,
+    /// Returns of the probe (`G`) and of the controlled policy (`S`; only snapshots that
+    /// meet every constraint).
+    probe: Pool,
+    constrained: Pool,
+    /// The probe's and the constrained policy's pooled snapshots one by one: at the settle
+    /// `G` is pooled from those the floor weights prefer (a transient collapse of the probe
+    /// is left out) and `S` from those best at the lowest priority (the cheapest safe
+    /// behaviour, not a safe policy still wandering).
+    #[serde(default)]
+    probe_parts: Vec<Pool>,
+    #[serde(default)]
+    constrained_parts: Vec<Pool>,
+
+    /// The best single-episode return of each objective seen (evidence that a behaviour
+    /// better on it than the probe exists).
+    #[serde(default)]
+    episode_best: Vec<f64>,
+    /// The progress at which a second restart and hold began, if one did.
+    #[serde(default)]
+    retried_at: Option<f64>,
+    /// Set by the step that asks for the second restart; the trainer takes it.
+    #[serde(default)]
+    restart_requested: bool,
+    /// The exchange rate between `S` and `G`, once settled.
+    rate: Option<Vec<Estimate>>,
+    integral: Vec<f64>,
+    log_weights: Vec<f64>,
+    prev_error: Vec<f64>,
+    best: Vec<Option<f64>>,
+    spread: Vec<Option<(f64, f64)>>,
+    /// Applied log weights, one row per update of the control phase.
+    history: Vec<Vec<f64>>,
+    /// The controller's own estimate (geometric mean weight of its second half), a
+    /// cross-check reported beside the rate.
+    controller_estimates: Option<Vec<Estimate>>,
+    estimates: Option<Vec<Estimate>>,
+}
+
+/// What one step of the controller saw, for logging.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlStep {
+    /// The weights to apply now (lowest priority = 1).
+    pub weights: Vec<f64>,
+    /// The constraint errors `e_j` (NaN where there was no evidence).
+    pub errors: Vec<f64>,
+}
+
+impl Controller {
+    /// A controller whose weights start at `initial` and whose ramp ends at `start` (one
+    /// per multiplier).
+    pub fn new(initial: &[f64], start: &[f64]) -> Self {
+        let k = initial.len();
+        let log: Vec<f64> = initial
+            .iter()
+            .map(|w| w.clamp(MIN_WEIGHT, MAX_WEIGHT).ln())
+            .collect();
+        Controller {
+            start: start.to_vec(),
+            probe: Pool::default(),
+            constrained: Pool::default(),
+            probe_parts: Vec::new(),
+            constrained_parts: Vec::new(),
+            episode_best: Vec::new(),
+            retried_at: None,
+            restart_requested: false,
+            rate: None,
+            integral: log.clone(),
+            log_weights: log,
+            prev_error: vec![0.0; k],
+            best: vec![None; k],
+            spread: vec![None; k],
+            history: Vec::new(),
+            controller_estimates: None,
+            estimates: None,
+        }
+    }
+
+    /// The weights applied now.
+    pub fn weights(&self) -> Vec<f64> {
+        self.log_weights.iter().map(|l| l.exp()).collect()
+    }
+
+    /// The progress at which the second restart and hold began, if there was one.
+    pub fn retried_at(&self) -> Option<f64> {
+        self.retried_at
+    }
+
+    /// Whether the last step asked for fresh networks (the second restart); clears the
+    /// request.
+    pub fn take_restart_request(&mut self) -> bool {
+        std::mem::take(&mut self.restart_requested)
+    }
+
+    /// The estimates `ŵ_j` with intervals, once settled.
+    pub fn estimates(&self) -> Option<&[Estimate]> {
+        self.estimates.as_deref()
+    }
+
+    /// The controller's own estimate (its geometric mean weight over its second half), once
+    /// settled.
+    pub fn controller_estimates(&self) -> Option<&[Estimate]> {
+        self.controller_estimates.as_deref()
+    }
+
+    /// The exchange rate between the constrained policy `S` and the probe `G`, once settled
+    /// (NaN entries where the two did not differ significantly or one is missing).
+    pub fn rate(&self) -> Option<&[Estimate]> {
+        self.rate.as_deref()
+    }
+
+    /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
+    /// objectives) are the episodes that finished in this rollout; `floor` the weight
+    /// floors; the gains as in [`crate::LppoConfig`].
+    pub fn step(
+        &mut self,
+        returns: &[Vec<f64>],
+        mut phase: Phase,
+        floor: &[f64],
+        gains: Gains,
+        progress: f64,
+    ) -> ControlStep {
+        let k = self.log_weights.len();
+        let snapshot = Snapshot::of(returns, k + 1);
+        if let Some(s) = snapshot.as_ref() {
+            self.remember_episodes(returns);
+            if let Phase::Control {
+                can_retry: true,
+                boost,
+                ..
+            } = phase
+            {
+                if self.history.is_empty()
+                    && self.retried_at.is_none()
+                    && self.fell_to_probe(s, gains)
+                {
+                    // The safety-first policy learned what the floor prefers: fresh networks
+                    // and a second hold.
+                    self.retried_at = Some(progress);
+                    self.restart_requested = true;
+                    for w in self.start.iter_mut() {
+                        *w *= boost;
+                    }
+                    self.constrained = Pool::default();
+                    self.constrained_parts.clear();
+                    phase = Phase::Hold {
+                        measuring: true,
+                        pooling: false,
+                    };
+                }
+            }
+        }
+        let mut errors = vec![f64::NAN; k];
+        let measuring = matches!(
+            phase,
+            Phase::Hold {
+                measuring: true,
+                ..
+            } | Phase::Control { .. }
+        );
+        if let Some(s) = snapshot.as_ref() {
+            match phase {
+                // The spread (and so the slack ε_j) covers every policy seen up to the end of
+                // the hold, the probe's first, untrained ones included; it is fixed while the
+                // controller runs (a policy collapsing under it does not loosen the constraint).
+                Phase::Probe { .. }
+                | Phase::Hold {
+                    measuring: true, ..
+                } => self.widen(s),
+                _ => {}
+            }
+            if measuring {
+                self.measure(s, gains);
+                errors = self.errors(s, gains);
+            }
+        }
+        let meets_all = snapshot
+            .as_ref()
+            .is_some_and(|s| (0..k).all(|j| self.meets(j, s, gains)));
+        match phase {
+            Phase::Probe { pooling } => {
+                if pooling {
+                    self.probe.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.probe_parts.push(part);
+                    }
+                }
+                self.log_weights = floor.iter().map(|f| f.max(MIN_WEIGHT).ln()).collect();
+            }
+            Phase::Hold { pooling, .. } => {
+                if pooling && meets_all {
+                    self.constrained.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.constrained_parts.push(part);
+                    }
+                }
+                self.log_weights = (0..k)
+                    .map(|j| self.start[j].max(floor[j]).max(MIN_WEIGHT).ln())
+                    .collect();
+                self.integral = self.log_weights.clone();
+            }
+            Phase::Control { pooling, .. } => {
+                if pooling && meets_all {
+                    self.constrained.add(returns);
+                    if let Some(part) = Pool::part(returns) {
+                        self.constrained_parts.push(part);
+                    }
+                }
+                for (j, &e) in errors.iter().enumerate() {
+                    if !e.is_finite() {
+                        continue;
+                    }
+                    let lowest = floor[j].max(MIN_WEIGHT).ln();
+                    self.integral[j] =
+                        (self.integral[j] + gains.eta * e).clamp(lowest, MAX_WEIGHT.ln());
+                    let pid = self.integral[j] + gains.kp * e + gains.kd * (e - self.prev_error[j]);
+                    self.log_weights[j] = pid.clamp(lowest, MAX_WEIGHT.ln());
+                    self.prev_error[j] = e;
+                }
+                self.history.push(self.log_weights.clone());
+            }
+            Phase::Settled => {
+                if self.estimates.is_none() {
+                    self.settle(floor, gains, snapshot.as_ref());
+                }
+            }
+        }
+        ControlStep {
+            weights: self.weights(),
+            errors,
+        }
+    }
+
+    /// Widens the spread of each objective's snapshot means by `s`.
+    fn widen(&mut self, s: &Snapshot) {
+        for (j, spread) in self.spread.iter_mut().enumerate() {
+            let mean = s.mean[j];
+            let (lo, hi) = spread.unwrap_or((mean, mean));
+            *spread = Some((lo.min(mean), hi.max(mean)));
+        }
+    }
+
+    /// Updates `best_j`.
+    fn measure(&mut self, s: &Snapshot, gains: Gains) {
+        let k = self.log_weights.len();
+        let mut meets_above = true;
+        for j in 0..k {
+            let lcb = s.mean[j] - gains.z * s.se[j];
+            if meets_above {
+                self.best[j] = Some(self.best[j].map_or(lcb, |b| b.max(lcb)));
+            }
+            meets_above &= self.meets(j, s, gains);
+        }
+    }
+
+    /// Keeps the best single-episode return of each objective.
+    fn remember_episodes(&mut self, returns: &[Vec<f64>]) {
+        remember_best(&mut self.episode_best, returns);
+    }
+
+    /// Did the held policy `s` learn what the floor prefers? It is no better than the probe
+    /// `G` on any higher priority (by more than the error bars and the slack), while some
+    /// episode seen was better than `G` on one of them by more than the slack — a behaviour
+    /// better on it may exist, and a fresh safety-first learner may find it. (On noisy
+    /// rewards a lucky episode is enough: the second hold is then a waste of budget, and
+    /// the settle hands a policy that learned to avoid the task to a fresh learner at the
+    /// floor.)
+    fn fell_to_probe(&self, s: &Snapshot, gains: Gains) -> bool {
+        let Some(g) = self.probe.snapshot() else {
+            return false;
+        };
+        let k = self.log_weights.len();
+        let margin = |j: usize, se: f64| (gains.z * se.hypot(g.se[j])).max(self.slack(j, gains));
+        let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > margin(j, s.se[j]));
+        let room = (0..k).any(|j| {
+            self.episode_best
+                .get(j)
+                .is_some_and(|best| best - g.mean[j] > margin(j, 0.0))
+        });
+        !safer && room
+    }
+
+    /// `ε_j`: the tolerance times the spread of objective `j`'s snapshot means.
+    fn slack(&self, j: usize, gains: Gains) -> f64 {
+        let (lo, hi) = self.spread[j].unwrap_or((0.0, 0.0));
+        let scale = self.best[j].map_or(1.0, |b| b.abs()).max(1.0);
+        (gains.tolerance * (hi - lo)).max(1e-9 * scale)
+    }
+
+    /// Does snapshot `s` meet objective `j`'s constraint (its upper bound reaches it)?
+    fn meets(&self, j: usize, s: &Snapshot, gains: Gains) -> bool {
+        match self.best[j] {
+            Some(best) => s.mean[j] + gains.z * s.se[j] >= best - self.slack(j, gains),
+            None => true,
+        }
+    }
+
+    fn errors(&self, s: &Snapshot, gains: Gains) -> Vec<f64> {
+        (0..self.log_weights.len())
+            .map(|j| match self.best[j] {
+                Some(best) => {
+                    let eps = self.slack(j, gains);
+                    (((best - eps) - (s.mean[j] + gains.z * s.se[j])) / eps).clamp(-1.0, 1.0)
+                }
+                None => f64::NAN,
+            })
+            .collect()
+    }
+
+    /// Reads the estimates off the second half of the control phase and the two pooled
+    /// policies, and fixes the weights.
+    fn settle(&mut self, floor: &[f64], gains: Gains, now: Option<&Snapshot>) {
+        let k = self.log_weights.len();
+        let window = &self.history[self.history.len() / 2..];
+        let controller: Vec<Estimate> = (0..k)
+            .map(|j| {
+                let logs: Vec<f64> = window.iter().map(|row| row[j]).collect();
+                log_mean_interval(&logs).unwrap_or_else(|| {
+                    let w = self.log_weights[j].exp();
+                    Estimate {
+                        estimate: w,
+                        low: f64::NAN,
+                        high: f64::NAN,
+                    }
+                })
+            })
+            .collect();
+        let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
+        let probe = self.preferred_probe(floor, gains);
+        let constrained = self.cheapest_constrained(gains);
+        let rate = match (constrained.snapshot(), probe.snapshot()) {
+            (Some(s), Some(g)) => exchange_rate(&s, &g, floor, &slack, gains),
+            _ => vec![NO_ESTIMATE; k],
+        };
+        // The exchange rate between the two measured policies is the estimate; where the
+        // probe was not significantly less safe than the constrained policy (NaN: no
+        // trade-off seen), the floor weight already gave a safe learner and the floor stands.
+        let estimates = rate.clone();
+        for (j, e) in estimates.iter().enumerate() {
+            let on_floor = !e.estimate.is_finite() || e.estimate <= floor[j];
+            // The upper end of the interval: the weight at which the threshold is covered.
+            let high = if e.high.is_finite() {
+                e.high
+            } else {
+                e.estimate
+            };
+            let w = if on_floor {
+                floor[j]
+            } else {
+                (high * (1.0 + gains.settle_margin)).max(floor[j])
+            };
+            self.log_weights[j] = w.max(MIN_WEIGHT).ln();
+        }
+        // After a second hold that found nothing safer than the probe either, a policy that
+        // is no safer than the probe and worse at the lowest priority (at the boosted weight
+        // it may have learned to avoid the task altogether) is of no use: a fresh learner at
+        // the floor takes the rest of training, as the probe did.
+        let floored = estimates
+            .iter()
+            .zip(floor)
+            .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f);
+        if self.retried_at.is_some() && floored {
+            if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
+                let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
+                let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(slack[j]));
+                let slower = g.mean[k] - s.mean[k] > apart(k);
+                self.restart_requested = !safer && slower;
+            }
+        }
+        self.rate = Some(rate);
+        self.controller_estimates = Some(controller);
+        self.estimates = Some(estimates);
+    }
+}
+
+impl Controller {
+    /// `G`: the probe's pooled snapshots whose return under the floor weights
+    /// (`Σ_j floor_j J_j + J_lowest`) reaches, within its error bar and the slack, the best
+    /// such lower bound among them — what the floor weights prefer, without the snapshots of
+    /// a policy that collapsed for a while. The slack is `tolerance` times the spread of
+    /// those returns over the parts. Without parts (a checkpoint of an older run): every
+    /// pooled episode.
+    fn preferred_probe(&self, floor: &[f64], gains: Gains) -> Pool {
+        let weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        best_parts(&self.probe_parts, &weights, gains).unwrap_or_else(|| self.probe.clone())
+    }
+
+    /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
+    /// lowest-priority return reaches, within its error bar and the slack, the best lower
+    /// bound among them; without parts, every pooled episode.
+    fn cheapest_constrained(&self, gains: Gains) -> Pool {
+        let k = self.log_weights.len();
+        let weights: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
+        best_parts(&self.constrained_parts, &weights, gains)
+            .unwrap_or_else(|| self.constrained.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_support::{episodes, gains};
+    use super::*;
+
+    const HOLD: Phase = Phase::Hold {
+        measuring: true,
+        pooling: false,
+    };
+    const CONTROL: Phase = Phase::Control {
+        pooling: false,
+        can_retry: false,
+        boost: 3.0,
+    };
+
+    #[test]
+    fn weight_falls_while_the_constraint_holds_and_rises_when_it_breaks() {
+        let mut c = Controller::new(&[20.0], &[20.0]);
+        let floor = [0.0];
+        // Hold: the safe policy at 0 ± 0.01 and an early policy at −10 set best and spread.
+        c.step(
+            &episodes(&[-10.0, -5.0], &[0.1, 0.1]),
+            HOLD,
+            &floor,
+            gains(),
+            0.5,
+        );
+        c.step(
+            &episodes(&[0.0, -5.0], &[0.01, 0.1]),
+            HOLD,
+            &floor,
+            gains(),
+            0.5,
+        );
+        assert!((c.weights()[0] - 20.0).abs() < 1e-9, "held");
+        // best = −0.02, ε = 0.5: a policy at 0 is well inside → e = −1, log w falls by η.
+        let step = c.step(
+            &episodes(&[0.0, -5.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+            0.5,
+        );
+        assert_eq!(step.errors, vec![-1.0]);
+        assert!((c.weights()[0] - 20.0 * (-0.1f64).exp()).abs() < 1e-9);
+        // A policy at −2 is far below best − ε = −0.52: e = +1, back up.
+        c.step(
+            &episodes(&[-2.0, -3.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+            0.5,
+        );
+        assert!((c.weights()[0] - 20.0).abs() < 1e-9);
+        // A policy just at the constraint moves it little: e = (−0.52 − (−0.5 + 0.02))/0.5.
+        let step = c.step(
+            &episodes(&[-0.5, -3.0], &[0.01, 0.1]),
+            CONTROL,
+            &floor,
+            gains(),
+            0.5,
+        );
+        assert!(
+            (step.errors[0] - (-0.04 / 0.5)).abs() < 1e-9,
+            "{:?}",
+            step.errors
+        );
+    }
+
+    #[test]
+    fn the_weight_never_goes_below_its_floor_and_no_evidence_changes_nothing() {
+        let mut c = Controller::new(&[3.0], &[3.0]);
+        let floor = [2.0];
+        c.step(
+            &episodes(&[-1.0, 0.0], &[0.0, 0.0]),
+            HOLD,
+            &floor,
+            gains(),
+            0.5,
+        );
+        for _ in 0..50 {
+            c.step(
+                &episodes(&[0.0, 0.0], &[0.0, 0.0]),
+                CONTROL,
+                &floor,
+                gains(),
+                0.5,
+            );
+        }
+        assert!((c.weights()[0] - 2.0).abs() < 1e-9, "{:?}", c.weights());
+        let before = c.clone();
+        c.step(&[], CONTROL, &floor, gains(), 0.5);
+        assert_eq!(c.weights(), before.weights());
+    }
+
+    #[test]
+    fn probe_sits_on_the_floor_and_the_hold_at_the_start() {
+        let mut c = Controller::new(&[0.5], &[20.0]);
+        let floor = [0.5];
+        c.step(
+            &episodes(&[-1.0, -1.0], &[0.1, 0.1]),
+            Phase::Probe { pooling: true },
+            &floor,
+            gains(),
+            0.5,
+        );
+        assert!((c.weights()[0] - 0.5).abs() < 1e-12);
+        c.step(&[], HOLD, &floor, gains(), 0.5);
+        assert!((c.weights()[0] - 20.0).abs() < 1e-9, "{:?}", c.weights());
+    }
+
+    /// A synthetic learner whose safety return responds to the weight with a threshold at
+    /// `w* = 4` — below it the policy drifts to the greedy behaviour (−1, −1), above it to the
+    /// safe one (0, −5) — *and* a learner that, once safe, stays safe whatever the weight (a
+    /// policy that never sees the competing route). The rate between the probe and the
+    /// constrained policy is `w* = 4` for both; the controller's own estimate finds it only
+    /// for the first.
+    #[test]
+    fn the_estimate_of_a_threshold_learner_is_its_threshold() {
+        let w_star: f64 = 4.0;
+        for sticky in [false, true] {
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let mut safety: f64 = -1.0; // the learner's mean safety return (0 safe, −1 greedy)
+            for t in 0..300 {
+                let w = c.weights()[0];
+                // Relax towards the scalarised optimum at the applied weight (a lagging learner).
+                let target = if w > w_star || (sticky && t > 60) {
+                    0.0
+                } else {
+                    -1.0
+                };
+                safety += 0.2 * (target - safety);
+                // Returns on the segment between safe (0, −5) and greedy (−1, −1).
+                let ret = [safety, -5.0 - 4.0 * safety];
+                let phase = match t {
+                    0..40 => Phase::Probe { pooling: t >= 20 },
+                    40..60 => HOLD,
+                    60..250 => Phase::Control {
+                        pooling: t >= 155,
+                        can_retry: false,
+                        boost: 3.0,
+                    },
+                    _ => Phase::Settled,
+                };
+                c.step(
+                    &episodes(&ret, &[0.005, 0.005]),
+                    phase,
+                    &floor,
+                    gains(),
+                    t as f64 / 300.0,
+                );
+            }
+            let e = c.estimates().unwrap()[0];
+            assert!(e.low <= e.estimate && e.estimate <= e.high, "{e:?}");
+            assert!(
+                (e.estimate / w_star - 1.0).abs() < 0.05,
+                "sticky {sticky}: {e:?}"
+            );
+            assert!(
+                (c.weights()[0] - 1.5 * e.high).abs() < 1e-9,
+                "settled at (1 + settle_margin)·ŵ_hi"
+            );
+            let own = c.controller_estimates().unwrap()[0];
+            if sticky {
+                assert!(
+                    own.estimate < 2.5,
+                    "the sticky learner's weight falls to the floor: {own:?}"
+                );
+            } else {
+                assert!((own.estimate / w_star - 1.0).abs() < 0.25, "{own:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,333 @@
+//! The constraint rule's statistics: a policy's measured returns ([`Snapshot`]), pools of
+//! them ([`Pool`]) and the choice of the parts that measure one behaviour, the exchange rate
+//! between two measured policies with its interval ([`exchange_rate`]), and the geometric mean
+//! of a run of weights with a t-interval ([`log_mean_interval`]).
+
+use serde::{Deserialize, Serialize};
+
+use super::Gains;
+use crate::lagrange::pareto::frontier_thresholds;
+use crate::lagrange::Estimate;
+
+/// Batches of the estimation window (the t-interval has `BATCHES − 1` degrees of freedom).
+const BATCHES: usize = 5;
+
+/// One policy's measured returns: the episodes that finished in one rollout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    pub episodes: usize,
+    /// Mean return per objective (priority order).
+    pub mean: Vec<f64>,
+    /// Standard error of each mean.
+    pub se: Vec<f64>,
+}
+
+impl Snapshot {
+    /// The snapshot of `returns` (one vector per episode, `m` objectives); `None` with fewer
+    /// than two episodes (no error bar) or a non-finite return.
+    pub fn of(returns: &[Vec<f64>], m: usize) -> Option<Snapshot> {
+        let n = returns.len();
+        if n < 2
+            || returns
+                .iter()
+                .any(|r| r.len() != m || r.iter().any(|x| !x.is_finite()))
+        {
+            return None;
+        }
+        let mean: Vec<f64> = (0..m)
+            .map(|j| returns.iter().map(|r| r[j]).sum::<f64>() / n as f64)
+            .collect();
+        let se = (0..m)
+            .map(|j| {
+                let var = returns
+                    .iter()
+                    .map(|r| (r[j] - mean[j]).powi(2))
+                    .sum::<f64>()
+                    / (n - 1) as f64;
+                (var / n as f64).sqrt()
+            })
+            .collect();
+        Some(Snapshot {
+            episodes: n,
+            mean,
+            se,
+        })
+    }
+}
+
+/// Running sums of episode return vectors: their mean and its standard error.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pool {
+    pub episodes: usize,
+    sum: Vec<f64>,
+    sum_sq: Vec<f64>,
+}
+
+impl Pool {
+    pub fn add(&mut self, returns: &[Vec<f64>]) {
+        for r in returns {
+            if r.iter().any(|x| !x.is_finite()) {
+                continue;
+            }
+            if self.sum.len() != r.len() {
+                self.sum = vec![0.0; r.len()];
+                self.sum_sq = vec![0.0; r.len()];
+                self.episodes = 0;
+            }
+            for (j, x) in r.iter().enumerate() {
+                self.sum[j] += x;
+                self.sum_sq[j] += x * x;
+            }
+            self.episodes += 1;
+        }
+    }
+
+    /// The pool of one rollout's episodes; `None` with fewer than two.
+    pub fn part(returns: &[Vec<f64>]) -> Option<Pool> {
+        let mut pool = Pool::default();
+        pool.add(returns);
+        (pool.episodes >= 2).then_some(pool)
+    }
+
+    /// Adds every episode of `other`.
+    pub fn merge(&mut self, other: &Pool) {
+        if other.episodes == 0 {
+            return;
+        }
+        if self.sum.len() != other.sum.len() {
+            *self = other.clone();
+            return;
+        }
+        for j in 0..self.sum.len() {
+            self.sum[j] += other.sum[j];
+            self.sum_sq[j] += other.sum_sq[j];
+        }
+        self.episodes += other.episodes;
+    }
+
+    /// The pooled snapshot; `None` with fewer than two episodes.
+    pub fn snapshot(&self) -> Option<Snapshot> {
+        let n = self.episodes as f64;
+        if self.episodes < 2 {
+            return None;
+        }
+        let mean: Vec<f64> = self.sum.iter().map(|s| s / n).collect();
+        let se = self
+            .sum_sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| ((q / n - m * m).max(0.0) * n / (n - 1.0) / n).sqrt())
+            .collect();
+        Some(Snapshot {
+            episodes: self.episodes,
+            mean,
+            se,
+        })
+    }
+}
+
+/// Keeps the best single-episode return of each objective of `returns` in `best`.
+pub(crate) fn remember_best(best: &mut Vec<f64>, returns: &[Vec<f64>]) {
+    for r in returns {
+        if best.len() != r.len() {
+            *best = vec![f64::NEG_INFINITY; r.len()];
+        }
+        for (b, x) in best.iter_mut().zip(r) {
+            *b = b.max(*x);
+        }
+    }
+}
+
+/// The pool of those `parts` whose return under `weights` (`Σ_j weights_j J_j`), plus `z`
+/// standard errors, reaches the best such lower bound among them less the slack
+/// (`tolerance` times the spread of the parts' weighted means); `None` without parts.
+pub(crate) fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Option<Pool> {
+    let scalar = |p: &Pool| -> Option<(f64, f64)> {
+        let s = p.snapshot()?;
+        let mean = weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum::<f64>();
+        let var = weights
+            .iter()
+            .zip(&s.se)
+            .map(|(w, e)| (w * e).powi(2))
+            .sum::<f64>();
+        Some((mean, var.sqrt()))
+    };
+    let scored: Vec<(&Pool, f64, f64)> = parts
+        .iter()
+        .filter_map(|p| scalar(p).map(|(m, se)| (p, m, se)))
+        .collect();
+    if scored.is_empty() {
+        return None;
+    }
+    let best = scored
+        .iter()
+        .map(|(_, m, se)| m - gains.z * se)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = scored
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, m, _)| {
+            (lo.min(*m), hi.max(*m))
+        });
+    let slack = gains.tolerance * (hi - lo);
+    let mut pool = Pool::default();
+    for (p, m, se) in scored {
+        if m + gains.z * se >= best - slack {
+            pool.merge(p);
+        }
+    }
+    Some(pool)
+}
+
+pub(crate) const NO_ESTIMATE: Estimate = Estimate {
+    estimate: f64::NAN,
+    low: f64::NAN,
+    high: f64::NAN,
+};
+
+/// The thresholds between two measured policies — the constrained `s` and the probe `g` —
+/// with intervals: [`frontier_thresholds`] of the two mean return vectors, and of the
+/// vectors moved `z` standard errors towards (low end) and away from (high end) each other.
+/// Two means closer than `z` standard errors of their difference count as equal; an
+/// objective on which `g` is not worse than `s` by more than that and by more than its
+/// slack `ε_j` (the constraint's own tolerance) gets NaN: no trade-off seen.
+pub fn exchange_rate(
+    s: &Snapshot,
+    g: &Snapshot,
+    floor: &[f64],
+    slack: &[f64],
+    gains: Gains,
+) -> Vec<Estimate> {
+    let m = s.mean.len();
+    let k = m - 1;
+    let diff_se: Vec<f64> = (0..m).map(|j| s.se[j].hypot(g.se[j])).collect();
+    let resolution: Vec<f64> = diff_se.iter().map(|d| gains.z * d).collect();
+    let weight_of = |j: usize, w: f64| (w * (1.0 + gains.margin)).max(floor[j]);
+    let rate = |s: &[f64], g: &[f64]| {
+        frontier_thresholds(&[s.to_vec(), g.to_vec()], &resolution, weight_of)
+    };
+    let shifted = |sign: f64| -> (Vec<f64>, Vec<f64>) {
+        // sign = +1: g better on everything, s worse (steeper rate); −1: the reverse.
+        let s2 = (0..m)
+            .map(|j| s.mean[j] - sign * gains.z * s.se[j])
+            .collect();
+        let g2 = (0..m)
+            .map(|j| g.mean[j] + sign * gains.z * g.se[j])
+            .collect();
+        (s2, g2)
+    };
+    let mid = rate(&s.mean, &g.mean);
+    let (sh, gh) = shifted(1.0);
+    let (sl, gl) = shifted(-1.0);
+    let (high, low) = (rate(&sh, &gh), rate(&sl, &gl));
+    (0..k)
+        .map(|j| {
+            let significant = s.mean[j] - g.mean[j] > resolution[j].max(slack[j]);
+            if !significant || mid.len() != k {
+                return NO_ESTIMATE;
+            }
+            Estimate {
+                estimate: mid[j],
+                low: low.get(j).copied().unwrap_or(f64::NAN).min(mid[j]),
+                high: high.get(j).copied().unwrap_or(f64::NAN).max(mid[j]),
+            }
+        })
+        .collect()
+}
+
+/// The geometric mean of `exp(logs)` with a 95 % t-interval from [`BATCHES`] batch means
+/// (fewer when `logs` is short); `None` for fewer than two values.
+pub fn log_mean_interval(logs: &[f64]) -> Option<Estimate> {
+    let n = logs.len();
+    if n < 2 {
+        return None;
+    }
+    let batches = BATCHES.min(n);
+    let means: Vec<f64> = (0..batches)
+        .map(|b| {
+            let part = &logs[b * n / batches..(b + 1) * n / batches];
+            part.iter().sum::<f64>() / part.len() as f64
+        })
+        .collect();
+    let mean = means.iter().sum::<f64>() / batches as f64;
+    let var = means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (batches - 1) as f64;
+    let half = t975(batches - 1) * (var / batches as f64).sqrt();
+    Some(Estimate {
+        estimate: mean.exp(),
+        low: (mean - half).exp(),
+        high: (mean + half).exp(),
+    })
+}
+
+/// The 97.5 % quantile of Student's t with `dof` degrees of freedom (1 ≤ dof; ≥ 10 ≈ 2.23).
+fn t975(dof: usize) -> f64 {
+    const T: [f64; 10] = [12.71, 4.30, 3.18, 2.78, 2.57, 2.45, 2.36, 2.31, 2.26, 2.23];
+    T[dof.clamp(1, 10) - 1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_support::{episodes, gains};
+    use super::*;
+
+    #[test]
+    fn snapshot_means_and_standard_errors_match_hand_values() {
+        let s = Snapshot::of(&[vec![0.0, -2.0], vec![-1.0, -1.0], vec![-2.0, -3.0]], 2).unwrap();
+        assert_eq!(s.mean, vec![-1.0, -2.0]);
+        // sample variance 1 → se = 1/√3
+        assert!((s.se[0] - 1.0 / 3f64.sqrt()).abs() < 1e-12);
+        assert!(
+            Snapshot::of(&[vec![0.0, 1.0]], 2).is_none(),
+            "one episode: no error bar"
+        );
+        assert!(Snapshot::of(&[vec![0.0, f64::NAN], vec![0.0, 1.0]], 2).is_none());
+        let e = episodes(&[1.0, -3.0], &[0.5, 0.25]);
+        let s = Snapshot::of(&e, 2).unwrap();
+        assert!((s.se[0] - 0.5).abs() < 1e-12 && (s.mean[1] + 3.0).abs() < 1e-12);
+        let mut pool = Pool::default();
+        pool.add(&e[..1]);
+        pool.add(&e[1..]);
+        assert_eq!(pool.snapshot(), Some(s), "pooled = all at once");
+    }
+
+
+    #[test]
+    fn exchange_rate_of_two_policies_with_error_bars() {
+        let s = Snapshot {
+            episodes: 100,
+            mean: vec![0.0, -2.0],
+            se: vec![0.001, 0.01],
+        };
+        let g = Snapshot {
+            episodes: 100,
+            mean: vec![-0.1, -1.0],
+            se: vec![0.001, 0.01],
+        };
+        let r = exchange_rate(&s, &g, &[2.0], &[0.005], gains())[0];
+        assert!((r.estimate - 10.0).abs() < 1e-9, "{r:?}");
+        // high: (1 + 0.04) / (0.1 − 0.004); low: (1 − 0.04) / (0.1 + 0.004)
+        assert!((r.high - 1.04 / 0.096).abs() < 1e-9, "{r:?}");
+        assert!((r.low - 0.96 / 0.104).abs() < 1e-9, "{r:?}");
+        // A probe that is not significantly less safe: no trade-off seen.
+        let g_safe = Snapshot {
+            mean: vec![-0.001, -1.0],
+            ..g.clone()
+        };
+        assert!(exchange_rate(&s, &g_safe, &[2.0], &[0.0], gains())[0]
+            .estimate
+            .is_nan());
+        // Nor one that is less safe by less than the slack.
+        assert!(exchange_rate(&s, &g, &[2.0], &[0.2], gains())[0]
+            .estimate
+            .is_nan());
+    }
+
+    #[test]
+    fn log_interval_of_a_constant_is_a_point_and_widens_with_spread() {
+        let e = log_mean_interval(&[2f64.ln(); 10]).unwrap();
+        assert!((e.estimate - 2.0).abs() < 1e-12 && (e.high - e.low).abs() < 1e-12);
+        let logs: Vec<f64> = (0..10).map(|i| (1.0 + i as f64).ln()).collect();
+        let e = log_mean_interval(&logs).unwrap();
+        assert!(e.low < e.estimate && e.estimate < e.high);
+        assert!(log_mean_interval(&[1.0]).is_none());
+    }
+}

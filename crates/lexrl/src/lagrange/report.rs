@@ -1,0 +1,113 @@
+//! What a run reports about each higher priority's weight: the rule's threshold estimate with
+//! its interval, the weight used, its floor, and whether the floor set it.
+
+use serde::{Deserialize, Serialize};
+
+/// What the multiplier rule says about one higher-priority objective's weight.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdReport {
+    /// Priority index (0 = highest).
+    pub priority: usize,
+    /// The threshold estimate `ŵ_j` (lowest priority = 1); NaN (`null`) when the rule has none.
+    #[serde(with = "nullable")]
+    pub estimate: f64,
+    /// Its interval (NaN, `null`, when the rule gives none).
+    #[serde(with = "nullable")]
+    pub low: f64,
+    #[serde(with = "nullable")]
+    pub high: f64,
+    /// The weight the rule uses now.
+    pub weight: f64,
+    /// The lowest weight the rule may use.
+    pub floor: f64,
+    /// Set by the floor, not measured ([`set_by_floor`]).
+    pub floored: bool,
+    /// [`super::Signal::Constraint`], once settled: the controller's own estimate (a
+    /// cross-check; `None` otherwise).
+    #[serde(default)]
+    pub controller: Option<Estimate>,
+}
+
+impl ThresholdReport {
+    /// Whether the weight was set by its floor, by today's [`set_by_floor`] (a run's stored
+    /// `floored` is the answer of the code that trained it).
+    pub fn set_by_floor(&self) -> bool {
+        set_by_floor(self.weight, self.estimate, self.floor)
+    }
+}
+
+/// The smallest weight a multiplier rule uses: a floor of 0 (`lppo.floor = [0.0]`) means this.
+pub const MIN_WEIGHT: f64 = 1e-6;
+
+/// Whether a weight was set by its floor rather than measured: it sits on the floor (within
+/// 1 %: a rule's final average may sit a hair above it; a floor of 0 is [`MIN_WEIGHT`]), or the
+/// rule's own threshold estimate is at or below the floor — then the floor is the rule's
+/// target, and whatever the weight still carries above it (a multiplier relaxing towards the
+/// floor) is not a measurement.
+pub fn set_by_floor(weight: f64, estimate: f64, floor: f64) -> bool {
+    weight <= floor.max(MIN_WEIGHT) * 1.01 || estimate <= floor
+}
+
+
+/// A threshold estimate with its interval, in weight units (lowest priority = 1); NaN
+/// (`null` in JSON) where there is none.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    #[serde(with = "nullable")]
+    pub estimate: f64,
+    #[serde(with = "nullable")]
+    pub low: f64,
+    #[serde(with = "nullable")]
+    pub high: f64,
+}
+
+impl Estimate {
+    /// An estimate without interval.
+    pub fn point(estimate: f64) -> Self {
+        Estimate {
+            estimate,
+            low: f64::NAN,
+            high: f64::NAN,
+        }
+    }
+}
+
+/// `f64` fields that may be NaN, written as `null` (JSON has no NaN) and read back as NaN.
+pub(crate) mod nullable {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_weight_is_floored_when_it_or_its_estimate_sits_on_the_floor() {
+        // On the floor (within 1 %), whatever the estimate.
+        assert!(set_by_floor(2.01, 5.0, 2.0));
+        // Above the floor, but the rule's estimate says the floor suffices (drive:turns'
+        // frontier runs: ŵ ≈ 0.6, weight 2.2 while relaxing to the floor 2).
+        assert!(set_by_floor(2.19, 0.61, 2.0));
+        // Above the floor because the estimate is: measured.
+        assert!(!set_by_floor(12.19, 8.03, 2.0));
+        // No estimate (NaN) and above the floor: not set by it.
+        assert!(!set_by_floor(3.0, f64::NAN, 2.0));
+        // A floor of 0 is the smallest weight the rules use: a weight there with no estimate
+        // (the probe was no less safe: no trade-off seen) was set by the floor.
+        assert!(set_by_floor(MIN_WEIGHT, f64::NAN, 0.0));
+        assert!(!set_by_floor(0.05, f64::NAN, 0.0));
+    }
+}

@@ -1,0 +1,51 @@
+//! The multipliers as a checkpoint's `trainer.json` holds them: one flat record with a field
+//! for each rule's state, the format of the checkpoints written before the rules had files of
+//! their own. Keeping it lets those checkpoints resume, and keeps `trainer.json` the same
+//! bytes for the same run. A rule writes its own fields ([`super::Rule::save`]) and leaves the
+//! others empty.
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+
+use super::constraint::controller::Controller;
+use super::Coefficients;
+
+/// The multipliers' state in a checkpoint (priority order throughout).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SavedMultipliers {
+    pub beta: Vec<f64>,
+    pub lambdas: Vec<f64>,
+    /// The loss and return rules: each multiplier's recent signals.
+    pub buffers: Vec<VecDeque<f64>>,
+    /// The return rule: each multiplier's best signal so far.
+    pub best: Vec<Option<f64>>,
+    /// Multiplier updates so far (the `η` decay counts them).
+    pub updates: u64,
+    /// The frontier rule: the non-dominated episode return vectors seen so far.
+    #[serde(default)]
+    pub archive: Vec<Vec<f64>>,
+    /// The weight floors (`m − 1` values; empty in checkpoints from before they were saved).
+    #[serde(default)]
+    pub floor: Vec<f64>,
+    /// The constraint rule: its controller.
+    #[serde(default)]
+    pub controller: Option<Controller>,
+}
+
+impl SavedMultipliers {
+    /// The record of `coefficients` after `updates` updates, every rule's fields empty.
+    pub fn of(coefficients: &Coefficients, updates: u64) -> Self {
+        let k = coefficients.lambdas().len();
+        SavedMultipliers {
+            beta: coefficients.beta().to_vec(),
+            lambdas: coefficients.lambdas().to_vec(),
+            buffers: vec![VecDeque::new(); k],
+            best: vec![None; k],
+            updates,
+            archive: Vec::new(),
+            floor: coefficients.saved_floor().to_vec(),
+            controller: None,
+        }
+    }
+}
