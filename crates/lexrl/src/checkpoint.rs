@@ -291,9 +291,9 @@ impl Trainer {
         }
         state.window.total = saved.episodes_total;
         if let Some(multipliers) = state.multipliers.as_mut() {
-            let record = saved.multipliers.ok_or_else(|| {
-                io_err(dir, "checkpoint has no multipliers (was it a PPO run?)")
-            })?;
+            let record = saved
+                .multipliers
+                .ok_or_else(|| io_err(dir, "checkpoint has no multipliers (was it a PPO run?)"))?;
             multipliers
                 .restore(&record)
                 .map_err(|e| io_err(&dir.join("trainer.json"), e))?;

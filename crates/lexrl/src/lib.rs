@@ -9,8 +9,9 @@
 //! * `loss` — the PPO loss on one minibatch and its gradients (clipped surrogate, entropy,
 //!   value error).
 //! * `lexicographic` — LPPO's bookkeeping: priority order, the evidence handed to the
-//!   multipliers, the warm-up, the network restart, the reported weights.
-//! * [`lagrange`] — lexicographic coefficients and the multiplier rules.
+//!   multipliers, the warm-up, the reported weights.
+//! * [`lagrange`] — lexicographic coefficients and the multiplier rules (one file each in
+//!   `lagrange/`).
 //! * [`progress`] — an update's named `(key, value)` records (`progress.csv`'s columns).
 //! * `state` — `TrainerState`, what a checkpoint saves besides the envs.
 //! * [`checkpoint`] — saving and resuming.

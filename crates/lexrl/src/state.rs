@@ -53,8 +53,9 @@ impl TrainerState {
         }
     }
 
-    /// Fresh networks and optimisers, drawn from the run's generator (LPPO's restart after the
-    /// frontier rule's exploration phase); everything else is kept.
+    /// Fresh networks and optimisers, drawn from the run's generator (LPPO's restart, when the
+    /// multiplier rule calls for one: `crate::lagrange::Rule::restart`); everything else is
+    /// kept.
     pub fn restart_networks(&mut self, spec: &EnvSpec, ppo: &PpoConfig) {
         self.policy = new_policy(spec, ppo, &mut self.rng);
         self.optimisers = Optimisers::for_policy(&self.policy);

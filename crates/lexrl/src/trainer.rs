@@ -145,7 +145,8 @@ impl Trainer {
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
             let evidence = lex.evidence(&stats, &s.window, &finished);
             let step = multipliers.update(&evidence, progress, after);
-            s.coefficient_history.push(lex.to_env_order(&step.coefficients));
+            s.coefficient_history
+                .push(lex.to_env_order(&step.coefficients));
             if step.restart {
                 s.restart_networks(&self.spec, &self.cfg.ppo);
             }

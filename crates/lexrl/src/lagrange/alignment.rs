@@ -98,6 +98,9 @@ mod tests {
         };
         mult.update(&evidence, 0.5, 0.51);
         assert!((mult.coefficients()[0] - 6.0).abs() < 1e-9);
-        assert!(mult.threshold_estimates().is_none(), "the frontier rule's alone");
+        assert!(
+            mult.threshold_estimates().is_none(),
+            "the frontier rule's alone"
+        );
     }
 }

@@ -141,12 +141,7 @@ impl Coefficients {
 
     /// `(j, λ_j)` for the coefficient `c_j = boost · max(floor_j, (1 + margin) · w_j) · c_{m−1}`,
     /// for every objective with a finite threshold `w_j`.
-    pub fn target_lambdas(
-        &self,
-        margin: f64,
-        thresholds: &[f64],
-        boost: f64,
-    ) -> Vec<(usize, f64)> {
+    pub fn target_lambdas(&self, margin: f64, thresholds: &[f64], boost: f64) -> Vec<(usize, f64)> {
         let m = self.beta.len();
         let lowest = self.beta[m - 1];
         let floor = self.floor();

@@ -78,7 +78,6 @@
 //!   the weight is fixed at `max(floor_j, (1 + margin)·ŵ_hi)` so the policy settles on the
 //!   optimum.
 
-
 pub mod controller;
 pub mod measure;
 
@@ -244,7 +243,9 @@ impl Rule for Constraint {
     }
 
     fn cross_check(&self) -> Option<Vec<Estimate>> {
-        self.controller.controller_estimates().map(<[Estimate]>::to_vec)
+        self.controller
+            .controller_estimates()
+            .map(<[Estimate]>::to_vec)
     }
 
     fn save(&self, saved: &mut SavedMultipliers) {

@@ -48,7 +48,6 @@ pub fn set_by_floor(weight: f64, estimate: f64, floor: f64) -> bool {
     weight <= floor.max(MIN_WEIGHT) * 1.01 || estimate <= floor
 }
 
-
 /// A threshold estimate with its interval, in weight units (lowest priority = 1); NaN
 /// (`null` in JSON) where there is none.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -88,7 +87,6 @@ pub(crate) mod nullable {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
     }
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -91,6 +91,10 @@ mod tests {
         for x in [0.0, 0.0, 0.0] {
             b.push(0, x);
         }
-        assert_eq!(b.push(0, 4.0).unwrap().mean, 1.0, "the last four: 0, 0, 0, 4");
+        assert_eq!(
+            b.push(0, 4.0).unwrap().mean,
+            1.0,
+            "the last four: 0, 0, 0, 4"
+        );
     }
 }

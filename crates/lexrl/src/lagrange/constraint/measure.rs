@@ -289,7 +289,6 @@ mod tests {
         assert_eq!(pool.snapshot(), Some(s), "pooled = all at once");
     }
 
-
     #[test]
     fn exchange_rate_of_two_policies_with_error_bars() {
         let s = Snapshot {

@@ -64,7 +64,11 @@ fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
     );
     for k in 0..20 {
         let step = update(&mut mult, &greedy(k), k);
-        assert_eq!(step.restart, k == 19, "fresh networks after the probe ({k})");
+        assert_eq!(
+            step.restart,
+            k == 19,
+            "fresh networks after the probe ({k})"
+        );
     }
     for k in 20..30 {
         update(&mut mult, &safe(k), k);
@@ -146,7 +150,10 @@ fn the_constraint_rule_refuses_to_run_without_its_probe() {
         tolerance: 0.0,
         ..LppoConfig::default()
     };
-    assert!(other_rule.validate(2).is_ok(), "the constraint rule's checks");
+    assert!(
+        other_rule.validate(2).is_ok(),
+        "the constraint rule's checks"
+    );
 }
 
 /// `restart = false`: the probe runs on the networks the rest of training keeps (a driver
@@ -167,7 +174,10 @@ fn without_the_restart_the_constraint_rule_probes_on_the_same_networks() {
         "the probe at the floor"
     );
     for k in 0..20 {
-        assert!(!update(&mut mult, &greedy(k), k).restart, "no restart at {k}");
+        assert!(
+            !update(&mut mult, &greedy(k), k).restart,
+            "no restart at {k}"
+        );
         assert_eq!(mult.coefficients(), vec![2.0, 1.0]);
     }
     for k in 20..=70 {
@@ -195,7 +205,10 @@ fn a_held_policy_that_learned_the_probe_gets_a_second_restart_and_a_boosted_hold
         assert!(!update(&mut mult, &greedy(k), k).restart, "update {k}");
     }
     // The first control step: the held policy is the probe's.
-    assert!(update(&mut mult, &greedy(31), 31).restart, "a second restart");
+    assert!(
+        update(&mut mult, &greedy(31), 31).restart,
+        "a second restart"
+    );
     assert!(
         (mult.coefficients()[0] - 66.0).abs() < 1e-9,
         "the second hold at 3 × 22: {:?}",
@@ -233,7 +246,11 @@ fn a_failed_second_hold_hands_a_policy_that_avoids_the_task_to_a_fresh_learner()
             restarts.push(k);
         }
     }
-    assert_eq!(restarts, vec![19, 31], "the probe's end, the second restart");
+    assert_eq!(
+        restarts,
+        vec![19, 31],
+        "the probe's end, the second restart"
+    );
     for (now, restarts) in [
         ([-0.1, -7.5], true),
         ([0.0, -7.5], false),
