@@ -21,7 +21,7 @@
 //! | `alignment` | the weight that keeps the natural-gradient step from lowering objective `j` | [`alignment`] |
 //!
 //! What they share has a module each: the coefficient formula and the conversions between
-//! multipliers and weights ([`coefficients`]), the Pareto helpers ([`pareto`]), the probe at the
+//! multipliers and weights ([`mod@coefficients`]), the Pareto helpers ([`pareto`]), the probe at the
 //! floor and the network restart after it ([`probe`], frontier and constraint), the signal
 //! buffers ([`signal_buffer`], loss and return), what a run reports ([`report`]) and the
 //! multipliers as a checkpoint holds them ([`saved`]). The `[lppo]` keys are

@@ -234,7 +234,7 @@ pub fn exchange_rate(
         .collect()
 }
 
-/// The geometric mean of `exp(logs)` with a 95 % t-interval from [`BATCHES`] batch means
+/// The geometric mean of `exp(logs)` with a 95 % t-interval from `BATCHES` (5) batch means
 /// (fewer when `logs` is short); `None` for fewer than two values.
 pub fn log_mean_interval(logs: &[f64]) -> Option<Estimate> {
     let n = logs.len();
