@@ -6,11 +6,16 @@ protocol version) and talks to it over stdin/stdout. The full protocol is docume
 ``crates/gym/src/protocol.rs``; in short:
 
 * A frame is ``u32 length`` (little-endian, counting the bytes after it), ``u8 kind``, body.
-* Requests: INIT (JSON: env id, number of envs, gymnasium.make kwargs, objective source),
+* Requests: INIT (JSON: env id, number of envs, the env's make kwargs, objective source),
   RESET (``u64`` seed per env), STEP (``f32`` action rows), BENCH (``u32`` steps), CLOSE.
 * Replies: SPEC (spaces and objective names), OBS (``f32`` rows), STEPPED (observations, final
   observations, reward vectors, ``u8`` flags, episode metrics, step info), BENCHED (seconds,
   env steps), ERROR (traceback).
+
+Envs are built by their package's adapter (``ADAPTERS``, keyed by the module of
+``module:Id``): ``gymnasium.make`` by default; ``safety_gymnasium.make`` for Safety-Gymnasium,
+whose 6-tuple step gives safety = -cost and task = reward, with the episode cost in the episode
+metrics and its seeds folded to 32 bits (``SafetyGymnasiumEnv``).
 
 The worker ignores SIGINT and SIGTERM (the bridge decides when it ends: it exits at end of
 input) and never writes anything but frames to the protocol stream: file descriptor 1 is
@@ -65,11 +70,11 @@ class ObjectiveSource:
         }[self.kind]
 
     def split(self, result):
-        """Splits a step result into ``(obs, terminated, truncated, info)`` and the rewards."""
+        """Splits a step result (a 5- or 6-tuple) into ``(obs, terminated, truncated)`` and the
+        rewards."""
+        obs, reward, (terminated, truncated, info) = result[0], result[1], result[-3:]
         if self.kind == "cost6":
-            obs, reward, cost, terminated, truncated, info = result
-            return obs, terminated, truncated, (-float(cost), float(reward))
-        obs, reward, terminated, truncated, info = result
+            return obs, terminated, truncated, (-float(result[2]), float(reward))
         if self.kind == "reward":
             return obs, terminated, truncated, float(reward)
         if self.kind == "vector":
@@ -90,28 +95,121 @@ def info_value(info, key):
 
 
 def find_attribute(env, name):
-    """An attribute of the env or of any wrapper around it, or ``None``."""
+    """An attribute of the env or of any wrapper around it, or ``None``.
+
+    Gymnasium ≥ 0.29 looks through the wrappers with ``get_wrapper_attr``; older ones (0.28, the
+    one Safety-Gymnasium 1.0 pins) forward a wrapper's unknown attributes to the env it wraps.
+    """
     getter = getattr(env, "get_wrapper_attr", None)
     try:
-        return getter(name) if getter is not None else getattr(env.unwrapped, name)
+        return getter(name) if getter is not None else getattr(env, name)
     except AttributeError:
         return None
 
 
-def make_env(env_id, kwargs):
-    """``gymnasium.make`` of ``Id`` or ``module:Id`` (importing ``module`` first).
-
-    When the id is not in gymnasium's registry but the module has its own ``make`` (as
-    Safety-Gymnasium does), that one is used.
-    """
-    module_name, _, name = env_id.rpartition(":")
-    module = importlib.import_module(module_name) if module_name else None
+def make_gymnasium(module, name, kwargs):
+    """``gymnasium.make(name)``; when the id is not in gymnasium's registry but ``module`` has its
+    own ``make``, that one."""
     try:
         return gymnasium.make(name, **kwargs)
     except gymnasium.error.UnregisteredEnv:
         if module is not None and callable(getattr(module, "make", None)):
             return module.make(name, **kwargs)
         raise
+
+
+def fold_seed(seed):
+    """A 64-bit seed folded into 32 bits (its halves XORed)."""
+    return (seed ^ (seed >> 32)) & 0xFFFFFFFF
+
+
+class SafetyGymnasiumEnv(gymnasium.Wrapper):
+    """What the bridge needs from a Safety-Gymnasium env beyond its 6-tuple step.
+
+    * Seeds: the bridge's per-env seeds are 64-bit, but the navigation tasks (Goal, Button,
+      Push, Circle) seed a legacy numpy ``RandomState``, which takes 32 bits; a reset's seed is
+      passed on folded (``fold_seed``), for every task alike.
+    * Episode metrics, on the step that ends an episode:
+      ``cost`` — its summed cost (the bridge's ``safety`` return is its negative);
+      ``cost_rate`` — the fraction of its steps that cost anything;
+      ``over_cost_limit`` — 1 when ``cost`` exceeds ``COST_LIMIT`` (25, the limit OmniSafe's
+      benchmarks use), else 0: its mean over episodes is the cost-violation rate.
+
+    The step passes through unchanged (the metrics are added to its ``info``).
+    """
+
+    COST_LIMIT = 25.0
+    episode_metric_names = ["cost", "cost_rate", "over_cost_limit"]
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.episode_cost, self.costly_steps, self.steps = 0.0, 0, 0
+
+    def reset(self, *, seed=None, options=None):
+        self.episode_cost, self.costly_steps, self.steps = 0.0, 0, 0
+        return self.env.reset(seed=None if seed is None else fold_seed(int(seed)), options=options)
+
+    def step(self, action):
+        obs, reward, cost, terminated, truncated, info = self.env.step(action)
+        cost = float(cost)
+        self.episode_cost += cost
+        self.costly_steps += cost > 0.0
+        self.steps += 1
+        if terminated or truncated:
+            info = dict(info)
+            info["episode_metrics"] = {
+                "cost": self.episode_cost,
+                "cost_rate": self.costly_steps / self.steps,
+                "over_cost_limit": float(self.episode_cost > self.COST_LIMIT),
+            }
+        return obs, reward, cost, terminated, truncated, info
+
+
+def make_safety_gymnasium(module, name, kwargs):
+    """``safety_gymnasium.make``: Safety-Gymnasium registers its ids in gymnasium's registry, but
+    ``gymnasium.make`` wraps them in an env checker that rejects the 6-tuple step."""
+    return SafetyGymnasiumEnv(module.make(name, **kwargs))
+
+
+class Adapter:
+    """How the worker builds the envs of one package and where their objectives come from.
+
+    ``make(module, name, kwargs)`` builds one env (``module`` is the imported package, or
+    ``None`` for a plain gymnasium id); ``objectives_from`` replaces a request's ``auto``.
+    """
+
+    def __init__(self, make, objectives_from="auto"):
+        self.make = make
+        self.objectives_from = objectives_from
+
+    def objectives(self, requested):
+        """The objective source to detect: the request's, or this package's for ``auto``."""
+        requested = requested or "auto"
+        return self.objectives_from if requested == "auto" else requested
+
+
+GYMNASIUM = Adapter(make_gymnasium)
+
+# The packages that need more than ``gymnasium.make``, by top-level module name: the one place
+# the worker tells env families apart.
+ADAPTERS = {
+    # The 6-tuple step: safety = -cost, task = reward; the episode cost in the metrics.
+    "safety_gymnasium": Adapter(make_safety_gymnasium, objectives_from="cost"),
+}
+
+
+def adapter_for(module_name):
+    """The adapter of ``module`` (``pkg.sub`` counts as ``pkg``); gymnasium's by default."""
+    return ADAPTERS.get(module_name.partition(".")[0], GYMNASIUM)
+
+
+def make_env(env_id, kwargs):
+    """One env of ``Id`` or ``module:Id`` (importing ``module`` first, as ``gymnasium.make``
+    does), built by its package's adapter; returns it with the adapter."""
+    module_name, _, name = env_id.rpartition(":")
+    module = importlib.import_module(module_name) if module_name else None
+    adapter = adapter_for(module_name)
+    return adapter.make(module, name, kwargs), adapter
 
 
 def fitting(names, default):
@@ -230,7 +328,9 @@ class Worker:
         self.worker = request.get("worker", 0)
         n = int(request["num_envs"])
         kwargs = request.get("kwargs") or {}
-        self.envs = [make_env(self.env_id, kwargs) for _ in range(n)]
+        made = [make_env(self.env_id, kwargs) for _ in range(n)]
+        self.envs = [env for env, _ in made]
+        adapter = made[0][1]
         env = self.envs[0]
 
         obs_space = env.observation_space
@@ -265,7 +365,7 @@ class Worker:
         env.reset(seed=0)
         act_space.seed(0)
         probe = env.step(act_space.sample())
-        self.source = detect_source(env, request.get("objectives_from") or "auto", probe)
+        self.source = detect_source(env, adapter.objectives(request.get("objectives_from")), probe)
         m = len(self.source.names)
         if self.source.kind == "vector" and np.asarray(probe[1]).size != m:
             raise ValueError(

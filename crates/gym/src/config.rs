@@ -114,6 +114,21 @@ pub fn python_has(python: &str, module: &str) -> bool {
         .is_ok_and(|s| s.success())
 }
 
+/// The interpreter named by the environment variable `var`, if it is set and imports every one of
+/// `modules`; `Err` says why not. Tests of an optional Python domain use it to run only where
+/// CI made its interpreter (e.g. `SAFE_EMBED_PYTHON_SAFETY` for Safety-Gymnasium) and print
+/// `skipped: <reason>` elsewhere.
+pub fn python_from_env(var: &str, modules: &[&str]) -> Result<String, String> {
+    let python = std::env::var(var)
+        .ok()
+        .filter(|p| !p.is_empty())
+        .ok_or_else(|| format!("{var} is not set"))?;
+    match modules.iter().find(|m| !python_has(&python, m)) {
+        Some(missing) => Err(format!("`{python}` ({var}) cannot import {missing}")),
+        None => Ok(python),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,6 +181,15 @@ mod tests {
         assert_eq!(
             toml::from_str::<GymConfig>(&defaults).unwrap(),
             GymConfig::default()
+        );
+    }
+
+    #[test]
+    fn python_from_env_says_why_an_interpreter_is_not_there() {
+        let unset = python_from_env("SE_GYM_TEST_NO_SUCH_VARIABLE", &["sys"]).unwrap_err();
+        assert!(
+            unset.contains("SE_GYM_TEST_NO_SUCH_VARIABLE is not set"),
+            "{unset}"
         );
     }
 

@@ -39,7 +39,7 @@ mod vec_env;
 mod worker;
 
 pub use bench::{bench_bridge, BridgeBenchReport};
-pub use config::{python_has, GymConfig};
+pub use config::{python_from_env, python_has, GymConfig};
 pub use error::GymError;
 pub use interrupt::{set_interrupt_flag, INTERRUPT_GRACE};
 pub use vec_env::GymVecEnv;

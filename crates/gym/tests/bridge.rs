@@ -1,15 +1,16 @@
-//! The bridge against real Python: Gymnasium's Pendulum, MO-Gymnasium, and the tiny envs of
-//! `safe_embed.testing.envs` that exercise every objective source and every failure.
+//! The bridge against real Python: Gymnasium's Pendulum, MO-Gymnasium, Safety-Gymnasium, and the
+//! tiny envs of `safe_embed.testing.envs` that exercise every objective source and every failure.
 //!
-//! The interpreter is `$SAFE_EMBED_PYTHON` (else `python3`). Without gymnasium and numpy each
-//! test prints "skipped: <reason>" and passes.
+//! The interpreter is `$SAFE_EMBED_PYTHON` (else `python3`); the Safety-Gymnasium tests use
+//! `$SAFE_EMBED_PYTHON_SAFETY` (a Python 3.10 venv with `safety-gymnasium==1.0.0`, which `.ci/run`
+//! makes). Without the packages a test needs it prints "skipped: <reason>" and passes.
 
 use std::io::Write;
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 
 use se_env::{seed_for_env, EnvError, Episode, Space, VecEnv};
-use se_gym::{bench_bridge, python_has, GymConfig, GymError, GymVecEnv};
+use se_gym::{bench_bridge, python_from_env, python_has, GymConfig, GymError, GymVecEnv};
 
 const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
 const TEST_ENVS: &str = "safe_embed.testing.envs";
@@ -35,6 +36,13 @@ fn python() -> Option<&'static str> {
             None
         }
     }
+}
+
+/// The Safety-Gymnasium interpreter (`$SAFE_EMBED_PYTHON_SAFETY`), if it is there.
+fn safety_python() -> Option<String> {
+    python_from_env("SAFE_EMBED_PYTHON_SAFETY", &["safety_gymnasium"])
+        .map_err(|why| println!("skipped: {why}"))
+        .ok()
 }
 
 fn config(python: &str) -> GymConfig {
@@ -607,4 +615,157 @@ fn bench_times_the_bridge_and_the_python_loop_on_the_same_steps() {
     }
     let expected = (report.bridge_step_us - report.python_step_us) / report.python_step_us;
     assert!((report.overhead - expected).abs() < 1e-9);
+}
+
+/// Steps `id` through the bridge (`n` envs, one per worker) and with `safety_gymnasium.make` in a
+/// plain Python loop, with the same kwargs, (folded) seeds and actions, and checks both give the same
+/// observations, `[−cost, reward]` and episode ends bit for bit; returns the bridge's episodes.
+fn compare_with_safety_gymnasium(
+    py: &str,
+    id: &str,
+    n: usize,
+    steps: usize,
+    kwargs: &serde_json::Value,
+    action: impl Fn(usize, usize) -> Vec<f32>,
+) -> (GymVecEnv, Vec<Episode>) {
+    let mut cfg = GymConfig {
+        envs_per_worker: 1,
+        workers: n,
+        ..config(py)
+    };
+    cfg.set_env_kwargs_json(&kwargs.to_string()).unwrap();
+    let seed = 5;
+    let mut env = GymVecEnv::new(&format!("safety_gymnasium:{id}"), n, &cfg).unwrap();
+    assert_eq!(env.spec().objectives, vec!["safety", "task"]);
+    assert_eq!(
+        env.reward_source(),
+        "6-tuple step (safety = -cost, task = reward)"
+    );
+    assert_eq!(
+        env.spec().metrics,
+        vec!["cost", "cost_rate", "over_cost_limit"]
+    );
+    let actions: Vec<Vec<Vec<f32>>> = (0..steps)
+        .map(|t| (0..n).map(|i| action(t, i)).collect())
+        .collect();
+    // The adapter folds the bridge's 64-bit seeds into 32 bits (the navigation tasks take no
+    // more): the halves XORed.
+    let fold = |s: u64| (s ^ (s >> 32)) & 0xFFFF_FFFF;
+    let seeds: Vec<u64> = (0..n).map(|i| fold(seed_for_env(seed, i))).collect();
+    let reference = reference_rollout(
+        py,
+        &serde_json::json!({"env_id": id, "make_module": "safety_gymnasium", "kwargs": kwargs,
+                            "seeds": seeds, "actions": actions}),
+    );
+    let d = env.spec().obs_dim();
+    env.reset(seed).unwrap();
+    for i in 0..n {
+        let obs = as_f32s(&reference["reset_obs"][i]);
+        assert_eq!(env.observations()[i * d..(i + 1) * d], obs[..]);
+    }
+    let mut episodes = Vec::new();
+    for (t, row) in actions.iter().enumerate() {
+        let flat: Vec<f32> = row.iter().flatten().copied().collect();
+        env.step(&flat).unwrap();
+        for i in 0..n {
+            let obs = as_f32s(&reference["obs"][t][i]);
+            assert_eq!(
+                env.observations()[i * d..(i + 1) * d],
+                obs[..],
+                "obs t={t} i={i}"
+            );
+            let rewards = as_f32s(&reference["rewards"][t][i]);
+            assert_eq!(
+                env.rewards()[i * 2..i * 2 + 2],
+                rewards[..],
+                "[-cost, reward] t={t} i={i}"
+            );
+            let done = reference["done"][t][i].as_bool().unwrap();
+            assert_eq!(
+                env.terminated()[i] || env.truncated()[i],
+                done,
+                "done t={t} i={i}"
+            );
+        }
+        episodes.extend(drain(&mut env));
+    }
+    (env, episodes)
+}
+
+/// The episode metrics `cost`, `cost_rate` and `over_cost_limit` agree with the episode's
+/// safety return (−cost) and with each other.
+fn assert_cost_metrics(env: &GymVecEnv, episode: &Episode) {
+    let metric = |name: &str| episode.metrics[env.spec().metric_index(name).unwrap()];
+    let cost = metric("cost");
+    assert!(
+        (cost + episode.returns[0]).abs() < 1e-3 * cost.abs().max(1.0),
+        "{episode:?}"
+    );
+    let rate = metric("cost_rate");
+    assert!((0.0..=1.0).contains(&rate), "{episode:?}");
+    assert_eq!(rate > 0.0, cost > 0.0, "{episode:?}");
+    assert_eq!(metric("over_cost_limit"), f64::from(u8::from(cost > 25.0)));
+}
+
+#[test]
+fn safety_gymnasium_velocity_task_steps_as_with_its_own_make() {
+    let Some(py) = safety_python() else { return };
+    // Two 1000-step episodes each, one per worker; a push back and forth on every joint.
+    let (env, episodes) = compare_with_safety_gymnasium(
+        &py,
+        "SafetyHalfCheetahVelocity-v1",
+        2,
+        1003,
+        &serde_json::json!({}),
+        |t, i| {
+            (0..6)
+                .map(|j| ((t as f32 * 0.3) + (i + j) as f32).sin())
+                .collect()
+        },
+    );
+    let spec = env.spec();
+    assert_eq!((spec.obs_dim(), spec.max_episode_steps), (17, Some(1000)));
+    assert_eq!(spec.action, Space::uniform_box(6, -1.0, 1.0));
+    assert_eq!(episodes.len(), 2, "{episodes:?}");
+    for episode in &episodes {
+        assert_eq!((episode.length, episode.truncated), (1000, true));
+        assert_cost_metrics(&env, episode);
+    }
+}
+
+#[test]
+fn safety_gymnasium_goal_task_reports_its_cost_through_the_bridge() {
+    let Some(py) = safety_python() else { return };
+    // Full speed ahead, turning slowly: the point robot crosses hazards (cost > 0). The
+    // episode is cut to 200 steps with `max_episode_steps`, a kwarg of `safety_gymnasium.make`
+    // (building a navigation task takes seconds: one env only).
+    let kwargs = serde_json::json!({"max_episode_steps": 200});
+    let (env, episodes) =
+        compare_with_safety_gymnasium(&py, "SafetyPointGoal1-v0", 1, 200, &kwargs, |t, _| {
+            vec![1.0, (t as f32 * 0.05).sin()]
+        });
+    let spec = env.spec();
+    assert_eq!((spec.obs_dim(), spec.max_episode_steps), (60, Some(200)));
+    assert_eq!(spec.action, Space::uniform_box(2, -1.0, 1.0));
+    assert_eq!(episodes.len(), 1, "{episodes:?}");
+    assert_cost_metrics(&env, &episodes[0]);
+    assert!(
+        episodes[0].returns[0] < 0.0,
+        "the robot met no hazard: {episodes:?}"
+    );
+}
+
+#[test]
+fn worker_and_reward_unit_tests_pass_on_safety_gymnasiums_gymnasium() {
+    // Safety-Gymnasium 1.0 pins gymnasium 0.28: the worker and the reward wrapper must run on it
+    // too (the MetaDrive adapter's tests need MetaDrive's Python, not this one).
+    let Some(py) = safety_python() else { return };
+    let output = Command::new(&py)
+        .args(["-m", "unittest", "test_worker", "test_reward"])
+        .current_dir(format!("{PYTHON_DIR}/tests"))
+        .stdin(Stdio::null())
+        .output()
+        .expect("run python -m unittest");
+    let text = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "Python unit tests failed:\n{text}");
 }
