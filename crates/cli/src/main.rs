@@ -59,7 +59,7 @@ struct RenderArgs {
 
 #[derive(Args)]
 struct ExperimentArgs {
-    /// Experiment config: a preset (quick, paper, three, paper-metadrive) or a TOML file.
+    /// Experiment config: a preset (quick, paper, three, paper-metadrive, safety-velocity) or a TOML file.
     #[arg(long, default_value = "quick")]
     config: String,
     /// Experiment directory (default runs/<command>-<name>). Re-running on it reuses finished stages.
@@ -163,7 +163,7 @@ struct BenchArgs {
     /// The env for `bench env`.
     #[arg(long, default_value = "drive:turns")]
     env: String,
-    /// Envs per worker for `bench env --env gym:<id>`.
+    /// Envs per worker for `bench env --env gym:<id>` (measured with 1, 2 and 4 workers).
     #[arg(long, default_value_t = 8)]
     envs: usize,
     /// Threads for the vector-env measurement of `bench env`.
@@ -418,31 +418,21 @@ fn cmd_render(args: RenderArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The bridge's steps/s next to a plain Python loop over the same envs, in the same run.
+/// The bridge's steps/s with 1, 2 and 4 workers next to a plain Python loop over the same envs,
+/// in the same run.
 fn bench_gym(id: &str, args: &BenchArgs) -> Result<ExitCode> {
-    let cfg = se_gym::GymConfig {
-        workers: 1,
-        envs_per_worker: args.envs,
-        ..Default::default()
-    };
     let steps = (args.seconds * 2000.0).max(200.0) as usize;
-    let report = se_gym::bench_bridge(id, &cfg, args.envs, steps)?;
+    let report = se_gym::bench_bridge(
+        id,
+        &se_gym::GymConfig::default(),
+        args.envs,
+        &[1, 2, 4],
+        steps,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("gym:{id}, {} envs in one worker", args.envs);
-        println!(
-            "  bridge:            {:>10.0} env steps/s ({:.1} µs per vector step)",
-            report.bridge_steps_per_s, report.bridge_step_us
-        );
-        println!(
-            "  plain Python loop: {:>10.0} env steps/s ({:.1} µs per vector step)",
-            report.python_steps_per_s, report.python_step_us
-        );
-        println!(
-            "  bridge overhead:   {:>9.1} % of the Python env's own stepping time",
-            report.overhead * 100.0
-        );
+        print!("{}", report.table());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -145,7 +145,13 @@ pub struct ExperimentConfig {
 }
 
 /// The names of the built-in presets.
-pub const PRESETS: &[&str] = &["quick", "paper", "three", "paper-metadrive"];
+pub const PRESETS: &[&str] = &[
+    "quick",
+    "paper",
+    "three",
+    "paper-metadrive",
+    "safety-velocity",
+];
 
 /// The presets shipped in `configs/`, built into the binary.
 pub fn builtin(name: &str) -> Option<&'static str> {
@@ -154,6 +160,7 @@ pub fn builtin(name: &str) -> Option<&'static str> {
         "paper" => Some(include_str!("../../../configs/paper.toml")),
         "three" => Some(include_str!("../../../configs/three.toml")),
         "paper-metadrive" => Some(include_str!("../../../configs/paper-metadrive.toml")),
+        "safety-velocity" => Some(include_str!("../../../configs/safety-velocity.toml")),
         _ => None,
     }
 }

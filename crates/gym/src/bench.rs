@@ -1,12 +1,21 @@
-//! How much the bridge costs: its steps/s next to a plain Python loop over the same envs.
+//! How much the bridge costs and how it scales: its steps/s with 1, 2, 4, … workers next to a
+//! plain Python loop over the same envs.
 //!
-//! Both are measured in the same run, in alternating short rounds, and the fastest round of
-//! each counts (the machine may be shared; the minimum is the least disturbed figure): the bridge steps a [`GymVecEnv`] laid out as the config says; the Python loop is a
-//! worker's BENCH request over all `num_envs` envs in one process, calling `env.step` and
-//! `env.reset` directly. Both give every env the same fixed action each step (spread over the
-//! action space), so both sides follow the same trajectories. The overhead is
-//! `(bridge time − python time) / python time` for the same number of env steps.
+//! Every worker hosts `envs_per_worker` envs; the plain loop is a worker's BENCH request over
+//! `envs_per_worker` envs in one process, calling `env.step` and `env.reset` directly (what one
+//! worker would do without the bridge). All are measured in the same run, in alternating short
+//! rounds (the plain loop, then each worker count), and the fastest round of each counts (the
+//! machine may be shared; the minimum is the least disturbed figure). Every env is given a
+//! fixed action each step (spread over the action space; worker `w`'s env `i` the same as the
+//! loop's env `i`), so all follow the same kind of trajectory.
+//!
+//! For `W` workers: `speedup = steps/s(W) / steps/s(first row)` (the CLI's first row is one
+//! worker), and `overhead = W × loop steps/s /
+//! steps/s(W) − 1`, the bridge's time per env step against `W` plain loops running side by
+//! side with nothing in between (for one worker: `(bridge time − loop time) / loop time`). With
+//! more workers than cores the overhead includes the cores' sharing, not only the bridge's.
 
+use std::fmt::Write as _;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -15,87 +24,168 @@ use se_env::{Space, VecEnv};
 
 use crate::{GymConfig, GymError, GymVecEnv};
 
-/// Both sides are timed in this many alternating rounds; the fastest round of each counts.
+/// Every side is timed in this many alternating rounds; the fastest round of each counts.
 const ROUNDS: usize = 20;
+
+/// The bridge with one number of workers.
+#[derive(Clone, Debug, Serialize)]
+pub struct WorkersBench {
+    pub workers: usize,
+    /// `workers × envs_per_worker`.
+    pub num_envs: usize,
+    /// Time of one vector step (fastest round), microseconds.
+    pub step_us: f64,
+    /// Env steps per second through the bridge.
+    pub steps_per_s: f64,
+    /// `steps_per_s` over the first row's (one worker, as the CLI asks).
+    pub speedup: f64,
+    /// `workers × loop steps/s / steps_per_s − 1`.
+    pub overhead: f64,
+}
 
 /// The result of [`bench_bridge`].
 #[derive(Clone, Debug, Serialize)]
 pub struct BridgeBenchReport {
     pub env: String,
-    pub num_envs: usize,
-    /// Envs per worker of the bridge.
-    pub worker_sizes: Vec<usize>,
-    /// Vector steps timed on each side (each steps every env once), in `rounds` rounds.
+    pub envs_per_worker: usize,
+    /// Vector steps timed on each side, in `rounds` rounds.
     pub steps: usize,
     pub rounds: usize,
-    /// Time of one vector step through the bridge (fastest round), microseconds.
-    pub bridge_step_us: f64,
-    /// Time the plain Python loop takes for the same envs (fastest round), microseconds.
+    /// Time the plain Python loop takes for one step of its `envs_per_worker` envs (fastest
+    /// round), microseconds.
     pub python_step_us: f64,
-    /// Env steps per second through the bridge.
-    pub bridge_steps_per_s: f64,
-    /// Env steps per second of the plain Python loop.
+    /// Env steps per second of the plain Python loop (one process).
     pub python_steps_per_s: f64,
-    /// `(bridge time − python time) / python time`.
-    pub overhead: f64,
+    /// The bridge with each number of workers asked for, in that order.
+    pub bridge: Vec<WorkersBench>,
 }
 
-/// Times `steps` vector steps of `num_envs` copies of `id` through the bridge and a plain
-/// Python loop over the same envs in one worker process.
+impl BridgeBenchReport {
+    /// The report as a small text table (what `safe-embed bench env --env gym:ID` prints).
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "{}, {} envs per worker, {} vector steps per side in {} rounds (fastest round counts)\n",
+            self.env, self.envs_per_worker, self.steps, self.rounds
+        );
+        let _ = writeln!(
+            out,
+            "  plain Python loop, 1 process: {:>9.0} env steps/s ({:.1} µs per step of its {} envs)",
+            self.python_steps_per_s, self.python_step_us, self.envs_per_worker
+        );
+        let _ = writeln!(
+            out,
+            "  {:>7} {:>6} {:>16} {:>9} {:>28}",
+            "workers", "envs", "env steps/s", "speedup", "overhead vs parallel loops"
+        );
+        for row in &self.bridge {
+            let _ = writeln!(
+                out,
+                "  {:>7} {:>6} {:>16.0} {:>8.2}× {:>27.1} %",
+                row.workers,
+                row.num_envs,
+                row.steps_per_s,
+                row.speedup,
+                row.overhead * 100.0
+            );
+        }
+        out
+    }
+}
+
+/// Times `steps` vector steps of the bridge with each of `worker_counts` workers (each hosting
+/// `envs_per_worker` copies of `id`) and of a plain Python loop over `envs_per_worker` copies
+/// in one worker process. `cfg` gives the interpreter, kwargs and objective source; its layout
+/// fields are replaced.
 pub fn bench_bridge(
     id: &str,
     cfg: &GymConfig,
-    num_envs: usize,
+    envs_per_worker: usize,
+    worker_counts: &[usize],
     steps: usize,
 ) -> Result<BridgeBenchReport, GymError> {
-    let mut bridge = GymVecEnv::new(id, num_envs, cfg)?;
-    let single = GymConfig {
-        workers: 1,
-        envs_per_worker: num_envs,
+    let config_error = |message: String| GymError::Config {
+        env_id: id.to_string(),
+        message,
+    };
+    if worker_counts.is_empty() || worker_counts.contains(&0) || envs_per_worker == 0 {
+        return Err(config_error(format!(
+            "bench needs at least one env per worker and worker counts ≥ 1, got \
+             {envs_per_worker} envs per worker and workers {worker_counts:?}"
+        )));
+    }
+    let layout = |workers: usize| GymConfig {
+        workers,
+        envs_per_worker,
         ..cfg.clone()
     };
-    let mut python = GymVecEnv::new(id, num_envs, &single)?;
-    let actions = fixed_actions(&bridge.spec().action, num_envs);
+    let mut python = GymVecEnv::new(id, envs_per_worker, &layout(1))?;
+    let mut bridges = worker_counts
+        .iter()
+        .map(|&w| GymVecEnv::new(id, w * envs_per_worker, &layout(w)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let actions = fixed_actions(&python.spec().action, envs_per_worker);
     let per_round = (steps / ROUNDS).max(1);
-    let per_round_u32 = u32::try_from(per_round).map_err(|_| GymError::Config {
-        env_id: id.to_string(),
-        message: format!("bench steps {steps} is too many"),
-    })?;
+    let per_round_u32 = u32::try_from(per_round)
+        .map_err(|_| config_error(format!("bench steps {steps} is too many")))?;
+    let tiled: Vec<Vec<f32>> = worker_counts.iter().map(|&w| actions.repeat(w)).collect();
 
-    bridge.reset(0)?;
     python.reset(0)?;
-    // Warm-up: first steps of a Python env are slower (checkers, caches).
-    for _ in 0..per_round {
-        bridge.step(&actions)?;
+    for bridge in &mut bridges {
+        bridge.reset(0)?;
     }
+    // Warm-up: first steps of a Python env are slower (checkers, caches).
     python.python_loop_seconds(0, per_round_u32, &actions)?;
-    let (mut bridge_best, mut python_best) = (f64::INFINITY, f64::INFINITY);
+    for (bridge, actions) in bridges.iter_mut().zip(&tiled) {
+        time_steps(bridge, actions, per_round)?;
+    }
+    let mut python_best = f64::INFINITY;
+    let mut bridge_best = vec![f64::INFINITY; bridges.len()];
     for _ in 0..ROUNDS {
-        let start = Instant::now();
-        for _ in 0..per_round {
-            bridge.step(&actions)?;
-        }
-        bridge_best = bridge_best.min(start.elapsed().as_secs_f64());
         let (seconds, _) = python.python_loop_seconds(0, per_round_u32, &actions)?;
         python_best = python_best.min(seconds);
+        for ((bridge, actions), best) in bridges.iter_mut().zip(&tiled).zip(&mut bridge_best) {
+            *best = best.min(time_steps(bridge, actions, per_round)?);
+        }
     }
-    let (bridge_step, python_step) = (
-        bridge_best / per_round as f64,
-        python_best / per_round as f64,
-    );
+    let python_step = python_best / per_round as f64;
+    let python_steps_per_s = envs_per_worker as f64 / python_step;
+    let rate = |w: usize, best: f64| (w * envs_per_worker) as f64 * per_round as f64 / best;
+    let first = rate(worker_counts[0], bridge_best[0]);
+    let bridge = worker_counts
+        .iter()
+        .zip(&bridge_best)
+        .map(|(&w, &best)| {
+            let steps_per_s = rate(w, best);
+            WorkersBench {
+                workers: w,
+                num_envs: w * envs_per_worker,
+                step_us: best / per_round as f64 * 1e6,
+                steps_per_s,
+                speedup: steps_per_s / first,
+                overhead: w as f64 * python_steps_per_s / steps_per_s - 1.0,
+            }
+        })
+        .collect();
     Ok(BridgeBenchReport {
         env: format!("gym:{id}"),
-        num_envs,
-        worker_sizes: bridge.worker_sizes(),
+        envs_per_worker,
         steps: per_round * ROUNDS,
         rounds: ROUNDS,
-        bridge_step_us: bridge_step * 1e6,
         python_step_us: python_step * 1e6,
-        bridge_steps_per_s: num_envs as f64 / bridge_step,
-        python_steps_per_s: num_envs as f64 / python_step,
-        overhead: (bridge_step - python_step) / python_step,
+        python_steps_per_s,
+        bridge,
     })
 }
+
+/// Seconds `steps` vector steps of `env` take with `actions` every step.
+fn time_steps(env: &mut GymVecEnv, actions: &[f32], steps: usize) -> Result<f64, GymError> {
+    let start = Instant::now();
+    for _ in 0..steps {
+        env.step(actions)?;
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
 /// One action per env, spread over the action space (finite bounds are used, infinite ones
 /// replaced by ±1), repeated every step on both sides.
 fn fixed_actions(space: &Space, num_envs: usize) -> Vec<f32> {

@@ -605,16 +605,30 @@ fn metadrive_adapter_gives_the_paper_rewards_deterministically() {
 }
 
 #[test]
-fn bench_times_the_bridge_and_the_python_loop_on_the_same_steps() {
+fn bench_times_the_bridge_with_each_worker_count_and_the_python_loop() {
     let Some(py) = python() else { return };
-    let report = bench_bridge("Pendulum-v1", &config(py), 4, 40).unwrap();
-    assert_eq!((report.num_envs, report.steps), (4, 40));
-    assert_eq!(report.worker_sizes.iter().sum::<usize>(), 4);
-    for v in [report.bridge_step_us, report.python_step_us] {
-        assert!(v.is_finite() && v > 0.0, "{report:?}");
+    let report = bench_bridge("Pendulum-v1", &config(py), 3, &[1, 2], 40).unwrap();
+    assert_eq!((report.envs_per_worker, report.steps), (3, 40));
+    let workers: Vec<(usize, usize)> = report
+        .bridge
+        .iter()
+        .map(|r| (r.workers, r.num_envs))
+        .collect();
+    assert_eq!(workers, vec![(1, 3), (2, 6)]);
+    assert!(report.python_step_us.is_finite() && report.python_step_us > 0.0);
+    for row in &report.bridge {
+        assert!(row.step_us.is_finite() && row.step_us > 0.0, "{report:?}");
+        let rate = row.num_envs as f64 / (row.step_us * 1e-6);
+        assert!((row.steps_per_s - rate).abs() < 1e-6 * rate, "{report:?}");
+        let overhead = row.workers as f64 * report.python_steps_per_s / row.steps_per_s - 1.0;
+        assert!((row.overhead - overhead).abs() < 1e-9, "{report:?}");
     }
-    let expected = (report.bridge_step_us - report.python_step_us) / report.python_step_us;
-    assert!((report.overhead - expected).abs() < 1e-9);
+    assert_eq!(report.bridge[0].speedup, 1.0);
+    let speedup = report.bridge[1].steps_per_s / report.bridge[0].steps_per_s;
+    assert!((report.bridge[1].speedup - speedup).abs() < 1e-12);
+    assert!(report.table().contains("overhead vs parallel loops"));
+    let err = bench_bridge("Pendulum-v1", &config(py), 3, &[0], 40).unwrap_err();
+    assert!(err.to_string().contains("worker counts"), "{err}");
 }
 
 /// Steps `id` through the bridge (`n` envs, one per worker) and with `safety_gymnasium.make` in a
