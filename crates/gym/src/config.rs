@@ -28,7 +28,8 @@ pub struct GymConfig {
     pub objective_names: Option<Vec<String>>,
     /// A worker that does not answer a request within this many seconds is an error.
     pub timeout_s: f64,
-    /// Keyword arguments for `gymnasium.make`.
+    /// Keyword arguments for the env's make (`gymnasium.make`, or its package's: see the
+    /// worker's adapter table).
     pub env_kwargs: serde_json::Map<String, serde_json::Value>,
     /// Directories prepended to the workers' `PYTHONPATH` (e.g. a checkout's `python/`).
     pub pythonpath: Vec<String>,

@@ -6,6 +6,9 @@
 //! `python/safe_embed/worker.py`, compiled into the binary, so it needs nothing installed but
 //! gymnasium and numpy.
 //!
+//! * Making envs: `gymnasium.make`, or a package's own adapter from the worker's one table
+//!   (`ADAPTERS`, keyed by module): Safety-Gymnasium's envs are made with
+//!   `safety_gymnasium.make`, read from its 6-tuple step and report their episode cost.
 //! * Objectives: an array reward (MO-Gymnasium) is a vector of objectives; Safety-Gymnasium's
 //!   6-tuple step and `info["cost"]` give `safety = −cost`, `task = reward`; `info:key1,key2`
 //!   reads named info keys ([`GymConfig::objectives_from`]). Names come from the env's
@@ -27,7 +30,8 @@
 //!   within [`INTERRUPT_GRACE`] is killed ([`GymError::Interrupted`]), so Ctrl-C or SIGTERM
 //!   during a hang ends the program promptly.
 //! * State: a Python env cannot be checkpointed; resuming a run means freshly reset envs.
-//! * [`bench_bridge`] measures the bridge against a plain Python loop over the same envs.
+//! * [`bench_bridge`] measures the bridge with 1, 2, 4, … workers against a plain Python loop
+//!   over the same envs.
 
 mod bench;
 mod config;
