@@ -115,7 +115,19 @@ fn a_tiny_safety_embedding_runs_on_two_velocity_tasks() {
         "{simulator}"
     );
     assert_eq!(simulator["training_env_steps"], 3 * 4096, "{simulator}");
-    let table = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
-    assert!(table.contains("SafetyHalfCheetahVelocity-v1"), "{table}");
+    // Table 1 shows the cost rows, not the driving env's.
+    let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    for label in [
+        "Episode cost",
+        "Steps with a cost (%)",
+        "Episodes with cost > 25 (%)",
+        "Return: task",
+    ] {
+        assert!(
+            md.contains(&format!("| {label} |")),
+            "no row `{label}`:\n{md}"
+        );
+    }
+    assert!(!md.contains("| Avg speed (km/h) |"), "{md}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

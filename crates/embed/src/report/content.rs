@@ -394,13 +394,18 @@ fn selection_note(columns: &[(String, &PolicyReport)]) -> Option<String> {
 }
 
 /// A metric row of Table 1: label, metric key, scale (100 for fractions shown as %), decimals.
-const METRIC_ROWS: [(&str, &str, f64, usize); 6] = [
+/// The driving env's metrics, then Safety-Gymnasium's (the bridge's adapter reports them); a row
+/// no column reports is left out.
+const METRIC_ROWS: [(&str, &str, f64, usize); 9] = [
     ("Avg speed (km/h)", "speed_kmh", 1.0, 2),
     ("Crash-free episodes (%)", "crash_free", 100.0, 1),
     ("Reached goal (%)", "goal_reached", 100.0, 1),
     ("Time-steps to goal", "steps_to_goal", 1.0, 0),
     ("Avg normalised r_r", "r_r_norm", 1.0, 3),
     ("Avg normalised r_c", "r_c_norm", 1.0, 3),
+    ("Episode cost", "cost", 1.0, 2),
+    ("Steps with a cost (%)", "cost_rate", 100.0, 1),
+    ("Episodes with cost > 25 (%)", "over_cost_limit", 100.0, 1),
 ];
 
 /// The Table 1 layout for the given columns: rows = metrics, returns per objective, length.
@@ -409,6 +414,9 @@ pub fn table_one(columns: &[(String, &PolicyReport)], order: &[String]) -> Block
     header.extend(columns.iter().map(|(h, _)| h.clone()));
     let mut rows = Vec::new();
     for (label, key, scale, decimals) in METRIC_ROWS {
+        if columns.iter().all(|(_, p)| !p.metrics.contains_key(key)) {
+            continue;
+        }
         let mut row = vec![label.to_string()];
         for (_, p) in columns {
             let mut cell = mean_std(p.metrics.get(key), scale, Some(decimals));
