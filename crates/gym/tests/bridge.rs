@@ -632,8 +632,9 @@ fn bench_times_the_bridge_with_each_worker_count_and_the_python_loop() {
 }
 
 /// Steps `id` through the bridge (`n` envs, one per worker) and with `safety_gymnasium.make` in a
-/// plain Python loop, with the same kwargs, (folded) seeds and actions, and checks both give the same
-/// observations, `[−cost, reward]` and episode ends bit for bit; returns the bridge's episodes.
+/// plain Python loop, with the same kwargs, (folded) seeds and actions, and checks both give the
+/// same observations, `[−cost, reward]` and episode ends bit for bit; returns the bridge's
+/// episodes.
 fn compare_with_safety_gymnasium(
     py: &str,
     id: &str,

@@ -1,10 +1,11 @@
 """A reference rollout: steps envs directly in Python, the way the bridge's worker does.
 
 Reads JSON on stdin ``{"env_id": str, "seeds": [int], "actions": [[[float]]]}`` (steps × envs ×
-action values; optional ``"kwargs"`` for the make), makes one env per seed, resets env ``i`` with ``seeds[i]``, steps every env with
-its action (as ``float32`` arrays), auto-resets finished episodes without a seed, and writes JSON
-``{"reset_obs", "obs", "rewards", "done", "final_obs"}`` (``final_obs`` is null where not done) on stdout (floats written
-exactly, so the caller can compare bit for bit).
+action values; optional ``"kwargs"`` for the make), makes one env per seed, resets env ``i``
+with ``seeds[i]``, steps every env with its action (as ``float32`` arrays), auto-resets finished
+episodes without a seed, and writes JSON ``{"reset_obs", "obs", "rewards", "done",
+"final_obs"}`` (``final_obs`` is null where not done) on stdout (floats written exactly, so the
+caller can compare bit for bit).
 
 With ``"make_module": "safety_gymnasium"`` the envs are made with that package's ``make`` and
 step Safety-Gymnasium's 6-tuple; each reward is then ``[-cost, reward]``.
