@@ -1,7 +1,8 @@
 //! Prints the learner benchmark (actor 296→64→64→2, critic 296→64→64→2).
 //!
 //! Run: `cargo run --release -p se-nn --example learner_bench [seconds_each] [minibatch ...]`
-//! (defaults: 1 second, minibatches 64 256 1024). `MATMUL_NUM_THREADS` sets sgemm threads.
+//! (defaults: 1 second, minibatches 64 256 1024). `MATMUL_NUM_THREADS` sets the threads of the
+//! `matrixmultiply` reference (the CLI's `safe-embed bench learner` sets 1).
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -13,20 +14,25 @@ fn main() {
     if minibatches.is_empty() {
         minibatches = vec![64, 256, 1024];
     }
-    let rows = se_nn::bench::learner_bench(&minibatches, 2, 2, seconds_each);
+    let bench = se_nn::bench::learner_bench(&minibatches, 2, 2, seconds_each);
     println!(
-        "{:>9} {:>13} {:>13} {:>13} {:>7} {:>10}",
-        "minibatch", "samples/s", "update GF/s", "sgemm GF/s", "ratio", "ms/update"
+        "{} kernels, FMA peak {:.1} GFLOP/s",
+        bench.isa, bench.fma_peak_gflops
     );
-    for row in &rows {
+    println!(
+        "{:>9} {:>11} {:>8} {:>7} {:>11} {:>11} {:>8}",
+        "minibatch", "samples/s", "GFLOP/s", "peak", "sgemm GF/s", "old samp/s", "new/old"
+    );
+    for row in &bench.rows {
         println!(
-            "{:>9} {:>13.0} {:>13.1} {:>13.1} {:>7.2} {:>10.3}",
+            "{:>9} {:>11.0} {:>8.1} {:>6.0}% {:>11.1} {:>11.0} {:>7.2}x",
             row.minibatch,
             row.samples_per_s,
             row.update_gflops,
+            100.0 * row.peak_fraction,
             row.sgemm_gflops,
-            row.ratio,
-            row.ms_per_update
+            row.old_samples_per_s,
+            row.speedup
         );
     }
 }

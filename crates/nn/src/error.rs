@@ -57,4 +57,10 @@ pub enum NnError {
         /// The rejected widths.
         sizes: Vec<usize>,
     },
+    /// Kernels asked for an instruction set this CPU lacks.
+    #[error("this CPU cannot run the {isa} kernels (supported: see `Isa::supported`)")]
+    UnsupportedIsa {
+        /// Name of the instruction set asked for.
+        isa: &'static str,
+    },
 }

@@ -1,4 +1,5 @@
-//! The elementwise loops of the forward and backward passes and of Adam, compiled twice: once
+//! The elementwise loops of Adam, gradient clipping and the benchmark's reference learner path
+//! (`bench::old_path`), compiled twice: once
 //! for the baseline x86-64 target (SSE2) and once with AVX2+FMA enabled, chosen at run time.
 //!
 //! Both versions are the same Rust code, and Rust never contracts `a * b + c` into a fused
@@ -50,14 +51,6 @@ dispatch!(add_bias_tanh(rows: &mut [f32], bias: &[f32]) {
     }
 });
 
-dispatch!(add_bias_relu(rows: &mut [f32], bias: &[f32]) {
-    for row in rows.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v = (*v + b).max(0.0);
-        }
-    }
-});
-
 dispatch!(add_column_sums(rows: &[f32], sums: &mut [f32]) {
     for row in rows.chunks_exact(sums.len()) {
         for (s, v) in sums.iter_mut().zip(row) {
@@ -69,12 +62,6 @@ dispatch!(add_column_sums(rows: &[f32], sums: &mut [f32]) {
 dispatch!(times_tanh_derivative(delta: &mut [f32], output: &[f32]) {
     for (d, y) in delta.iter_mut().zip(output) {
         *d *= 1.0 - y * y;
-    }
-});
-
-dispatch!(times_relu_derivative(delta: &mut [f32], output: &[f32]) {
-    for (d, y) in delta.iter_mut().zip(output) {
-        *d = if *y > 0.0 { *d } else { 0.0 };
     }
 });
 

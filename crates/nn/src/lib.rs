@@ -27,24 +27,29 @@ mod activation;
 mod adam;
 pub mod bench;
 mod clip;
+mod dense;
 pub mod dist;
 mod error;
 mod gemm;
 mod init;
 pub mod io;
+mod microkernel;
 mod kernels;
 mod mlp;
 mod norm;
 mod random;
+mod rows;
 
 pub use activation::{fast_tanh, Activation};
 pub use adam::Adam;
 pub use clip::clip_grad_norm;
 pub use error::NnError;
 pub use init::orthogonal;
-pub use mlp::{Mlp, MlpCache};
+pub use microkernel::Isa;
+pub use mlp::{Mlp, MlpCache, ParamsMut};
 pub use norm::RunningNorm;
 pub use random::standard_normal;
+pub use rows::Rows;
 
 /// Named tensors: name → (shape, row-major f32 data).
 pub type TensorMap = std::collections::BTreeMap<String, (Vec<usize>, Vec<f32>)>;

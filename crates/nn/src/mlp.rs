@@ -3,18 +3,27 @@
 //! All weights and biases live in one contiguous `Vec<f32>` so that the optimiser, gradient
 //! clipping and checkpointing see a single flat buffer. Layer `l` occupies
 //! `[weight (fan_out × fan_in, row-major, PyTorch's layout) | bias (fan_out)]`, layers in order.
+//! Next to it the network keeps each layer's weights packed for the kernels of [`crate::dense`]
+//! (`Wᵀ` for the forward product, `W` for the input gradient); [`Mlp::params_mut`] hands out the
+//! flat buffer through a guard that re-packs when it is dropped, so the packed form always
+//! matches the parameters and is built once per optimiser step, not once per product.
 //!
-//! Forward, per layer: one sgemm `Y = X·Wᵀ`, then one fused pass adding the bias and applying the
-//! activation. Backward, per layer (δ = dL/d pre-activation): `dW += δᵀ·X`, `db += Σ_rows δ`,
-//! and, except for the first layer, `dX = δ·W` followed by multiplication with the activation's
-//! derivative. Everything the backward pass needs is kept in an [`MlpCache`], whose buffers are
-//! reused across calls, so a warmed-up cache does no allocation.
+//! Forward, per layer: one product `Y = act(X·Wᵀ + b)` with bias and activation fused in.
+//! Backward, per layer (δ = dL/d pre-activation): `dW += δᵀ·X` and `db += Σ_rows δ` in one
+//! product, and, except for the first layer, `dX = (δ·W) ⊙ act′` in another. The input is read
+//! where it lies ([`Rows`], possibly rows picked by index out of a larger buffer), by the forward
+//! and again by the backward pass, so it is never copied; everything else the backward pass needs
+//! is kept in an [`MlpCache`], whose buffers are reused across calls, so a warmed-up cache does no
+//! allocation.
+
+use std::ops::{Deref, DerefMut};
 
 use crate::activation::Activation;
+use crate::dense::{self, panel_index, panels_len, PackedLayer};
 use crate::error::NnError;
-use crate::gemm::{sgemm, MatRef};
 use crate::init::orthogonal;
-use crate::kernels;
+use crate::microkernel::Isa;
+use crate::rows::Rows;
 use crate::TensorMap;
 
 /// Where one dense layer lives inside the flat parameter buffer.
@@ -41,6 +50,33 @@ pub struct Mlp {
     activation: Activation,
     layers: Vec<LayerSlot>,
     params: Vec<f32>,
+    /// Each layer's weights packed for the kernels; always derived from `params`.
+    packed: Vec<PackedLayer>,
+}
+
+/// Mutable access to an [`Mlp`]'s flat parameters (see [`Mlp::params_mut`]); re-packs the
+/// weights for the kernels when dropped.
+pub struct ParamsMut<'a> {
+    mlp: &'a mut Mlp,
+}
+
+impl Deref for ParamsMut<'_> {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.mlp.params
+    }
+}
+
+impl DerefMut for ParamsMut<'_> {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.mlp.params
+    }
+}
+
+impl Drop for ParamsMut<'_> {
+    fn drop(&mut self) {
+        self.mlp.repack();
+    }
 }
 
 /// Checks `sizes` describes a network: at least an input and an output, no empty layer.
@@ -97,11 +133,28 @@ impl Mlp {
             let weight = &mut params[slot.weight..slot.bias];
             orthogonal(slot.fan_out, slot.fan_in, gain, rng, weight);
         }
-        Mlp {
+        Mlp::assemble(sizes, act, layers, params)
+    }
+
+    /// A network around `params` (laid out as `layers` says), its weights packed.
+    fn assemble(sizes: &[usize], act: Activation, layers: Vec<LayerSlot>, params: Vec<f32>) -> Mlp {
+        let mut mlp = Mlp {
             sizes: sizes.to_vec(),
             activation: act,
             layers,
             params,
+            packed: Vec::new(),
+        };
+        mlp.repack();
+        mlp
+    }
+
+    /// Re-packs every layer's weights from `params` (no allocation once sized).
+    fn repack(&mut self) {
+        self.packed.resize_with(self.layers.len(), PackedLayer::default);
+        for (index, (slot, packed)) in self.layers.iter().zip(&mut self.packed).enumerate() {
+            let weight = &self.params[slot.weight..slot.bias];
+            packed.repack(weight, slot.fan_in, slot.fan_out, index > 0);
         }
     }
 
@@ -135,9 +188,11 @@ impl Mlp {
         &self.params
     }
 
-    /// Mutable access to all weights and biases (for the optimiser).
-    pub fn params_mut(&mut self) -> &mut [f32] {
-        &mut self.params
+    /// Mutable access to all weights and biases (for the optimiser), through a guard that
+    /// re-packs the weights for the kernels when it is dropped: hold it for a whole update
+    /// (`adam.step(&mut mlp.params_mut(), …)`), not per element.
+    pub fn params_mut(&mut self) -> ParamsMut<'_> {
+        ParamsMut { mlp: self }
     }
 
     /// Runs the network on `batch` row-major rows of `x` (`batch × in_dim`).
@@ -152,43 +207,48 @@ impl Mlp {
             x.len(),
             self.in_dim()
         );
+        self.forward_rows(Rows::dense(x, self.in_dim()), cache)
+    }
+
+    /// [`Mlp::forward`] on `input`'s rows, read where they lie. Panics if the rows are not
+    /// `in_dim` wide.
+    pub fn forward_rows<'c>(&self, input: Rows<'_>, cache: &'c mut MlpCache) -> &'c [f32] {
+        assert_eq!(
+            input.width(),
+            self.in_dim(),
+            "Mlp::forward: input rows have {} values, in_dim is {}",
+            input.width(),
+            self.in_dim()
+        );
+        let batch = input.len();
         cache.prepare(&self.sizes, batch);
-        cache.activations[0].copy_from_slice(x);
         let last = self.layers.len() - 1;
-        for (index, slot) in self.layers.iter().enumerate() {
-            let (before, after) = cache.activations.split_at_mut(index + 1);
-            let input = &before[index];
-            let output = &mut after[0];
-            // Y (batch × fan_out) = X (batch × fan_in) · Wᵀ (fan_in × fan_out).
-            sgemm(
-                batch,
-                slot.fan_in,
-                slot.fan_out,
-                1.0,
-                MatRef::row_major(input, slot.fan_in),
-                MatRef::transposed(&self.params[slot.weight..slot.bias], slot.fan_in),
-                0.0,
-                output,
-            );
+        for (index, (slot, packed)) in self.layers.iter().zip(&self.packed).enumerate() {
+            let (before, after) = cache.outputs.split_at_mut(index);
+            let layer_input = match index {
+                0 => input,
+                _ => Rows::dense(&before[index - 1], slot.fan_in),
+            };
+            let activation = (index < last).then_some(self.activation);
             let bias = &self.params[slot.bias..slot.end()];
-            if index == last {
-                kernels::add_bias(output, bias);
-            } else {
-                match self.activation {
-                    Activation::Tanh => kernels::add_bias_tanh(output, bias),
-                    Activation::Relu => kernels::add_bias_relu(output, bias),
-                }
-            }
+            dense::forward(cache.isa, layer_input, packed, bias, activation, &mut after[0]);
         }
         cache.output()
     }
 
-    /// Backward pass of the last [`Mlp::forward`] made through `cache`.
+    /// Backward pass of the last forward made through `cache`, whose input was `input` (the
+    /// same rows again: the cache does not copy them).
     ///
     /// `grad_out` is dL/d output (`batch × out_dim`). ACCUMULATES (`+=`) dL/d params into `grads`
     /// (length [`Mlp::num_params`], same layout as [`Mlp::params`]). Panics if the cache holds no
-    /// forward of this network's shape or the buffer lengths disagree.
-    pub fn backward(&self, cache: &mut MlpCache, grad_out: &[f32], grads: &mut [f32]) {
+    /// forward of this network's shape on as many rows as `input`, or the buffer lengths disagree.
+    pub fn backward(
+        &self,
+        input: Rows<'_>,
+        cache: &mut MlpCache,
+        grad_out: &[f32],
+        grads: &mut [f32],
+    ) {
         assert!(
             cache.sizes == self.sizes,
             "Mlp::backward: cache holds a forward of sizes {:?}, this network has {:?}",
@@ -196,12 +256,19 @@ impl Mlp {
             self.sizes
         );
         let batch = cache.batch;
+        assert!(
+            input.len() == batch && input.width() == self.in_dim(),
+            "Mlp::backward: input is {} × {}, the forward was {batch} × {}",
+            input.len(),
+            input.width(),
+            self.in_dim()
+        );
+        let out_dim = self.out_dim();
         assert_eq!(
             grad_out.len(),
-            batch * self.out_dim(),
-            "Mlp::backward: grad_out has {} values, expected batch {batch} × out_dim {}",
+            batch * out_dim,
+            "Mlp::backward: grad_out has {} values, expected batch {batch} × out_dim {out_dim}",
             grad_out.len(),
-            self.out_dim()
         );
         assert_eq!(
             grads.len(),
@@ -210,46 +277,43 @@ impl Mlp {
             grads.len(),
             self.num_params()
         );
-        // δ of the output layer is grad_out itself (the output is linear).
+        // δ of the output layer is grad_out itself (the output is linear), in column panels.
         let [current, next] = &mut cache.deltas;
-        current.clear();
-        current.extend_from_slice(grad_out);
-        for (index, slot) in self.layers.iter().enumerate().rev() {
-            let input = &cache.activations[index];
+        current.resize(panels_len(batch, out_dim), 0.0);
+        for (b, g) in grad_out.chunks_exact(out_dim).enumerate() {
+            for (o, g) in g.iter().enumerate() {
+                current[panel_index(batch, b, o)] = *g;
+            }
+        }
+        for (index, (slot, packed)) in self.layers.iter().zip(&self.packed).enumerate().rev() {
+            let layer_input = match index {
+                0 => input,
+                _ => Rows::dense(&cache.outputs[index - 1], slot.fan_in),
+            };
             let (grad_weight, grad_bias) =
                 grads[slot.weight..slot.end()].split_at_mut(slot.bias - slot.weight);
-            // dW (fan_out × fan_in) += δᵀ (fan_out × batch) · X (batch × fan_in).
-            sgemm(
-                slot.fan_out,
-                batch,
-                slot.fan_in,
-                1.0,
-                MatRef::transposed(current, slot.fan_out),
-                MatRef::row_major(input, slot.fan_in),
-                1.0,
+            dense::backward_weights(
+                cache.isa,
+                layer_input,
+                current,
+                &mut cache.weight_sum,
                 grad_weight,
+                grad_bias,
             );
-            kernels::add_column_sums(current, grad_bias);
             if index == 0 {
                 break;
             }
-            // dX (batch × fan_in) = δ (batch × fan_out) · W (fan_out × fan_in), then through the
-            // previous layer's activation, whose output is `input`.
-            next.resize(batch * slot.fan_in, 0.0);
-            sgemm(
-                batch,
+            // dX through the previous layer's activation, whose output is this layer's input.
+            next.resize(panels_len(batch, slot.fan_in), 0.0);
+            dense::backward_input(
+                cache.isa,
+                current,
+                packed,
                 slot.fan_out,
-                slot.fan_in,
-                1.0,
-                MatRef::row_major(current, slot.fan_out),
-                MatRef::row_major(&self.params[slot.weight..slot.bias], slot.fan_in),
-                0.0,
+                self.activation,
+                layer_input,
                 next,
             );
-            match self.activation {
-                Activation::Tanh => kernels::times_tanh_derivative(next, input),
-                Activation::Relu => kernels::times_relu_derivative(next, input),
-            }
             std::mem::swap(current, next);
         }
     }
@@ -304,12 +368,7 @@ impl Mlp {
             )?;
             params[slot.bias..slot.end()].copy_from_slice(bias);
         }
-        Ok(Mlp {
-            sizes: sizes.to_vec(),
-            activation: act,
-            layers,
-            params,
-        })
+        Ok(Mlp::assemble(sizes, act, layers, params))
     }
 }
 
@@ -334,29 +393,66 @@ pub(crate) fn fetch<'t>(
     Ok(data)
 }
 
-/// What a forward pass keeps for the backward pass: the input and each layer's output, plus
-/// scratch space for the backward pass. Buffers grow to the largest batch seen and are reused.
-#[derive(Clone, Debug, Default)]
+/// What a forward pass keeps for the backward pass: each layer's output, plus scratch space for
+/// the backward pass, and the instruction set the kernels run on. Buffers grow to the largest
+/// batch seen and are reused.
+#[derive(Clone, Debug)]
 pub struct MlpCache {
+    /// Instruction set of the kernels ([`Isa::best`] unless chosen with [`MlpCache::with_isa`]).
+    isa: Isa,
     /// Layer widths of the network that last ran through this cache.
     sizes: Vec<usize>,
     /// Rows in the last forward.
     batch: usize,
-    /// `activations[0]` is the input, `activations[l + 1]` the output of layer `l`.
-    activations: Vec<Vec<f32>>,
-    /// Two ping-pong buffers for dL/d(pre-activation) during backward.
+    /// `outputs[l]` is the output of layer `l` (`batch × fan_out`).
+    outputs: Vec<Vec<f32>>,
+    /// Two ping-pong buffers for dL/d(pre-activation) during backward, in the kernels' column
+    /// panels.
     deltas: [Vec<f32>; 2],
+    /// Scratch sum of a layer's weight gradient.
+    weight_sum: Vec<f32>,
+}
+
+impl Default for MlpCache {
+    fn default() -> Self {
+        MlpCache {
+            isa: Isa::best(),
+            sizes: Vec::new(),
+            batch: 0,
+            outputs: Vec::new(),
+            deltas: Default::default(),
+            weight_sum: Vec::new(),
+        }
+    }
 }
 
 impl MlpCache {
-    /// An empty cache; it sizes itself on the first forward.
+    /// An empty cache running the widest kernels this CPU supports; it sizes itself on the
+    /// first forward.
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// An empty cache whose passes run the kernels built for `isa`; an error if this CPU does
+    /// not support it.
+    pub fn with_isa(isa: Isa) -> Result<Self, NnError> {
+        if !isa.is_supported() {
+            return Err(NnError::UnsupportedIsa { isa: isa.name() });
+        }
+        Ok(MlpCache {
+            isa,
+            ..Self::default()
+        })
+    }
+
+    /// The instruction set this cache's passes run on.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
     /// The output (`batch × out_dim`) of the last forward made through this cache.
     pub fn output(&self) -> &[f32] {
-        self.activations.last().map_or(&[], Vec::as_slice)
+        self.outputs.last().map_or(&[], Vec::as_slice)
     }
 
     /// Rows in the last forward.
@@ -372,8 +468,8 @@ impl MlpCache {
             self.sizes.extend_from_slice(sizes);
         }
         self.batch = batch;
-        self.activations.resize_with(sizes.len(), Vec::new);
-        for (buffer, width) in self.activations.iter_mut().zip(sizes) {
+        self.outputs.resize_with(sizes.len() - 1, Vec::new);
+        for (buffer, width) in self.outputs.iter_mut().zip(&sizes[1..]) {
             buffer.resize(batch * width, 0.0);
         }
     }
