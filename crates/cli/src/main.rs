@@ -331,26 +331,48 @@ fn cmd_eval(args: EvalArgs) -> Result<ExitCode> {
 fn cmd_bench(args: BenchArgs) -> Result<ExitCode> {
     match args.what.as_str() {
         "learner" => {
-            let rows = se_nn::bench::learner_bench(&[64, 256, 1024], 2, 2, args.seconds);
+            // One thread for the matrixmultiply reference, as for training (set_threads), so
+            // every figure is one core's.
+            if std::env::var_os("MATMUL_NUM_THREADS").is_none() {
+                std::env::set_var("MATMUL_NUM_THREADS", "1");
+            }
+            let bench = se_nn::bench::learner_bench(&[64, 256, 1024], 2, 2, args.seconds);
             if args.json {
-                println!("{}", serde_json::to_string_pretty(&rows)?);
+                println!("{}", serde_json::to_string_pretty(&bench)?);
             } else {
-                println!("actor+critic update, 296→64→64→(2|2), forward+backward+Adam");
+                println!("actor+critic update, 296→64→64→(2|2), forward+backward+Adam, one core");
                 println!(
-                    "{:>10} {:>14} {:>12} {:>12} {:>8} {:>10}",
-                    "minibatch", "samples/s", "GFLOP/s", "sgemm GF/s", "ratio", "ms/update"
+                    "{} kernels; this core's FMA peak (register-only loop): {:.1} GFLOP/s",
+                    bench.isa, bench.fma_peak_gflops
                 );
-                for r in rows {
+                println!(
+                    "{:>9} {:>11} {:>8} {:>6} {:>11} {:>12} {:>8} {:>10}",
+                    "minibatch",
+                    "samples/s",
+                    "GFLOP/s",
+                    "peak",
+                    "sgemm GF/s",
+                    "old samples/s",
+                    "new/old",
+                    "ms/update"
+                );
+                for r in bench.rows {
                     println!(
-                        "{:>10} {:>14.0} {:>12.1} {:>12.1} {:>7.0}% {:>10.3}",
+                        "{:>9} {:>11.0} {:>8.1} {:>5.0}% {:>11.1} {:>13.0} {:>7.2}x {:>10.3}",
                         r.minibatch,
                         r.samples_per_s,
                         r.update_gflops,
+                        r.peak_fraction * 100.0,
                         r.sgemm_gflops,
-                        r.ratio * 100.0,
+                        r.old_samples_per_s,
+                        r.speedup,
                         r.ms_per_update
                     );
                 }
+                println!(
+                    "(sgemm: matrixmultiply on the same GEMM shapes; old: today's learner path, \
+                     matrixmultiply with the minibatch copied; fastest of interleaved rounds)"
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

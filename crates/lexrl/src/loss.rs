@@ -1,13 +1,14 @@
 //! The PPO loss on one minibatch and its gradients, written straight into gradient buffers
 //! (our MLP engine has no autograd): the clipped surrogate with an entropy bonus for the actor
 //! ([`policy_loss`]) and the optionally clipped squared error for the critics
-//! ([`value_loss`]). [`Minibatch`] is what they read: rows gathered from the rollout buffer.
+//! ([`value_loss`]). They read the minibatch's observations in place in the rollout buffer
+//! ([`Rows`]) and the rest from a [`Minibatch`]: the other per-row values, gathered.
 //!
 //! With several objectives the actor's advantage is the combined `Â = Σ_j c_j A_j / Z`
 //! ([`Combine::Advantage`]), `Z` one shared scale; [`Combine::Surrogate`] instead clips each
 //! objective's surrogate separately and sums their gradients with weights `c_j`.
 
-use se_nn::dist;
+use se_nn::{dist, Rows};
 
 use crate::buffer::RolloutBuffer;
 use crate::lagrange::Combine;
@@ -54,10 +55,12 @@ pub(crate) struct PolicyLoss {
 
 /// The clipped surrogate of `mb` under `policy`, and its gradient (with the entropy bonus
 /// `cfg.ent_coef`) accumulated into `grads.actor` and `grads.log_std`, which it zeroes first.
-/// Leaves the actor's forward pass in `ws.actor`.
+/// Leaves the actor's forward pass in `ws.actor`. `obs` are the minibatch's observations.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn policy_loss(
     policy: &Policy,
     ws: &mut PolicyWorkspace,
+    obs: Rows<'_>,
     mb: &mut Minibatch,
     grads: &mut Grads,
     cfg: &PpoConfig,
@@ -78,7 +81,7 @@ pub(crate) fn policy_loss(
     };
 
     // Forward: log-probabilities of the taken actions and the entropy.
-    let out = policy.actor.forward(&mb.obs[..b * mb.d], b, &mut ws.actor);
+    let out = policy.actor.forward_rows(obs, &mut ws.actor);
     let logp = &mut mb.new_log_probs;
     let entropy = match &policy.head {
         ActionHead::Gaussian { log_std } => {
@@ -170,9 +173,12 @@ pub(crate) fn policy_loss(
         }
     }
     let out_dim = policy.actor.out_dim();
-    policy
-        .actor
-        .backward(&mut ws.actor, &mb.grad_out[..b * out_dim], &mut grads.actor);
+    policy.actor.backward(
+        obs,
+        &mut ws.actor,
+        &mb.grad_out[..b * out_dim],
+        &mut grads.actor,
+    );
     st
 }
 
@@ -183,15 +189,14 @@ pub(crate) fn policy_loss(
 pub(crate) fn value_loss(
     policy: &Policy,
     ws: &mut PolicyWorkspace,
+    obs: Rows<'_>,
     mb: &mut Minibatch,
     grads: &mut Grads,
     cfg: &PpoConfig,
 ) -> f64 {
     let (b, m) = (mb.len, mb.m);
     let inv_b = 1.0 / b as f32;
-    policy
-        .critic
-        .forward(&mb.obs[..b * mb.d], b, &mut ws.critics, &mut mb.values);
+    policy.critic.forward(obs, &mut ws.critics, &mut mb.values);
     let mut loss = 0.0f64;
     for k in 0..b * m {
         let (v, t, old) = (mb.values[k], mb.targets[k], mb.old_values[k]);
@@ -211,6 +216,7 @@ pub(crate) fn value_loss(
         .iter_mut()
         .for_each(|g| g.iter_mut().for_each(|x| *x = 0.0));
     policy.critic.backward(
+        obs,
         &mut ws.critics,
         &mb.grad_values[..b * m],
         &mut grads.critics,
@@ -218,13 +224,12 @@ pub(crate) fn value_loss(
     loss / b as f64
 }
 
-/// A minibatch gathered from the rollout buffer, with its scratch buffers.
+/// A minibatch's per-row values gathered from the rollout buffer (all but the observations,
+/// which the networks read in place), with its scratch buffers.
 pub(crate) struct Minibatch {
     len: usize,
-    d: usize,
     a: usize,
     m: usize,
-    obs: Vec<f32>,
     actions: Vec<f32>,
     log_probs: Vec<f32>,
     /// Combined advantage `Σ_j c_j A_j` (raw units) per row.
@@ -241,15 +246,13 @@ pub(crate) struct Minibatch {
 }
 
 impl Minibatch {
-    /// Room for `cap` rows of `d`-dim observations, `a`-dim actions, `m` objectives and an
-    /// actor with `actor_out` outputs.
-    pub fn new(cap: usize, d: usize, a: usize, m: usize, actor_out: usize) -> Self {
+    /// Room for `cap` rows of `a`-dim actions, `m` objectives and an actor with `actor_out`
+    /// outputs.
+    pub fn new(cap: usize, a: usize, m: usize, actor_out: usize) -> Self {
         Minibatch {
             len: 0,
-            d,
             a,
             m,
-            obs: vec![0.0; cap * d],
             actions: vec![0.0; cap * a],
             log_probs: vec![0.0; cap],
             combined: vec![0.0; cap],
@@ -265,7 +268,7 @@ impl Minibatch {
         }
     }
 
-    /// Copies rows `idx` of the buffer (and of the per-row `combined` advantages, normalised
+    /// Copies rows `idx` of the buffer, observations excepted (and of the per-row `combined` advantages, normalised
     /// `targets` and normalised `old` values) into the minibatch.
     pub fn gather(
         &mut self,
@@ -275,10 +278,9 @@ impl Minibatch {
         targets: &[f32],
         old: &[f32],
     ) {
-        let (d, a, m) = (self.d, self.a, self.m);
+        let (a, m) = (self.a, self.m);
         self.len = idx.len();
         for (k, &i) in idx.iter().enumerate() {
-            self.obs[k * d..(k + 1) * d].copy_from_slice(&buf.obs[i * d..(i + 1) * d]);
             self.actions[k * a..(k + 1) * a].copy_from_slice(&buf.actions[i * a..(i + 1) * a]);
             self.log_probs[k] = buf.log_probs[i];
             self.combined[k] = combined[i];

@@ -6,7 +6,7 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use se_nn::{clip_grad_norm, Adam, NnError, TensorMap};
+use se_nn::{clip_grad_norm, Adam, NnError, Rows, TensorMap};
 
 use crate::buffer::RolloutBuffer;
 use crate::lagrange::Combine;
@@ -138,7 +138,7 @@ pub(crate) fn learn(
 
     let mut grads = Grads::for_policy(policy);
     let mut perm: Vec<usize> = (0..total).collect();
-    let mut mbuf = Minibatch::new(mb, d, a, m, policy.actor.out_dim());
+    let mut mbuf = Minibatch::new(mb, a, m, policy.actor.out_dim());
     let mut stats = LearnStats {
         surrogates: vec![0.0; m],
         ..Default::default()
@@ -150,7 +150,9 @@ pub(crate) fn learn(
         epochs_run = epoch + 1;
         for chunk in perm.chunks(mb) {
             mbuf.gather(chunk, buffer, &combined, &targets, &old_values);
-            let out = minibatch_step(policy, opt, ws, &mut mbuf, &mut grads, step)?;
+            // The observations are read in place, by index, by every pass of this step.
+            let obs = Rows::gathered(&buffer.obs, d, chunk);
+            let out = minibatch_step(policy, opt, ws, obs, &mut mbuf, &mut grads, step)?;
             n_mb += 1;
             stats.policy_loss += out.policy.loss;
             stats.value_loss += out.value_loss;
@@ -198,12 +200,14 @@ struct MinibatchStats {
     grad_norm: f64,
 }
 
-/// One gradient step on one minibatch: both losses, one global gradient-norm clip, then Adam
-/// on every parameter buffer.
+/// One gradient step on one minibatch (its observations `obs`, the rest in `mb`): both losses,
+/// one global gradient-norm clip, then Adam on every parameter buffer (which re-packs the
+/// networks' weights for the next step's kernels).
 fn minibatch_step(
     policy: &mut Policy,
     opt: &mut Optimisers,
     ws: &mut PolicyWorkspace,
+    obs: Rows<'_>,
     mb: &mut Minibatch,
     grads: &mut Grads,
     step: &LearnSettings,
@@ -213,11 +217,11 @@ fn minibatch_step(
         update: step.update,
     };
     let cfg = step.cfg;
-    let pl = policy_loss(policy, ws, mb, grads, cfg, step.coefs, step.combine);
+    let pl = policy_loss(policy, ws, obs, mb, grads, cfg, step.coefs, step.combine);
     if !pl.loss.is_finite() {
         return Err(non_finite("policy loss"));
     }
-    let vl = value_loss(policy, ws, mb, grads, cfg);
+    let vl = value_loss(policy, ws, obs, mb, grads, cfg);
     if !vl.is_finite() {
         return Err(non_finite("value loss"));
     }
@@ -229,7 +233,8 @@ fn minibatch_step(
         return Err(non_finite("gradient"));
     }
     let lr = step.learning_rate;
-    opt.actor.step(policy.actor.params_mut(), &grads.actor, lr);
+    opt.actor
+        .step(&mut policy.actor.params_mut(), &grads.actor, lr);
     if let ActionHead::Gaussian { log_std } = &mut policy.head {
         opt.log_std.step(log_std, &grads.log_std, lr);
     }
@@ -240,7 +245,7 @@ fn minibatch_step(
         .zip(&mut opt.critics)
         .zip(&grads.critics)
     {
-        adam.step(net.params_mut(), g, lr);
+        adam.step(&mut net.params_mut(), g, lr);
     }
     Ok(MinibatchStats {
         policy: pl,

@@ -4,7 +4,7 @@
 
 use rand::Rng;
 use se_env::Space;
-use se_nn::{dist, Activation, Mlp, MlpCache, NnError, RunningNorm, TensorMap};
+use se_nn::{dist, Activation, Mlp, MlpCache, NnError, Rows, RunningNorm, TensorMap};
 use serde::{Deserialize, Serialize};
 
 use crate::PpoConfig;
@@ -79,15 +79,15 @@ impl Critic {
         }
     }
 
-    /// Writes `batch × m` outputs (in normalised units) into `out`.
-    pub fn forward(&self, x: &[f32], batch: usize, caches: &mut Vec<MlpCache>, out: &mut [f32]) {
+    /// Writes `input.len() × m` outputs (in normalised units) into `out`.
+    pub fn forward(&self, input: Rows<'_>, caches: &mut Vec<MlpCache>, out: &mut [f32]) {
         caches.resize_with(self.nets.len(), MlpCache::new);
-        let m = self.objectives;
+        let (m, batch) = (self.objectives, input.len());
         if self.nets.len() == 1 {
-            out[..batch * m].copy_from_slice(self.nets[0].forward(x, batch, &mut caches[0]));
+            out[..batch * m].copy_from_slice(self.nets[0].forward_rows(input, &mut caches[0]));
         } else {
             for (j, (net, cache)) in self.nets.iter().zip(caches.iter_mut()).enumerate() {
-                let y = net.forward(x, batch, cache);
+                let y = net.forward_rows(input, cache);
                 for b in 0..batch {
                     out[b * m + j] = y[b];
                 }
@@ -95,11 +95,18 @@ impl Critic {
         }
     }
 
-    /// Accumulates parameter gradients; `grad_out` is `batch × m`; `grads[k]` belongs to net `k`.
-    pub fn backward(&self, caches: &mut [MlpCache], grad_out: &[f32], grads: &mut [Vec<f32>]) {
+    /// Accumulates parameter gradients of the last [`Critic::forward`] on `input`; `grad_out` is
+    /// `batch × m`; `grads[k]` belongs to net `k`.
+    pub fn backward(
+        &self,
+        input: Rows<'_>,
+        caches: &mut [MlpCache],
+        grad_out: &[f32],
+        grads: &mut [Vec<f32>],
+    ) {
         let m = self.objectives;
         if self.nets.len() == 1 {
-            self.nets[0].backward(&mut caches[0], grad_out, &mut grads[0]);
+            self.nets[0].backward(input, &mut caches[0], grad_out, &mut grads[0]);
         } else {
             let batch = grad_out.len() / m;
             let mut g = vec![0.0; batch];
@@ -107,7 +114,7 @@ impl Critic {
                 for b in 0..batch {
                     g[b] = grad_out[b * m + j];
                 }
-                net.backward(&mut caches[j], &g, &mut grads[j]);
+                net.backward(input, &mut caches[j], &g, &mut grads[j]);
             }
         }
     }
@@ -224,7 +231,8 @@ impl Policy {
 
     /// Value estimates in raw reward units (`batch × m`).
     pub fn values(&self, obs: &[f32], batch: usize, ws: &mut PolicyWorkspace, out: &mut [f32]) {
-        self.critic.forward(obs, batch, &mut ws.critics, out);
+        let input = Rows::dense(&obs[..batch * self.obs_dim()], self.obs_dim());
+        self.critic.forward(input, &mut ws.critics, out);
         self.denormalize_values(&mut out[..batch * self.objectives()]);
     }
 

@@ -7,7 +7,7 @@
 use std::time::Instant;
 
 use rand::SeedableRng;
-use se_nn::{Activation, Mlp, MlpCache};
+use se_nn::{Activation, Mlp, MlpCache, Rows};
 
 /// One network's forward and backward on `x`.
 fn pass(
@@ -19,7 +19,7 @@ fn pass(
     grads: &mut [f32],
 ) {
     net.forward(x, batch, cache);
-    net.backward(cache, grad_out, grads);
+    net.backward(Rows::dense(x, net.in_dim()), cache, grad_out, grads);
 }
 
 /// Fastest mean seconds per call of `work` over 30 rounds of 20 calls.

@@ -168,7 +168,6 @@ fn column_tiles<const WIDE: usize, const NARROW: usize>(
     })
 }
 
-
 /// What is applied to `acc + bias` before the forward product stores it.
 #[derive(Clone, Copy)]
 enum Epilogue {
@@ -498,6 +497,248 @@ impl RowBlocks for WeightBlock<'_> {
             self.tile_at::<A, R, WIDE>(first);
         } else {
             self.tile_at::<A, R, NARROW>(first);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Each product against a plain f64 triple loop, on odd shapes and edge tiles, through every
+    //! instruction set this CPU supports (forced one by one).
+
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// `(batch, fan_in, fan_out)`: the presets' layers at rollout (16) and learner (1000)
+    /// batches and a single row, the summed dimension at 1, 297 and 513, and widths that leave
+    /// partial tiles and panels.
+    const SHAPES: &[(usize, usize, usize)] = &[
+        (1, 297, 64),
+        (16, 297, 64),
+        (1000, 297, 64),
+        (1000, 64, 2),
+        (7, 1, 3),
+        (5, 513, 17),
+        (13, 33, 40),
+        (11, 20, 1),
+    ];
+
+    fn random(len: usize, rng: &mut impl Rng) -> Vec<f32> {
+        (0..len).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    /// A `depth × cols` row-major matrix in column panels.
+    fn to_panels(rows: &[f32], depth: usize, cols: usize) -> Vec<f32> {
+        let mut panels = vec![f32::NAN; panels_len(depth, cols)];
+        for (r, row) in rows.chunks_exact(cols).enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                panels[panel_index(depth, r, c)] = *v;
+            }
+        }
+        panels
+    }
+
+    fn assert_close(what: &str, got: &[f32], want: &[f64], tolerance: f64) {
+        assert_eq!(got.len(), want.len(), "{what}: length");
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            let scale = 1.0 + w.abs();
+            assert!(
+                ((*g as f64) - w).abs() <= tolerance * scale,
+                "{what}: element {i} is {g}, expected {w}"
+            );
+        }
+    }
+
+    /// A shuffled gather of `batch` rows (one repeated) out of a buffer of `batch + 3` rows.
+    fn gather(batch: usize, rng: &mut impl Rng) -> Vec<usize> {
+        let mut indices: Vec<usize> = (0..batch).map(|b| (b * 7 + 3) % (batch + 3)).collect();
+        if batch > 1 {
+            indices[batch - 1] = indices[0];
+        }
+        for i in (1..indices.len()).rev() {
+            indices.swap(i, rng.random_range(0..=i));
+        }
+        indices
+    }
+
+    #[test]
+    fn forward_matches_a_triple_loop() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        for &(batch, fan_in, fan_out) in SHAPES {
+            let weight = random(fan_out * fan_in, &mut rng);
+            let bias = random(fan_out, &mut rng);
+            let data = random((batch + 3) * fan_in, &mut rng);
+            let indices = gather(batch, &mut rng);
+            let input = Rows::gathered(&data, fan_in, &indices);
+            let packed = PackedLayer::pack(&weight, fan_in, fan_out, false);
+            for (activation, apply) in [
+                (None, (|v: f64| v) as fn(f64) -> f64),
+                (Some(Activation::Tanh), f64::tanh),
+                (Some(Activation::Relu), |v: f64| v.max(0.0)),
+            ] {
+                let want: Vec<f64> = (0..batch * fan_out)
+                    .map(|e| {
+                        let (b, o) = (e / fan_out, e % fan_out);
+                        let row = input.row(b);
+                        let dot: f64 = (0..fan_in)
+                            .map(|i| row[i] as f64 * weight[o * fan_in + i] as f64)
+                            .sum();
+                        apply(dot + bias[o] as f64)
+                    })
+                    .collect();
+                for isa in Isa::supported() {
+                    let mut out = vec![f32::NAN; batch * fan_out];
+                    forward(isa, input, &packed, &bias, activation, &mut out);
+                    let what = format!("{isa:?} {activation:?} {batch}×{fan_in}→{fan_out}");
+                    assert_close(&what, &out, &want, 2e-5 * (fan_in as f64).sqrt());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn backward_input_matches_a_triple_loop() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        for &(batch, fan_in, fan_out) in SHAPES {
+            let weight = random(fan_out * fan_in, &mut rng);
+            let delta = random(batch * fan_out, &mut rng);
+            let y = random(batch * fan_in, &mut rng);
+            let packed = PackedLayer::pack(&weight, fan_in, fan_out, true);
+            let delta_panels = to_panels(&delta, batch, fan_out);
+            for activation in [Activation::Tanh, Activation::Relu] {
+                let want: Vec<f64> = (0..batch * fan_in)
+                    .map(|e| {
+                        let (b, i) = (e / fan_in, e % fan_in);
+                        let dot: f64 = (0..fan_out)
+                            .map(|o| delta[b * fan_out + o] as f64 * weight[o * fan_in + i] as f64)
+                            .sum();
+                        let y = y[e] as f64;
+                        dot * match activation {
+                            Activation::Tanh => 1.0 - y * y,
+                            Activation::Relu => f64::from(y > 0.0),
+                        }
+                    })
+                    .collect();
+                for isa in Isa::supported() {
+                    let mut next = vec![f32::NAN; panels_len(batch, fan_in)];
+                    let ys = Rows::dense(&y, fan_in);
+                    backward_input(
+                        isa,
+                        &delta_panels,
+                        &packed,
+                        fan_out,
+                        activation,
+                        ys,
+                        &mut next,
+                    );
+                    let got: Vec<f32> = (0..batch * fan_in)
+                        .map(|e| next[panel_index(batch, e / fan_in, e % fan_in)])
+                        .collect();
+                    let what = format!("{isa:?} {activation:?} {batch}×{fan_out}→{fan_in}");
+                    assert_close(&what, &got, &want, 2e-5 * (fan_out as f64).sqrt());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn backward_weights_accumulates_a_triple_loop() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for &(batch, fan_in, fan_out) in SHAPES {
+            let data = random((batch + 3) * fan_in, &mut rng);
+            let indices = gather(batch, &mut rng);
+            let input = Rows::gathered(&data, fan_in, &indices);
+            let delta = random(batch * fan_out, &mut rng);
+            let delta_panels = to_panels(&delta, batch, fan_out);
+            let start_weight = random(fan_out * fan_in, &mut rng);
+            let start_bias = random(fan_out, &mut rng);
+            let want_weight: Vec<f64> = (0..fan_out * fan_in)
+                .map(|e| {
+                    let (o, i) = (e / fan_in, e % fan_in);
+                    let sum: f64 = (0..batch)
+                        .map(|b| delta[b * fan_out + o] as f64 * input.row(b)[i] as f64)
+                        .sum();
+                    start_weight[e] as f64 + sum
+                })
+                .collect();
+            let want_bias: Vec<f64> = (0..fan_out)
+                .map(|o| {
+                    let sum: f64 = (0..batch).map(|b| delta[b * fan_out + o] as f64).sum();
+                    start_bias[o] as f64 + sum
+                })
+                .collect();
+            for isa in Isa::supported() {
+                let (mut grad_weight, mut grad_bias) = (start_weight.clone(), start_bias.clone());
+                let mut sum = Vec::new();
+                backward_weights(
+                    isa,
+                    input,
+                    &delta_panels,
+                    &mut sum,
+                    &mut grad_weight,
+                    &mut grad_bias,
+                );
+                let what = format!("{isa:?} {batch}×{fan_in}→{fan_out}");
+                let tolerance = 2e-5 * (batch as f64).sqrt();
+                assert_close(&format!("{what} dW"), &grad_weight, &want_weight, tolerance);
+                assert_close(&format!("{what} db"), &grad_bias, &want_bias, tolerance);
+            }
+        }
+    }
+
+    #[test]
+    fn a_row_does_not_depend_on_its_batch_and_fused_paths_agree_bit_for_bit() {
+        // Rows 0..1000 at once, and row by row in batches of 1, 5 and 16 out of the same data:
+        // bit-identical, on every instruction set. And AVX2 agrees with AVX-512 where both run.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let (batch, fan_in, fan_out) = (1000, 297, 64);
+        let weight = random(fan_out * fan_in, &mut rng);
+        let bias = random(fan_out, &mut rng);
+        let data = random(batch * fan_in, &mut rng);
+        let packed = PackedLayer::pack(&weight, fan_in, fan_out, false);
+        let tanh = Some(Activation::Tanh);
+        let mut results = Vec::new();
+        for isa in Isa::supported() {
+            let mut whole = vec![0.0; batch * fan_out];
+            forward(
+                isa,
+                Rows::dense(&data, fan_in),
+                &packed,
+                &bias,
+                tanh,
+                &mut whole,
+            );
+            for chunk in [1, 5, 16] {
+                let indices: Vec<usize> = (0..batch).collect();
+                for part in indices.chunks(chunk) {
+                    let mut out = vec![0.0; part.len() * fan_out];
+                    let rows = Rows::gathered(&data, fan_in, part);
+                    forward(isa, rows, &packed, &bias, tanh, &mut out);
+                    let first = part[0] * fan_out;
+                    let same = whole[first..first + out.len()]
+                        .iter()
+                        .zip(&out)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(same, "{isa:?}: rows {part:?} differ from the whole batch's");
+                }
+            }
+            results.push((isa, whole));
+        }
+        let fused: Vec<_> = results
+            .iter()
+            .filter(|(isa, _)| *isa != Isa::Portable)
+            .collect();
+        for pair in fused.windows(2) {
+            assert!(
+                pair[0]
+                    .1
+                    .iter()
+                    .zip(&pair[1].1)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{:?} and {:?} differ",
+                pair[0].0,
+                pair[1].0
+            );
         }
     }
 }

@@ -1,4 +1,5 @@
-//! A bounds-checked safe wrapper over `matrixmultiply::sgemm`, the only unsafe code in the crate.
+//! A bounds-checked safe wrapper over `matrixmultiply::sgemm`, used only by the learner benchmark
+//! (its reference rate and the learner path before the kernels of `dense`).
 //!
 //! Matrices are described by a slice plus row and column strides (in elements), exactly as
 //! `matrixmultiply` takes them, so transposes cost nothing: `Aᵀ` is `A` with the strides swapped.

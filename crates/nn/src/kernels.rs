@@ -1,6 +1,6 @@
 //! The elementwise loops of Adam, gradient clipping and the benchmark's reference learner path
-//! (`bench::old_path`), compiled twice: once
-//! for the baseline x86-64 target (SSE2) and once with AVX2+FMA enabled, chosen at run time.
+//! (`bench::old_path`), compiled twice: once for the baseline x86-64 target (SSE2) and once
+//! with AVX2+FMA enabled, chosen at run time.
 //!
 //! Both versions are the same Rust code, and Rust never contracts `a * b + c` into a fused
 //! multiply-add on its own, so they produce bit-identical results; the AVX2 build only processes

@@ -1,27 +1,30 @@
 //! `se-nn`: a small, fast MLP engine for the PPO/LPPO learner. It knows nothing about RL.
 //!
-//! * [`Mlp`] — dense layers over `matrixmultiply` sgemm with a fused bias+activation pass, one
-//!   flat parameter buffer, forward/backward with a reusable [`MlpCache`].
+//! * [`Mlp`] — dense layers over the kernels of `dense` (bias and activation fused into each
+//!   product, weights packed once per optimiser step), one flat parameter buffer,
+//!   forward/backward with a reusable [`MlpCache`]; the input is any [`Rows`], so a minibatch is
+//!   read by index straight out of the rollout buffer.
+//! * [`Isa`] — the instruction set the kernels run on (portable, AVX2+FMA, AVX-512), the widest
+//!   the CPU has unless a cache is made with [`MlpCache::with_isa`].
 //! * [`dist`] — Gaussian and categorical policy heads (log-probabilities, entropies, their
 //!   gradients, sampling).
 //! * [`Adam`], [`clip_grad_norm`] — the optimiser and global gradient-norm clipping.
 //! * [`RunningNorm`] — running mean/variance observation normaliser.
 //! * [`io`] — atomic safetensors save/load of named f32 tensors.
-//! * [`bench`](mod@bench) — the learner benchmark (update rate against raw sgemm rate).
+//! * [`bench`](mod@bench) — the learner benchmark (update rate against this core's FMA peak,
+//!   `matrixmultiply`'s sgemm and the learner path before these kernels).
 //!
-//! Determinism: every result is a pure function of the inputs. `matrixmultiply` splits work
-//! across threads only along the rows and columns of the output, never along the summed
-//! dimension, so the summation order of each output element, and hence every bit of the result,
-//! is the same whatever `MATMUL_NUM_THREADS` says (a test checks repeat runs; 1–4 threads were
-//! checked to agree bit for bit). The elementwise loops are compiled for AVX2+FMA and for the
-//! baseline target and chosen at run time; the two builds are bit-identical too.
+//! Determinism: every result is a pure function of the inputs and the instruction set. Each
+//! output element of a product is one accumulator summed in a fixed order (`dense`), so a row's
+//! result does not depend on the other rows of its batch or on tiling, and the AVX2 and AVX-512
+//! builds agree bit for bit; the portable build (no fused multiply-add) differs from them in the
+//! last bits. The kernels are single-threaded; a split across threads must go along output rows
+//! or columns, never the summed dimension, to keep that property. The elementwise loops of
+//! `kernels` are compiled for AVX2+FMA and for the baseline target and are bit-identical.
 //!
-//! Threads: `matrixmultiply` reads `MATMUL_NUM_THREADS` once per process (default: the number of
-//! physical cores). At the learner's sizes (hidden width 64, minibatches of a few hundred rows)
-//! one thread was as fast as or faster than two on the 2-core development machine (measured
-//! while it was shared with other jobs, so two threads may do better on an idle one); binaries
-//! should set `MATMUL_NUM_THREADS=1` unless the user chose otherwise, and use the second core at
-//! a coarser grain (e.g. actor and critic passes in parallel).
+//! Unsafe code: `microkernel` (the register tile's unchecked reads, after one check of every
+//! length per tile, and the calls into `#[target_feature]` builds), the `kernels` dispatch and
+//! `gemm` (the benchmark's `matrixmultiply` reference), each with its SAFETY argument.
 
 mod activation;
 mod adam;
@@ -33,8 +36,8 @@ mod error;
 mod gemm;
 mod init;
 pub mod io;
-mod microkernel;
 mod kernels;
+mod microkernel;
 mod mlp;
 mod norm;
 mod random;

@@ -108,7 +108,10 @@ impl Isa {
 
     /// Every instruction set this CPU supports, narrowest first.
     pub fn supported() -> Vec<Isa> {
-        Isa::ALL.into_iter().filter(|isa| isa.is_supported()).collect()
+        Isa::ALL
+            .into_iter()
+            .filter(|isa| isa.is_supported())
+            .collect()
     }
 
     /// A short lower-case name (`portable`, `avx2`, `avx512`).
@@ -243,7 +246,10 @@ pub(crate) fn tile_rows<A: Arith, const R: usize, const NR: usize>(
     panel_stride: usize,
     mut acc: [[f32; NR]; R],
 ) -> [[f32; NR]; R] {
-    assert!(a.iter().all(|row| row.len() >= depth), "tile: A row too short");
+    assert!(
+        a.iter().all(|row| row.len() >= depth),
+        "tile: A row too short"
+    );
     check_b::<NR>(depth, b, panel_stride);
     for k in 0..depth {
         // SAFETY: k < depth ≤ every row's length (asserted above).

@@ -151,7 +151,8 @@ impl Mlp {
 
     /// Re-packs every layer's weights from `params` (no allocation once sized).
     fn repack(&mut self) {
-        self.packed.resize_with(self.layers.len(), PackedLayer::default);
+        self.packed
+            .resize_with(self.layers.len(), PackedLayer::default);
         for (index, (slot, packed)) in self.layers.iter().zip(&mut self.packed).enumerate() {
             let weight = &self.params[slot.weight..slot.bias];
             packed.repack(weight, slot.fan_in, slot.fan_out, index > 0);
@@ -231,7 +232,14 @@ impl Mlp {
             };
             let activation = (index < last).then_some(self.activation);
             let bias = &self.params[slot.bias..slot.end()];
-            dense::forward(cache.isa, layer_input, packed, bias, activation, &mut after[0]);
+            dense::forward(
+                cache.isa,
+                layer_input,
+                packed,
+                bias,
+                activation,
+                &mut after[0],
+            );
         }
         cache.output()
     }

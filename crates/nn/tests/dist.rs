@@ -4,7 +4,7 @@
 mod common;
 
 use common::{assert_close, rng, uniform, ReferenceMlp};
-use se_nn::{dist, Activation, Mlp, MlpCache};
+use se_nn::{dist, Activation, Mlp, MlpCache, Rows};
 
 fn gaussian_log_prob_f64(mean: &[f64], log_std: &[f64], actions: &[f64]) -> Vec<f64> {
     let d = log_std.len();
@@ -271,7 +271,7 @@ fn ppo_surrogate_gradient_through_mlp_and_gaussian_head() {
         1.0,
         &mut r,
     );
-    for p in actor.params_mut() {
+    for p in actor.params_mut().iter_mut() {
         *p += 0.05; // non-zero biases
     }
     let log_std = vec![-0.2f32, 0.3];
@@ -314,7 +314,12 @@ fn ppo_surrogate_gradient_through_mlp_and_gaussian_head() {
         &mut grad_log_std,
     );
     let mut grads = vec![0.0; actor.num_params()];
-    actor.backward(&mut cache, &grad_mean, &mut grads);
+    actor.backward(
+        Rows::dense(&obs, obs_dim),
+        &mut cache,
+        &grad_mean,
+        &mut grads,
+    );
 
     // Numeric gradient of the f64 loss.
     let reference = ReferenceMlp::of(&actor);

@@ -4,13 +4,15 @@
 mod common;
 
 use common::{assert_close, rng, uniform, ReferenceMlp};
-use se_nn::{orthogonal, Activation, Mlp, MlpCache, NnError, TensorMap};
+use se_nn::{orthogonal, Activation, Isa, Mlp, MlpCache, NnError, Rows, TensorMap};
 
 const SHAPES: &[(&[usize], usize)] = &[
     (&[3, 5, 2], 4),
     (&[7, 6, 6, 3], 5),
     (&[4, 1], 3),
     (&[2, 8, 8, 8, 1], 6),
+    // Widths past one kernel panel (16) and a batch past one register tile (6).
+    (&[19, 17, 33, 2], 13),
 ];
 
 /// Random network with non-zero biases and larger weights so every layer matters.
@@ -52,22 +54,84 @@ fn linear_loss(weights: &[f32]) -> impl Fn(&[f64]) -> f64 + '_ {
 }
 
 #[test]
-fn backward_matches_finite_differences() {
-    for act in [Activation::Tanh, Activation::Relu] {
-        for (index, (sizes, batch)) in SHAPES.iter().enumerate() {
-            let mlp = random_mlp(sizes, act, 20 + index as u64);
-            let mut r = rng(200 + index as u64);
-            let x = uniform(batch * sizes[0], 1.5, &mut r);
-            let grad_out = uniform(batch * sizes[sizes.len() - 1], 1.0, &mut r);
-            let mut cache = MlpCache::new();
-            mlp.forward(&x, *batch, &mut cache);
-            let mut grads = vec![0.0; mlp.num_params()];
-            mlp.backward(&mut cache, &grad_out, &mut grads);
-            let numeric =
-                ReferenceMlp::of(&mlp).numeric_gradient(&x, *batch, 1e-6, linear_loss(&grad_out));
-            assert_close(&format!("{act:?} {sizes:?}"), &grads, &numeric, 1e-4, 1e-3);
+fn backward_matches_finite_differences_on_every_instruction_set() {
+    for isa in Isa::supported() {
+        for act in [Activation::Tanh, Activation::Relu] {
+            for (index, (sizes, batch)) in SHAPES.iter().enumerate() {
+                let mlp = random_mlp(sizes, act, 20 + index as u64);
+                let mut r = rng(200 + index as u64);
+                let x = uniform(batch * sizes[0], 1.5, &mut r);
+                let grad_out = uniform(batch * sizes[sizes.len() - 1], 1.0, &mut r);
+                let mut cache = MlpCache::with_isa(isa).unwrap();
+                mlp.forward(&x, *batch, &mut cache);
+                let mut grads = vec![0.0; mlp.num_params()];
+                mlp.backward(Rows::dense(&x, sizes[0]), &mut cache, &grad_out, &mut grads);
+                let numeric = ReferenceMlp::of(&mlp).numeric_gradient(
+                    &x,
+                    *batch,
+                    1e-6,
+                    linear_loss(&grad_out),
+                );
+                let what = format!("{isa:?} {act:?} {sizes:?}");
+                assert_close(&what, &grads, &numeric, 1e-4, 1e-3);
+            }
         }
     }
+}
+
+#[test]
+fn rows_read_by_index_give_the_gathered_copy_s_results() {
+    let sizes = [19, 17, 33, 2];
+    let mlp = random_mlp(&sizes, Activation::Tanh, 50);
+    let mut r = rng(51);
+    let buffer = uniform(40 * 19, 1.0, &mut r);
+    let indices = [3usize, 39, 0, 17, 17, 8, 21, 5, 30];
+    let picked = Rows::gathered(&buffer, 19, &indices);
+    let copy = picked.to_dense();
+    let g = uniform(indices.len() * 2, 1.0, &mut r);
+    let run = |input: Rows<'_>| {
+        let mut cache = MlpCache::new();
+        let y = mlp.forward_rows(input, &mut cache).to_vec();
+        let mut grads = vec![0.0; mlp.num_params()];
+        mlp.backward(input, &mut cache, &g, &mut grads);
+        (y, grads)
+    };
+    assert_eq!(run(picked), run(Rows::dense(&copy, 19)));
+}
+
+#[test]
+fn changed_parameters_reach_the_packed_weights() {
+    // Forward, change every parameter through params_mut, forward again: the second forward
+    // must use the new weights (the kernels read a packed copy made when the guard drops).
+    let sizes = [19, 17, 33, 2];
+    let mut mlp = random_mlp(&sizes, Activation::Tanh, 60);
+    let x = uniform(7 * 19, 1.0, &mut rng(61));
+    let mut cache = MlpCache::new();
+    let before = mlp.forward(&x, 7, &mut cache).to_vec();
+    let shift = uniform(mlp.num_params(), 0.2, &mut rng(62));
+    mlp.params_mut()
+        .iter_mut()
+        .zip(&shift)
+        .for_each(|(p, s)| *p += s);
+    let after = mlp.forward(&x, 7, &mut cache).to_vec();
+    let reference = ReferenceMlp::of(&mlp).forward(&x, 7);
+    assert_ne!(before, after);
+    for (a, b) in after.iter().zip(&reference) {
+        assert!((*a as f64 - b).abs() < 1e-5, "{a} vs {b}");
+    }
+    // A single weight changed makes its way through too (its output moves).
+    let first_weight_output = |mlp: &Mlp, cache: &mut MlpCache| mlp.forward(&x, 7, cache)[0];
+    let y0 = first_weight_output(&mlp, &mut cache);
+    mlp.params_mut()[0] += 1.0;
+    assert_ne!(first_weight_output(&mlp, &mut cache), y0);
+}
+
+#[test]
+fn an_instruction_set_this_cpu_lacks_is_an_error() {
+    for isa in Isa::ALL {
+        assert_eq!(MlpCache::with_isa(isa).is_ok(), isa.is_supported());
+    }
+    assert!(Isa::best().is_supported());
 }
 
 #[test]
@@ -86,7 +150,7 @@ fn backward_accumulates_into_grads() {
         let mut cache = MlpCache::new();
         mlp.forward(x, batch, &mut cache);
         let mut grads = vec![0.0; mlp.num_params()];
-        mlp.backward(&mut cache, g, &mut grads);
+        mlp.backward(Rows::dense(x, 5), &mut cache, g, &mut grads);
         grads
     };
     let grad_a = alone(&x_a, &g_a, batch_a);
@@ -96,9 +160,9 @@ fn backward_accumulates_into_grads() {
     let mut cache = MlpCache::new();
     let mut grads = start.clone();
     mlp.forward(&x_a, batch_a, &mut cache);
-    mlp.backward(&mut cache, &g_a, &mut grads);
+    mlp.backward(Rows::dense(&x_a, 5), &mut cache, &g_a, &mut grads);
     mlp.forward(&x_b, batch_b, &mut cache);
-    mlp.backward(&mut cache, &g_b, &mut grads);
+    mlp.backward(Rows::dense(&x_b, 5), &mut cache, &g_b, &mut grads);
     for i in 0..grads.len() {
         let expected = start[i] + grad_a[i] + grad_b[i];
         assert!(
@@ -132,7 +196,7 @@ fn results_are_bit_identical_and_cache_reuse_is_transparent() {
     let run = |cache: &mut MlpCache| {
         let y = mlp.forward(&x, 300, cache).to_vec();
         let mut grads = vec![0.0; mlp.num_params()];
-        mlp.backward(cache, &g, &mut grads);
+        mlp.backward(Rows::dense(&x, 296), cache, &g, &mut grads);
         (y, grads)
     };
     let fresh = run(&mut MlpCache::new());
@@ -275,14 +339,14 @@ fn one_cache_serves_networks_of_different_shapes_and_empty_batches() {
     assert_eq!(y, small.forward(&x_small, 6, &mut own).to_vec());
     let g = uniform(6 * 2, 1.0, &mut r);
     let (mut g_shared, mut g_own) = (vec![0.0; small.num_params()], vec![0.0; small.num_params()]);
-    small.backward(&mut shared, &g, &mut g_shared);
-    small.backward(&mut own, &g, &mut g_own);
+    small.backward(Rows::dense(&x_small, 3), &mut shared, &g, &mut g_shared);
+    small.backward(Rows::dense(&x_small, 3), &mut own, &g, &mut g_own);
     assert_eq!(g_shared, g_own);
 
     // A batch of zero rows: empty output, gradients untouched.
     assert!(big.forward(&[], 0, &mut shared).is_empty());
     let mut grads = vec![1.5; big.num_params()];
-    big.backward(&mut shared, &[], &mut grads);
+    big.backward(Rows::dense(&[], 5), &mut shared, &[], &mut grads);
     assert!(grads.iter().all(|g| *g == 1.5));
 }
 
@@ -294,5 +358,5 @@ fn backward_through_a_cache_of_another_network_panics() {
     let mut cache = MlpCache::new();
     a.forward(&[0.0; 3], 1, &mut cache);
     let mut grads = vec![0.0; b.num_params()];
-    b.backward(&mut cache, &[0.0; 2], &mut grads);
+    b.backward(Rows::dense(&[0.0; 3], 3), &mut cache, &[0.0; 2], &mut grads);
 }

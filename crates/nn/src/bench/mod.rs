@@ -369,7 +369,9 @@ impl<P: NetworkPath> Learner<P> {
             &mut self.actor_grads,
         );
 
-        let values = self.path.forward(Net::Critic, &self.critic, rollout, picked);
+        let values = self
+            .path
+            .forward(Net::Critic, &self.critic, rollout, picked);
         self.grad_values.resize(rows * heads, 0.0);
         let scale = 2.0 * vf_coef / (rows * heads) as f32;
         for ((g, v), target) in self.grad_values.iter_mut().zip(values).zip(&batch.returns) {
@@ -635,9 +637,18 @@ mod tests {
             (new.actor.params(), old.actor.params()),
             (new.critic.params(), old.critic.params()),
         ] {
-            let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+            let worst = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max);
             assert!(worst < 1e-5, "parameters differ by {worst}");
         }
-        assert_ne!(new.actor.params(), Learner::new(OldLearnerPath::default(), 2, 2, 5).actor.params());
+        assert_ne!(
+            new.actor.params(),
+            Learner::new(OldLearnerPath::default(), 2, 2, 5)
+                .actor
+                .params()
+        );
     }
 }

@@ -38,7 +38,12 @@ impl OldCache {
 }
 
 /// The old `Mlp::forward` (tanh hidden layers) on `batch` rows of `x`.
-pub(super) fn forward<'c>(mlp: &Mlp, x: &[f32], batch: usize, cache: &'c mut OldCache) -> &'c [f32] {
+pub(super) fn forward<'c>(
+    mlp: &Mlp,
+    x: &[f32],
+    batch: usize,
+    cache: &'c mut OldCache,
+) -> &'c [f32] {
     let sizes = mlp.sizes();
     cache.batch = batch;
     cache.activations.resize_with(sizes.len(), Vec::new);
