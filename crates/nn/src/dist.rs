@@ -85,7 +85,7 @@ pub fn sample_gaussian(mean: &[f32], log_std: &[f32], rng: &mut impl rand::Rng, 
     let d = log_std.len();
     assert_eq!(out.len(), mean.len(), "sample_gaussian: out length");
     assert!(
-        d > 0 && mean.len() % d == 0,
+        d > 0 && mean.len().is_multiple_of(d),
         "sample_gaussian: mean is not batch × d"
     );
     for (m, o) in mean.chunks_exact(d).zip(out.chunks_exact_mut(d)) {

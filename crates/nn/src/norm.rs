@@ -105,7 +105,7 @@ impl RunningNorm {
             "RunningNorm::normalize: x and out lengths differ"
         );
         assert!(
-            dim > 0 && x.len() % dim == 0,
+            dim > 0 && x.len().is_multiple_of(dim),
             "RunningNorm::normalize: x is not rows × dim {dim}"
         );
         for (row, out_row) in x.chunks_exact(dim).zip(out.chunks_exact_mut(dim)) {

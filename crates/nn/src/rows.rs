@@ -19,7 +19,7 @@ impl<'a> Rows<'a> {
     /// `data.len()`.
     pub fn dense(data: &'a [f32], width: usize) -> Self {
         assert!(
-            width > 0 && data.len() % width == 0,
+            width > 0 && data.len().is_multiple_of(width),
             "Rows::dense: {} values are not whole rows of {width}",
             data.len()
         );
