@@ -94,7 +94,7 @@ pub fn check_bounds(cfg: &RunConfig) -> Result<()> {
 }
 
 /// Bytes a run of `cfg` on an env with `spec` needs at most, roughly: the rollout buffer, the
-/// networks with their gradients and Adam moments, one minibatch's activations, and the envs'
+/// networks with their gradients, Adam moments and packed copies, one minibatch's activations, and the envs'
 /// own observation buffers (native envs' state is small beside these). An upper estimate
 /// (factors of 2 are rounded up), for refusing runs that cannot fit, not for planning.
 pub fn estimate_bytes(cfg: &RunConfig, spec: &EnvSpec) -> u64 {
@@ -119,8 +119,10 @@ pub fn estimate_bytes(cfg: &RunConfig, spec: &EnvSpec) -> u64 {
     let (actor_params, actor_acts) = layers(obs, act);
     let (critic_params, critic_acts) = layers(obs, critic_out);
     let params = actor_params.saturating_add(mul(critics, critic_params));
-    // f32 parameters, gradients, Adam's two moments, and a copy (checkpoints, restarts).
-    let networks = mul(params, 4 * 5);
+    // f32 parameters, gradients, Adam's two moments, a copy (checkpoints, restarts), the
+    // weights packed twice for the kernels (Wᵀ and W, se-nn's `dense`) and the kernels'
+    // weight-gradient scratch.
+    let networks = mul(params, 4 * 8);
     // Forward values and backward gradients of one minibatch, f32.
     let per_sample_acts = actor_acts.saturating_add(mul(critics, critic_acts));
     let minibatch = mul(mul(p.minibatch_size as u64, per_sample_acts), 4 * 4);
