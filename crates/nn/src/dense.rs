@@ -8,10 +8,11 @@
 //! | [`backward_input`]: `δₓ = (δ·W) ⊙ act′` | rows of `δ` | `W`, packed | `fan_out` | × derivative |
 //! | [`backward_weights`]: `dW += (Xᵀ·δ)ᵀ` | columns of `X` | `δ` | batch | `db`; added to `dW` |
 //!
-//! **Why this shape of kernel.** Profiles of the learner over `matrixmultiply` (`perf record` of
-//! `safe-embed bench learner` on the development machine, a 2-core AMD Zen 3: its register
-//! kernel 60 %, packing 18 %, thread hand-off 8 %, bias + tanh 2 %; on an AVX-512 machine, a PPO
-//! training on `drive:turns`: kernel 38 %, packing 32 %, `memmove` 10 %, bias + tanh 5 %) say the
+//! **Why this shape of kernel.** Profiles of the learner over `matrixmultiply` (`perf record -e
+//! cpu-clock` of `safe-embed bench learner --seconds 1` at commit b29c289 on the development
+//! machine, a 2-core AMD Zen 3: its register kernel 60 %, packing 18 %, thread hand-off 8 %,
+//! bias + tanh 2 %; on an AVX-512 machine, a PPO training on `drive:turns`: kernel 38 %, packing
+//! 32 %, `memmove` 10 %, bias + tanh 5 %) say the
 //! time not spent multiplying goes to packing both operands into a freshly allocated buffer on
 //! every call, to copies around the products (the minibatch gather, the input copied into the
 //! cache) and to a separate pass for bias and activation. All of it goes away here:
@@ -24,9 +25,9 @@
 //!   the backward pass itself. `A` is read in place, one broadcast value per tile row per step
 //!   of the sum, so its rows may lie anywhere: the input's rows are read straight out of the
 //!   rollout buffer by index ([`crate::Rows`]), never copied. (A first version read `B` from
-//!   plain row-major buffers 64 floats wide: the 256-byte stride maps a tile's rows onto a
-//!   quarter of L1's sets, which conflict-missed and ran the forward product at a third of the
-//!   rate; the panels fixed that.)
+//!   plain row-major buffers 64 floats wide: the 256-byte stride maps a tile's 297 rows onto a
+//!   quarter of L1's sets, which hold only 128 lines, so the tile's `B` conflict-missed; in
+//!   panels a tile's `B` is contiguous.)
 //! * **One register tile, `6 × (2 vectors)`.** Six broadcasts and two vector loads feed twelve
 //!   independent accumulators (twelve of AVX2's sixteen registers), enough to keep both FMA
 //!   pipes of a Zen 3 or Skylake core busy; `fan_out = 64` is four such tiles, and an output
@@ -35,19 +36,21 @@
 //!   floats, 19 KB) stays in L1 while every row of the batch goes past it, each row's 297 inputs
 //!   summed in one go. The weight gradient sums over the batch, so it walks the batch in blocks
 //!   of [`BATCH_BLOCK`] rows to keep its panel of `δ` and the input rows it meets in L1,
-//!   reloading the accumulators from `dW` between blocks: each element's sum is still one chain
-//!   over the batch in order.
+//!   reloading the accumulators between blocks from a scratch sum kept in column panels (whole
+//!   vectors): each element's sum is still one chain over the batch in order, added to `dW` at
+//!   the end.
 //! * **Epilogues are fused**: bias and activation, or the activation's derivative, are applied to
 //!   the accumulators before they are stored, so `Y` and `δ` are written once and not re-read.
 //!
 //! **Determinism.** Every output element is a single accumulator that goes through the summed
 //! index in increasing order, starting from zero, whatever tile it falls in (the weight
-//! gradient's sum is then added to the old `dW` once). So a row's result does not depend on which other rows share its batch, on the tile sizes
-//! of the instruction set ([`crate::Isa`]: the AVX2 and AVX-512 builds agree bit for bit), or on
-//! how the work would be split across threads (by output rows or columns, never the sum).
+//! gradient's sum is then added to the old `dW` once). So a row's result does not depend on
+//! which other rows share its batch, on the tile sizes of the instruction set ([`crate::Isa`]:
+//! the AVX2 and AVX-512 builds agree bit for bit), or on how the work would be split across
+//! threads (by output rows or columns, never the sum).
 //!
-//! All the code is safe: bounds are checked by slicing (mostly once per tile, not per step), and
-//! the per-ISA builds come from [`crate::microkernel::run`].
+//! The code here is safe; the register tile, its unchecked reads and the per-instruction-set
+//! builds are in [`crate::microkernel`].
 
 use crate::activation::{fast_tanh, Activation};
 use crate::microkernel::{self, tile_columns, tile_rows, Arith, CheckedRows, Isa, Job};

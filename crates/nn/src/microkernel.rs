@@ -7,10 +7,11 @@
 //! [`crate::dense`]). `A` comes either as `R` rows ([`tile_rows`]: the forward product and the
 //! input gradient) or as a column segment of `depth` rows ([`tile_columns`], through
 //! [`CheckedRows`]: the weight gradient, which sums over the batch). Its inner loop does no
-//! bounds checks: a first, safe version checked every `A` element and spent about as many
-//! instructions on the checks as on the multiply-adds (callgrind: 5.2 instructions per vector
-//! FMA, against the 2 of the loop without them). Instead each entry point checks every
-//! length once, before the loop, and the unchecked reads rely on exactly those checks.
+//! bounds checks: a first, safe version checked every `A` element (one compare-and-branch per
+//! tile row per step, next to two multiply-adds per row), which made the front end, not the FMA
+//! pipes, the limit, and kept LLVM from folding the broadcasts into their loads. Instead each
+//! entry point checks every length once, before the loop, and the unchecked reads rely on
+//! exactly those checks.
 //!
 //! **Instruction sets.** The tile and the products around it are written once, as ordinary
 //! Rust generic over an [`Arith`] (how `a·b + c` is computed) and over two tile widths. [`run`]
