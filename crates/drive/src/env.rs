@@ -279,6 +279,37 @@ struct EpisodeStats {
     distance: f64,
 }
 
+/// Everything that changes during an episode: what a [`Snapshot`] keeps besides the generator.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+struct Episode {
+    car: VehicleState,
+    /// This episode's car constants (the fitted ones unless randomised; older snapshots,
+    /// without them, drove the fitted car).
+    #[serde(default)]
+    vehicle: VehicleParams,
+    road_point: RoadPoint,
+    /// The car's heading before the last step (the yaw-rate value's reference).
+    heading_before: f64,
+    last_action: [f32; 2],
+    /// Steps taken.
+    t: usize,
+    record: StepRecord,
+    stats: EpisodeStats,
+}
+
+impl Episode {
+    /// An episode's first state: `car` placed at `road_point`, nothing accumulated yet.
+    fn start(car: VehicleState, vehicle: VehicleParams, road_point: RoadPoint) -> Episode {
+        Episode {
+            car,
+            vehicle,
+            road_point,
+            heading_before: car.heading,
+            ..Episode::default()
+        }
+    }
+}
+
 /// The native driving environment.
 pub struct DriveEnv {
     scenario: Arc<Scenario>,
@@ -291,16 +322,7 @@ pub struct DriveEnv {
     edge_contact_m: f64,
     horizon: usize,
     rng: ChaCha8Rng,
-    /// This episode's car constants (the fitted ones unless randomised).
-    vehicle: VehicleParams,
-    car: VehicleState,
-    road_point: RoadPoint,
-    /// The car's heading before the last step (the yaw-rate value's reference).
-    heading_before: f64,
-    last_action: [f32; 2],
-    t: usize,
-    record: StepRecord,
-    stats: EpisodeStats,
+    episode: Episode,
     route: Route,
     lidar_ring: BeamRing,
     side_ring: BeamRing,
@@ -333,14 +355,7 @@ impl DriveEnv {
             edge_contact_m: cfg.edge_contact_m,
             horizon,
             rng: ChaCha8Rng::seed_from_u64(0),
-            vehicle: VehicleParams::METADRIVE,
-            car: VehicleState::default(),
-            road_point: RoadPoint::default(),
-            heading_before: 0.0,
-            last_action: [0.0; 2],
-            t: 0,
-            record: StepRecord::default(),
-            stats: EpisodeStats::default(),
+            episode: Episode::default(),
             route: Route::new(&scenario.road),
             lidar_ring: BeamRing::new(sensors::LIDAR_BEAMS),
             side_ring: BeamRing::starting_at(sensors::SIDE_BEAMS, sensors::SIDE_START_ANGLE),
@@ -357,22 +372,22 @@ impl DriveEnv {
 
     /// The car's dynamic state (privileged: for scripted drivers, rendering and tests).
     pub fn state(&self) -> &VehicleState {
-        &self.car
+        &self.episode.car
     }
 
     /// The car's road coordinates.
     pub fn road_point(&self) -> RoadPoint {
-        self.road_point
+        self.episode.road_point
     }
 
     /// The lane the car's centre is in.
     pub fn lane(&self) -> usize {
-        self.scenario.road.lane_at(self.road_point.t)
+        self.scenario.road.lane_at(self.episode.road_point.t)
     }
 
     /// Steps taken in this episode.
     pub fn steps(&self) -> usize {
-        self.t
+        self.episode.t
     }
 
     /// `T_max` in effect.
@@ -382,33 +397,35 @@ impl DriveEnv {
 
     /// The reward terms and flags of the last step.
     pub fn last_record(&self) -> &StepRecord {
-        &self.record
+        &self.episode.record
     }
 
     /// Puts the car at an arbitrary state (tests and tools). The episode's step count is kept.
     pub fn set_state(&mut self, car: VehicleState) {
-        self.car = car;
-        self.heading_before = car.heading;
-        self.road_point = self.scenario.road.project(car.position());
+        self.episode.car = car;
+        self.episode.heading_before = car.heading;
+        self.episode.road_point = self.scenario.road.project(car.position());
     }
 
     /// The car constants of this episode.
     pub fn vehicle(&self) -> &VehicleParams {
-        &self.vehicle
+        &self.episode.vehicle
     }
 
+    /// Starts a new episode: this episode's car (drawn when randomised, else the last one's),
+    /// placed at an exploring start or the scenario's spawn.
     fn place_car(&mut self) {
-        if !self.vehicle_randomisation.is_off() {
-            self.vehicle = self
-                .vehicle_randomisation
-                .draw(&VehicleParams::METADRIVE, &mut self.rng);
-        }
+        let vehicle = if self.vehicle_randomisation.is_off() {
+            self.episode.vehicle
+        } else {
+            self.vehicle_randomisation
+                .draw(&VehicleParams::METADRIVE, &mut self.rng)
+        };
         let x = self.exploring_starts;
         if x.fraction > 0.0 && self.rng.random::<f64>() < x.fraction {
             if let Some(car) = self.exploring_start(x) {
-                self.car = car;
-                self.road_point = self.scenario.road.project(car.position());
-                self.reset_episode();
+                let road_point = self.scenario.road.project(car.position());
+                self.episode = Episode::start(car, vehicle, road_point);
                 return;
             }
         }
@@ -428,7 +445,7 @@ impl DriveEnv {
         );
         let room = ((self.scenario.road.lane_width - CAR_WIDTH) / 2.0 - 0.1).max(0.0);
         let (p, rp, heading) = self.scenario.spawn_pose(ds, dt.clamp(-room, room), dh);
-        self.car = VehicleState {
+        let car = VehicleState {
             x: p.x,
             y: p.y,
             heading,
@@ -436,17 +453,7 @@ impl DriveEnv {
             steering: 0.0,
             yaw_rate: 0.0,
         };
-        self.road_point = rp;
-        self.reset_episode();
-    }
-
-    /// Clears what an episode accumulates (the car is already placed).
-    fn reset_episode(&mut self) {
-        self.heading_before = self.car.heading;
-        self.last_action = [0.0; 2];
-        self.t = 0;
-        self.record = StepRecord::default();
-        self.stats = EpisodeStats::default();
+        self.episode = Episode::start(car, vehicle, rp);
     }
 
     /// A random pose along the track with free road ahead (see [`ExploringStarts`]), or
@@ -510,7 +517,7 @@ impl DriveEnv {
 
     /// The metrics of the episode so far (what [`Env::episode_metrics`] reports at its end).
     pub fn episode_metrics_record(&self) -> EpisodeMetrics {
-        let st = &self.stats;
+        let st = &self.episode.stats;
         let n = st.steps.max(1) as f64;
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
         EpisodeMetrics {
@@ -529,34 +536,34 @@ impl DriveEnv {
     /// The step info of the last step (what [`Env::step_info`] reports).
     pub fn step_info_record(&self) -> StepInfo {
         StepInfo {
-            x: self.car.x,
-            y: self.car.y,
-            heading: self.car.heading,
-            speed_kmh: self.car.speed_kmh(),
-            record: self.record,
+            x: self.episode.car.x,
+            y: self.episode.car.y,
+            heading: self.episode.car.heading,
+            speed_kmh: self.episode.car.speed_kmh(),
+            record: self.episode.record,
             lane: self.lane(),
-            s: self.road_point.s,
-            t: self.road_point.t,
-            step: self.t,
-            steer: self.last_action[0],
-            throttle: self.last_action[1],
+            s: self.episode.road_point.s,
+            t: self.episode.road_point.t,
+            step: self.episode.t,
+            steer: self.episode.last_action[0],
+            throttle: self.episode.last_action[1],
         }
     }
 
     /// Writes the current observation.
     pub fn observe(&mut self, obs: &mut [f32]) {
         let road = &self.scenario.road;
-        let o = self.car.position();
-        let f = self.car.forward();
-        let rp = self.road_point;
+        let o = self.episode.car.position();
+        let f = self.episode.car.forward();
+        let rp = self.episode.road_point;
         let block = &road.blocks[rp.block];
         let inputs = EgoInputs {
             road_heading: block.heading(rp.s - block.s_start),
-            heading_before: self.heading_before,
-            last_action: self.last_action,
+            heading_before: self.episode.heading_before,
+            last_action: self.episode.last_action,
             lateral_right: road.lane_centre(road.lane_at(rp.t)) - rp.t,
         };
-        sensors::ego_state(&self.car, &inputs, &mut obs[sensors::EGO]);
+        sensors::ego_state(&self.episode.car, &inputs, &mut obs[sensors::EGO]);
         sensors::navigation(
             &self.route,
             self.route.road_at(rp.s),
@@ -577,7 +584,7 @@ impl DriveEnv {
             &self.lidar_ring,
             o,
             f,
-            self.car.heading,
+            self.episode.car.heading,
             &mut obs[sensors::LIDAR],
         );
     }
@@ -586,9 +593,9 @@ impl DriveEnv {
     /// `edge_contact_m` of it.
     fn out_of_road(&self) -> bool {
         let road = &self.scenario.road;
-        self.car.corners().iter().any(|&c| {
+        self.episode.car.corners().iter().any(|&c| {
             !road.on_road(
-                road.project_from(c, self.road_point.block),
+                road.project_from(c, self.episode.road_point.block),
                 self.edge_contact_m,
             )
         })
@@ -597,7 +604,7 @@ impl DriveEnv {
     /// Whether the car's footprint touches an obstacle.
     fn crashed(&self) -> bool {
         let grid = &self.scenario.grid;
-        let (p, f) = (self.car.position(), self.car.forward());
+        let (p, f) = (self.episode.car.position(), self.episode.car.forward());
         let (hl, hw) = (CAR_LENGTH / 2.0, CAR_WIDTH / 2.0);
         let mut hit = false;
         grid.for_each_near(p, hl.hypot(hw), |i| {
@@ -617,20 +624,22 @@ impl DriveEnv {
                 0.0
             }
         };
-        self.last_action = [clean(steer), clean(throttle)];
-        let s_before = self.road_point.s;
-        self.heading_before = self.car.heading;
-        self.car
-            .step_with(&self.vehicle, steer as f64, throttle as f64);
-        self.t += 1;
+        self.episode.last_action = [clean(steer), clean(throttle)];
+        let s_before = self.episode.road_point.s;
+        self.episode.heading_before = self.episode.car.heading;
+        self.episode
+            .car
+            .step_with(&self.episode.vehicle, steer as f64, throttle as f64);
+        self.episode.t += 1;
         let road = &self.scenario.road;
-        self.road_point = road.project_from(self.car.position(), self.road_point.block);
+        self.episode.road_point =
+            road.project_from(self.episode.car.position(), self.episode.road_point.block);
         let out_of_road = self.out_of_road();
         let crashed = !out_of_road && self.crashed();
-        let goal = !out_of_road && !crashed && self.road_point.s >= road.length;
+        let goal = !out_of_road && !crashed && self.episode.road_point.s >= road.length;
 
-        let v_kmh = self.car.speed_kmh();
-        let t = self.road_point.t;
+        let v_kmh = self.episode.car.speed_kmh();
+        let t = self.episode.road_point.t;
         let r_c = rewards::lane_centring(road, t);
         let r_r = rewards::keep_right(road, t);
         let r_ms = rewards::min_speed(v_kmh);
@@ -643,7 +652,7 @@ impl DriveEnv {
                 SoftTerms::Penalty => (r_c - rewards::MAX_R_C) + (r_r - rewards::MAX_R_R) + r_ms,
             }
         };
-        let ds = self.road_point.s - s_before;
+        let ds = self.episode.road_point.s - s_before;
         let record = StepRecord {
             r_c,
             r_r,
@@ -651,7 +660,7 @@ impl DriveEnv {
             r_speed: rewards::speed(v_kmh),
             r_progress: rewards::progress(ds),
             r_arrival: if goal {
-                rewards::arrival(self.t, self.horizon)
+                rewards::arrival(self.episode.t, self.horizon)
             } else {
                 0.0
             },
@@ -661,7 +670,7 @@ impl DriveEnv {
             out_of_road,
             goal,
         };
-        let st = &mut self.stats;
+        let st = &mut self.episode.stats;
         st.steps += 1;
         st.speed_sum += v_kmh;
         st.r_r_sum += r_r / rewards::MAX_R_R;
@@ -670,9 +679,9 @@ impl DriveEnv {
         st.out_of_road |= out_of_road;
         st.distance += ds;
         if goal {
-            st.goal_step = Some(self.t);
+            st.goal_step = Some(self.episode.t);
         }
-        self.record = record;
+        self.episode.record = record;
         record
     }
 }
@@ -708,7 +717,7 @@ impl Env for DriveEnv {
         let terminated = r.crashed || r.out_of_road || r.goal;
         Status {
             terminated,
-            truncated: !terminated && self.t >= self.horizon,
+            truncated: !terminated && self.episode.t >= self.horizon,
         }
     }
 
@@ -723,14 +732,7 @@ impl Env for DriveEnv {
     fn save_state(&self) -> Option<Vec<u8>> {
         let snapshot = Snapshot {
             rng: RngSnapshot::of(&self.rng),
-            car: self.car,
-            vehicle: self.vehicle,
-            road_point: self.road_point,
-            heading_before: self.heading_before,
-            last_action: self.last_action,
-            t: self.t,
-            record: self.record,
-            stats: self.stats,
+            episode: self.episode,
         };
         Some(serde_json::to_vec(&snapshot).expect("a drive env snapshot serialises"))
     }
@@ -740,30 +742,18 @@ impl Env for DriveEnv {
             format!("saved drive env state: {e} (written by another version of se-drive?)")
         })?;
         self.rng = s.rng.restore();
-        self.car = s.car;
-        self.vehicle = s.vehicle;
-        self.road_point = s.road_point;
-        self.heading_before = s.heading_before;
-        self.last_action = s.last_action;
-        self.t = s.t;
-        self.record = s.record;
-        self.stats = s.stats;
+        self.episode = s.episode;
         Ok(())
     }
 }
 
-/// What [`Env::save_state`] keeps of a [`DriveEnv`]: everything that changes during an episode.
+/// What [`Env::save_state`] keeps of a [`DriveEnv`]: the generator and the [`Episode`].
+///
+/// JSON, the episode's fields beside `rng` in one object (the layout of the snapshots before
+/// [`Episode`] had a struct of its own, which `tests/snapshot.rs` reads).
 #[derive(Serialize, Deserialize)]
 struct Snapshot {
     rng: RngSnapshot,
-    car: VehicleState,
-    /// The episode's car constants (older snapshots, without them, drove the fitted car).
-    #[serde(default)]
-    vehicle: VehicleParams,
-    road_point: RoadPoint,
-    heading_before: f64,
-    last_action: [f32; 2],
-    t: usize,
-    record: StepRecord,
-    stats: EpisodeStats,
+    #[serde(flatten)]
+    episode: Episode,
 }

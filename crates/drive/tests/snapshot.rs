@@ -60,3 +60,42 @@ fn restored_state_continues_bit_for_bit() {
     }
     assert!(copy.load_state(&saved[..saved.len() - 3]).is_err());
 }
+
+/// The config of the run whose checkpoint `fixtures/snapshot-b29c289.json` comes from.
+fn fixture_config() -> DriveConfig {
+    toml::from_str(
+        "soft_terms = \"penalty\"\n\
+         jitter = { speed_kmh = 3.0 }\n\
+         vehicle_randomisation = { yaw_gain = 0.2 }",
+    )
+    .unwrap()
+}
+
+/// A snapshot written by the `safe-embed` binary of commit b29c289 (one env of a checkpoint's
+/// `env.bin`, `fixtures/README.md`) loads, and saving it again writes the same bytes: the
+/// format is unchanged and every field is read back into its place.
+#[test]
+fn snapshot_of_b29c289_loads_and_saves_to_the_same_bytes() {
+    let saved = include_bytes!("fixtures/snapshot-b29c289.json");
+    let scenario = Arc::new(Scenario::builtin("turns").unwrap());
+    let mut env = DriveEnv::new(scenario, &fixture_config());
+    let mut obs = vec![0.0f32; se_drive::sensors::OBS_DIM];
+    env.reset(Some(5), &mut obs);
+    env.load_state(saved).unwrap();
+    assert_eq!(env.steps(), 373);
+    assert_eq!(env.vehicle().yaw_gain, 0.9394806115150703);
+    assert_eq!(env.save_state().unwrap(), saved.to_vec());
+}
+
+/// A snapshot from before the episode's car constants were saved drives the fitted car.
+#[test]
+fn snapshot_without_vehicle_drives_the_fitted_car() {
+    let mut saved: serde_json::Value =
+        serde_json::from_slice(include_bytes!("fixtures/snapshot-b29c289.json")).unwrap();
+    saved.as_object_mut().unwrap().remove("vehicle");
+    let scenario = Arc::new(Scenario::builtin("turns").unwrap());
+    let mut env = DriveEnv::new(scenario, &fixture_config());
+    env.load_state(&serde_json::to_vec(&saved).unwrap()).unwrap();
+    assert_eq!(*env.vehicle(), se_drive::VehicleParams::METADRIVE);
+    assert_eq!(env.steps(), 373);
+}
