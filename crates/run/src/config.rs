@@ -2,7 +2,8 @@
 //!
 //! A [`RunConfig`] is what a run directory's `config.toml` holds; [`crate::layers`] resolves
 //! one from defaults, the env's preset, a file, `--set` and flags. This module knows the
-//! sections and the checks on their values that the types cannot express.
+//! sections and the checks on their values that the types cannot express, the bound on every
+//! count among them (the memory a whole run needs is [`crate::limits`]'s, it needs the env).
 
 use anyhow::{anyhow, bail, Result};
 use se_lexrl::{LppoConfig, PpoConfig};
@@ -209,7 +210,7 @@ impl SelectionConfig {
     }
 }
 
-/// Checks values the types cannot: sizes within their bounds ([`crate::limits`]), and no
+/// Checks values the types cannot: every count within its bound ([`check_bounds`]), and no
 /// nonsense (a minibatch larger than the batch, nothing to clip to, weights that reward
 /// nothing, an evaluation of no episodes).
 pub fn check(cfg: &RunConfig) -> Result<()> {
@@ -217,7 +218,7 @@ pub fn check(cfg: &RunConfig) -> Result<()> {
         bail!("config: steps must be at least 1");
     }
     cfg.ppo.validate().map_err(|e| anyhow!("config: {e}"))?;
-    crate::limits::check_bounds(cfg)?;
+    check_bounds(cfg)?;
     let p = &cfg.ppo;
     if p.clip_range <= 0.0 {
         bail!(
@@ -259,6 +260,92 @@ pub fn check(cfg: &RunConfig) -> Result<()> {
             "config: warmup.hold + warmup.ramp = {} leaves no training at the full reward (must be ≤ 1)",
             w.hold + w.ramp
         );
+    }
+    Ok(())
+}
+
+/// The largest value each count of a config may take.
+///
+/// The bounds are far above any sensible run (the paper's uses 16 envs, 1 100-step episodes,
+/// 64-wide layers); they exist so that a typo (`num_envs = 1000000000`, `hidden = [100000,
+/// 100000]`, `--threads 100000`) is a one-line error naming the key, the value and the limit
+/// instead of an abort or a machine that swaps for minutes.
+pub const MAX_THREADS: usize = 1024;
+pub const MAX_NUM_ENVS: usize = 16_384;
+pub const MAX_N_STEPS: usize = 1 << 20;
+/// Env steps of one run (10¹², a million seconds at a million steps per second).
+pub const MAX_STEPS: u64 = 1_000_000_000_000;
+pub const MAX_EPOCHS: usize = 10_000;
+pub const MAX_LAYER_WIDTH: usize = 16_384;
+pub const MAX_LAYERS: usize = 64;
+pub const MAX_EPISODES: usize = 1_000_000;
+pub const MAX_NOISE_REPEAT: usize = 1_000_000;
+pub const MAX_LPPO_BUFFER: usize = 1_000_000;
+
+/// Checks every count of `cfg` against its bound (no env needed).
+fn check_bounds(cfg: &RunConfig) -> Result<()> {
+    let p = &cfg.ppo;
+    let counts: [(&str, u64, u64); 13] = [
+        ("threads", cfg.threads as u64, MAX_THREADS as u64),
+        ("steps", cfg.steps, MAX_STEPS),
+        ("ppo.num_envs", p.num_envs as u64, MAX_NUM_ENVS as u64),
+        ("ppo.n_steps", p.n_steps as u64, MAX_N_STEPS as u64),
+        ("ppo.epochs", p.epochs as u64, MAX_EPOCHS as u64),
+        (
+            "ppo.noise_repeat",
+            p.noise_repeat as u64,
+            MAX_NOISE_REPEAT as u64,
+        ),
+        (
+            "ppo.hidden (layers)",
+            p.hidden.len() as u64,
+            MAX_LAYERS as u64,
+        ),
+        (
+            "eval.episodes",
+            cfg.eval.episodes as u64,
+            MAX_EPISODES as u64,
+        ),
+        (
+            "eval.num_envs",
+            cfg.eval.num_envs as u64,
+            MAX_NUM_ENVS as u64,
+        ),
+        (
+            "selection.episodes",
+            cfg.selection.episodes as u64,
+            MAX_EPISODES as u64,
+        ),
+        (
+            "selection.num_envs",
+            cfg.selection.num_envs as u64,
+            MAX_NUM_ENVS as u64,
+        ),
+        (
+            "lppo.buffer_size",
+            cfg.lppo.buffer_size as u64,
+            MAX_LPPO_BUFFER as u64,
+        ),
+        (
+            "ppo.minibatch_size",
+            p.minibatch_size as u64,
+            (p.num_envs as u64).saturating_mul(p.n_steps as u64),
+        ),
+    ];
+    for (key, value, limit) in counts {
+        if value > limit {
+            let what = if key == "ppo.minibatch_size" {
+                format!("the batch, ppo.num_envs × ppo.n_steps = {limit}")
+            } else {
+                format!("the limit {limit}")
+            };
+            bail!("config: {key} = {value} is above {what}");
+        }
+    }
+    for &width in &p.hidden {
+        if width > MAX_LAYER_WIDTH {
+            bail!("config: ppo.hidden has a layer of {width} units, above the limit {MAX_LAYER_WIDTH}");
+        }
     }
     Ok(())
 }
@@ -330,6 +417,28 @@ fn fnv1a(h: u64, bytes: &[u8]) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bounds_name_the_key_the_value_and_the_limit() {
+        let mut cfg = RunConfig::default();
+        cfg.ppo.num_envs = 1_000_000_000;
+        let err = check_bounds(&cfg).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "config: ppo.num_envs = 1000000000 is above the limit 16384"
+        );
+        let mut cfg = RunConfig::default();
+        cfg.ppo.minibatch_size = cfg.ppo.num_envs * cfg.ppo.n_steps + 1;
+        let err = check_bounds(&cfg).unwrap_err().to_string();
+        assert!(err.contains("above the batch"), "{err}");
+        let mut cfg = RunConfig::default();
+        cfg.ppo.hidden = vec![100_000, 100_000];
+        let err = check_bounds(&cfg).unwrap_err().to_string();
+        assert!(
+            err.contains("100000 units") && err.contains("16384"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn the_hashes_are_fnv1a() {

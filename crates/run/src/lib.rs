@@ -3,8 +3,9 @@
 //!
 //! * [`weights`] — reward weights (`safety=5.7,task=1`), parsed once;
 //! * [`hints`] — "did you mean …?" for unknown keys and env names;
-//! * [`limits`] — bounds on every size, and the memory a run needs against the machine's;
-//! * [`config`] — the run config's sections as types, and the checks on their values;
+//! * [`config`] — the run config's sections as types, and the checks on their values (every
+//!   count within its bound among them);
+//! * [`limits`] — the memory a run of a config needs, against the machine's;
 //! * [`families`] — the env families (toys, `drive:`, `gym:`): one entry each;
 //! * [`layers`] — defaults → the env's preset → file → `--set` → flags, resolved into a config;
 //! * [`flags`] — the command-line flags of a run, each defined once;

@@ -1,97 +1,11 @@
-//! Sizes a run may ask for: plain bounds on every count in a config, and an estimate of the
-//! memory a run needs, checked against what the machine has before the learner is built or
-//! a run directory is made.
-//!
-//! The bounds are far above any sensible run (the paper's uses 16 envs, 1 100-step episodes,
-//! 64-wide layers); they exist so that a typo (`num_envs = 1000000000`, `hidden = [100000,
-//! 100000]`, `--threads 100000`) is a one-line error naming the key, the value and the limit
-//! instead of an abort or a machine that swaps for minutes.
+//! The memory a run needs: an estimate from its config and its env's sizes, checked against
+//! what the machine has before the learner is built or a run directory is made. (The bound on
+//! each count of a config is one of the config's own checks, [`crate::config::check`].)
 
 use anyhow::{bail, Result};
 use se_env::EnvSpec;
 
 use crate::config::RunConfig;
-
-/// The largest value each count may take.
-pub const MAX_THREADS: usize = 1024;
-pub const MAX_NUM_ENVS: usize = 16_384;
-pub const MAX_N_STEPS: usize = 1 << 20;
-/// Env steps of one run (10¹², a million seconds at a million steps per second).
-pub const MAX_STEPS: u64 = 1_000_000_000_000;
-pub const MAX_EPOCHS: usize = 10_000;
-pub const MAX_LAYER_WIDTH: usize = 16_384;
-pub const MAX_LAYERS: usize = 64;
-pub const MAX_EPISODES: usize = 1_000_000;
-pub const MAX_NOISE_REPEAT: usize = 1_000_000;
-pub const MAX_LPPO_BUFFER: usize = 1_000_000;
-
-/// Checks every count of `cfg` against its bound (no env needed).
-pub fn check_bounds(cfg: &RunConfig) -> Result<()> {
-    let p = &cfg.ppo;
-    let counts: [(&str, u64, u64); 13] = [
-        ("threads", cfg.threads as u64, MAX_THREADS as u64),
-        ("steps", cfg.steps, MAX_STEPS),
-        ("ppo.num_envs", p.num_envs as u64, MAX_NUM_ENVS as u64),
-        ("ppo.n_steps", p.n_steps as u64, MAX_N_STEPS as u64),
-        ("ppo.epochs", p.epochs as u64, MAX_EPOCHS as u64),
-        (
-            "ppo.noise_repeat",
-            p.noise_repeat as u64,
-            MAX_NOISE_REPEAT as u64,
-        ),
-        (
-            "ppo.hidden (layers)",
-            p.hidden.len() as u64,
-            MAX_LAYERS as u64,
-        ),
-        (
-            "eval.episodes",
-            cfg.eval.episodes as u64,
-            MAX_EPISODES as u64,
-        ),
-        (
-            "eval.num_envs",
-            cfg.eval.num_envs as u64,
-            MAX_NUM_ENVS as u64,
-        ),
-        (
-            "selection.episodes",
-            cfg.selection.episodes as u64,
-            MAX_EPISODES as u64,
-        ),
-        (
-            "selection.num_envs",
-            cfg.selection.num_envs as u64,
-            MAX_NUM_ENVS as u64,
-        ),
-        (
-            "lppo.buffer_size",
-            cfg.lppo.buffer_size as u64,
-            MAX_LPPO_BUFFER as u64,
-        ),
-        (
-            "ppo.minibatch_size",
-            p.minibatch_size as u64,
-            (p.num_envs as u64).saturating_mul(p.n_steps as u64),
-        ),
-    ];
-    for (key, value, limit) in counts {
-        if value > limit {
-            let what = if key == "ppo.minibatch_size" {
-                format!("the batch, ppo.num_envs × ppo.n_steps = {limit}")
-            } else {
-                format!("the limit {limit}")
-            };
-            bail!("config: {key} = {value} is above {what}");
-        }
-    }
-    for &width in &p.hidden {
-        if width > MAX_LAYER_WIDTH {
-            bail!("config: ppo.hidden has a layer of {width} units, above the limit {MAX_LAYER_WIDTH}");
-        }
-    }
-    Ok(())
-}
 
 /// Bytes a run of `cfg` on an env with `spec` needs at most, roughly: the rollout buffer, the
 /// networks with their gradients, Adam moments and packed copies, one minibatch's activations, and the envs'
@@ -206,28 +120,6 @@ mod tests {
         assert_eq!(parse_meminfo(text), Some(8_000_000 * 1024));
         assert_eq!(parse_meminfo("MemTotal: 10 kB\n"), Some(10 * 1024));
         assert_eq!(parse_meminfo("nothing"), None);
-    }
-
-    #[test]
-    fn bounds_name_the_key_the_value_and_the_limit() {
-        let mut cfg = RunConfig::default();
-        cfg.ppo.num_envs = 1_000_000_000;
-        let err = check_bounds(&cfg).unwrap_err().to_string();
-        assert_eq!(
-            err,
-            "config: ppo.num_envs = 1000000000 is above the limit 16384"
-        );
-        let mut cfg = RunConfig::default();
-        cfg.ppo.minibatch_size = cfg.ppo.num_envs * cfg.ppo.n_steps + 1;
-        let err = check_bounds(&cfg).unwrap_err().to_string();
-        assert!(err.contains("above the batch"), "{err}");
-        let mut cfg = RunConfig::default();
-        cfg.ppo.hidden = vec![100_000, 100_000];
-        let err = check_bounds(&cfg).unwrap_err().to_string();
-        assert!(
-            err.contains("100000 units") && err.contains("16384"),
-            "{err}"
-        );
     }
 
     #[test]

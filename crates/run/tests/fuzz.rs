@@ -203,7 +203,7 @@ fn config_text_never_panics_and_checking_it_allocates_little() {
                 accepted.set(accepted.get() + 1);
                 // An accepted config's sizes are within their bounds, so its estimate is
                 // finite and its env name is known.
-                prop_assert!(cfg.ppo.num_envs <= se_run::limits::MAX_NUM_ENVS);
+                prop_assert!(cfg.ppo.num_envs <= se_run::config::MAX_NUM_ENVS);
                 prop_assert!(family_of(&cfg.env).is_ok());
             }
             Err(e) => {
