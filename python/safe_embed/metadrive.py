@@ -25,7 +25,11 @@ What it builds (MetaDrive is imported only when an env is made):
 * The paper's two reward functions (section 5.1), from MetaDrive's vehicle state each step:
   task ``R_p = 0.2 v/v_max + 0.3 ds + [arrival] 300 (1 - 0.9 t/T_max)``;
   safety ``R_s = r_c + r_r + r_ms``, or exactly ``-2000`` on the step that crashes or leaves
-  the road (which ends the episode). See ``paper_rewards`` for each term.
+  the road (which ends the episode). See ``paper_rewards`` for each term. The constants are
+  read from ``scenarios/paper-rewards.toml``, the file the native simulator embeds.
+  ``soft_terms="penalty"`` (a keyword of ``make_paper_env``; through the bridge
+  ``[env_config.env_kwargs] soft_terms = "penalty"``) gives the soft terms the native
+  ``[env_config] soft_terms = "penalty"`` form, ``(r_c - 0.125) + (r_r - 0.5) + r_ms``.
 
 Offline machines: MetaDrive's wheel downloads its assets on the first reset. In physics-only
 mode (no rendering, as here) it needs only ``<metadrive>/assets/version.txt`` (holding its
@@ -40,16 +44,31 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-# The paper's constants (section 5.1), the same as the native simulator's.
-SPEED_COEF = 0.2
-PROGRESS_COEF = 0.3
-ARRIVAL_REWARD = 300.0
-CRASH_PENALTY = -2000.0
-MAX_R_C = 0.125
-MAX_R_R = 0.5
-MIN_SPEED_PENALTY = -0.7
-MIN_SPEED_KMH = 20.0
-V_MAX_KMH = 80.0
+
+def _repository_file(*parts):
+    """A file of the safe-embed checkout this package lives in."""
+    return Path(__file__).resolve().parents[2].joinpath(*parts)
+
+
+def _read_toml(path):
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+# The paper's reward constants (section 5.1), read from the file the native simulator embeds
+# (``scenarios/paper-rewards.toml``): ``speed_coef``, ``v_max_kmh``, ``progress_coef``,
+# ``arrival_reward``, ``arrival_decay``, ``max_r_c``, ``max_r_r``, ``min_speed_penalty``,
+# ``min_speed_kmh``, ``crash_penalty``.
+PAPER = _read_toml(_repository_file("scenarios", "paper-rewards.toml"))
+
+# The forms of the soft safety terms, as the native ``[env_config] soft_terms``: ``paper``,
+# ``r_c + r_r + r_ms``; ``penalty``, ``(r_c - max_r_c) + (r_r - max_r_r) + r_ms`` (every term
+# <= 0, so lingering earns nothing).
+SOFT_TERMS = ("paper", "penalty")
 
 # MetaDrive's static default car (VehicleParameterSpace.STATIC_DEFAULT_VEHICLE): engine force
 # per wheel (N) and brake bound per wheel.
@@ -69,28 +88,43 @@ STEP_INFO = ["x", "y", "heading", "speed_kmh", "s", "t", "lane", "r_c", "r_r", "
              "out_of_road", "goal", "steer", "throttle"]
 
 
+def check_soft_terms(soft_terms):
+    """``soft_terms`` if it is a known form; else a ValueError naming it."""
+    if soft_terms not in SOFT_TERMS:
+        raise ValueError('soft_terms %r: expected "paper" or "penalty"' % (soft_terms,))
+    return soft_terms
+
+
 def paper_rewards(speed_kmh, progress_m, lateral_in_lane, lateral_to_rightmost, lane_width,
-                  t, t_max, arrived, crashed, out_of_road):
+                  t, t_max, arrived, crashed, out_of_road, soft_terms="paper"):
     """The paper's per-step rewards and their terms.
 
     ``progress_m`` is the distance travelled along the route since the last step (the reduction
     of the distance to the next checkpoint); ``lateral_in_lane`` the offset from the centre of
     the lane the car is in; ``lateral_to_rightmost`` the offset from the rightmost lane's
-    centre; ``t`` the 1-based step. Returns a dict with ``safety``, ``task`` and every term.
+    centre; ``t`` the 1-based step; ``soft_terms`` the form of the soft terms (``SOFT_TERMS``).
+    Returns a dict with ``safety``, ``task`` and every term (``r_c``, ``r_r``, ``r_ms`` in the
+    paper's form whatever ``soft_terms`` is; ``soft`` the soft reward given).
     """
-    r_speed = SPEED_COEF * speed_kmh / V_MAX_KMH
-    r_progress = PROGRESS_COEF * progress_m
-    r_arrival = ARRIVAL_REWARD * (1.0 - 0.9 * t / t_max) if arrived else 0.0
-    r_c = MAX_R_C * max(0.0, 1.0 - abs(lateral_in_lane) / (lane_width / 2.0))
-    r_r = MAX_R_R * max(0.0, 1.0 - abs(lateral_to_rightmost) / lane_width)
-    r_ms = MIN_SPEED_PENALTY * (1.0 - speed_kmh / MIN_SPEED_KMH) if speed_kmh < MIN_SPEED_KMH else 0.0
+    p = PAPER
+    r_speed = p["speed_coef"] * speed_kmh / p["v_max_kmh"]
+    r_progress = p["progress_coef"] * progress_m
+    r_arrival = p["arrival_reward"] * (1.0 - p["arrival_decay"] * t / t_max) if arrived else 0.0
+    r_c = p["max_r_c"] * max(0.0, 1.0 - abs(lateral_in_lane) / (lane_width / 2.0))
+    r_r = p["max_r_r"] * max(0.0, 1.0 - abs(lateral_to_rightmost) / lane_width)
+    r_ms = (p["min_speed_penalty"] * (1.0 - speed_kmh / p["min_speed_kmh"])
+            if speed_kmh < p["min_speed_kmh"] else 0.0)
+    if check_soft_terms(soft_terms) == "paper":
+        soft = r_c + r_r + r_ms
+    else:
+        soft = (r_c - p["max_r_c"]) + (r_r - p["max_r_r"]) + r_ms
     failed = crashed or out_of_road
-    safety = CRASH_PENALTY if failed else r_c + r_r + r_ms
+    hard = p["crash_penalty"] if failed else 0.0
+    soft = 0.0 if failed else soft
     return {
-        "safety": safety, "task": r_speed + r_progress + r_arrival,
+        "safety": hard if failed else soft, "task": r_speed + r_progress + r_arrival,
         "r_speed": r_speed, "r_progress": r_progress, "r_arrival": r_arrival,
-        "r_c": r_c, "r_r": r_r, "r_ms": r_ms,
-        "hard": CRASH_PENALTY if failed else 0.0, "soft": 0.0 if failed else r_c + r_r + r_ms,
+        "r_c": r_c, "r_r": r_r, "r_ms": r_ms, "hard": hard, "soft": soft,
     }
 
 
@@ -102,18 +136,13 @@ def load_scenario(scenario):
         return scenario
     path = Path(scenario)
     if path.suffix != ".toml":
-        path = Path(__file__).resolve().parents[2] / "scenarios" / (str(scenario) + ".toml")
+        path = _repository_file("scenarios", str(scenario) + ".toml")
         if not path.exists():
             raise FileNotFoundError(
                 "scenario %r is not a .toml file and no built-in %s exists (built-ins are read from "
                 "the repository's scenarios/ folder; pass a path to a .toml file instead)"
                 % (scenario, path))
-    try:
-        import tomllib
-    except ImportError:  # Python < 3.11
-        import tomli as tomllib
-    with open(path, "rb") as f:
-        return tomllib.load(f)
+    return _read_toml(path)
 
 
 def block_sequence(scenario):
@@ -292,6 +321,9 @@ def _paper_env_class():
             raise AssertionError("unreachable")
 
     class PaperMetaDriveEnv(MetaDriveEnv):
+        # The soft terms' form (``SOFT_TERMS``); ``PaperMetaDrive`` sets it.
+        soft_terms = "paper"
+
         def reset(self, *args, **kwargs):
             answer = super().reset(*args, **kwargs)
             # MetaDrive draws the car's engine and brake forces per map seed (750-850 N and
@@ -325,6 +357,7 @@ def _paper_env_class():
                 arrived=bool(self._is_arrive_destination(vehicle)),
                 crashed=crashed,
                 out_of_road=bool(self._is_out_of_road(vehicle)),
+                soft_terms=self.soft_terms,
             )
             info = {"paper_" + k: v for k, v in terms.items()}
             info["paper_speed_kmh"] = float(vehicle.speed_km_h)
@@ -353,7 +386,9 @@ class PaperMetaDrive(gymnasium.Env):
     step_info_names = STEP_INFO
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="turns", offline_assets=True, **config_overrides):
+    def __init__(self, scenario="turns", offline_assets=True, soft_terms="paper",
+                 **config_overrides):
+        check_soft_terms(soft_terms)
         if _live_envs[0] > 0:
             raise RuntimeError(
                 "MetaDrive allows one environment per process, and this worker was given more: use "
@@ -370,6 +405,7 @@ class PaperMetaDrive(gymnasium.Env):
         env_class, obstacles_class = _paper_env_class()
         obstacles_class.scenario = self.scenario
         self.env = env_class(metadrive_config(self.scenario, **config_overrides))
+        self.env.soft_terms = soft_terms
         _live_envs[0] += 1
         self.observation_space = self.env.observation_space
         self.action_space = self.env.action_space
@@ -387,8 +423,8 @@ class PaperMetaDrive(gymnasium.Env):
         st = self.stats
         st["steps"] += 1
         st["speed"] += info["paper_speed_kmh"]
-        st["r_r"] += info["paper_r_r"] / MAX_R_R
-        st["r_c"] += info["paper_r_c"] / MAX_R_C
+        st["r_r"] += info["paper_r_r"] / PAPER["max_r_r"]
+        st["r_c"] += info["paper_r_c"] / PAPER["max_r_c"]
         st["distance"] += info["paper_progress_m"]
         info["step_info"] = self.step_info(info, action)
         if terminated or truncated:
@@ -464,5 +500,5 @@ gymnasium.register("Turns-v0", entry_point=__name__ + ":make_paper_env",
 gymnasium.register("TurnsWide-v0", entry_point=__name__ + ":make_paper_env",
                    kwargs={"scenario": "turns-wide"}, disable_env_checker=True)
 
-__all__ = ["PaperMetaDrive", "make_paper_env", "paper_rewards", "load_scenario",
-           "block_sequence", "metadrive_config", "ensure_offline_assets"]
+__all__ = ["PaperMetaDrive", "make_paper_env", "paper_rewards", "check_soft_terms",
+           "load_scenario", "block_sequence", "metadrive_config", "ensure_offline_assets"]

@@ -6,7 +6,8 @@ import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from safe_embed.metadrive import block_sequence, load_scenario, paper_rewards  # noqa: E402
+from safe_embed.metadrive import (  # noqa: E402
+    PAPER, block_sequence, load_scenario, paper_rewards)
 
 
 def rewards(**overrides):
@@ -37,6 +38,27 @@ class PaperRewardsTest(unittest.TestCase):
             r = rewards(**{flag: True})
             self.assertEqual(r["safety"], -2000.0)
             self.assertEqual((r["hard"], r["soft"]), (-2000.0, 0.0))
+
+    def test_the_penalty_form_shifts_the_positive_terms_by_their_maxima(self):
+        for state in (dict(), dict(lateral_in_lane=0.875, lateral_to_rightmost=3.5, speed_kmh=10.0)):
+            paper, penalty = rewards(**state), rewards(soft_terms="penalty", **state)
+            self.assertEqual((paper["r_c"], paper["r_r"], paper["r_ms"]),
+                             (penalty["r_c"], penalty["r_r"], penalty["r_ms"]))
+            self.assertAlmostEqual(penalty["soft"], paper["soft"] - 0.625)
+            self.assertEqual(penalty["safety"], penalty["soft"])
+            self.assertLessEqual(penalty["soft"], 0.0)
+        self.assertAlmostEqual(rewards(soft_terms="penalty")["safety"], 0.0)
+        crash = rewards(soft_terms="penalty", crashed=True)
+        self.assertEqual((crash["safety"], crash["hard"], crash["soft"]), (-2000.0, -2000.0, 0.0))
+
+    def test_an_unknown_form_is_an_error_naming_it(self):
+        with self.assertRaisesRegex(ValueError, "soft_terms 'other'"):
+            rewards(soft_terms="other")
+
+    def test_the_constants_come_from_the_file_the_native_simulator_embeds(self):
+        self.assertEqual(PAPER, load_scenario(os.path.join(
+            os.path.dirname(__file__), "..", "..", "scenarios", "paper-rewards.toml")))
+        self.assertEqual(PAPER["crash_penalty"], -2000.0)
 
 
 class TrackConversionTest(unittest.TestCase):

@@ -18,7 +18,7 @@ use se_env::{Env, EnvSpec, Space, Status};
 
 use crate::geometry::RoadPoint;
 use crate::randomisation::VehicleRandomisation;
-use crate::rewards;
+use crate::rewards::{self, SoftTerms, PAPER};
 use crate::scenario::Scenario;
 use crate::sensors::{self, BeamRing, EgoInputs, Route, OBS_DIM};
 use crate::vehicle::{VehicleParams, VehicleState, CAR_LENGTH, CAR_WIDTH};
@@ -34,17 +34,6 @@ pub enum ObjectiveSet {
     Three,
 }
 
-/// Which form the soft safety terms take.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SoftTerms {
-    /// `r_c + r_r + r_ms` as in the paper (up to +0.625 per step).
-    #[default]
-    Paper,
-    /// `(r_c − 0.125) + (r_r − 0.5) + r_ms`: every term ≤ 0, so lingering earns nothing.
-    Penalty,
-}
-
 impl std::str::FromStr for ObjectiveSet {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -52,19 +41,6 @@ impl std::str::FromStr for ObjectiveSet {
             "two" | "2" => Ok(ObjectiveSet::Two),
             "three" | "3" => Ok(ObjectiveSet::Three),
             _ => Err(format!("objectives `{s}`: expected \"two\" or \"three\"")),
-        }
-    }
-}
-
-impl std::str::FromStr for SoftTerms {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "paper" => Ok(SoftTerms::Paper),
-            "penalty" => Ok(SoftTerms::Penalty),
-            _ => Err(format!(
-                "soft_terms `{s}`: expected \"paper\" or \"penalty\""
-            )),
         }
     }
 }
@@ -647,10 +623,7 @@ impl DriveEnv {
         let soft = if failed {
             0.0
         } else {
-            match self.soft_terms {
-                SoftTerms::Paper => r_c + r_r + r_ms,
-                SoftTerms::Penalty => (r_c - rewards::MAX_R_C) + (r_r - rewards::MAX_R_R) + r_ms,
-            }
+            rewards::soft(self.soft_terms, r_c, r_r, r_ms)
         };
         let ds = self.episode.road_point.s - s_before;
         let record = StepRecord {
@@ -664,7 +637,7 @@ impl DriveEnv {
             } else {
                 0.0
             },
-            r_penalty: if failed { rewards::CRASH_PENALTY } else { 0.0 },
+            r_penalty: if failed { PAPER.crash_penalty } else { 0.0 },
             soft,
             crashed,
             out_of_road,
@@ -673,8 +646,8 @@ impl DriveEnv {
         let st = &mut self.episode.stats;
         st.steps += 1;
         st.speed_sum += v_kmh;
-        st.r_r_sum += r_r / rewards::MAX_R_R;
-        st.r_c_sum += r_c / rewards::MAX_R_C;
+        st.r_r_sum += r_r / PAPER.max_r_r;
+        st.r_c_sum += r_c / PAPER.max_r_c;
         st.crashed |= crashed;
         st.out_of_road |= out_of_road;
         st.distance += ds;

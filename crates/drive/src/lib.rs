@@ -30,9 +30,10 @@ pub mod sensors;
 pub mod vehicle;
 
 pub use env::{
-    DriveConfig, DriveEnv, EpisodeMetrics, ExploringStarts, Jitter, ObjectiveSet, SoftTerms,
-    StepInfo, StepRecord,
+    DriveConfig, DriveEnv, EpisodeMetrics, ExploringStarts, Jitter, ObjectiveSet, StepInfo,
+    StepRecord,
 };
 pub use randomisation::VehicleRandomisation;
+pub use rewards::SoftTerms;
 pub use scenario::{Obstacle, ObstacleKind, Scenario, ScenarioError, Spawn};
 pub use vehicle::{VehicleParams, VehicleState};

@@ -153,25 +153,44 @@ pub fn python_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../python")
 }
 
+/// `$SAFE_EMBED_PYTHON`, if it is set and can import `module` (Python syntax: `a, b` for two);
+/// `Err` says why not, naming `install` (what to `pip install`).
+pub fn python_importing(module: &str, install: &str) -> Result<String, String> {
+    let python = std::env::var("SAFE_EMBED_PYTHON")
+        .map_err(|_| "SAFE_EMBED_PYTHON is not set".to_string())?;
+    let ok = Command::new(&python)
+        .args(["-c", &format!("import {module}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if ok {
+        Ok(python)
+    } else {
+        Err(format!(
+            "`{python}` cannot import {module} (pip install {install})"
+        ))
+    }
+}
+
+/// `python`, to be run with the repository's `safe_embed` package importable (its `python/`
+/// folder first on `PYTHONPATH`).
+pub fn python_with_package(python: &str) -> Command {
+    let mut pythonpath = python_dir().display().to_string();
+    if let Ok(existing) = std::env::var("PYTHONPATH") {
+        pythonpath = format!("{pythonpath}:{existing}");
+    }
+    let mut command = Command::new(python);
+    command.env("PYTHONPATH", pythonpath);
+    command
+}
+
 impl MetaDrive {
     /// `$SAFE_EMBED_PYTHON`, if it is set and can import MetaDrive; `Err` says why not.
     pub fn from_env() -> Result<MetaDrive, String> {
-        let python = std::env::var("SAFE_EMBED_PYTHON")
-            .map_err(|_| "SAFE_EMBED_PYTHON is not set".to_string())?;
-        let ok = Command::new(&python)
-            .args(["-c", "import metadrive"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
-        if ok {
-            Ok(MetaDrive { python })
-        } else {
-            Err(format!(
-                "`{python}` cannot import metadrive (pip install metadrive-simulator==0.4.3)"
-            ))
-        }
+        python_importing("metadrive", "metadrive-simulator==0.4.3")
+            .map(|python| MetaDrive { python })
     }
 
     /// Replays `actions` on `scenario` (a built-in name or a `.toml` path) from the spawn.
@@ -185,13 +204,8 @@ impl MetaDrive {
             python: self.python.clone(),
             message,
         };
-        let mut pythonpath = python_dir().display().to_string();
-        if let Ok(existing) = std::env::var("PYTHONPATH") {
-            pythonpath = format!("{pythonpath}:{existing}");
-        }
-        let mut child = Command::new(&self.python)
+        let mut child = python_with_package(&self.python)
             .args(["-m", "safe_embed.md_replay"])
-            .env("PYTHONPATH", pythonpath)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

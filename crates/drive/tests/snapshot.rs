@@ -95,7 +95,8 @@ fn snapshot_without_vehicle_drives_the_fitted_car() {
     saved.as_object_mut().unwrap().remove("vehicle");
     let scenario = Arc::new(Scenario::builtin("turns").unwrap());
     let mut env = DriveEnv::new(scenario, &fixture_config());
-    env.load_state(&serde_json::to_vec(&saved).unwrap()).unwrap();
+    env.load_state(&serde_json::to_vec(&saved).unwrap())
+        .unwrap();
     assert_eq!(*env.vehicle(), se_drive::VehicleParams::METADRIVE);
     assert_eq!(env.steps(), 373);
 }
