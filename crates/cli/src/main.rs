@@ -507,6 +507,7 @@ fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         multi: Some(multi),
         overall: Some(overall.clone()),
         interrupt: Some(signals::install()?),
+        executor: None,
     };
     let result = match &which {
         Experiment::Embed(compare) => {

@@ -7,18 +7,27 @@
 //! tolerances: then `hi = w`, else `lo = w`. The answer is the smallest probed weight that
 //! passed — never an untested bound. `--upper-from SE_DIR` starts from `hi = w_SE`. Probe
 //! directories are named by their weight, so a probe is reused by any search that tries it.
+//!
+//! A probe's seeds train side by side ([`crate::schedule`]). The first probe's weight is known
+//! before any training, so its seeds train beside the reference LPPO runs (waiting only for
+//! the first of them, whose summary names the objectives); only its verdict waits for π_r.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use se_run::Weights;
 
 use crate::evaluation::equivalent_mean;
 use crate::experiment::ExperimentConfig;
-use crate::model::{AeReport, CostReport, Equivalence, Policies, Probe, Report};
-use crate::pipeline::{reference_stage, scalarised_stage, PpoStage};
-
-use crate::stage::StageContext;
+use crate::model::{
+    AeReport, CostReport, Equivalence, Policies, PolicyReport, Probe, Report, WeightsReport,
+};
+use crate::pipeline::{
+    plan_reference, plan_scalarised, reference_results, scalarised_results, take_all,
+};
+use crate::schedule::{Schedule, TaskId};
+use crate::stage::{StageContext, StageRun};
 
 /// The SE weight of the highest-priority objective in an `embed` experiment directory.
 pub fn se_weight(se_dir: &Path) -> Result<f64> {
@@ -52,6 +61,20 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
     Ok(reference + per_probe * cfg.ae.probes as u64)
 }
 
+/// A probe's weights: `w` on the highest priority and 1 on the lowest, named after the
+/// priorities of `run` (an LPPO run), and in its env's objective order.
+fn probe_weights(run: &StageRun, w: f64, env: &str) -> Result<(Weights, BTreeMap<String, f64>)> {
+    let order = &run.summary.order;
+    if order.len() != 2 {
+        bail!(
+            "Approximate Embedding searches one safety weight: it needs 2 objectives, {env} has {}",
+            order.len()
+        );
+    }
+    let map = BTreeMap::from([(order[0].clone(), w), (order[1].clone(), 1.0)]);
+    Ok((Weights::from_map(&map, &run.summary.objectives), map))
+}
+
 /// Runs AE in `dir` and writes its report.
 pub fn run_approx(
     cfg: &ExperimentConfig,
@@ -65,47 +88,70 @@ pub fn run_approx(
     let upper = upper_from.map(se_weight).transpose()?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
-    let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
-    let objectives = lppo_runs[0].summary.objectives.clone();
-    if weights.order.len() != 2 {
-        bail!(
-            "Approximate Embedding searches one safety weight: it needs 2 objectives, {} has {}",
-            cfg.source,
-            weights.order.len()
-        );
-    }
-    let (highest, lowest) = (weights.order[0].clone(), weights.order[1].clone());
     let (mut lo, mut hi) = (cfg.ae.lo, upper.unwrap_or(cfg.ae.hi));
     if lo >= hi {
         lo = hi / 1000.0;
     }
     let (initial_lo, initial_hi) = (lo, hi);
     let seeds = cfg.ae_seeds();
-    let reference_seeds: Vec<_> = reference.per_seed.clone();
     let tol = &cfg.equivalence;
+    let mut lppo: Option<(Vec<StageRun>, PolicyReport, WeightsReport)> = None;
+    let mut cost = Vec::new();
     let mut probes = Vec::new();
-    for k in 0..cfg.ae.probes {
+    // Probe k's plan; the first one's also holds the LPPO runs (alone when there is no probe).
+    for k in 0..cfg.ae.probes.max(1) {
         let w = (lo * hi).sqrt();
-        let weights_map = BTreeMap::from([(highest.clone(), w), (lowest.clone(), 1.0)]);
         let stage = format!("probe-w{w:.6}");
-        let (_, policy, c) = scalarised_stage(
-            cfg,
+        let mut plan = Schedule::new();
+        let lppo_tasks = lppo
+            .is_none()
+            .then(|| plan_reference(&mut plan, cfg, dir, ctx));
+        let probe = (k < cfg.ae.probes).then(|| {
+            // The probe's weights are named after the first LPPO run's priorities.
+            let first = lppo_tasks.as_ref().map(|tasks| tasks[0]);
+            let known = lppo.as_ref().map(|(runs, _, _)| &runs[0]);
+            let after: Vec<TaskId> = first.iter().map(|t| t.id()).collect();
+            plan_scalarised(
+                &mut plan,
+                cfg,
+                dir,
+                ctx,
+                &stage,
+                &cfg.source,
+                &seeds,
+                &after,
+                move |done| {
+                    let run = first.map_or_else(|| known.expect("LPPO ran"), |t| done.get(t));
+                    Ok(probe_weights(run, w, &cfg.source)?.0)
+                },
+            )
+        });
+        let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
+        if let Some(tasks) = &lppo_tasks {
+            let runs = take_all(&mut done, tasks);
+            let (reference, weights, c) = reference_results(cfg, dir, &runs)?;
+            // Checked here too when there is no probe.
+            probe_weights(&runs[0], w, &cfg.source)?;
+            cost.extend(c);
+            lppo = Some((runs, reference, weights));
+        }
+        let Some(probe) = probe else { break };
+        let (runs, reference, weights) = lppo.as_ref().expect("LPPO ran");
+        let highest = &weights.order[0];
+        let (_, weights_map) = probe_weights(&runs[0], w, &cfg.source)?;
+        let (policy, c) = scalarised_results(
             dir,
-            &PpoStage {
-                name: &stage,
-                env: &cfg.source,
-                weights: &weights_map,
-                objectives: &objectives,
-                seeds: &seeds,
-                purpose: "embedding",
-            },
-            ctx,
-        )?;
+            &stage,
+            &cfg.source,
+            &weights_map,
+            "embedding",
+            &take_all(&mut done, &probe),
+        );
         cost.extend(c);
         let (passed, detail) = equivalent_mean(
             &policy.per_seed,
-            &reference_seeds,
-            &highest,
+            &reference.per_seed,
+            highest,
             tol.crash_tolerance,
             tol.soft_tolerance,
         );
@@ -124,6 +170,7 @@ pub fn run_approx(
             lo = w;
         }
     }
+    let (_, reference, weights) = lppo.expect("LPPO ran");
     let best = probes
         .iter()
         .filter(|p| p.passed)

@@ -4,6 +4,8 @@
 //!
 //! * [`experiment`] — the experiment config and the run configs it expands into.
 //! * [`stage`] — one training stage with reuse/resume keyed on its resolved config.
+//! * [`schedule`] — a pool of jobs with dependencies that keeps every core busy.
+//! * [`executor`] — where a stage job (train this run config into this directory) runs.
 //! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE.   * [`export`] — `reward.json`.
 //! * [`transfer`] — `[transfer]`: the finished policies evaluated (and fine-tuned) on further
 //!   envs, e.g. real MetaDrive.
@@ -12,10 +14,12 @@
 
 pub mod approx;
 pub mod evaluation;
+pub mod executor;
 pub mod experiment;
 pub mod export;
 pub mod model;
 pub mod pipeline;
 pub mod report;
+pub mod schedule;
 pub mod stage;
 pub mod transfer;

@@ -14,6 +14,13 @@
 //!
 //! Each stage lives in `DIR/<stage>/seed-<s>/` and is reused when its resolved config is
 //! unchanged (see [`crate::stage`]), so re-running after a crash or Ctrl-C continues.
+//!
+//! Steps 1, 3 and 5 are one plan of jobs ([`crate::schedule`]), each job one seed of one stage:
+//! a PPO job waits only for the weights (π_s and π_g of every seed share one pool), a transfer
+//! evaluation or fine-tune only for the training of its policy, so every core is busy while
+//! some job can run; `jobs` bounds how many cores' worth run at once. The results are read
+//! back in stage and seed order, so the report is the same whatever order the jobs finish in.
+//! Where the jobs run is the [`crate::executor`]'s business.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -21,16 +28,18 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context, Result};
 use se_run::evaluate::{evaluate_run, EvalRequest};
-use se_run::Weights;
+use se_run::{RunConfig, Weights};
 
 use crate::evaluation::{equivalent, policy_report, scripted_driver, seed_eval};
+use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{
     Comparison, CostReport, Equivalence, EquivalenceSeed, Policies, PolicyReport, Report, SeedEval,
     StageCost, WeightsReport,
 };
-use crate::stage::{for_each_seed, run_stage, StageContext, StageRun};
-use crate::transfer::{transfer_stages, NativeRuns};
+use crate::schedule::{Finished, Job, Schedule, Task, TaskId};
+use crate::stage::{StageContext, StageRun};
+use crate::transfer::{plan_transfer, transfer_results, NativeRuns, NativeTasks};
 
 /// Stage dir for `stage` and `seed`.
 pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
@@ -64,22 +73,66 @@ pub fn costs(name: &str, run: &StageRun, purpose: &str, eval_purpose: &str) -> [
     ]
 }
 
-/// LPPO over the seeds: the reference policies and their weights.
-pub fn reference_stage(
+/// Plans one training stage, `name`, over `seeds` on `env`: per seed a task that waits for
+/// `after` and trains the run config `run_cfg(done, seed)` gives in `DIR/<name>/seed-<s>/`.
+#[allow(clippy::too_many_arguments)]
+fn plan_stage<'a>(
+    plan: &mut Schedule<'a>,
+    ctx: &'a StageContext,
+    dir: &'a Path,
+    name: &'a str,
+    env: &'a str,
+    seeds: &'a [u64],
+    after: &[TaskId],
+    run_cfg: impl Fn(&Finished, u64) -> Result<RunConfig> + Clone + 'a,
+) -> Vec<Task<StageRun>> {
+    seeds
+        .iter()
+        .enumerate()
+        .map(|(k, &seed)| {
+            let run_cfg = run_cfg.clone();
+            train_task(plan, after, ctx, move |done| {
+                Ok(TrainJob {
+                    dir: stage_dir(dir, name, seed),
+                    cfg: run_cfg(done, seed)?,
+                    label: format!("[{name} {}/{}] {env} seed {seed}", k + 1, seeds.len()),
+                    init_from: None,
+                })
+            })
+        })
+        .collect()
+}
+
+/// Every output of `tasks`, in their order.
+pub fn take_all<T: 'static>(done: &mut Finished, tasks: &[Task<T>]) -> Vec<T> {
+    tasks.iter().map(|t| done.take(*t)).collect()
+}
+
+/// Plans LPPO over the seeds: the reference policies.
+pub fn plan_reference<'a>(
+    plan: &mut Schedule<'a>,
+    cfg: &'a ExperimentConfig,
+    dir: &'a Path,
+    ctx: &'a StageContext,
+) -> Vec<Task<StageRun>> {
+    plan_stage(
+        plan,
+        ctx,
+        dir,
+        "lppo",
+        &cfg.source,
+        &cfg.seeds,
+        &[],
+        move |_, seed| cfg.lppo_run(seed),
+    )
+}
+
+/// What the LPPO runs give: π_r's report, the weights and the stages' costs.
+pub fn reference_results(
     cfg: &ExperimentConfig,
     dir: &Path,
-    ctx: &StageContext,
-) -> Result<(Vec<StageRun>, PolicyReport, WeightsReport, Vec<StageCost>)> {
-    let runs = for_each_seed(&cfg.seeds, cfg.jobs(), ctx, |k, seed| {
-        let run_cfg = cfg.lppo_run(seed)?;
-        let label = format!(
-            "[lppo {}/{}] {} seed {seed}",
-            k + 1,
-            cfg.seeds.len(),
-            cfg.source
-        );
-        run_stage(&stage_dir(dir, "lppo", seed), &run_cfg, &label, ctx)
-    })?;
+    runs: &[StageRun],
+) -> Result<(PolicyReport, WeightsReport, Vec<StageCost>)> {
     let cost = runs
         .iter()
         .flat_map(|run| costs("lppo", run, "embedding", "verification"))
@@ -89,11 +142,42 @@ pub fn reference_stage(
         .map(|r| seed_eval(&r.summary, &r.dir, dir))
         .collect();
     let reference = policy_report(&cfg.source, None, per_seed);
-    let weights = weights_report(&runs, cfg.margin)?;
-    Ok((runs, reference, weights, cost))
+    let weights = weights_report(&runs.iter().collect::<Vec<_>>(), cfg.margin)?;
+    Ok((reference, weights, cost))
 }
 
-fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
+/// The embedding weights, named, and the env's objectives (the order a run config takes them
+/// in).
+pub struct Embedding {
+    pub weights: BTreeMap<String, f64>,
+    pub objectives: Vec<String>,
+}
+
+impl Embedding {
+    /// The weights as a run config takes them.
+    pub fn in_order(&self) -> Weights {
+        Weights::from_map(&self.weights, &self.objectives)
+    }
+}
+
+/// Plans the embedding: the weights, once every LPPO run (`reference`) finished.
+pub fn plan_embedding(
+    plan: &mut Schedule<'_>,
+    reference: &[Task<StageRun>],
+    margin: f64,
+) -> Task<Embedding> {
+    let ids: Vec<TaskId> = reference.iter().map(|t| t.id()).collect();
+    let reference = reference.to_vec();
+    plan.add(&ids, move |done| {
+        let runs: Vec<&StageRun> = reference.iter().map(|t| done.get(*t)).collect();
+        Ok(Job::done(Embedding {
+            weights: weights_report(&runs, margin)?.embedding,
+            objectives: runs[0].summary.objectives.clone(),
+        }))
+    })
+}
+
+fn weights_report(runs: &[&StageRun], margin: f64) -> Result<WeightsReport> {
     let order = runs[0].summary.order.clone();
     let per_seed: Vec<BTreeMap<String, f64>> = runs
         .iter()
@@ -142,53 +226,52 @@ fn weights_report(runs: &[StageRun], margin: f64) -> Result<WeightsReport> {
     })
 }
 
-/// A PPO stage: `name` (its directory), the env, the weights it is scalarised with (named
-/// after `objectives`, the env's objective order), its seeds and what its cost counts as.
-#[derive(Clone, Copy)]
-pub struct PpoStage<'a> {
-    pub name: &'a str,
-    pub env: &'a str,
-    pub weights: &'a BTreeMap<String, f64>,
-    pub objectives: &'a [String],
-    pub seeds: &'a [u64],
-    /// `embedding` or `verification`.
-    pub purpose: &'a str,
+/// Plans PPO over `seeds` on `env` (stage `name`), scalarised with the weights `weights` reads
+/// from the outputs of `after`.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_scalarised<'a>(
+    plan: &mut Schedule<'a>,
+    cfg: &'a ExperimentConfig,
+    dir: &'a Path,
+    ctx: &'a StageContext,
+    name: &'a str,
+    env: &'a str,
+    seeds: &'a [u64],
+    after: &[TaskId],
+    weights: impl Fn(&Finished) -> Result<Weights> + Clone + 'a,
+) -> Vec<Task<StageRun>> {
+    plan_stage(
+        plan,
+        ctx,
+        dir,
+        name,
+        env,
+        seeds,
+        after,
+        move |done, seed| cfg.ppo_run(env, seed, &weights(done)?),
+    )
 }
 
-/// PPO over the seeds on `env` scalarised with `weights`.
-pub fn scalarised_stage(
-    cfg: &ExperimentConfig,
+/// What a PPO stage's runs give: its policy's report (on `env`, scalarised with `weights`)
+/// and its costs (training: `purpose`, `embedding` or `verification`; evaluation:
+/// verification).
+pub fn scalarised_results(
     dir: &Path,
-    spec: &PpoStage<'_>,
-    ctx: &StageContext,
-) -> Result<(Vec<StageRun>, PolicyReport, Vec<StageCost>)> {
-    let PpoStage {
-        name: stage,
-        env,
-        weights,
-        objectives,
-        seeds,
-        purpose,
-    } = *spec;
-    let weights_in_order = Weights::from_map(weights, objectives);
-    let runs = for_each_seed(seeds, cfg.jobs(), ctx, |k, seed| {
-        let run_cfg = cfg.ppo_run(env, seed, &weights_in_order)?;
-        let label = format!("[{stage} {}/{}] {env} seed {seed}", k + 1, seeds.len());
-        run_stage(&stage_dir(dir, stage, seed), &run_cfg, &label, ctx)
-    })?;
+    name: &str,
+    env: &str,
+    weights: &BTreeMap<String, f64>,
+    purpose: &str,
+    runs: &[StageRun],
+) -> (PolicyReport, Vec<StageCost>) {
     let cost = runs
         .iter()
-        .flat_map(|run| costs(stage, run, purpose, "verification"))
+        .flat_map(|run| costs(name, run, purpose, "verification"))
         .collect();
     let per_seed = runs
         .iter()
         .map(|r| seed_eval(&r.summary, &r.dir, dir))
         .collect();
-    Ok((
-        runs,
-        policy_report(env, Some(weights.clone()), per_seed),
-        cost,
-    ))
+    (policy_report(env, Some(weights.clone()), per_seed), cost)
 }
 
 /// Records one episode of `run`'s policy on `env` into `dir/trajectories/<name>.jsonl`.
@@ -244,11 +327,11 @@ pub fn guard_report_kind(dir: &Path, kind: &str) -> Result<()> {
 }
 
 /// Runs the whole SE experiment in `dir` and writes its report.
-pub fn run_embed(
-    cfg: &ExperimentConfig,
+pub fn run_embed<'a>(
+    cfg: &'a ExperimentConfig,
     cfg_text: &str,
-    dir: &Path,
-    ctx: &StageContext,
+    dir: &'a Path,
+    ctx: &'a StageContext,
     compare: Option<&Path>,
 ) -> Result<Report> {
     guard_report_kind(dir, "embed")?;
@@ -258,30 +341,74 @@ pub fn run_embed(
     crate::transfer::probe_transfer_envs(cfg, dir)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
-    let (lppo_runs, reference, weights, mut cost) = reference_stage(cfg, dir, ctx)?;
-    let objectives = lppo_runs[0].summary.objectives.clone();
-    let highest = weights.order.first().cloned().unwrap_or_default();
-    // PPO on `env` scalarised with the embedding weights, over the seeds.
-    let ppo_on = |name, env| {
-        let stage = PpoStage {
-            name,
+
+    // Every training and transfer stage, in one plan.
+    let mut plan = Schedule::new();
+    let lppo = plan_reference(&mut plan, cfg, dir, ctx);
+    let embedding = plan_embedding(&mut plan, &lppo, cfg.margin);
+    let weights = move |done: &Finished| Ok(done.get(embedding).in_order());
+    let s = plan_scalarised(
+        &mut plan,
+        cfg,
+        dir,
+        ctx,
+        "scalarised",
+        &cfg.source,
+        &cfg.seeds,
+        &[embedding.id()],
+        weights,
+    );
+    let g = cfg.generalisation.as_deref().map(|env| {
+        plan_scalarised(
+            &mut plan,
+            cfg,
+            dir,
+            ctx,
+            "generalised",
             env,
-            weights: &weights.embedding,
-            objectives: &objectives,
-            seeds: &cfg.seeds,
-            purpose: "verification",
-        };
-        scalarised_stage(cfg, dir, &stage, ctx)
+            &cfg.seeds,
+            &[embedding.id()],
+            weights,
+        )
+    });
+    let native_tasks = NativeTasks {
+        reference: &lppo,
+        scalarised: &s,
+        generalised: g.as_deref(),
+        embedding,
     };
-    let (s_runs, scalarised, c) = ppo_on("scalarised", &cfg.source)?;
+    let transfer_tasks = plan_transfer(&mut plan, cfg, dir, ctx, &native_tasks);
+    let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
+
+    // The results, stage by stage and seed by seed.
+    let lppo_runs = take_all(&mut done, &lppo);
+    let (reference, weights, mut cost) = reference_results(cfg, dir, &lppo_runs)?;
+    let highest = weights.order.first().cloned().unwrap_or_default();
+    let s_runs = take_all(&mut done, &s);
+    let (scalarised, c) = scalarised_results(
+        dir,
+        "scalarised",
+        &cfg.source,
+        &weights.embedding,
+        "verification",
+        &s_runs,
+    );
     cost.extend(c);
-    let generalised = match &cfg.generalisation {
-        Some(env) => {
-            let (g_runs, g, c) = ppo_on("generalised", env)?;
+    let generalised = match (&cfg.generalisation, &g) {
+        (Some(env), Some(g)) => {
+            let g_runs = take_all(&mut done, g);
+            let (report, c) = scalarised_results(
+                dir,
+                "generalised",
+                env,
+                &weights.embedding,
+                "verification",
+                &g_runs,
+            );
             cost.extend(c);
-            Some((g_runs, g))
+            Some((g_runs, report))
         }
-        None => None,
+        _ => None,
     };
 
     // The finished policies on the `[transfer]` envs.
@@ -290,10 +417,10 @@ pub fn run_embed(
         scalarised: &s_runs,
         generalised: generalised.as_ref().map(|(runs, _)| runs.as_slice()),
         weights: &weights.embedding,
-        objectives: &objectives,
     };
-    let transfer = match transfer_stages(cfg, dir, &native, ctx)? {
-        Some((report, c)) => {
+    let transfer = match transfer_tasks {
+        Some(tasks) => {
+            let (report, c) = transfer_results(cfg, &native, tasks, &mut done);
             cost.extend(c);
             Some(report)
         }

@@ -4,6 +4,8 @@
 //! one whose config changed otherwise is moved aside (never deleted) and recomputed.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
@@ -12,6 +14,8 @@ use se_run::layers::load_resolved;
 use se_run::train::{reevaluate, same_training};
 use se_run::{train, InitFrom, RunConfig, Summary, TrainOptions, TrainOutcome};
 use se_runlog::move_aside;
+
+use crate::executor::{Executor, Local};
 
 /// A finished stage.
 pub struct StageRun {
@@ -36,63 +40,27 @@ impl std::fmt::Display for Interrupted {
 
 impl std::error::Error for Interrupted {}
 
-/// How stages report progress and learn about Ctrl-C.
+/// How stages report progress, learn about Ctrl-C, and where they run.
 #[derive(Clone, Default)]
 pub struct StageContext {
     pub quiet: bool,
     pub multi: Option<MultiProgress>,
     pub overall: Option<ProgressBar>,
-    pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Where jobs run (none: in this process, [`Local`]).
+    pub executor: Option<Arc<dyn Executor>>,
 }
 
-/// Runs `job(k, seeds[k])` for every seed, at most `jobs` at a time on their own threads,
-/// and returns the results in seed order. Each training is deterministic on its own, so
-/// running seeds side by side changes wall time, not results. Once Ctrl-C is seen, seeds not
-/// yet started are not started.
-pub fn for_each_seed<T, F>(seeds: &[u64], jobs: usize, ctx: &StageContext, job: F) -> Result<Vec<T>>
-where
-    T: Send,
-    F: Fn(usize, u64) -> Result<T> + Sync,
-{
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    use std::sync::Mutex;
-    let interrupted = || {
-        ctx.interrupt
-            .as_ref()
-            .is_some_and(|f| f.load(Ordering::SeqCst))
-    };
-    let jobs = jobs.clamp(1, seeds.len().max(1));
-    let next = AtomicUsize::new(0);
-    let results: Vec<Mutex<Option<Result<T>>>> = seeds.iter().map(|_| Mutex::new(None)).collect();
-    let worker = || loop {
-        let k = next.fetch_add(1, Ordering::SeqCst);
-        if k >= seeds.len() {
-            break;
-        }
-        let result = if interrupted() {
-            Err(anyhow!(Interrupted))
-        } else {
-            job(k, seeds[k])
-        };
-        *results[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
-    };
-    if jobs == 1 {
-        worker();
-    } else {
-        std::thread::scope(|scope| {
-            for _ in 0..jobs {
-                scope.spawn(worker);
-            }
-        });
+impl StageContext {
+    /// The executor jobs run on.
+    pub fn executor(&self) -> &dyn Executor {
+        self.executor.as_deref().unwrap_or(&Local)
     }
-    results
-        .into_iter()
-        .map(|slot| {
-            slot.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .unwrap_or_else(|| Err(anyhow!(Interrupted)))
-        })
-        .collect()
+
+    /// The Ctrl-C flag, if any.
+    pub fn interrupt_flag(&self) -> Option<&AtomicBool> {
+        self.interrupt.as_deref()
+    }
 }
 
 /// Runs (or reuses, or resumes) the training `cfg` in `dir`.
@@ -179,8 +147,6 @@ pub fn run_stage_from(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-    use std::sync::Arc;
 
     /// A small LPPO run on a toy, quiet, in its own temporary directory.
     fn toy_stage(name: &str) -> (PathBuf, RunConfig) {
@@ -294,50 +260,5 @@ mod tests {
         );
         assert_eq!(again.summary.eval, first.summary.eval);
         std::fs::remove_dir_all(&root).ok();
-    }
-
-    #[test]
-    fn seeds_side_by_side_come_back_in_seed_order() {
-        let seeds = [7, 3, 9, 1, 4];
-        let ctx = StageContext::default();
-        let out = for_each_seed(&seeds, 2, &ctx, |k, seed| {
-            // Later seeds finish first.
-            std::thread::sleep(std::time::Duration::from_millis(20 * (5 - k as u64)));
-            Ok((k, seed))
-        })
-        .unwrap();
-        assert_eq!(out, vec![(0, 7), (1, 3), (2, 9), (3, 1), (4, 4)]);
-    }
-
-    #[test]
-    fn after_ctrl_c_no_new_seed_starts_and_errors_are_kept() {
-        let flag = Arc::new(AtomicBool::new(false));
-        let ctx = StageContext {
-            interrupt: Some(flag.clone()),
-            ..StageContext::default()
-        };
-        let started = AtomicUsize::new(0);
-        let out = for_each_seed(&[0, 1, 2, 3], 1, &ctx, |k, _| {
-            started.fetch_add(1, Ordering::SeqCst);
-            if k == 1 {
-                flag.store(true, Ordering::SeqCst);
-            }
-            Ok(k)
-        });
-        assert_eq!(
-            started.load(Ordering::SeqCst),
-            2,
-            "seeds 2 and 3 never start"
-        );
-        assert!(out.unwrap_err().downcast_ref::<Interrupted>().is_some());
-        let err = for_each_seed(&[0, 1], 2, &StageContext::default(), |k, _| {
-            if k == 1 {
-                Err(anyhow!("seed one failed"))
-            } else {
-                Ok(k)
-            }
-        })
-        .unwrap_err();
-        assert!(err.to_string().contains("seed one failed"), "{err}");
     }
 }

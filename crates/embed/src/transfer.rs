@@ -1,7 +1,7 @@
 //! `[transfer]`: the finished policies on further envs (docs/design.md §5.10).
 //!
-//! After the native stages, π_r and π_s of every seed are evaluated on `transfer.source` and
-//! π_g on `transfer.generalisation` — e.g. real MetaDrive through the Python bridge — with
+//! Once its native training has finished, π_r and π_s of every seed are evaluated on
+//! `transfer.source` and π_g on `transfer.generalisation` — e.g. real MetaDrive through the Python bridge — with
 //! the target env's own preset (cross-family evaluation, `se_run::registry::config_for_env`).
 //! Each evaluation is a stage of its own, `DIR/transfer/<policy>/seed-<s>/evaluation.json`,
 //! keyed on what decides its result: the env, its evaluation settings and the policy's bytes.
@@ -12,13 +12,16 @@
 //! `DIR/transfer/finetune-<policy>/seed-<s>/` (run directories, reused like every training
 //! stage, and also redone when the policy they start from changed: `seed-<s>.from.json`
 //! records its fingerprint), and their final evaluation is the "after" beside the "before".
+//!
+//! Both are jobs of the pipeline's plan ([`plan_transfer`]): each waits only for the training
+//! of the policy it reads, and one through Python workers counts a core per worker, so it runs
+//! beside fewer trainings. [`transfer_results`] reads them back in policy and seed order.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use se_lexrl::eval::EvalSummary;
 use se_run::config::parts_hash;
 use se_run::evaluate::{evaluate_run, EvalRequest};
@@ -28,11 +31,14 @@ use se_run::{InitFrom, Weights};
 use serde::{Deserialize, Serialize};
 
 use crate::evaluation::{policy_report, seed_eval_of};
+use crate::executor::{run_evaluate, train_task, EvaluateJob, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{
     FinetuneReport, PolicyReport, SeedEval, StageCost, TransferPolicies, TransferReport,
 };
-use crate::stage::{for_each_seed, run_stage_from, Interrupted, StageContext, StageRun};
+use crate::pipeline::{take_all, Embedding};
+use crate::schedule::{Finished, Job, Schedule, Task};
+use crate::stage::{StageContext, StageRun};
 
 /// The file an evaluation stage writes.
 pub const EVALUATION_FILE: &str = "evaluation.json";
@@ -60,13 +66,32 @@ pub struct NativeRuns<'a> {
     pub reference: &'a [StageRun],
     pub scalarised: &'a [StageRun],
     pub generalised: Option<&'a [StageRun]>,
-    /// The embedding weights (fine-tunes train on them), named after `objectives`.
+    /// The embedding weights (fine-tunes train on them).
     pub weights: &'a BTreeMap<String, f64>,
-    pub objectives: &'a [String],
 }
 
 impl NativeRuns<'_> {
     fn of(&self, policy: &str) -> Option<&[StageRun]> {
+        match policy {
+            "reference" => Some(self.reference),
+            "scalarised" => Some(self.scalarised),
+            "generalised" => self.generalised,
+            _ => None,
+        }
+    }
+}
+
+/// The planned native trainings of every seed, which the transfer stages wait for.
+pub struct NativeTasks<'a> {
+    pub reference: &'a [Task<StageRun>],
+    pub scalarised: &'a [Task<StageRun>],
+    pub generalised: Option<&'a [Task<StageRun>]>,
+    /// The embedding weights (fine-tunes train on them).
+    pub embedding: Task<Embedding>,
+}
+
+impl NativeTasks<'_> {
+    fn of(&self, policy: &str) -> Option<&[Task<StageRun>]> {
         match policy {
             "reference" => Some(self.reference),
             "scalarised" => Some(self.scalarised),
@@ -107,17 +132,23 @@ fn evaluation_key(
     parts_hash(&[settings.as_bytes(), policy.as_bytes()])
 }
 
-/// Evaluates `run`'s policy on `env` into `out/evaluation.json`, or reuses the record there
-/// when its key matches. Returns the record and whether it was reused.
+/// The run config the policy of `run_dir` is evaluated with on `env` (that env's preset
+/// across families, `se_run::registry::config_for_env`).
+pub fn evaluation_target(run_dir: &Path, env: &str) -> Result<se_run::RunConfig> {
+    config_for_env(&load_resolved(&run_dir.join("config.toml"))?, env)
+}
+
+/// Evaluates the policy of the run in `run_dir` on `env` into `out/evaluation.json`, or reuses
+/// the record there when its key matches. Returns the record and whether it was reused.
 pub fn evaluate_stage(
-    run: &StageRun,
+    run_dir: &Path,
     env: &str,
     episodes: usize,
     deterministic: bool,
     out: &Path,
     experiment_dir: &Path,
 ) -> Result<(EvaluationRecord, bool)> {
-    let cfg = load_resolved(&run.dir.join("config.toml"))?;
+    let cfg = load_resolved(&run_dir.join("config.toml"))?;
     let target = config_for_env(&cfg, env)?;
     let eval_seed = cfg.seed.wrapping_add(target.eval.seed_offset);
     let key = evaluation_key(
@@ -125,7 +156,7 @@ pub fn evaluate_stage(
         episodes,
         deterministic,
         eval_seed,
-        &policy_fingerprint(&run.dir)?,
+        &policy_fingerprint(run_dir)?,
     );
     let path = out.join(EVALUATION_FILE);
     if let Some(record) = std::fs::read_to_string(&path)
@@ -137,7 +168,7 @@ pub fn evaluate_stage(
     }
     let start = Instant::now();
     let (_, eval, outcome) = evaluate_run(&EvalRequest {
-        run_dir: run.dir.clone(),
+        run_dir: run_dir.to_path_buf(),
         env: Some(env.to_string()),
         episodes: Some(episodes),
         deterministic: Some(deterministic),
@@ -147,7 +178,7 @@ pub fn evaluate_stage(
     let record = EvaluationRecord {
         key,
         env: env.to_string(),
-        policy_run: relative(&run.dir, experiment_dir),
+        policy_run: relative(run_dir, experiment_dir),
         eval_seed,
         num_envs: target.eval.num_envs,
         env_steps: outcome.episodes.iter().map(|e| e.length as u64).sum(),
@@ -182,20 +213,6 @@ fn say(ctx: &StageContext, line: &str) {
             let _ = m.println(line);
         }
         None => eprintln!("{line}"),
-    }
-}
-
-/// An error of a step Ctrl-C cut short (its Python workers got the signal too) is the
-/// interruption, not a failure.
-fn interrupted_or(ctx: &StageContext, e: anyhow::Error) -> anyhow::Error {
-    if ctx
-        .interrupt
-        .as_ref()
-        .is_some_and(|f| f.load(Ordering::SeqCst))
-    {
-        anyhow!(Interrupted)
-    } else {
-        e
     }
 }
 
@@ -274,45 +291,168 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
     Ok(total)
 }
 
-/// Every transfer stage: the evaluations, then the fine-tunes. Returns the report section and
-/// the stages' costs (`purpose` `transfer`).
-pub fn transfer_stages(
-    cfg: &ExperimentConfig,
-    dir: &Path,
-    native: &NativeRuns<'_>,
-    ctx: &StageContext,
-) -> Result<Option<(TransferReport, Vec<StageCost>)>> {
-    let Some(t) = &cfg.transfer else {
-        return Ok(None);
-    };
+/// An evaluation's record and whether it was reused.
+type Evaluated = (EvaluationRecord, bool);
+
+/// The planned transfer stages: per `(policy, env)` target, one task per seed.
+pub struct TransferTasks<'a> {
+    evaluations: Vec<(&'static str, &'a str, Vec<Task<Evaluated>>)>,
+    finetunes: Vec<(&'static str, &'a str, Vec<Task<StageRun>>)>,
+    dir: &'a Path,
+}
+
+/// Plans every transfer stage: each evaluation waits for its policy's training, each fine-tune
+/// for it and the embedding weights. None without `[transfer]`.
+pub fn plan_transfer<'a>(
+    plan: &mut Schedule<'a>,
+    cfg: &'a ExperimentConfig,
+    dir: &'a Path,
+    ctx: &'a StageContext,
+    native: &NativeTasks<'_>,
+) -> Option<TransferTasks<'a>> {
+    let t = cfg.transfer.as_ref()?;
     let episodes = cfg.transfer_episodes();
     let deterministic = cfg.eval.deterministic;
     let targets = t.targets(native.generalised.is_some());
+    let total = targets.len() * cfg.seeds.len();
+    let mut evaluations = Vec::new();
+    for (i, &(policy, env)) in targets.iter().enumerate() {
+        let runs = native.of(policy).expect("a native policy of every target");
+        let tasks = cfg
+            .seeds
+            .iter()
+            .zip(runs)
+            .enumerate()
+            .map(|(k, (&seed, &run))| {
+                plan.add(&[run.id()], move |done| {
+                    let job = EvaluateJob {
+                        run_dir: done.get(run).dir.clone(),
+                        env: env.to_string(),
+                        episodes,
+                        deterministic,
+                        out: transfer_dir(dir, policy, seed),
+                        experiment_dir: dir.to_path_buf(),
+                    };
+                    let n = i * cfg.seeds.len() + k + 1;
+                    Ok(Job::new(job.cores()?, move || {
+                        let (record, reused) = run_evaluate(&job, ctx)
+                            .with_context(|| format!("transfer: {policy} seed {seed} on {env}"))?;
+                        say(
+                            ctx,
+                            &format!(
+                                "[transfer {n}/{total}] {policy} seed {seed} on {env}: {} episodes, {} env steps, {:.0} s{}",
+                                record.eval.episodes,
+                                record.env_steps,
+                                record.wall_s,
+                                if reused { " (reused)" } else { "" }
+                            ),
+                        );
+                        Ok((record, reused))
+                    }))
+                })
+            })
+            .collect();
+        evaluations.push((policy, env, tasks));
+    }
+    let mut finetunes = Vec::new();
+    if t.finetune.is_some() {
+        for &(policy, env) in targets.iter().filter(|(p, _)| *p != "reference") {
+            let runs = native.of(policy).expect("a native policy of every target");
+            let tasks = cfg
+                .seeds
+                .iter()
+                .zip(runs)
+                .enumerate()
+                .map(|(k, (&seed, &run))| {
+                    let embedding = native.embedding;
+                    train_task(plan, &[embedding.id(), run.id()], ctx, move |done| {
+                        finetune_job(cfg, dir, ctx, policy, env, (k, seed), done.get(run), {
+                            done.get(embedding)
+                        })
+                    })
+                })
+                .collect();
+            finetunes.push((policy, env, tasks));
+        }
+    }
+    Some(TransferTasks {
+        evaluations,
+        finetunes,
+        dir,
+    })
+}
+
+/// What a fine-tune started from (`seed-<s>.from.json` beside its run directory).
+#[derive(Debug, Serialize, Deserialize, PartialEq)]
+struct FinetuneOrigin {
+    policy_run: String,
+    policy: String,
+}
+
+/// The fine-tune of `policy`'s run of seed `seed` (the `k`-th) on `env`: its previous run
+/// directory moved aside when the policy it starts from changed, and the origin recorded.
+#[allow(clippy::too_many_arguments)]
+fn finetune_job(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    ctx: &StageContext,
+    policy: &str,
+    env: &str,
+    (k, seed): (usize, u64),
+    run: &StageRun,
+    embedding: &Embedding,
+) -> Result<TrainJob> {
+    let name = format!("finetune-{policy}");
+    let run_cfg = cfg.finetune_run(env, seed, &embedding.in_order())?;
+    let stage_dir = transfer_dir(dir, &name, seed);
+    let origin = FinetuneOrigin {
+        policy_run: relative(&run.dir, dir),
+        policy: policy_fingerprint(&run.dir)?,
+    };
+    let origin_path = stage_dir.with_file_name(format!("seed-{seed}.from.json"));
+    let recorded = std::fs::read_to_string(&origin_path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<FinetuneOrigin>(&t).ok());
+    if stage_dir.exists() && recorded.as_ref() != Some(&origin) {
+        let stale = se_runlog::move_aside(&stage_dir)
+            .with_context(|| format!("cannot move {} aside", stage_dir.display()))?;
+        say(
+            ctx,
+            &format!(
+                "[{name}] seed {seed}: the policy it starts from changed; previous run kept as {}",
+                stale.display()
+            ),
+        );
+    }
+    std::fs::create_dir_all(dir.join("transfer").join(&name))?;
+    se_runlog::write_json_atomic(&origin_path, &origin)
+        .with_context(|| format!("cannot write {}", origin_path.display()))?;
+    Ok(TrainJob {
+        label: format!("[{name} {}/{}] {env} seed {seed}", k + 1, cfg.seeds.len()),
+        dir: stage_dir,
+        cfg: run_cfg,
+        init_from: Some(InitFrom {
+            run_dir: run.dir.clone(),
+            optimiser: false,
+        }),
+    })
+}
+
+/// The transfer stages' results: the report section and the stages' costs (`purpose`
+/// `transfer`), in policy and seed order.
+pub fn transfer_results(
+    cfg: &ExperimentConfig,
+    native: &NativeRuns<'_>,
+    tasks: TransferTasks<'_>,
+    done: &mut Finished,
+) -> (TransferReport, Vec<StageCost>) {
+    let dir = tasks.dir;
+    let t = cfg.transfer.as_ref().expect("planned from `[transfer]`");
     let mut cost = Vec::new();
     let mut reports: BTreeMap<&str, PolicyReport> = BTreeMap::new();
-    let total = targets.len() * cfg.seeds.len();
-    for (i, (policy, env)) in targets.iter().enumerate() {
+    for (policy, env, seeds) in &tasks.evaluations {
         let runs = native.of(policy).expect("a native policy of every target");
-        // One at a time: a Python env's workers take the machine's cores.
-        let evaluated = for_each_seed(&cfg.seeds, 1, ctx, |k, seed| {
-            let run = &runs[k];
-            let out = transfer_dir(dir, policy, seed);
-            let n = i * cfg.seeds.len() + k + 1;
-            let (record, reused) = evaluate_stage(run, env, episodes, deterministic, &out, dir)
-                .map_err(|e| interrupted_or(ctx, e))
-                .with_context(|| format!("transfer: {policy} seed {seed} on {env}"))?;
-            say(
-                ctx,
-                &format!(
-                    "[transfer {n}/{total}] {policy} seed {seed} on {env}: {} episodes, {} env steps, {:.0} s{}",
-                    record.eval.episodes,
-                    record.env_steps,
-                    record.wall_s,
-                    if reused { " (reused)" } else { "" }
-                ),
-            );
-            Ok((record, reused))
-        })?;
+        let evaluated = take_all(done, seeds);
         let per_seed: Vec<SeedEval> = evaluated
             .iter()
             .zip(runs)
@@ -336,17 +476,39 @@ pub fn transfer_stages(
         let trained_on = (*policy != "reference").then(|| native.weights.clone());
         reports.insert(policy, policy_report(env, trained_on, per_seed));
     }
-    let finetune = match &t.finetune {
-        Some(_) => Some(finetune_stages(cfg, dir, native, &targets, ctx, &mut cost)?),
-        None => None,
-    };
+    let finetune = t.finetune.as_ref().map(|_| {
+        let mut steps = 0;
+        let mut tuned_reports: BTreeMap<&str, PolicyReport> = BTreeMap::new();
+        for (policy, env, seeds) in &tasks.finetunes {
+            let name = format!("finetune-{policy}");
+            let tuned = take_all(done, seeds);
+            for run in &tuned {
+                steps = run.summary.env_steps;
+                cost.extend(crate::pipeline::costs(&name, run, "transfer", "transfer"));
+            }
+            let per_seed = tuned
+                .iter()
+                .map(|r| crate::evaluation::seed_eval(&r.summary, &r.dir, dir))
+                .collect();
+            tuned_reports.insert(
+                policy,
+                policy_report(env, Some(native.weights.clone()), per_seed),
+            );
+        }
+        FinetuneReport {
+            steps,
+            scalarised: tuned_reports.remove("scalarised").unwrap_or_default(),
+            generalised: tuned_reports.remove("generalised"),
+        }
+    });
     let report = TransferReport {
         source_env: t.source.clone(),
-        generalisation_env: targets
+        generalisation_env: tasks
+            .evaluations
             .iter()
-            .find(|(p, _)| *p == "generalised")
-            .map(|(_, e)| e.to_string()),
-        episodes,
+            .find(|(p, _, _)| *p == "generalised")
+            .map(|(_, e, _)| e.to_string()),
+        episodes: cfg.transfer_episodes(),
         policies: TransferPolicies {
             reference: reports.remove("reference").unwrap_or_default(),
             scalarised: reports.remove("scalarised").unwrap_or_default(),
@@ -354,80 +516,5 @@ pub fn transfer_stages(
         },
         finetune,
     };
-    Ok(Some((report, cost)))
-}
-
-/// What a fine-tune started from (`seed-<s>.from.json` beside its run directory).
-#[derive(Debug, Serialize, Deserialize, PartialEq)]
-struct FinetuneOrigin {
-    policy_run: String,
-    policy: String,
-}
-
-/// π_s and π_g fine-tuned on their transfer envs, per seed, one at a time.
-fn finetune_stages(
-    cfg: &ExperimentConfig,
-    dir: &Path,
-    native: &NativeRuns<'_>,
-    targets: &[(&'static str, &str)],
-    ctx: &StageContext,
-    cost: &mut Vec<StageCost>,
-) -> Result<FinetuneReport> {
-    let weights = Weights::from_map(native.weights, native.objectives);
-    let mut steps = 0;
-    let mut reports: BTreeMap<&str, PolicyReport> = BTreeMap::new();
-    for (policy, env) in targets.iter().filter(|(p, _)| *p != "reference") {
-        let runs = native.of(policy).expect("a native policy of every target");
-        let name = format!("finetune-{policy}");
-        let tuned = for_each_seed(&cfg.seeds, 1, ctx, |k, seed| {
-            let run_cfg = cfg.finetune_run(env, seed, &weights)?;
-            let stage_dir = transfer_dir(dir, &name, seed);
-            let origin = FinetuneOrigin {
-                policy_run: relative(&runs[k].dir, dir),
-                policy: policy_fingerprint(&runs[k].dir)?,
-            };
-            let origin_path = stage_dir.with_file_name(format!("seed-{seed}.from.json"));
-            let recorded = std::fs::read_to_string(&origin_path)
-                .ok()
-                .and_then(|t| serde_json::from_str::<FinetuneOrigin>(&t).ok());
-            if stage_dir.exists() && recorded.as_ref() != Some(&origin) {
-                let stale = se_runlog::move_aside(&stage_dir)
-                    .with_context(|| format!("cannot move {} aside", stage_dir.display()))?;
-                say(
-                    ctx,
-                    &format!(
-                        "[{name}] seed {seed}: the policy it starts from changed; previous run kept as {}",
-                        stale.display()
-                    ),
-                );
-            }
-            std::fs::create_dir_all(dir.join("transfer").join(&name))?;
-            se_runlog::write_json_atomic(&origin_path, &origin)
-                .with_context(|| format!("cannot write {}", origin_path.display()))?;
-            let label = format!("[{name} {}/{}] {env} seed {seed}", k + 1, cfg.seeds.len());
-            let init = InitFrom {
-                run_dir: runs[k].dir.clone(),
-                optimiser: false,
-            };
-            run_stage_from(&stage_dir, &run_cfg, &label, ctx, Some(init))
-                .map_err(|e| interrupted_or(ctx, e))
-        })?;
-        for run in &tuned {
-            steps = run.summary.env_steps;
-            cost.extend(crate::pipeline::costs(&name, run, "transfer", "transfer"));
-        }
-        let per_seed = tuned
-            .iter()
-            .map(|r| crate::evaluation::seed_eval(&r.summary, &r.dir, dir))
-            .collect();
-        reports.insert(
-            policy,
-            policy_report(env, Some(native.weights.clone()), per_seed),
-        );
-    }
-    Ok(FinetuneReport {
-        steps,
-        scalarised: reports.remove("scalarised").unwrap_or_default(),
-        generalised: reports.remove("generalised"),
-    })
+    (report, cost)
 }

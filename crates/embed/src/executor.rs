@@ -1,0 +1,148 @@
+//! Where a pipeline's jobs run: the seam between planning an experiment and running its stages.
+//!
+//! A stage job is plain data: [`TrainJob`], "train this stage's run config into this run
+//! directory" (or reuse, re-evaluate or resume what the directory holds, by the rules of
+//! [`crate::stage`]), and [`EvaluateJob`], "evaluate the policy of this run directory on this
+//! env into this directory" (a `[transfer]` evaluation, [`crate::transfer`]). An [`Executor`]
+//! runs one job to its end and returns what it left in the directory. The pipelines
+//! ([`crate::pipeline`], [`crate::approx`]) plan their jobs with their dependencies on a
+//! [`crate::schedule::Schedule`], which gives each job a thread and decides how many run at
+//! once (`jobs` cores' worth); each job's thread hands it to the executor of the
+//! [`StageContext`].
+//!
+//! [`Local`], the default, runs the job in this process on the calling thread. Another
+//! executor — one that sends each job to a machine of a cluster, say — implements the same two
+//! methods: a job's fields are everything it needs (the run directory must be on storage both
+//! sides see), a stage's reuse and resume are decided by its directory's contents, so they
+//! hold wherever the job ran, and the outputs are read back from the directory. Its
+//! capacity would replace the local core count as the schedule's limit.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+use anyhow::{anyhow, Result};
+use se_run::{InitFrom, RunConfig};
+
+use crate::schedule::{Finished, Job, Schedule, Task, TaskId};
+use crate::stage::{run_stage_from, Interrupted, StageContext, StageRun};
+use crate::transfer::{evaluate_stage, evaluation_target, EvaluationRecord};
+
+/// Train (or reuse, re-evaluate, resume) `cfg` in `dir`.
+#[derive(Clone, Debug)]
+pub struct TrainJob {
+    pub dir: PathBuf,
+    pub cfg: RunConfig,
+    /// The progress bar's prefix (`[lppo 1/3] drive:turns seed 0`).
+    pub label: String,
+    /// A fine-tune's starting networks.
+    pub init_from: Option<InitFrom>,
+}
+
+impl TrainJob {
+    /// The cores it keeps busy: one for a native env (its learner and simulator share a
+    /// thread), one per env for a Python env (each worker process steps its own).
+    pub fn cores(&self) -> usize {
+        env_cores(&self.cfg.env, self.cfg.ppo.num_envs)
+    }
+}
+
+/// Evaluate the policy of `run_dir` on `env` into `out/evaluation.json`, or reuse the record
+/// there when its key matches.
+#[derive(Clone, Debug)]
+pub struct EvaluateJob {
+    pub run_dir: PathBuf,
+    pub env: String,
+    pub episodes: usize,
+    pub deterministic: bool,
+    pub out: PathBuf,
+    /// The experiment directory (the record names the run relative to it).
+    pub experiment_dir: PathBuf,
+}
+
+impl EvaluateJob {
+    /// The cores it keeps busy, as for [`TrainJob::cores`] with the evaluation's envs.
+    pub fn cores(&self) -> Result<usize> {
+        let target = evaluation_target(&self.run_dir, &self.env)?;
+        Ok(env_cores(&self.env, target.eval.num_envs))
+    }
+}
+
+/// One core for a native env, one per env for a Python one (at most one worker per env).
+fn env_cores(env: &str, num_envs: usize) -> usize {
+    let python = se_run::families::family_of(env).is_ok_and(|f| f.name == "gym");
+    if python {
+        num_envs.max(1)
+    } else {
+        1
+    }
+}
+
+/// Runs stage jobs.
+pub trait Executor: Send + Sync {
+    /// Runs `job` to its end; Ctrl-C (`ctx.interrupt`) stops a training after its current
+    /// update with [`crate::stage::Interrupted`].
+    fn train(&self, job: &TrainJob, ctx: &StageContext) -> Result<StageRun>;
+    /// Runs `job` to its end; returns the record and whether it was reused.
+    fn evaluate(&self, job: &EvaluateJob, ctx: &StageContext) -> Result<(EvaluationRecord, bool)>;
+}
+
+/// Runs jobs in this process, on the calling thread.
+pub struct Local;
+
+impl Executor for Local {
+    fn train(&self, job: &TrainJob, ctx: &StageContext) -> Result<StageRun> {
+        run_stage_from(&job.dir, &job.cfg, &job.label, ctx, job.init_from.clone())
+    }
+
+    fn evaluate(&self, job: &EvaluateJob, _ctx: &StageContext) -> Result<(EvaluationRecord, bool)> {
+        evaluate_stage(
+            &job.run_dir,
+            &job.env,
+            job.episodes,
+            job.deterministic,
+            &job.out,
+            &job.experiment_dir,
+        )
+    }
+}
+
+/// Runs `job` on `ctx`'s executor; an error Ctrl-C caused (a Python worker got the signal
+/// too) is reported as the interruption.
+pub fn run_train(job: &TrainJob, ctx: &StageContext) -> Result<StageRun> {
+    ctx.executor()
+        .train(job, ctx)
+        .map_err(|e| interrupted_or(ctx, e))
+}
+
+/// [`run_train`] for an evaluation.
+pub fn run_evaluate(job: &EvaluateJob, ctx: &StageContext) -> Result<(EvaluationRecord, bool)> {
+    ctx.executor()
+        .evaluate(job, ctx)
+        .map_err(|e| interrupted_or(ctx, e))
+}
+
+/// An error of a job Ctrl-C cut short is the interruption, not a failure.
+fn interrupted_or(ctx: &StageContext, e: anyhow::Error) -> anyhow::Error {
+    if ctx
+        .interrupt_flag()
+        .is_some_and(|f| f.load(Ordering::SeqCst))
+    {
+        anyhow!(Interrupted)
+    } else {
+        e
+    }
+}
+
+/// Plans a training: once `after` finished, `make` (reading their outputs) gives the job,
+/// which then runs ([`run_train`]) on the cores it needs.
+pub fn train_task<'a>(
+    plan: &mut Schedule<'a>,
+    after: &[TaskId],
+    ctx: &'a StageContext,
+    make: impl FnOnce(&Finished) -> Result<TrainJob> + 'a,
+) -> Task<StageRun> {
+    plan.add(after, move |done| {
+        let job = make(done)?;
+        Ok(Job::new(job.cores(), move || run_train(&job, ctx)))
+    })
+}
