@@ -119,9 +119,9 @@ pub struct ExperimentConfig {
     /// Relative safety margin on every weight but the lowest-priority one.
     #[serde(default)]
     pub margin: f64,
-    /// Seeds trained side by side (0 = one per core). Each training is deterministic on its
-    /// own, so this changes wall time only; stage wall times in the cost table are each
-    /// run's own.
+    /// Cores' worth of jobs (trainings, evaluations) run at once; 0 = [`Self::jobs`]'s
+    /// default. Each job is deterministic on its own, so this changes wall time only; stage
+    /// wall times in the cost table are each run's own.
     #[serde(default)]
     pub jobs: usize,
     #[serde(default)]
@@ -331,13 +331,17 @@ impl ExperimentConfig {
         Ok(cfg)
     }
 
-    /// Trainings run side by side.
+    /// Cores' worth of jobs run at once: `jobs`, or by default as many as a stage has seeds and
+    /// at least one per core. A stage's seeds then run together (the OS shares the cores among
+    /// them when there are more seeds than cores) and finish together, so no core waits at the
+    /// step after the stage that needs all of them (the weights, a probe's verdict) while a
+    /// last seed trains alone.
     pub fn jobs(&self) -> usize {
-        if self.jobs == 0 {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        } else {
-            self.jobs
+        if self.jobs != 0 {
+            return self.jobs;
         }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        cores.max(self.seeds.len()).max(self.ae_seeds().len())
     }
 
     /// The seeds AE probes train with.
