@@ -251,20 +251,13 @@ impl<'a> Schedule<'a> {
             stopping |= result.is_err();
             done.results[i] = Some(result);
         });
-        // The first failure in task order, else the interruption that left tasks unstarted.
-        let mut first_interruption = None;
-        for (i, slot) in done.results.iter_mut().enumerate() {
-            match slot {
-                Some(Err(e)) if !is_interruption(e) => {
-                    return Err(std::mem::replace(e, anyhow!("reported")));
-                }
-                Some(Err(_)) | None => {
-                    first_interruption.get_or_insert(i);
-                }
-                Some(Ok(_)) => {}
-            }
-        }
-        match first_interruption {
+        // The first failure in task order, else the first task Ctrl-C stopped or never started.
+        let failed = done
+            .results
+            .iter()
+            .position(|r| matches!(r, Some(Err(e)) if !is_interruption(e)));
+        let unfinished = done.results.iter().position(|r| !matches!(r, Some(Ok(_))));
+        match failed.or(unfinished) {
             Some(i) => Err(match done.results[i].take() {
                 Some(Err(e)) => e,
                 _ => anyhow!(Interrupted),

@@ -1,7 +1,7 @@
 //! The pipelines' results do not depend on how many jobs run at once: a tiny `embed` (with
 //! transfer evaluations and fine-tunes) and a tiny `approx`, each run with one job at a time
 //! and with more jobs than the machine has cores, write the same `report.json` apart from
-//! wall-clock figures, and the same training rows.
+//! wall-clock figures, and the same training rows; after Ctrl-C no job starts.
 
 use std::path::{Path, PathBuf};
 
@@ -55,7 +55,10 @@ fn rows_without_time(path: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep = header.iter().take_while(|h| !h.starts_with("time/")).count();
+    let keep = header
+        .iter()
+        .take_while(|h| !h.starts_with("time/"))
+        .count();
     std::iter::once(header[..keep].join(","))
         .chain(lines.map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(",")))
         .collect()
@@ -114,4 +117,25 @@ fn approx_gives_the_same_report_with_one_job_or_many() {
     for dir in dirs {
         std::fs::remove_dir_all(dir).ok();
     }
+}
+
+#[test]
+fn after_ctrl_c_embed_starts_no_job_and_reports_the_interruption() {
+    let dir = temp_dir("interrupted");
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let ctx = StageContext {
+        quiet: true,
+        interrupt: Some(flag),
+        ..StageContext::default()
+    };
+    let (cfg, text) = tiny(0, "");
+    let err = se_embed::pipeline::run_embed(&cfg, &text, &dir, &ctx, None)
+        .err()
+        .expect("interrupted");
+    assert!(
+        err.downcast_ref::<se_embed::stage::Interrupted>().is_some(),
+        "{err:#}"
+    );
+    assert!(!dir.join("lppo").exists(), "no stage started");
+    std::fs::remove_dir_all(dir).ok();
 }
