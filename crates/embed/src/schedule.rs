@@ -375,7 +375,7 @@ mod tests {
                 .map(|(k, name)| {
                     let cores = if *name == "wide" { 2.min(limit) } else { 1 };
                     let trace = &trace;
-                    plan.add(&[], move |_| Ok(trace.job(name, cores, 30, k)))
+                    plan.add(&[], move |_| Ok(trace.job(name, cores, 80, k)))
                 })
                 .collect();
             let out = plan.run(limit, None).unwrap();
@@ -429,15 +429,14 @@ mod tests {
 
     #[test]
     fn after_an_error_or_ctrl_c_nothing_new_starts_and_running_jobs_finish() {
-        // An error: its dependents and the jobs still waiting never start; the job already
-        // running beside it finishes; the error is reported, before any interruption.
         let started = Arc::new(Mutex::new(Vec::new()));
-        let mut plan = Schedule::new();
+        let finished = Arc::new(Mutex::new(Vec::new()));
         let log = |name: &'static str, ms: u64, fail: bool| {
-            let started = started.clone();
+            let (started, finished) = (started.clone(), finished.clone());
             move || {
                 started.lock().unwrap().push(name);
                 std::thread::sleep(Duration::from_millis(ms));
+                finished.lock().unwrap().push(name);
                 if fail {
                     Err(anyhow!("{name} failed"))
                 } else {
@@ -445,15 +444,28 @@ mod tests {
                 }
             }
         };
-        let bad = plan.job(1, log("bad", 5, true));
-        plan.job(1, log("slow", 50, false));
-        plan.add(&[bad.id()], |_| Ok(Job::new(1, log("dependent", 1, false))));
+        // One at a time: after the failure the next job never starts.
+        let mut plan = Schedule::new();
+        plan.job(1, log("bad", 1, true));
         plan.job(1, log("later", 1, false));
+        let err = plan.run(1, None).err().expect("the failure is reported");
+        assert!(err.to_string().contains("bad failed"), "{err}");
+        assert_eq!(*started.lock().unwrap(), ["bad"]);
+        // Two at a time: the job beside the failing one runs to its end, the failing one's
+        // dependent never starts, and the failure (not an interruption) is what is reported.
+        started.lock().unwrap().clear();
+        finished.lock().unwrap().clear();
+        let mut plan = Schedule::new();
+        let slow = plan.job(1, log("slow", 30, false));
+        let bad = plan.job(1, log("bad", 1, true));
+        plan.add(&[bad.id(), slow.id()], |_| {
+            Ok(Job::new(1, log("dependent", 1, false)))
+        });
         let err = plan.run(2, None).err().expect("the failure is reported");
         assert!(err.to_string().contains("bad failed"), "{err}");
-        let mut started = started.lock().unwrap().clone();
-        started.sort();
-        assert_eq!(started, ["bad", "slow"]);
+        let mut ended = finished.lock().unwrap().clone();
+        ended.sort();
+        assert_eq!(ended, ["bad", "slow"]);
 
         // Ctrl-C: the flag set during the second job; the other two never start.
         let flag = AtomicBool::new(false);
