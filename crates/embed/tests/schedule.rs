@@ -129,9 +129,8 @@ fn after_ctrl_c_embed_starts_no_job_and_reports_the_interruption() {
         ..StageContext::default()
     };
     let (cfg, text) = tiny(0, "");
-    let err = se_embed::pipeline::run_embed(&cfg, &text, &dir, &ctx, None)
-        .err()
-        .expect("interrupted");
+    let err =
+        se_embed::pipeline::run_embed(&cfg, &text, &dir, &ctx, None).expect_err("interrupted");
     assert!(
         err.downcast_ref::<se_embed::stage::Interrupted>().is_some(),
         "{err:#}"
