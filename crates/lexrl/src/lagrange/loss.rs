@@ -23,18 +23,10 @@ impl Rule for Loss {
 
     fn update(&mut self, c: &mut Coefficients, evidence: &Evidence, now: Moment) -> Vec<f64> {
         let signals = &evidence.surrogates;
-        for (j, &signal) in signals.iter().enumerate().take(c.lambdas().len()) {
-            if !signal.is_finite() {
-                continue;
-            }
-            let Some(buffer) = self.buffers.push(j, signal) else {
-                continue; // warm-up
-            };
-            let lowest = c.lambda_min(j);
-            let lambda = c.lambda(j);
+        self.buffers.step(c, signals, |_, signal, buffer, lambda| {
             let step = (signal - buffer.mean) / buffer.scale - now.tau;
-            c.set_lambda(j, (lambda + now.eta * step).max(lowest));
-        }
+            lambda + now.eta * step
+        });
         signals.to_vec()
     }
 

@@ -32,22 +32,15 @@ impl Rule for Return {
     fn update(&mut self, c: &mut Coefficients, evidence: &Evidence, now: Moment) -> Vec<f64> {
         // The signal is "how bad objective j is doing": the negated recent mean return.
         let signals: Vec<f64> = evidence.mean_returns.iter().map(|r| -r).collect();
-        for (j, &signal) in signals.iter().enumerate().take(c.lambdas().len()) {
-            if !signal.is_finite() {
-                continue;
-            }
-            let Some(buffer) = self.buffers.push(j, signal) else {
-                continue; // warm-up
-            };
-            let lowest = c.lambda_min(j);
-            let lambda = c.lambda(j);
+        let best_seen = &mut self.best;
+        self.buffers.step(c, &signals, |j, signal, buffer, lambda| {
             // The best is the smallest signal seen so far.
-            let best = self.best[j].map_or(signal, |b: f64| b.min(signal));
-            self.best[j] = Some(best);
+            let best = best_seen[j].map_or(signal, |b: f64| b.min(signal));
+            best_seen[j] = Some(best);
             let shortfall = (signal - best) / buffer.scale;
             let step = (shortfall - now.tau).clamp(-1.0, 4.0);
-            c.set_lambda(j, (lambda + now.eta * (lambda + 1.0) * step).max(lowest));
-        }
+            lambda + now.eta * (lambda + 1.0) * step
+        });
         signals
     }
 

@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 
 use crate::config::LppoConfig;
 
-use super::SavedMultipliers;
+use super::{Coefficients, SavedMultipliers};
 
 /// One buffer per multiplier, with `buffer_size` and `scale_free` of `[lppo]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,6 +54,28 @@ impl SignalBuffers {
             1.0
         };
         Some(BufferStats { mean, scale })
+    }
+
+    /// One update of every multiplier from its signal: a non-finite signal is skipped, a
+    /// buffer still warming up holds its multiplier, and otherwise
+    /// `λ_j ← max(λ_floor, rule(j, signal, buffer stats, λ_j))`.
+    pub fn step(
+        &mut self,
+        c: &mut Coefficients,
+        signals: &[f64],
+        mut rule: impl FnMut(usize, f64, BufferStats, f64) -> f64,
+    ) {
+        for (j, &signal) in signals.iter().enumerate().take(c.lambdas().len()) {
+            if !signal.is_finite() {
+                continue;
+            }
+            let Some(buffer) = self.push(j, signal) else {
+                continue; // warm-up
+            };
+            let lowest = c.lambda_min(j);
+            let lambda = rule(j, signal, buffer, c.lambda(j));
+            c.set_lambda(j, lambda.max(lowest));
+        }
     }
 
     pub fn save(&self, saved: &mut SavedMultipliers) {
