@@ -1,16 +1,21 @@
-//! `safe-embed approx`: Approximate Embedding, the binary-search baseline (docs/design.md §5).
+//! `safe-embed approx`: Approximate Embedding, the search baseline (docs/design.md §5).
 //!
-//! After the reference LPPO runs (π_r, shared with SE: the same stage directories), bisect the
-//! safety weight `w` (task weight 1) in log space over `[lo, hi]` for `k` probes. Each probe
-//! trains PPO on `w·R_safety + R_task` with the same budget as π_s and is *equivalent* when its
-//! safety figures, averaged over the probe's seeds, are no worse than π_r's within the
-//! tolerances: then `hi = w`, else `lo = w`. The answer is the smallest probed weight that
-//! passed — never an untested bound. `--upper-from SE_DIR` starts from `hi = w_SE`. Probe
-//! directories are named by their weight, so a probe is reused by any search that tries it.
+//! After the reference LPPO runs (π_r, shared with SE: the same stage directories), search the
+//! safety weight `w` (task weight 1) in log space over `[lo, hi]` ([`crate::search`]): each
+//! round trains `ae.parallel` probes at once, spaced evenly inside the bracket (1: the
+//! bisection, one probe at `√(lo·hi)`), for as many rounds as narrow the bracket as far as
+//! `ae.probes` bisection probes would. Each probe trains PPO on `w·R_safety + R_task` with
+//! the same budget as π_s and is *equivalent* when its safety figures, averaged over the
+//! probe's seeds, are no worse than π_r's within the tolerances; the bracket then shrinks to
+//! the part just below the lowest passing probe. The answer is the smallest probed weight
+//! that passed — never an untested bound. `--upper-from SE_DIR` starts from `hi = w_SE`.
+//! Probe directories are named by their weight, so a probe is reused by any search that
+//! tries it.
 //!
-//! A probe's seeds train side by side ([`crate::schedule`]). The first probe's weight is known
-//! before any training, so its seeds train beside the reference LPPO runs (waiting only for
-//! the first of them, whose summary names the objectives); only its verdict waits for π_r.
+//! A round's probes and seeds train side by side ([`crate::schedule`]). The first round's
+//! weights are known before any training, so its probes train beside the reference LPPO runs
+//! (waiting only for the first of them, whose summary names the objectives); only their
+//! verdicts wait for π_r.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -27,6 +32,7 @@ use crate::pipeline::{
     plan_reference, plan_scalarised, reference_results, scalarised_results, take_all,
 };
 use crate::schedule::{Schedule, TaskId};
+use crate::search::{rounds_for, Bracket};
 use crate::stage::{StageContext, StageRun};
 
 /// The SE weight of the highest-priority objective in an `embed` experiment directory.
@@ -58,7 +64,8 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
         .iter()
         .map(|&s| cfg.lppo_run(s).map(|c| c.steps))
         .sum::<Result<u64>>()?;
-    Ok(reference + per_probe * cfg.ae.probes as u64)
+    let probes = rounds_for(cfg.ae.probes, cfg.ae_parallel()) * cfg.ae_parallel();
+    Ok(reference + per_probe * probes as u64)
 }
 
 /// A probe's weights: `w` on the highest priority and 1 on the lowest, named after the
@@ -88,87 +95,117 @@ pub fn run_approx(
     let upper = upper_from.map(se_weight).transpose()?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     se_runlog::write_text_atomic(&dir.join("experiment.toml"), cfg_text)?;
-    let (mut lo, mut hi) = (cfg.ae.lo, upper.unwrap_or(cfg.ae.hi));
+    let hi = upper.unwrap_or(cfg.ae.hi);
+    let mut lo = cfg.ae.lo;
     if lo >= hi {
         lo = hi / 1000.0;
     }
     let (initial_lo, initial_hi) = (lo, hi);
     let seeds = cfg.ae_seeds();
     let tol = &cfg.equivalence;
+    let parallel = cfg.ae_parallel();
+    let rounds = rounds_for(cfg.ae.probes, parallel);
+    let mut bracket = Bracket { lo, hi };
     let mut lppo: Option<(Vec<StageRun>, PolicyReport, WeightsReport)> = None;
     let mut cost = Vec::new();
     let mut probes = Vec::new();
-    // Probe k's plan; the first one's also holds the LPPO runs (alone when there is no probe).
-    for k in 0..cfg.ae.probes.max(1) {
-        let w = (lo * hi).sqrt();
-        let stage = format!("probe-w{w:.6}");
+    let mut probe_env_steps = 0;
+    // Round r's plan; the first one's also holds the LPPO runs (alone when there is no probe).
+    for round in 0..rounds.max(1) {
+        let weights = if round < rounds {
+            bracket.probes(parallel)
+        } else {
+            Vec::new()
+        };
+        let stages: Vec<String> = weights.iter().map(|w| format!("probe-w{w:.6}")).collect();
+        if let Some(twice) = stages
+            .iter()
+            .enumerate()
+            .find(|(i, s)| stages[..*i].contains(s))
+        {
+            bail!(
+                "AE round {round}: two probes of [{}, {}] share the directory {} (their weights agree to 6 decimals); use fewer `ae.parallel` or a wider bracket",
+                bracket.lo,
+                bracket.hi,
+                twice.1
+            );
+        }
         let mut plan = Schedule::new();
         let lppo_tasks = lppo
             .is_none()
             .then(|| plan_reference(&mut plan, cfg, dir, ctx));
-        let probe = (k < cfg.ae.probes).then(|| {
-            // The probe's weights are named after the first LPPO run's priorities.
-            let first = lppo_tasks.as_ref().map(|tasks| tasks[0]);
-            let known = lppo.as_ref().map(|(runs, _, _)| &runs[0]);
-            let after: Vec<TaskId> = first.iter().map(|t| t.id()).collect();
-            plan_scalarised(
-                &mut plan,
-                cfg,
-                dir,
-                ctx,
-                &stage,
-                &cfg.source,
-                &seeds,
-                &after,
-                move |done| {
-                    let run = first.map_or_else(|| known.expect("LPPO ran"), |t| done.get(t));
-                    Ok(probe_weights(run, w, &cfg.source)?.0)
-                },
-            )
-        });
+        // The probes' weights are named after the first LPPO run's priorities.
+        let first = lppo_tasks.as_ref().map(|tasks| tasks[0]);
+        let known = lppo.as_ref().map(|(runs, _, _)| &runs[0]);
+        let after: Vec<TaskId> = first.iter().map(|t| t.id()).collect();
+        let probe_tasks: Vec<_> = weights
+            .iter()
+            .zip(&stages)
+            .map(|(&w, stage)| {
+                plan_scalarised(
+                    &mut plan,
+                    cfg,
+                    dir,
+                    ctx,
+                    stage,
+                    &cfg.source,
+                    &seeds,
+                    &after,
+                    move |done| {
+                        let run = first.map_or_else(|| known.expect("LPPO ran"), |t| done.get(t));
+                        Ok(probe_weights(run, w, &cfg.source)?.0)
+                    },
+                )
+            })
+            .collect();
         let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
         if let Some(tasks) = &lppo_tasks {
             let runs = take_all(&mut done, tasks);
             let (reference, weights, c) = reference_results(cfg, dir, &runs)?;
             // Checked here too when there is no probe.
-            probe_weights(&runs[0], w, &cfg.source)?;
+            probe_weights(&runs[0], 1.0, &cfg.source)?;
             cost.extend(c);
             lppo = Some((runs, reference, weights));
         }
-        let Some(probe) = probe else { break };
-        let (runs, reference, weights) = lppo.as_ref().expect("LPPO ran");
-        let highest = &weights.order[0];
-        let (_, weights_map) = probe_weights(&runs[0], w, &cfg.source)?;
-        let (policy, c) = scalarised_results(
-            dir,
-            &stage,
-            &cfg.source,
-            &weights_map,
-            "embedding",
-            &take_all(&mut done, &probe),
-        );
-        cost.extend(c);
-        let (passed, detail) = equivalent_mean(
-            &policy.per_seed,
-            &reference.per_seed,
-            highest,
-            tol.crash_tolerance,
-            tol.soft_tolerance,
-        );
-        probes.push(Probe {
-            index: k,
-            weight: w,
-            lo,
-            hi,
-            policy,
-            passed,
-            detail,
-        });
-        if passed {
-            hi = w;
-        } else {
-            lo = w;
+        if probe_tasks.is_empty() {
+            break;
         }
+        let (runs, reference, lppo_weights) = lppo.as_ref().expect("LPPO ran");
+        let highest = &lppo_weights.order[0];
+        let mut verdicts = Vec::new();
+        for ((&w, stage), tasks) in weights.iter().zip(&stages).zip(&probe_tasks) {
+            let (_, weights_map) = probe_weights(&runs[0], w, &cfg.source)?;
+            let probe_runs = take_all(&mut done, tasks);
+            probe_env_steps += probe_runs.iter().map(|r| r.summary.env_steps).sum::<u64>();
+            let (policy, c) = scalarised_results(
+                dir,
+                stage,
+                &cfg.source,
+                &weights_map,
+                "embedding",
+                &probe_runs,
+            );
+            cost.extend(c);
+            let (passed, detail) = equivalent_mean(
+                &policy.per_seed,
+                &reference.per_seed,
+                highest,
+                tol.crash_tolerance,
+                tol.soft_tolerance,
+            );
+            verdicts.push((w, passed));
+            probes.push(Probe {
+                index: probes.len(),
+                round: Some(round),
+                weight: w,
+                lo: bracket.lo,
+                hi: bracket.hi,
+                policy,
+                passed,
+                detail,
+            });
+        }
+        bracket = bracket.narrowed(&verdicts);
     }
     let (_, reference, weights) = lppo.expect("LPPO ran");
     let best = probes
@@ -208,6 +245,11 @@ pub fn run_approx(
             initial_lo,
             initial_hi,
             upper_from_se: upper,
+            parallel,
+            rounds: Some(rounds),
+            probe_env_steps: Some(probe_env_steps),
+            final_lo: Some(bracket.lo),
+            final_hi: Some(bracket.hi),
             probes,
             answer,
             answer_policy,

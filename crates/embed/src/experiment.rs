@@ -47,15 +47,21 @@ impl Default for EquivalenceConfig {
     }
 }
 
-/// Approximate Embedding's bisection (`[ae]`).
+/// Approximate Embedding's search (`[ae]`, [`crate::search`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AeConfig {
+    /// The precision: the search narrows the bracket as far as a bisection of this many
+    /// probes would (with `parallel = 1` it is that bisection).
     pub probes: usize,
     pub lo: f64,
     pub hi: f64,
     /// Seeds each probe trains with; empty = the experiment's seeds.
     pub seeds: Vec<u64>,
+    /// Probes trained at once in each round of the search (`parallel + 1`-ary): 1 = the
+    /// bisection; 0 = as many as `jobs` has room for (`jobs / probe seeds`, at least 1), so
+    /// the answer then depends on the machine unless `jobs` is set.
+    pub parallel: usize,
 }
 
 impl Default for AeConfig {
@@ -65,6 +71,7 @@ impl Default for AeConfig {
             lo: 0.1,
             hi: 100.0,
             seeds: Vec::new(),
+            parallel: 1,
         }
     }
 }
@@ -342,6 +349,15 @@ impl ExperimentConfig {
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         cores.max(self.seeds.len()).max(self.ae_seeds().len())
+    }
+
+    /// Probes per round of the AE search: `[ae] parallel`, or for 0 as many as `jobs` has
+    /// room for.
+    pub fn ae_parallel(&self) -> usize {
+        match self.ae.parallel {
+            0 => (self.jobs() / self.ae_seeds().len().max(1)).max(1),
+            n => n,
+        }
     }
 
     /// The seeds AE probes train with.

@@ -1,12 +1,13 @@
 //! Safety Embedding end to end (docs/design.md §5): LPPO over seeds gives the weights, PPO on the
-//! scalarised source and generalisation envs checks them, Approximate Embedding's bisection is
+//! scalarised source and generalisation envs checks them, Approximate Embedding's search is
 //! the baseline, and a report (Markdown, HTML, JSON, figures) shows it all.
 //!
 //! * [`experiment`] — the experiment config and the run configs it expands into.
 //! * [`stage`] — one training stage with reuse/resume keyed on its resolved config.
 //! * [`schedule`] — a pool of jobs with dependencies that keeps every core busy.
 //! * [`executor`] — where a stage job (train this run config into this directory) runs.
-//! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE.   * [`export`] — `reward.json`.
+//! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE, by [`search`], a k-ary search.
+//! * [`export`] — `reward.json`.
 //! * [`transfer`] — `[transfer]`: the finished policies evaluated (and fine-tuned) on further
 //!   envs, e.g. real MetaDrive.
 //! * [`evaluation`] — policy tables and the safety-equivalence rule.
@@ -21,5 +22,6 @@ pub mod model;
 pub mod pipeline;
 pub mod report;
 pub mod schedule;
+pub mod search;
 pub mod stage;
 pub mod transfer;

@@ -252,18 +252,30 @@ pub struct EquivalenceSeed {
     pub detail: String,
 }
 
-/// One probe of the Approximate Embedding bisection.
+/// One probe of the Approximate Embedding search.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Probe {
     pub index: usize,
+    /// The round of the search it was trained in (`null` in reports written before rounds
+    /// were recorded, when each probe was a round of its own: see [`Probe::round`]).
+    #[serde(default)]
+    pub round: Option<usize>,
     /// The safety weight (task weight 1).
     pub weight: f64,
+    /// The bracket its round probed inside.
     pub lo: f64,
     pub hi: f64,
     pub policy: PolicyReport,
     /// Equivalent to the reference on safety.
     pub passed: bool,
     pub detail: String,
+}
+
+impl Probe {
+    /// Its round (an old report's probe: its index, one probe per round).
+    pub fn round(&self) -> usize {
+        self.round.unwrap_or(self.index)
+    }
 }
 
 /// The Approximate Embedding result.
@@ -273,11 +285,39 @@ pub struct AeReport {
     pub initial_hi: f64,
     /// `--upper-from`: the SE weight the search started from, if any.
     pub upper_from_se: Option<f64>,
+    /// Probes per round (`[ae] parallel` as resolved; 1 = the bisection, and in reports
+    /// written before it was recorded).
+    #[serde(default = "one")]
+    pub parallel: usize,
+    /// Rounds the search ran (`null` in older reports: see [`AeReport::rounds`]).
+    #[serde(default)]
+    pub rounds: Option<usize>,
+    /// Env steps the probes trained for (`null` in older reports; their evaluations are
+    /// in `cost`, as verification).
+    #[serde(default)]
+    pub probe_env_steps: Option<u64>,
+    /// The bracket after the last round (`null` in older reports).
+    #[serde(default)]
+    pub final_lo: Option<f64>,
+    #[serde(default)]
+    pub final_hi: Option<f64>,
     pub probes: Vec<Probe>,
     /// The smallest probed weight that passed (never an untested bound); `None` if none did.
     pub answer: Option<f64>,
     /// π_s trained on the answer is the passing probe itself.
     pub answer_policy: Option<PolicyReport>,
+}
+
+impl AeReport {
+    /// Rounds run: recorded, or (an older report) one per probe.
+    pub fn rounds(&self) -> usize {
+        self.rounds
+            .unwrap_or_else(|| self.probes.iter().map(|p| p.round() + 1).max().unwrap_or(0))
+    }
+}
+
+fn one() -> usize {
+    1
 }
 
 /// SE against AE, side by side (`embed --compare AE_DIR`).

@@ -253,6 +253,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
             .enumerate()
             .map(|(i, &(w, passed))| Probe {
                 index: i,
+                round: Some(i),
                 weight: w,
                 lo: 0.1,
                 hi: 100.0,
@@ -280,6 +281,11 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                 initial_lo: 0.1,
                 initial_hi: 100.0,
                 upper_from_se: None,
+                parallel: 1,
+                rounds: Some(6),
+                probe_env_steps: Some(36_000_000),
+                final_lo: Some(14.3),
+                final_hi: Some(15.4),
                 probes,
                 answer: Some(15.4),
                 answer_policy: None,
@@ -517,6 +523,39 @@ fn full_report_has_every_file_table_one_and_figure() {
     } else {
         eprintln!("report kept in {}", dir.display());
     }
+}
+
+#[test]
+fn an_approx_report_written_before_rounds_were_counted_still_loads_and_writes() {
+    let dir = temp_dir("old-approx");
+    let report = synthetic_experiment(&dir, true);
+    let mut v = serde_json::to_value(&report).unwrap();
+    let ae = v["ae"].as_object_mut().unwrap();
+    for key in [
+        "parallel",
+        "rounds",
+        "probe_env_steps",
+        "final_lo",
+        "final_hi",
+    ] {
+        assert!(ae.remove(key).is_some(), "{key}");
+    }
+    for probe in ae["probes"].as_array_mut().unwrap() {
+        probe.as_object_mut().unwrap().remove("round").unwrap();
+    }
+    let old: Report = serde_json::from_value(v).unwrap();
+    let ae = old.ae.as_ref().unwrap();
+    assert_eq!(
+        (ae.parallel, ae.rounds, ae.probe_env_steps),
+        (1, None, None)
+    );
+    assert_eq!(ae.rounds(), 6, "one probe per round");
+    assert_eq!(ae.probes[4].round(), 4);
+    write_report(&old, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("Bisection in log space"), "{md}");
+    assert!(md.contains("6 probes in 6 rounds"), "{md}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -569,18 +569,31 @@ fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
         return;
     };
     b.push(Block::Heading(2, "Approximate Embedding probes".into()));
+    let search = if ae.parallel <= 1 {
+        "Bisection".to_string()
+    } else {
+        format!(
+            "A {}-ary search ({} probes per round, spaced evenly)",
+            ae.parallel + 1,
+            ae.parallel
+        )
+    };
     let mut text = format!(
-        "Bisection in log space over the safety weight (task weight 1), starting from [{}, {}]",
+        "{search} in log space over the safety weight (task weight 1), starting from [{}, {}]",
         number(ae.initial_lo, 3),
         number(ae.initial_hi, 3)
     );
     if let Some(w) = ae.upper_from_se {
         text += &format!(", upper bound seeded with the SE weight {}", number(w, 3));
     }
-    text += &format!(
-        "; {} probes. A probe passes when it is equivalent to π_r on safety; passing lowers the upper bound, failing raises the lower one.",
-        ae.probes.len()
-    );
+    text += &format!("; {} probes in {} rounds", ae.probes.len(), ae.rounds());
+    if let Some(steps) = ae.probe_env_steps {
+        text += &format!(", {} env steps of probe training", thousands(steps));
+    }
+    if let (Some(lo), Some(hi)) = (ae.final_lo, ae.final_hi) {
+        text += &format!("; final bracket [{}, {}]", number(lo, 3), number(hi, 3));
+    }
+    text += ". A probe passes when it is equivalent to π_r on safety; a round's lowest passing probe becomes the upper bound and the probe below it the lower one.";
     b.push(Block::Paragraph(text));
     let rows = ae
         .probes
@@ -588,6 +601,7 @@ fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
         .map(|p| {
             vec![
                 p.index.to_string(),
+                p.round().to_string(),
                 number(p.weight, 3),
                 number(p.lo, 3),
                 number(p.hi, 3),
@@ -601,6 +615,7 @@ fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
     b.push(Block::Table {
         header: [
             "Probe",
+            "Round",
             "Weight",
             "lo",
             "hi",
