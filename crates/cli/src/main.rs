@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod signals;
+mod sweep;
 
 use anyhow::{bail, Result};
 use clap::{Args, Parser, Subcommand};
@@ -29,6 +30,8 @@ enum Command {
     Embed(EmbedArgs),
     /// Approximate Embedding: bisection over the safety weight (the baseline).
     Approx(ApproxArgs),
+    /// A grid of train or embed runs (envs × seeds × config values) and one results table.
+    Sweep(sweep::SweepArgs),
     /// Write the designed reward of an embed/approx directory as reward.json.
     Export(ExportArgs),
     /// Train PPO or LPPO on an environment.
@@ -198,6 +201,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Embed(args) => cmd_experiment(args.common, Experiment::Embed(args.compare)),
         Command::Approx(args) => cmd_experiment(args.common, Experiment::Approx(args.upper_from)),
+        Command::Sweep(args) => sweep::cmd_sweep(args),
         Command::Export(args) => cmd_export(args),
         Command::Train(args) => cmd_train(*args),
         Command::Eval(args) => cmd_eval(args),

@@ -7,7 +7,8 @@
 //! * [`schedule`] — a pool of jobs with dependencies that keeps every core busy.
 //! * [`executor`] — where a stage job (train this run config into this directory) runs.
 //! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE, by [`search`], a k-ary search.
-//! * [`export`] — `reward.json`.
+//! * [`export`] — `reward.json`.   * [`sweep`] — `sweep`: a [`grid`] of `train` or `embed`
+//!   runs and one results table.
 //! * [`transfer`] — `[transfer]`: the finished policies evaluated (and fine-tuned) on further
 //!   envs, e.g. real MetaDrive.
 //! * [`evaluation`] — policy tables and the safety-equivalence rule.
@@ -18,10 +19,12 @@ pub mod evaluation;
 pub mod executor;
 pub mod experiment;
 pub mod export;
+pub mod grid;
 pub mod model;
 pub mod pipeline;
 pub mod report;
 pub mod schedule;
 pub mod search;
 pub mod stage;
+pub mod sweep;
 pub mod transfer;
