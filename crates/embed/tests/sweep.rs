@@ -150,3 +150,56 @@ fn a_figure_no_run_has_is_an_error_naming_the_file_and_the_figure() {
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+#[test]
+fn an_embed_sweep_tabulates_each_points_weights_and_reuses_them() {
+    let root = temp_dir("embed");
+    let file = root.join("margins.toml");
+    std::fs::write(
+        &file,
+        r#"
+command = "embed"
+envs = ["drive:turns"]
+seeds = [0]
+figures = ["weights.embedding.safety", "weights.mean.safety"]
+
+[base]
+name = "tiny-sweep"
+source = "drive:turns"
+seeds = [0]
+eval.episodes = 2
+lppo.steps = 2048
+lppo.ppo = { num_envs = 4, n_steps = 512, minibatch_size = 512 }
+lppo.run.tensorboard = false
+ppo.steps = 2048
+ppo.ppo = { num_envs = 4, n_steps = 512, minibatch_size = 512 }
+ppo.run.tensorboard = false
+
+[grid]
+margin = [0.0, 0.5]
+"#,
+    )
+    .unwrap();
+    let sweep = Sweep::load(&file).unwrap();
+    let out = root.join("out");
+    let ctx = StageContext {
+        quiet: true,
+        ..StageContext::default()
+    };
+    let first = se_embed::sweep::run_sweep(&sweep, &out, &ctx).unwrap();
+    assert!(first.runs.iter().all(|r| !r.reused));
+    // The same LPPO runs (the margin does not enter them): the same mean weight, and the
+    // embedding weight is it × (1 + margin).
+    let [a, b] = [&first.runs[0].values, &first.runs[1].values];
+    assert_eq!(a[1], b[1]);
+    assert_eq!(a[0], a[1]);
+    let (mean, with_margin) = (b[1].unwrap(), b[0].unwrap());
+    assert!((with_margin - mean * 1.5).abs() <= 1e-12 * mean.abs());
+    assert!(out
+        .join("drive-turns__margin=0.5/seed-0/report.json")
+        .exists());
+    let again = se_embed::sweep::run_sweep(&sweep, &out, &ctx).unwrap();
+    assert!(again.runs.iter().all(|r| r.reused));
+    assert_eq!(again.runs[1].values, first.runs[1].values);
+    std::fs::remove_dir_all(&root).ok();
+}
