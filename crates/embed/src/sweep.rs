@@ -49,9 +49,10 @@ pub struct SweepResults {
 pub fn run_sweep(sweep: &Sweep, dir: &Path, ctx: &StageContext) -> Result<SweepResults> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let reused = match sweep.command {
-        Command::Train => run_trainings(sweep, dir, ctx)?,
-        Command::Embed => run_experiments(sweep, dir, ctx)?,
-    };
+        Command::Train => run_trainings(sweep, dir, ctx),
+        Command::Embed => run_experiments(sweep, dir, ctx),
+    }
+    .with_context(|| format!("sweep {}", sweep.file.display()))?;
     let mut runs = Vec::new();
     for (run, reused) in sweep.runs.iter().zip(reused) {
         let file = dir.join(&run.dir).join(sweep.command.results_file());

@@ -74,7 +74,7 @@ fn a_round_of_three_probes_does_the_work_of_two_bisection_steps() {
     }
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(md.contains("4-ary search"), "{md}");
-    assert!(md.contains("3 probes in 1 rounds"), "{md}");
+    assert!(md.contains("3 probes in 1 round"), "{md}");
 
     // The bisection's first probe is √(lo·hi): the 4-way round's middle probe, reused.
     let (cfg, text) = tiny("probes = 1\n");

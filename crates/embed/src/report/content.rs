@@ -586,7 +586,12 @@ fn approximate_embedding(report: &Report, b: &mut Vec<Block>) {
     if let Some(w) = ae.upper_from_se {
         text += &format!(", upper bound seeded with the SE weight {}", number(w, 3));
     }
-    text += &format!("; {} probes in {} rounds", ae.probes.len(), ae.rounds());
+    let plural = |n: usize, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
+    text += &format!(
+        "; {} in {}",
+        plural(ae.probes.len(), "probe"),
+        plural(ae.rounds(), "round")
+    );
     if let Some(steps) = ae.probe_env_steps {
         text += &format!(", {} env steps of probe training", thousands(steps));
     }
