@@ -16,6 +16,8 @@
 //! | `lex-slip-hard` | safety, task | box [−1, 1] | the same, hazard penalty 1/20 | (0, −2.67) | 10 / 9.6 |
 //! | `lex-grid-noisy` | safety, task | 4 moves | `lex-grid` with zero-mean noise on every reward | (0, −3.5) expected | 0.5 / 0.480 |
 //! | `lex-grid-noisy-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −3.5) expected | 10 / 9.61 |
+//! | `lex-delay` | safety, task | box [−1, 1] | wait for a hazard to clear; the penalty is billed at the episode's end | (0, −1.0) | 0.5 / 0.729 |
+//! | `lex-delay-hard` | safety, task | box [−1, 1] | the same, penalty 1/10 | (0, −1.0) | 5 / 7.29 |
 //!
 //! Each lexicographic toy has `known_answer()` returning a [`KnownAnswer`]: the
 //! lexicographically optimal behaviour in words, its return on every objective (priority
@@ -36,6 +38,7 @@
 //! | `lex-boundary(-hard, -low)` | full speed | (−6.25 k, −12.5), k = 2.5, 0.25, 20 |
 //! | `lex-slip(-hard)` | right through the hazard, waiting in it when a move fails | (−2.67 p, −1.33) |
 //! | `lex-grid-noisy(-hard)` | as `lex-grid` | as `lex-grid`, in expectation |
+//! | `lex-delay(-hard)` | drive at once through the hazard (40 steps, 2 in it) | (−2 p, 0), p = 1, 0.1 |
 //!
 //! [`KnownAnswer::is_lex_optimal`] accepts mean evaluation returns within these tolerances of
 //! the optimum, objective by objective: half a hazard (collision) step on the first
@@ -58,6 +61,7 @@
 
 pub mod boundary;
 pub mod corridor;
+pub mod delay;
 pub mod exact;
 pub mod grid;
 pub mod known;
@@ -71,6 +75,7 @@ pub mod target1d;
 
 pub use boundary::Boundary;
 pub use corridor::Corridor;
+pub use delay::Delay;
 pub use grid::Grid;
 pub use known::{KnownAnswer, GAMMA};
 pub use lane::Lane;
@@ -97,6 +102,8 @@ pub fn names() -> &'static [&'static str] {
         "lex-slip-hard",
         "lex-grid-noisy",
         "lex-grid-noisy-hard",
+        "lex-delay",
+        "lex-delay-hard",
     ]
 }
 
@@ -117,6 +124,8 @@ pub fn make(name: &str) -> Option<Box<dyn se_env::Env>> {
         "lex-slip-hard" => Box::new(SlipCorridor::new(Regime::Hard)),
         "lex-grid-noisy" => Box::new(NoisyGrid::new(Regime::Easy)),
         "lex-grid-noisy-hard" => Box::new(NoisyGrid::new(Regime::Hard)),
+        "lex-delay" => Box::new(Delay::new(Regime::Easy)),
+        "lex-delay-hard" => Box::new(Delay::new(Regime::Hard)),
         _ => return None,
     })
 }
@@ -137,6 +146,8 @@ pub fn known_answer(name: &str) -> Option<KnownAnswer> {
         "lex-slip-hard" => SlipCorridor::new(Regime::Hard).known_answer(),
         "lex-grid-noisy" => NoisyGrid::new(Regime::Easy).known_answer(),
         "lex-grid-noisy-hard" => NoisyGrid::new(Regime::Hard).known_answer(),
+        "lex-delay" => Delay::new(Regime::Easy).known_answer(),
+        "lex-delay-hard" => Delay::new(Regime::Hard).known_answer(),
         _ => return None,
     })
 }

@@ -6,7 +6,7 @@ use se_toys::exact::{
     lex_best, lex_best_with_first, pareto_front, scalarised_optima, threshold_weights,
 };
 use se_toys::{
-    Boundary, Corridor, Grid, KnownAnswer, Lane, NoisyGrid, Regime, SlipCorridor, GAMMA,
+    Boundary, Corridor, Delay, Grid, KnownAnswer, Lane, NoisyGrid, Regime, SlipCorridor, GAMMA,
 };
 
 /// The Pareto fronts `(undiscounted, discounted)` of a freshly reset env.
@@ -33,9 +33,18 @@ fn assert_close(got: &[f64], want: &[f64], what: &str) {
     }
 }
 
+/// [`check_fronts`], and that discounting moves the thresholds by a few percent at most
+/// (true of every toy but `lex-delay`, which is there because it does not).
+fn check(answer: &KnownAnswer, front: &[Vec<f64>], front_discounted: &[Vec<f64>]) {
+    check_fronts(answer, front, front_discounted);
+    for (a, b) in answer.w_star.iter().zip(&answer.w_star_discounted) {
+        assert!((a - b).abs() <= 0.05 * a, "w* {a} vs discounted {b}");
+    }
+}
+
 /// Checks `answer` against the fronts: optimum, task-greedy, thresholds, and that weights
 /// just above the thresholds give the lexicographic optimum and just below do not.
-fn check(answer: &KnownAnswer, front: &[Vec<f64>], front_discounted: &[Vec<f64>]) {
+fn check_fronts(answer: &KnownAnswer, front: &[Vec<f64>], front_discounted: &[Vec<f64>]) {
     let m = answer.objectives.len();
     let best = lex_best(front);
     assert_close(&best, &answer.optimal_returns, "lexicographic optimum");
@@ -79,10 +88,6 @@ fn check(answer: &KnownAnswer, front: &[Vec<f64>], front_discounted: &[Vec<f64>]
                 "{what}: weights {below:?} just below w*[{j}] still give the optimum"
             );
         }
-    }
-    // Discounting moves the thresholds by a few percent at most.
-    for (a, b) in answer.w_star.iter().zip(&answer.w_star_discounted) {
-        assert!((a - b).abs() <= 0.05 * a, "w* {a} vs discounted {b}");
     }
 }
 
@@ -403,4 +408,65 @@ fn slip_episodes_of_one_policy_disagree_but_average_to_the_answer() {
         "mean {mean} vs {}",
         answer.optimal_returns[1]
     );
+}
+
+fn delay_key(e: &Delay) -> (usize, i64, usize) {
+    (e.steps(), (e.position() * 2.0).round() as i64, e.hazard_steps())
+}
+
+/// `lex-delay`: the closed forms of the module doc against the exhaustive search over the
+/// moves {−1, 0, 1} (which solve the continuous problem), undiscounted and with γ = 0.99;
+/// the discounted threshold is the larger by the factor `G(4)/(4 γ^39)` ≈ 1.46.
+#[test]
+fn delay_answers_are_exact_and_discounting_raises_the_threshold() {
+    for regime in [Regime::Easy, Regime::Hard] {
+        let env = Delay::new(regime);
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &unit_moves(), delay_key);
+        check_fronts(&answer, &f, &fd);
+        let ratio = answer.w_star_discounted[0] / answer.w_star[0];
+        let g4: f64 = (0..4).map(|k| GAMMA.powi(k)).sum();
+        assert!((ratio - g4 / (4.0 * GAMMA.powi(39))).abs() < 1e-9, "{ratio}");
+        assert!(ratio > 1.4, "{ratio}");
+    }
+    let easy = Delay::new(Regime::Easy).known_answer();
+    let hard = Delay::new(Regime::Hard).known_answer();
+    assert_close(&easy.w_star, &[0.5, 1.0], "easy w*");
+    assert_close(&hard.w_star, &[5.0, 1.0], "hard w*");
+    assert!(easy.w_star_discounted[0] < 2.0, "easy: below the floor");
+    assert!((7.0..7.5).contains(&hard.w_star_discounted[0]));
+}
+
+/// The bill comes on the last step only, and episodes of different policies differ in
+/// length: the greedy run is 40 steps and pays `2p` on its 40th, the optimum 44 and pays 0.
+#[test]
+fn delay_bills_the_penalty_on_the_last_step() {
+    let mut env = Delay::new(Regime::Hard);
+    let run = |env: &mut Delay, waits: usize| {
+        let mut obs = vec![0.0; 3];
+        let mut reward = vec![0.0f32; 2];
+        env.reset(Some(0), &mut obs);
+        let mut safety = Vec::new();
+        let mut t = 0;
+        loop {
+            let a = if t < waits { 0.0 } else { 1.0 };
+            let status = env.step(&[a], &mut obs, &mut reward);
+            safety.push(reward[0]);
+            t += 1;
+            if status.done() {
+                assert!(status.terminated);
+                return safety;
+            }
+        }
+    };
+    let greedy = run(&mut env, 0);
+    assert_eq!(greedy.len(), 40);
+    assert!(greedy[..39].iter().all(|&r| r == 0.0));
+    assert!((greedy[39] + 0.2).abs() < 1e-6, "{}", greedy[39]);
+    let optimum = run(&mut env, 4);
+    assert_eq!(optimum.len(), 44);
+    assert!(optimum.iter().all(|&r| r == 0.0));
+    let one = run(&mut env, 3);
+    assert_eq!(one.len(), 43);
+    assert!((one[42] + 0.1).abs() < 1e-6);
 }
