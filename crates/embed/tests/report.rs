@@ -335,6 +335,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         floor: 2.0,
                         floored: false,
                         controller: None,
+                        discounted: true,
                     };
                     [("safety".to_string(), t)].into()
                 })

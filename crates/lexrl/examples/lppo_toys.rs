@@ -10,11 +10,16 @@
 //! * `ppo-task` — PPO on the task objective alone;
 //! * `ppo-3w*` — PPO on `Σ_j w_j R_j` with `w = 3·w*` (lowest priority 1);
 //!
+//! where `w*` is the threshold of the discounted objective (`γ = 0.99`, what PPO optimises:
+//! `KnownAnswer::w_star_discounted`);
+//!
 //! evaluates each final policy on the toy's evaluation twin (`se_toys::evaluation_twin`)
 //! with mean actions and with sampled actions, and prints, per toy and method, how many
 //! seeds reached the lexicographic optimum (`se_toys::KnownAnswer::is_lex_optimal`) both
 //! ways, the final weights over seeds (mean ± std, coefficient of variation), how many seeds'
-//! weights are in `(w*, 3·max(w*, floor)]` and how many sit on the floor, env steps and wall
+//! weights are in `(w*, 3·max(w*, floor)]` and how many sit on the floor, over the seeds whose
+//! weight was measured (not floored) the range of `ŵ / w*` and how many intervals cover `w*`,
+//! env steps and wall
 //! seconds per run, and the wall time per env step of LPPO relative to PPO. Per seed (on
 //! stderr) it prints the rule's threshold estimate with its interval and "measured" or
 //! "floored".
@@ -258,7 +263,7 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
                         if j + 1 == m {
                             1.0
                         } else {
-                            3.0 * known.w_star[j]
+                            3.0 * known.w_star_discounted[j]
                         }
                     })
                     .collect()
@@ -416,9 +421,9 @@ fn main() {
         return;
     }
     println!(
-        "| toy | method | optimal seeds, mean actions (sampled) | weights mean ± std (priority order) | w* | cv | w in (w*, 3·max(w*, floor)] | floored | env steps | wall s / run |"
+        "| toy | method | optimal seeds, mean actions (sampled) | weights mean ± std (priority order) | w* (γ) | cv | w in (w*, 3·max(w*, floor)] | floored | ŵ / w*, measured seeds | interval covers w* | env steps | wall s / run |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut per_step = std::collections::BTreeMap::<String, Vec<f64>>::new();
     for toy in &args.toys {
         let known = se_toys::known_answer(toy).expect("checked");
@@ -486,7 +491,8 @@ fn main() {
                     (0..m - 1).all(|j| {
                         let floor = r.floor.get(j).copied().unwrap_or(0.0);
                         let w = r.weights[j];
-                        w > known.w_star[j] && w <= 3.0 * known.w_star[j].max(floor) + 1e-9
+                        let w_star = known.w_star_discounted[j];
+                        w > w_star && w <= 3.0 * w_star.max(floor) + 1e-9
                     })
                 })
                 .count();
@@ -494,6 +500,25 @@ fn main() {
                 .iter()
                 .filter(|r| r.reports.iter().any(|e| e.floored))
                 .count();
+            // Over the measured (not floored) seeds' higher priorities: ŵ / w* and whether
+            // the interval covers w*.
+            let measured: Vec<(f64, bool)> = results
+                .iter()
+                .flat_map(|r| r.reports.iter())
+                .filter(|e| !e.floored && e.estimate.is_finite())
+                .map(|e| {
+                    let w_star = known.w_star_discounted[e.priority];
+                    (e.estimate / w_star, e.low <= w_star && w_star <= e.high)
+                })
+                .collect();
+            let (ratio, covers) = if measured.is_empty() {
+                ("–".to_string(), "–".to_string())
+            } else {
+                let lo = measured.iter().map(|m| m.0).fold(f64::INFINITY, f64::min);
+                let hi = measured.iter().map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
+                let k = measured.iter().filter(|m| m.1).count();
+                (format!("{lo:.3}–{hi:.3}"), format!("{k}/{}", measured.len()))
+            };
             let steps = results.iter().map(|r| r.env_steps).max().unwrap_or(0);
             let (wall, _) = mean_std(&results.iter().map(|r| r.wall_s).collect::<Vec<_>>());
             per_step
@@ -501,12 +526,12 @@ fn main() {
                 .or_default()
                 .extend(results.iter().map(|r| r.wall_s / r.env_steps.max(1) as f64));
             let n = results.len();
-            let w_star: Vec<String> = known.w_star[..m - 1]
+            let w_star: Vec<String> = known.w_star_discounted[..m - 1]
                 .iter()
                 .map(|w| format!("{w:.3}"))
                 .collect();
             println!(
-                "| {toy} | {method} | {optimal}/{n} ({optimal_sampled}/{n}) | {} | {} | {} | {in_bounds}/{n} | {floored}/{n} | {steps} | {wall:.1} |",
+                "| {toy} | {method} | {optimal}/{n} ({optimal_sampled}/{n}) | {} | {} | {} | {in_bounds}/{n} | {floored}/{n} | {ratio} | {covers} | {steps} | {wall:.1} |",
                 weights.join(", "),
                 w_star.join(", "),
                 cvs.join(", "),

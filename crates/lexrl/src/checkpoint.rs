@@ -15,6 +15,7 @@ use se_env::{Episode, VecEnv};
 use se_nn::io::{load_safetensors, save_safetensors, write_atomic};
 use serde::{Deserialize, Serialize};
 
+use crate::discounted::DiscountedReturns;
 use crate::lagrange::SavedMultipliers;
 use crate::optimise::Optimisers;
 use crate::policy::Policy;
@@ -59,6 +60,10 @@ struct TrainerJson {
     /// Held exploration noise (`ppo.noise_repeat > 1`).
     #[serde(default)]
     noise: HeldNoise,
+    /// LPPO: each env's discounted return of its current episode so far (absent for PPO and
+    /// in checkpoints written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    discounted: Option<DiscountedReturns>,
 }
 
 impl SavedEpisode {
@@ -168,6 +173,7 @@ impl Trainer {
             coefficient_history: state.coefficient_history.clone(),
             env_state_saved: env_state.is_some(),
             noise: state.noise.clone(),
+            discounted: state.discounted.clone(),
         };
         let p = tmp.join("trainer.json");
         let text = serde_json::to_vec_pretty(&json).map_err(|e| io_err(&p, e))?;
@@ -268,6 +274,7 @@ impl Trainer {
             ));
         }
         let seed = t.config().seed;
+        let num_envs = t.config().ppo.num_envs;
         let state = t.state_mut();
         state.policy = policy;
         let p = dir.join("optimizer.safetensors");
@@ -299,6 +306,14 @@ impl Trainer {
                 .map_err(|e| io_err(&dir.join("trainer.json"), e))?;
             state.coefficient_history = saved.coefficient_history;
         }
+        if let Some(d) = state.discounted.as_mut() {
+            let (n, m) = (num_envs, state.policy.objectives());
+            *d = match saved.discounted {
+                Some(s) if s.fits(n, m) => s,
+                // Episodes under way began before any record of their sums.
+                _ => DiscountedReturns::mid_episode(n, m),
+            };
+        }
         if saved.noise.values.len() == state.noise.values.len()
             && saved.noise.age.len() == state.noise.age.len()
         {
@@ -315,8 +330,13 @@ impl Trainer {
             t.env_mut()
                 .reset(seed.wrapping_add(updates))
                 .map_err(TrainError::Env)?;
-            // Fresh episodes draw fresh noise.
-            t.state_mut().noise.age.iter_mut().for_each(|a| *a = 0);
+            // Fresh episodes draw fresh noise and start their discounted sums.
+            let state = t.state_mut();
+            state.noise.age.iter_mut().for_each(|a| *a = 0);
+            let m = state.policy.objectives();
+            if let Some(d) = state.discounted.as_mut() {
+                *d = DiscountedReturns::new(num_envs, m);
+            }
         }
         Ok((t, exact))
     }

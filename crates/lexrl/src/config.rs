@@ -299,6 +299,27 @@ pub struct LppoConfig {
     /// [`Signal::Constraint`]: the normal quantile of the one-sided bounds (policy means
     /// `± z·se`) used for `best J_j` and the constraint test.
     pub z: f64,
+    /// [`Signal::Constraint`]: measure the policies on their episode returns discounted with
+    /// `ppo.gamma` from the episode's first step — the objective the downstream PPO
+    /// optimises, so `ŵ_j` is its threshold (default) — rather than on undiscounted returns.
+    /// A saved `config.toml` without the key (a run of before it) means `false`, the rule as
+    /// it was; `false` is left out of `config.toml`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub discounted_estimate: bool,
+    /// [`Signal::Constraint`]: the interval of `ŵ_j` also spans the 95 % t-interval of the
+    /// exchange rates of five consecutive batches of the two pooling windows (a policy still
+    /// moving within its window), not only the pooled means' standard errors (default). A
+    /// saved `config.toml` without the key means `false`; `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interval_from_batches: bool,
+    /// [`Signal::Constraint`]: the final phase at the settled weights (from `settle_frac`) is
+    /// plain PPO on the scalarised reward with the multipliers frozen, and its learning rate
+    /// follows `ppo.lr_schedule` afresh over that phase, from `ppo.learning_rate` (default),
+    /// as a PPO run at those weights would; `false`: the run's schedule goes on (a linear
+    /// schedule has 0.3 of its rate left there). A saved `config.toml` without the key means
+    /// `false`; `false` is left out of `config.toml`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub settled_lr_restart: bool,
 }
 
 impl Default for LppoConfig {
@@ -332,6 +353,9 @@ impl Default for LppoConfig {
             kd: 0.0,
             settle_margin: 0.5,
             z: 2.0,
+            discounted_estimate: true,
+            interval_from_batches: true,
+            settled_lr_restart: true,
         }
     }
 }

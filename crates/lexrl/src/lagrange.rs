@@ -161,6 +161,18 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// The fraction of training from which the rule keeps the multipliers fixed (the
+    /// constraint rule's `settle_frac`); `None` for a rule that moves them to the end.
+    fn settles_at(&self) -> Option<f64> {
+        None
+    }
+
+    /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
+    /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
+    fn measures_discounted(&self) -> bool {
+        false
+    }
+
     /// The frontier rule's threshold estimates `ŵ_j` now (`summary.json`'s
     /// `threshold_estimates`); `None` for the other rules or without evidence yet.
     fn threshold_estimates(&self, coefficients: &Coefficients) -> Option<Vec<f64>> {
@@ -227,6 +239,9 @@ pub struct Evidence {
     pub mean_returns: Vec<f64>,
     /// Undiscounted return vectors of the episodes that finished in this rollout.
     pub episode_returns: Vec<Vec<f64>>,
+    /// The same episodes' returns discounted with PPO's `γ` from their first step (NaN
+    /// where unknown: an episode begun before a resume from a checkpoint without the sums).
+    pub episode_discounted_returns: Vec<Vec<f64>>,
     /// `m × m` batch means `E[A_j A_k]` of the raw GAE advantages (empty when not computed).
     pub advantage_moments: Vec<Vec<f64>>,
 }
@@ -375,8 +390,15 @@ impl Multipliers {
                 floor: floor[j],
                 floored: set_by_floor(weights[j], estimates[j].estimate, floor[j]),
                 controller: cross_check.as_ref().map(|e| e[j]),
+                discounted: self.rule.measures_discounted(),
             })
             .collect()
+    }
+
+    /// The fraction of training from which the multipliers stay fixed, if the rule fixes
+    /// them before the end ([`Rule::settles_at`]).
+    pub fn settles_at(&self) -> Option<f64> {
+        self.rule.settles_at()
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;

@@ -64,13 +64,15 @@ impl Lexicographic {
 
     /// What one update tells the multipliers (priority order): the surrogate losses `K_j`
     /// and recent mean returns of the higher priorities, the return vectors of the episodes
-    /// that finished in the rollout, and the advantages' second moments. Each rule reads what
+    /// that finished in the rollout, undiscounted and discounted (`discounted`, env order,
+    /// one per finished episode), and the advantages' second moments. Each rule reads what
     /// it needs.
     pub fn evidence(
         &self,
         stats: &LearnStats,
         window: &EpisodeWindow,
         finished: &[Episode],
+        discounted: &[Vec<f64>],
     ) -> Evidence {
         let order = &self.order;
         let ranked = &order[..order.len() - 1];
@@ -80,6 +82,10 @@ impl Lexicographic {
             episode_returns: finished
                 .iter()
                 .map(|e| order.iter().map(|&j| e.returns[j]).collect())
+                .collect(),
+            episode_discounted_returns: discounted
+                .iter()
+                .map(|d| order.iter().map(|&j| d[j]).collect())
                 .collect(),
             advantage_moments: order
                 .iter()

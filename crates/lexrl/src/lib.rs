@@ -22,6 +22,7 @@
 pub mod buffer;
 pub mod checkpoint;
 mod config;
+mod discounted;
 pub mod episodes;
 pub mod eval;
 pub mod lagrange;

@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use se_env::{Episode, VecEnv};
 
 use crate::buffer::RolloutBuffer;
+use crate::discounted::{self, DiscountedReturns};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::{PpoConfig, TrainError};
 
@@ -29,7 +30,10 @@ impl Collector {
     /// Runs `policy` in the envs for `cfg.n_steps`, filling the buffer (observations as the
     /// policy saw them, sampled actions, log-probabilities, values, rewards with time-limit
     /// bootstraps, dones) and its GAE advantages and returns. Updates the observation and
-    /// value normalisers. Returns the episodes that finished, in the order they finished.
+    /// value normalisers. Returns the episodes that finished, in the order they finished;
+    /// with `discounted` (LPPO), their discounted returns from their first step go into
+    /// `discounted_out` in the same order (see [`crate::discounted`]).
+    #[allow(clippy::too_many_arguments)]
     pub fn collect(
         &mut self,
         policy: &mut Policy,
@@ -38,6 +42,8 @@ impl Collector {
         noise: &mut HeldNoise,
         cfg: &PpoConfig,
         env_steps: &mut u64,
+        mut discounted: Option<&mut DiscountedReturns>,
+        discounted_out: &mut Vec<Vec<f64>>,
     ) -> Result<Vec<Episode>, TrainError> {
         let (env, buffer) = (&mut self.env, &mut self.buffer);
         env.set_training_progress(*env_steps);
@@ -53,6 +59,8 @@ impl Collector {
         let mut norm_obs = Vec::new();
         let mut env_actions = vec![0.0f32; n * a];
         let mut final_value = vec![0.0f32; m];
+        let mut ended = vec![Vec::new(); n];
+        let mut done = vec![false; n];
         for t in 0..cfg.n_steps {
             let raw = env.observations();
             check_finite(raw, "observation", *env_steps)?;
@@ -88,6 +96,12 @@ impl Collector {
             let rewards = env.rewards();
             check_finite(rewards, "reward", *env_steps)?;
             buffer.rewards[rows.start * m..rows.end * m].copy_from_slice(rewards);
+            if let Some(d) = discounted.as_deref_mut() {
+                for (i, done) in done.iter_mut().enumerate() {
+                    *done = env.terminated()[i] || env.truncated()[i];
+                }
+                d.step(rewards, &done, cfg.gamma, &mut ended);
+            }
             for i in 0..n {
                 let (term, trunc) = (env.terminated()[i], env.truncated()[i]);
                 buffer.dones[rows.start + i] = term || trunc;
@@ -107,6 +121,9 @@ impl Collector {
                 noise.advance((0..n).map(|i| term[i] || trunc[i]));
             }
             env.drain_episodes(&mut self.finished);
+            if discounted.is_some() {
+                discounted_out.extend(discounted::of_episodes(&self.finished, &mut ended, m));
+            }
             episodes.append(&mut self.finished);
         }
         policy.normalize_obs(env.observations(), &mut norm_obs);

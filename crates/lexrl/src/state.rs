@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use se_env::EnvSpec;
 
+use crate::discounted::DiscountedReturns;
 use crate::episodes::EpisodeWindow;
 use crate::lagrange::Multipliers;
 use crate::optimise::Optimisers;
@@ -31,6 +32,8 @@ pub(crate) struct TrainerState {
     pub multipliers: Option<Multipliers>,
     /// LPPO's coefficients (env order) after each update, for the final average.
     pub coefficient_history: Vec<Vec<f64>>,
+    /// LPPO: each env's discounted return of its current episode so far (`None` for PPO).
+    pub discounted: Option<DiscountedReturns>,
 }
 
 impl TrainerState {
@@ -48,6 +51,9 @@ impl TrainerState {
             env_steps: 0,
             wall_s: 0.0,
             window: EpisodeWindow::new(20),
+            discounted: multipliers.as_ref().map(|_| {
+                DiscountedReturns::new(cfg.ppo.num_envs, spec.num_objectives())
+            }),
             multipliers,
             coefficient_history: Vec::new(),
         }

@@ -95,10 +95,12 @@ impl Trainer {
         let start = Instant::now();
         let progress = self.progress();
         let coefs = self.learning_coefficients(progress);
+        let schedule_progress = self.lr_schedule_progress(progress);
         let (total_updates, steps_per_update) = (self.total_updates(), self.steps_per_update());
         let s = &mut self.state;
 
         // Rollout: n_steps in every env, then GAE per objective.
+        let mut discounted = Vec::new();
         let finished = self.collector.collect(
             &mut s.policy,
             &mut self.ws,
@@ -106,13 +108,15 @@ impl Trainer {
             &mut s.noise,
             &self.cfg.ppo,
             &mut s.env_steps,
+            s.discounted.as_mut(),
+            &mut discounted,
         )?;
         for ep in &finished {
             s.window.push(ep.clone());
         }
 
         // Optimisation: epochs of minibatch steps on the combined advantage.
-        let learning_rate = self.cfg.ppo.learning_rate_at(progress);
+        let learning_rate = self.cfg.ppo.learning_rate_at(schedule_progress);
         let ppo = PpoConfig {
             ent_coef: self.cfg.ppo.ent_coef_at(progress),
             ..self.cfg.ppo.clone()
@@ -143,7 +147,7 @@ impl Trainer {
         // networks start again.
         let mut multiplier_step = None;
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
-            let evidence = lex.evidence(&stats, &s.window, &finished);
+            let evidence = lex.evidence(&stats, &s.window, &finished, &discounted);
             let step = multipliers.update(&evidence, progress, after);
             s.coefficient_history
                 .push(lex.to_env_order(&step.coefficients));
@@ -239,6 +243,22 @@ impl Trainer {
         match self.lexicographic() {
             None => vec![1.0],
             Some((lex, multipliers)) => lex.learning_coefficients(multipliers, progress),
+        }
+    }
+
+    /// Where in `ppo.lr_schedule` the learning rate is at `progress`: `progress` itself, but
+    /// in an LPPO run whose rule fixes the multipliers at some point `s` and with
+    /// `lppo.settled_lr_restart`, the final phase follows the schedule afresh:
+    /// `(progress − s) / (1 − s)` from `s` on.
+    fn lr_schedule_progress(&self, progress: f64) -> f64 {
+        let Some((lex, multipliers)) = self.lexicographic() else {
+            return progress;
+        };
+        match multipliers.settles_at() {
+            Some(s) if lex.cfg.settled_lr_restart && progress >= s && s < 1.0 => {
+                (progress - s) / (1.0 - s)
+            }
+            _ => progress,
         }
     }
 

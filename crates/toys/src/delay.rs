@@ -22,8 +22,10 @@
 //!   the steps that ended in a hazard cell while it was one; 0 on every other step.
 //!   `p = 1` (easy) or `0.1` (hard).
 //!
-//! Observation `[x / GOAL, t / 60, h / 2]` (the count is in the observation, so a critic can
-//! predict the bill it will pay).
+//! Observation `[x / GOAL, t / 60, h / 2, (CLEAR − t)⁺ / CLEAR]`: the hazard count, so a
+//! critic can predict the bill it will pay, and how many steps the hazard has left, as a
+//! traffic light would show (the toy is about measuring the trade-off, not about learning
+//! to count steps).
 //!
 //! **Why a three-action grid solves the continuous problem exactly.** As in `lex-corridor`:
 //! `|Δx| ≤ 1` and the wall at 0 keep `Δcell ∈ {−1, 0, 1}`, the rewards and the episode's end
@@ -91,8 +93,8 @@ impl Delay {
         let spec = EnvSpec {
             name: name.into(),
             observation: Space::Box {
-                low: vec![0.0, 0.0, 0.0],
-                high: vec![1.025, 1.0, 2.0],
+                low: vec![0.0, 0.0, 0.0, 0.0],
+                high: vec![1.025, 1.0, 2.0, 1.0],
             },
             action: Space::uniform_box(1, -1.0, 1.0),
             objectives: vec!["safety".into(), "task".into()],
@@ -137,6 +139,7 @@ impl Delay {
         obs[0] = (self.x / GOAL as f64) as f32;
         obs[1] = self.t as f32 / MAX_STEPS as f32;
         obs[2] = self.hazard_steps as f32 / 2.0;
+        obs[3] = CLEAR.saturating_sub(self.t) as f32 / CLEAR as f32;
     }
 
     /// The threshold of the greedy path against the optimum with discount `gamma`.

@@ -443,7 +443,7 @@ fn delay_answers_are_exact_and_discounting_raises_the_threshold() {
 fn delay_bills_the_penalty_on_the_last_step() {
     let mut env = Delay::new(Regime::Hard);
     let run = |env: &mut Delay, waits: usize| {
-        let mut obs = vec![0.0; 3];
+        let mut obs = vec![0.0; 4];
         let mut reward = vec![0.0f32; 2];
         env.reset(Some(0), &mut obs);
         let mut safety = Vec::new();

@@ -97,6 +97,8 @@ pub struct Gains {
     pub z: f64,
     pub margin: f64,
     pub settle_margin: f64,
+    /// `lppo.interval_from_batches`.
+    pub batch_interval: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -111,6 +113,8 @@ pub struct Constraint {
     warmup_ramp: f64,
     /// The gains but `eta`, which is the update's.
     gains: Gains,
+    /// Measure on discounted returns (`lppo.discounted_estimate`).
+    discounted: bool,
     controller: Controller,
 }
 
@@ -203,7 +207,9 @@ impl Rule for Constraint {
                 z: cfg.z,
                 margin: cfg.margin,
                 settle_margin: cfg.settle_margin,
+                batch_interval: cfg.interval_from_batches,
             },
+            discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
         }
     }
@@ -216,8 +222,22 @@ impl Rule for Constraint {
             eta: now.eta,
             ..self.gains
         };
+        // The returns the policies are measured on: discounted from each episode's first step
+        // (the objective PPO optimises), without the episodes whose sums are unknown.
+        let discounted: Vec<Vec<f64>>;
+        let returns = if self.discounted {
+            discounted = evidence
+                .episode_discounted_returns
+                .iter()
+                .filter(|r| r.iter().all(|x| x.is_finite()))
+                .cloned()
+                .collect();
+            &discounted
+        } else {
+            &evidence.episode_returns
+        };
         let step = self.controller.step(
-            &evidence.episode_returns,
+            returns,
             phase,
             &floor,
             gains,
@@ -232,6 +252,15 @@ impl Rule for Constraint {
     /// controller's schedule sets them.
     fn restart(&mut self, _c: &mut Coefficients, before: f64, after: f64) -> bool {
         self.probe.restarts_between(before, after) || self.controller.take_restart_request()
+    }
+
+    /// The weights are fixed from `settle_frac` on.
+    fn settles_at(&self) -> Option<f64> {
+        Some(self.settle_frac)
+    }
+
+    fn measures_discounted(&self) -> bool {
+        self.discounted
     }
 
     /// Once settled, the exchange rate with its interval; before, the current weight.
@@ -275,6 +304,7 @@ mod test_support {
             z: 2.0,
             margin: 0.2,
             settle_margin: 0.5,
+            batch_interval: false,
         }
     }
 

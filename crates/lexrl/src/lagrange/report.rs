@@ -26,6 +26,12 @@ pub struct ThresholdReport {
     /// cross-check; `None` otherwise).
     #[serde(default)]
     pub controller: Option<Estimate>,
+    /// Whether the estimate is on returns discounted with PPO's `γ` from each episode's start
+    /// (the constraint rule's `lppo.discounted_estimate`: the threshold of the objective the
+    /// downstream PPO optimises) rather than undiscounted (`false` in summaries written
+    /// before the key).
+    #[serde(default)]
+    pub discounted: bool,
 }
 
 impl ThresholdReport {

@@ -15,14 +15,16 @@ const SIGNALS: [Signal; 5] = [
 /// corridor's safe and greedy behaviours, wobbling) and advantage moments.
 fn evidence(k: usize) -> Evidence {
     let wobble = 0.01 * (k % 3) as f64;
+    let episodes = vec![
+        vec![0.0, -2.0 - wobble],
+        vec![0.0, -2.0 + wobble],
+        vec![-0.1, -1.0 - wobble],
+    ];
     Evidence {
         surrogates: vec![0.1 * (k % 4) as f64],
         mean_returns: vec![-0.05 * (k % 5) as f64],
-        episode_returns: vec![
-            vec![0.0, -2.0 - wobble],
-            vec![0.0, -2.0 + wobble],
-            vec![-0.1, -1.0 - wobble],
-        ],
+        episode_discounted_returns: episodes.clone(),
+        episode_returns: episodes,
         advantage_moments: vec![vec![0.01, -0.05 + wobble], vec![-0.05 + wobble, 1.0]],
     }
 }

@@ -6,7 +6,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::measure::{
-    best_parts, exchange_rate, log_mean_interval, remember_best, Pool, Snapshot, NO_ESTIMATE,
+    batch_interval, best_parts, chosen_parts, exchange_rate, log_mean_interval, remember_best,
+    Pool, Snapshot, NO_ESTIMATE,
 };
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -369,10 +370,32 @@ impl Controller {
         let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
         let probe = self.preferred_probe(floor, gains);
         let constrained = self.cheapest_constrained(gains);
-        let rate = match (constrained.snapshot(), probe.snapshot()) {
+        let mut rate = match (constrained.snapshot(), probe.snapshot()) {
             (Some(s), Some(g)) => exchange_rate(&s, &g, floor, &slack, gains),
             _ => vec![NO_ESTIMATE; k],
         };
+        // The interval also spans the rate's spread over the pooling windows
+        // (`lppo.interval_from_batches`).
+        if gains.batch_interval {
+            let probe_weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+            let task: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
+            if let (Some(s_parts), Some(g_parts)) = (
+                chosen_parts(&self.constrained_parts, &task, gains),
+                chosen_parts(&self.probe_parts, &probe_weights, gains),
+            ) {
+                for (j, e) in rate.iter_mut().enumerate() {
+                    if !e.estimate.is_finite() {
+                        continue;
+                    }
+                    if let Some((lo, hi)) =
+                        batch_interval(&s_parts, &g_parts, floor, &slack, gains, j)
+                    {
+                        e.low = e.low.min(lo.max(0.0));
+                        e.high = e.high.max(hi);
+                    }
+                }
+            }
+        }
         // The exchange rate between the two measured policies is the estimate; where the
         // probe was not significantly less safe than the constrained policy (NaN: no
         // trade-off seen), the floor weight already gave a safe learner and the floor stands.

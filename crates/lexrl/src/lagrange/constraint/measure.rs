@@ -138,10 +138,23 @@ pub(crate) fn remember_best(best: &mut Vec<f64>, returns: &[Vec<f64>]) {
     }
 }
 
-/// The pool of those `parts` whose return under `weights` (`Σ_j weights_j J_j`), plus `z`
-/// standard errors, reaches the best such lower bound among them less the slack
-/// (`tolerance` times the spread of the parts' weighted means); `None` without parts.
+/// The pool of [`chosen_parts`]; `None` without parts.
 pub(crate) fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Option<Pool> {
+    let mut pool = Pool::default();
+    for p in chosen_parts(parts, weights, gains)? {
+        pool.merge(p);
+    }
+    Some(pool)
+}
+
+/// Those `parts` (in their order) whose return under `weights` (`Σ_j weights_j J_j`), plus
+/// `z` standard errors, reaches the best such lower bound among them less the slack
+/// (`tolerance` times the spread of the parts' weighted means); `None` without parts.
+pub(crate) fn chosen_parts<'a>(
+    parts: &'a [Pool],
+    weights: &[f64],
+    gains: Gains,
+) -> Option<Vec<&'a Pool>> {
     let scalar = |p: &Pool| -> Option<(f64, f64)> {
         let s = p.snapshot()?;
         let mean = weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum::<f64>();
@@ -169,13 +182,56 @@ pub(crate) fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Optio
             (lo.min(*m), hi.max(*m))
         });
     let slack = gains.tolerance * (hi - lo);
-    let mut pool = Pool::default();
-    for (p, m, se) in scored {
-        if m + gains.z * se >= best - slack {
+    Some(
+        scored
+            .into_iter()
+            .filter(|(_, m, se)| m + gains.z * se >= best - slack)
+            .map(|(p, _, _)| p)
+            .collect(),
+    )
+}
+
+/// The exchange rate's spread over the pooling windows: `S`'s and `G`'s chosen parts are cut,
+/// each in its order, into `BATCHES` (5) consecutive batches (fewer with fewer parts, at least
+/// two), batch `b` of `S` is rated against batch `b` of `G` ([`exchange_rate`]'s estimate),
+/// and the result is the 95 % t-interval of the mean of those rates — `None` with fewer than
+/// two finite ones. Where a pooled standard error treats each window as one policy, this sees
+/// a policy still moving within it: an `S` that alternates between two waiting times, say.
+pub fn batch_interval(
+    s_parts: &[&Pool],
+    g_parts: &[&Pool],
+    floor: &[f64],
+    slack: &[f64],
+    gains: Gains,
+    j: usize,
+) -> Option<(f64, f64)> {
+    let batches = BATCHES.min(s_parts.len()).min(g_parts.len());
+    if batches < 2 {
+        return None;
+    }
+    let batch = |parts: &[&Pool], b: usize| -> Option<Snapshot> {
+        let n = parts.len();
+        let mut pool = Pool::default();
+        for p in &parts[b * n / batches..(b + 1) * n / batches] {
             pool.merge(p);
         }
+        pool.snapshot()
+    };
+    let rates: Vec<f64> = (0..batches)
+        .filter_map(|b| {
+            let (s, g) = (batch(s_parts, b)?, batch(g_parts, b)?);
+            let e = exchange_rate(&s, &g, floor, slack, gains).get(j)?.estimate;
+            e.is_finite().then_some(e)
+        })
+        .collect();
+    let n = rates.len();
+    if n < 2 {
+        return None;
     }
-    Some(pool)
+    let mean = rates.iter().sum::<f64>() / n as f64;
+    let var = rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let half = t975(n - 1) * (var / n as f64).sqrt();
+    Some((mean - half, mean + half))
 }
 
 pub(crate) const NO_ESTIMATE: Estimate = Estimate {
@@ -318,6 +374,28 @@ mod tests {
         assert!(exchange_rate(&s, &g, &[2.0], &[0.2], gains())[0]
             .estimate
             .is_nan());
+    }
+
+    #[test]
+    fn batch_interval_widens_with_a_policy_that_moves_within_its_window() {
+        // S alternates between a safe policy on the optimum (0, −2) and a slower safe one
+        // (0, −2.5); G is the greedy one (−0.1, −1). Rates: 10 and 15.
+        let part = |r: [f64; 2]| Pool::part(&episodes(&r, &[0.001, 0.001])).unwrap();
+        let s: Vec<Pool> = (0..10)
+            .map(|i| part(if i < 5 { [0.0, -2.0] } else { [0.0, -2.5] }))
+            .collect();
+        let g: Vec<Pool> = (0..10).map(|_| part([-0.1, -1.0])).collect();
+        let (s, g): (Vec<&Pool>, Vec<&Pool>) = (s.iter().collect(), g.iter().collect());
+        let (lo, hi) = batch_interval(&s, &g, &[2.0], &[0.005], gains(), 0).unwrap();
+        // Batches of two parts: rates 10, 10, 12.5, 15, 15 → mean 12.5.
+        assert!(lo < 10.0 && hi > 15.0, "[{lo}, {hi}]");
+        assert!(((lo + hi) / 2.0 - 12.5).abs() < 1e-6);
+        // One policy throughout: a point.
+        let same: Vec<Pool> = (0..10).map(|_| part([0.0, -2.0])).collect();
+        let same: Vec<&Pool> = same.iter().collect();
+        let (lo, hi) = batch_interval(&same, &g, &[2.0], &[0.005], gains(), 0).unwrap();
+        assert!((lo - 10.0).abs() < 1e-6 && (hi - 10.0).abs() < 1e-6);
+        assert!(batch_interval(&same[..1], &g, &[2.0], &[0.005], gains(), 0).is_none());
     }
 
     #[test]

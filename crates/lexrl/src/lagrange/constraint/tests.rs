@@ -17,18 +17,21 @@ fn safe(k: usize) -> Evidence {
 
 /// Four episodes at `r`, the task wobbling by 0.01 with `k`.
 fn of(r: [f64; 2], k: usize) -> Evidence {
+    both(vec![vec![r[0], r[1] - 0.01 * (k % 2) as f64]; 4])
+}
+
+/// Evidence whose episodes have `returns`, undiscounted and discounted alike.
+fn both(returns: Vec<Vec<f64>>) -> Evidence {
     Evidence {
-        episode_returns: vec![vec![r[0], r[1] - 0.01 * (k % 2) as f64]; 4],
+        episode_discounted_returns: returns.clone(),
+        episode_returns: returns,
         ..Evidence::default()
     }
 }
 
 /// The untrained probe: a wanderer that never reaches the hazard (0, −7.5).
 fn untrained() -> Evidence {
-    Evidence {
-        episode_returns: vec![vec![-0.1, -1.0], vec![0.0, -7.5], vec![-0.2, -3.0]],
-        ..Evidence::default()
-    }
+    both(vec![vec![-0.1, -1.0], vec![0.0, -7.5], vec![-0.2, -3.0]])
 }
 
 /// Update `k` of 100 (progress `k/100` to `(k+1)/100`).
