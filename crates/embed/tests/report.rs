@@ -486,8 +486,12 @@ fn full_report_has_every_file_table_one_and_figure() {
     assert!(md_row(&md, "cv").contains("| 1.4 % |"));
     // Per seed: the estimate with its interval, the weight, floor, measured/floored.
     assert!(
-        md.contains("| 1 | safety | 3.70 | [3.20, 3.90] | 5.70 | 2.00 | measured |"),
+        md.contains("| 1 | safety | 3.70 | [3.20, 3.90] | 5.70 | 2.00 | measured | pass |"),
         "{md}"
+    );
+    assert!(
+        !md.contains("whose weight was set by the floor"),
+        "no seed floored"
     );
     // SE next to AE with the ratio, per seed too.
     assert!(
@@ -524,6 +528,30 @@ fn full_report_has_every_file_table_one_and_figure() {
     } else {
         eprintln!("report kept in {}", dir.display());
     }
+}
+
+/// For a seed whose weight was set by the floor, the thresholds table and the equivalence
+/// section say whether π_s at the floor passes the equivalence test.
+#[test]
+fn a_floored_seed_says_whether_its_policy_passes_the_equivalence_test() {
+    let dir = temp_dir("floored");
+    let mut report = synthetic_experiment(&dir, false);
+    // Seeds 1 and 2 floored (ŵ below the floor 2; weight on it); seed 2 fails the test.
+    for s in [1, 2] {
+        let t = report.weights.thresholds[s].get_mut("safety").unwrap();
+        t.estimate = 1.5;
+        t.weight = 2.0;
+        t.floored = true;
+    }
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("| 2.00 | 2.00 | floored | fail |"), "{md}");
+    assert!(md.contains("| 2.00 | 2.00 | floored | pass |"), "{md}");
+    assert!(
+        md.contains("Of the 2 seeds whose weight was set by the floor, 1 pass"),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -515,9 +515,15 @@ fn main() {
                 ("–".to_string(), "–".to_string())
             } else {
                 let lo = measured.iter().map(|m| m.0).fold(f64::INFINITY, f64::min);
-                let hi = measured.iter().map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
+                let hi = measured
+                    .iter()
+                    .map(|m| m.0)
+                    .fold(f64::NEG_INFINITY, f64::max);
                 let k = measured.iter().filter(|m| m.1).count();
-                (format!("{lo:.3}–{hi:.3}"), format!("{k}/{}", measured.len()))
+                (
+                    format!("{lo:.3}–{hi:.3}"),
+                    format!("{k}/{}", measured.len()),
+                )
             };
             let steps = results.iter().map(|r| r.env_steps).max().unwrap_or(0);
             let (wall, _) = mean_std(&results.iter().map(|r| r.wall_s).collect::<Vec<_>>());

@@ -313,11 +313,12 @@ pub struct LppoConfig {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub interval_from_batches: bool,
     /// [`Signal::Constraint`]: the final phase at the settled weights (from `settle_frac`) is
-    /// plain PPO on the scalarised reward with the multipliers frozen, and its learning rate
-    /// follows `ppo.lr_schedule` afresh over that phase, from `ppo.learning_rate` (default),
-    /// as a PPO run at those weights would; `false`: the run's schedule goes on (a linear
-    /// schedule has 0.3 of its rate left there). A saved `config.toml` without the key means
-    /// `false`; `false` is left out of `config.toml`.
+    /// plain PPO on the scalarised reward with the multipliers frozen; with this its learning
+    /// rate follows `ppo.lr_schedule` afresh over that phase, from `ppo.learning_rate`, as a
+    /// PPO run at those weights would. Off by default (the run's schedule goes on: a linear
+    /// schedule has 0.3 of its rate left there): on `lex-boundary-hard` it left 3/5 seeds at
+    /// the optimum against 5/5 without (docs/lppo-rules.md). `false` is left out of
+    /// `config.toml`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub settled_lr_restart: bool,
 }
@@ -355,7 +356,7 @@ impl Default for LppoConfig {
             z: 2.0,
             discounted_estimate: true,
             interval_from_batches: true,
-            settled_lr_restart: true,
+            settled_lr_restart: false,
         }
     }
 }

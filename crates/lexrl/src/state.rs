@@ -51,9 +51,9 @@ impl TrainerState {
             env_steps: 0,
             wall_s: 0.0,
             window: EpisodeWindow::new(20),
-            discounted: multipliers.as_ref().map(|_| {
-                DiscountedReturns::new(cfg.ppo.num_envs, spec.num_objectives())
-            }),
+            discounted: multipliers
+                .as_ref()
+                .map(|_| DiscountedReturns::new(cfg.ppo.num_envs, spec.num_objectives())),
             multipliers,
             coefficient_history: Vec::new(),
         }

@@ -82,9 +82,10 @@ fn frontier_rule_reaches_the_lex_optimum_of_the_hard_corridor_with_a_weight_abov
 }
 
 /// The default (constraint) rule on the continuous speed-limit toy whose optimum lies on the
-/// edge of the safe set: the weight is measured (not floored), its estimate is `w* = 8`
-/// within 20 % with an interval around it, the weight is above `w*` and at most `3·w*`, and
-/// the policy drives at the limit.
+/// edge of the safe set: the weight is measured (not floored), on discounted returns, its
+/// estimate is the discounted `w* = 8` within 20 % (the chord to the greedy policy on the
+/// discounted front, which bends: 7.0) with an interval around it, the weight is above `w*`
+/// and at most `3·w*`, and the policy drives at the limit.
 #[test]
 fn constraint_rule_measures_the_boundary_threshold_and_reaches_the_optimum() {
     let toy = "lex-boundary-hard";
@@ -98,9 +99,9 @@ fn constraint_rule_measures_the_boundary_threshold_and_reaches_the_optimum() {
     );
     let returns = eval_returns(&t, toy);
     assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
-    let w_star = known.w_star_safety();
+    let w_star = known.w_star_discounted[0];
     let report = &t.threshold_report().unwrap()[0].1;
-    assert!(!report.floored, "{report:?}");
+    assert!(!report.floored && report.discounted, "{report:?}");
     assert!((report.estimate / w_star - 1.0).abs() < 0.2, "{report:?}");
     assert!(report.low <= report.estimate && report.estimate <= report.high);
     let w = t.weights().unwrap()[0];

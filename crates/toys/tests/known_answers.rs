@@ -411,7 +411,11 @@ fn slip_episodes_of_one_policy_disagree_but_average_to_the_answer() {
 }
 
 fn delay_key(e: &Delay) -> (usize, i64, usize) {
-    (e.steps(), (e.position() * 2.0).round() as i64, e.hazard_steps())
+    (
+        e.steps(),
+        (e.position() * 2.0).round() as i64,
+        e.hazard_steps(),
+    )
 }
 
 /// `lex-delay`: the closed forms of the module doc against the exhaustive search over the
@@ -426,7 +430,10 @@ fn delay_answers_are_exact_and_discounting_raises_the_threshold() {
         check_fronts(&answer, &f, &fd);
         let ratio = answer.w_star_discounted[0] / answer.w_star[0];
         let g4: f64 = (0..4).map(|k| GAMMA.powi(k)).sum();
-        assert!((ratio - g4 / (4.0 * GAMMA.powi(39))).abs() < 1e-9, "{ratio}");
+        assert!(
+            (ratio - g4 / (4.0 * GAMMA.powi(39))).abs() < 1e-9,
+            "{ratio}"
+        );
         assert!(ratio > 1.4, "{ratio}");
     }
     let easy = Delay::new(Regime::Easy).known_answer();

@@ -4,7 +4,7 @@
 
 use super::document::Block;
 use super::figures::FigureInfo;
-use crate::model::{MeanStd, PolicyReport, Report, WeightsReport};
+use crate::model::{Equivalence, MeanStd, PolicyReport, Report, WeightsReport};
 
 /// The text shown for a value that does not exist.
 pub const MISSING: &str = "—";
@@ -37,7 +37,7 @@ pub fn blocks(report: &Report, figures: &[FigureInfo], warnings: &[String]) -> V
     if let Some(text) = selection_note(&columns) {
         b.push(Block::Paragraph(text));
     }
-    equivalence(report, &mut b);
+    super::equivalence::section(report, &mut b);
     transfer(report, &mut b);
     approximate_embedding(report, &mut b);
     comparison(report, &mut b);
@@ -211,9 +211,9 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     );
     rows.push(row);
     b.push(Block::Table { header, rows });
-    if let Some(table) = thresholds_table(w, seeds) {
+    if let Some(table) = thresholds_table(w, seeds, &report.equivalence) {
         b.push(Block::Paragraph(
-            "Threshold estimates per seed: ŵ is the multiplier rule's estimate of the smallest weight (lowest priority = 1) that embeds the order, with its interval; the weight is what the seed's LPPO run ended on; \"floored\" means the weight was set by its floor (`lppo.floor`, by default β_j / β_lowest), not measured: it sits on the floor, or ŵ is at or below it (the floor is then the rule's target, and any excess a multiplier still carries above it is not a measurement).".into(),
+            "Threshold estimates per seed: ŵ is the multiplier rule's estimate of the smallest weight (lowest priority = 1) that embeds the order, with its interval; the weight is what the seed's LPPO run ended on; \"floored\" means the weight was set by its floor (`lppo.floor`, by default β_j / β_lowest), not measured: it sits on the floor, or ŵ is at or below it (the floor is then the rule's target, and any excess a multiplier still carries above it is not a measurement). The last column is the seed's equivalence test of π_s to π_r (below): for a floored weight it says whether the floor was enough.".into(),
         ));
         b.push(table);
     } else if let Some(text) = estimates_note(w, seeds) {
@@ -226,14 +226,23 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
 
 /// Per seed and higher-priority objective: `ŵ [low, high]`, the weight, the floor and
 /// measured/floored (`None` when no run recorded them).
-fn thresholds_table(w: &WeightsReport, seeds: &[u64]) -> Option<Block> {
+fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Option<Block> {
     if w.thresholds.iter().all(|t| t.is_empty()) {
         return None;
     }
-    let header = ["seed", "objective", "ŵ", "interval", "weight", "floor", ""]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let header = [
+        "seed",
+        "objective",
+        "ŵ",
+        "interval",
+        "weight",
+        "floor",
+        "",
+        "π_s ≡ π_r",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let mut rows = Vec::new();
     for (i, per_seed) in w.thresholds.iter().enumerate() {
         let seed = seeds.get(i).map_or(format!("run {i}"), |s| s.to_string());
@@ -263,6 +272,10 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64]) -> Option<Block> {
                     "measured"
                 }
                 .into(),
+                seeds
+                    .get(i)
+                    .and_then(|s| super::equivalence::of_seed(eq, *s))
+                    .map_or(MISSING.into(), pass),
             ]);
         }
     }
@@ -475,33 +488,6 @@ pub fn table_one(columns: &[(String, &PolicyReport)], order: &[String]) -> Block
     }));
     rows.push(row);
     Block::Table { header, rows }
-}
-
-fn equivalence(report: &Report, b: &mut Vec<Block>) {
-    let e = &report.equivalence;
-    if e.per_seed.is_empty() {
-        return;
-    }
-    b.push(Block::Heading(
-        2,
-        "Equivalence of π_s to π_r (per seed)".into(),
-    ));
-    let passed = e.per_seed.iter().filter(|s| s.passed).count();
-    b.push(Block::Paragraph(format!(
-        "π_s is equivalent to π_r on safety when its crash-free rate is within {} and its per-step soft-safety reward within {} of π_r's. {passed} of {} seeds pass.",
-        number(e.crash_tolerance, 3),
-        number(e.soft_tolerance, 3),
-        e.per_seed.len()
-    )));
-    let rows = e
-        .per_seed
-        .iter()
-        .map(|s| vec![s.seed.to_string(), pass(s.passed), s.detail.clone()])
-        .collect();
-    b.push(Block::Table {
-        header: vec!["Seed".into(), "Result".into(), "Detail".into()],
-        rows,
-    });
 }
 
 /// `[transfer]`: Table 1 on the transfer envs, each policy's column beside its native one,
@@ -868,7 +854,7 @@ fn decimals_for(v: f64) -> usize {
 /// A number with at most `max_decimals`, trailing zeros kept to the magnitude's choice; a
 /// nonzero value below 0.01 in scientific notation with three significant digits (weights
 /// measured below a zero floor are 1e-6 to 1e-3, which three decimals would show as 0.000).
-fn number(v: f64, max_decimals: usize) -> String {
+pub(super) fn number(v: f64, max_decimals: usize) -> String {
     if !v.is_finite() {
         return MISSING.into();
     }
@@ -892,7 +878,7 @@ pub fn thousands(n: u64) -> String {
     out
 }
 
-fn pass(passed: bool) -> String {
+pub(super) fn pass(passed: bool) -> String {
     if passed { "pass" } else { "fail" }.into()
 }
 

@@ -10,6 +10,7 @@
 pub mod chart;
 pub mod content;
 pub mod document;
+mod equivalence;
 pub mod figures;
 pub mod progress;
 

@@ -36,6 +36,21 @@
 //!    episode can ask for it), its boosted learner learned to avoid the task, and fresh
 //!    networks at the floor take the rest of training.
 //!
+//! **Which returns.** With `lppo.discounted_estimate` (default) every snapshot and pool is of
+//! episode returns discounted with `ppo.gamma` from the episode's first step
+//! ([`crate::lagrange::Evidence::episode_discounted_returns`]): the objective the downstream PPO
+//! optimises, whose threshold is what the embedding needs. Where costs and penalties come at
+//! different times the undiscounted threshold is another one (`se_toys`' `lex-delay-hard`: 5
+//! undiscounted, 7.29 discounted; the undiscounted rate measured 5.1–5.3 there).
+//!
+//! **The interval** is the rate's under the pools' standard errors ([`measure::exchange_rate`]),
+//! widened with `lppo.interval_from_batches` (default) to the t-interval of the rates of five
+//! consecutive batches of the two windows ([`measure::batch_interval`]): a pooled standard
+//! error treats a window as one policy, but a learner still moving within it (on `lex-delay`
+//! an `S` that sometimes waits a step too long) moves the rate more than its errors say. The
+//! settled weight `(1 + settle_margin)·ŵ_hi` is thus argued from the interval: its upper end
+//! covers the threshold, and the factor 1.5 gives the learner a gap to find.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that
@@ -236,13 +251,9 @@ impl Rule for Constraint {
         } else {
             &evidence.episode_returns
         };
-        let step = self.controller.step(
-            returns,
-            phase,
-            &floor,
-            gains,
-            now.progress,
-        );
+        let step = self
+            .controller
+            .step(returns, phase, &floor, gains, now.progress);
         c.set_weights(&step.weights);
         step.errors
     }
