@@ -425,6 +425,19 @@ impl LppoConfig {
         self.signal.check(self)
     }
 
+    /// The section with the keys only the constraint rule reads (`discounted_estimate`,
+    /// `interval_from_batches`, `settled_lr_restart`) off when another rule is chosen: they
+    /// change nothing there, and off they are left out of `config.toml`, so a frontier-rule
+    /// run resolves to the config (and hash) it had before the keys existed.
+    pub fn without_unread_keys(mut self) -> Self {
+        if self.signal != Signal::Constraint {
+            self.discounted_estimate = false;
+            self.interval_from_batches = false;
+            self.settled_lr_restart = false;
+        }
+        self
+    }
+
     /// The warm-up factor on the higher-priority coefficients at `progress` ∈ [0, 1].
     pub fn warmup_factor(&self, progress: f64) -> f64 {
         warmup_factor(self.warmup_hold, self.warmup_ramp, progress)

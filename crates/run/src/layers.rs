@@ -97,8 +97,9 @@ fn finish(user: Table, origin: &str) -> Result<RunConfig> {
     merge_tables(&mut full, user);
     // Deserialise from text so a type error has a position, which names the key.
     let text = toml::to_string(&full).expect("merged config serialises");
-    let cfg: RunConfig =
+    let mut cfg: RunConfig =
         toml::from_str(&text).map_err(|e| anyhow!("{origin}: {}", key_of_error(&text, &e)))?;
+    cfg.lppo = cfg.lppo.without_unread_keys();
     check(&cfg)?;
     (families::family_of(&cfg.env)?.check_env_config)(&cfg.env_config)?;
     Ok(cfg)
@@ -291,6 +292,28 @@ mod tests {
         assert_eq!((cfg.ppo.gamma, cfg.seed), (0.95, 3));
         let cfg = resolve_sets(&["env=\"target1d\""]).unwrap();
         assert_eq!(cfg.ppo.gamma, 0.99, "no preset for this env");
+    }
+
+    /// The constraint rule's newer keys are in a constraint-rule run's `config.toml`; another
+    /// rule's leaves them out (they change nothing there), so its config and hash are what
+    /// they were before the keys existed.
+    #[test]
+    fn keys_only_the_constraint_rule_reads_are_left_out_for_other_rules() {
+        let constraint = to_toml(&resolve_sets(&["algo=\"lppo\"", "env=\"lex-grid\""]).unwrap());
+        assert!(
+            constraint.contains("discounted_estimate = true"),
+            "{constraint}"
+        );
+        assert!(constraint.contains("interval_from_batches = true"));
+        let frontier = resolve_sets(&[
+            "algo=\"lppo\"",
+            "env=\"lex-grid\"",
+            "lppo.signal=\"frontier\"",
+        ])
+        .unwrap();
+        assert!(!frontier.lppo.discounted_estimate && !frontier.lppo.interval_from_batches);
+        let text = to_toml(&frontier);
+        assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
     }
 
     #[test]
