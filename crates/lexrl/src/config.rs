@@ -321,6 +321,11 @@ pub struct LppoConfig {
     /// `config.toml`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub settled_lr_restart: bool,
+    /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
+    /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
+    /// `config.toml` only when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost_limit: Option<f64>,
 }
 
 impl Default for LppoConfig {
@@ -357,6 +362,7 @@ impl Default for LppoConfig {
             discounted_estimate: true,
             interval_from_batches: true,
             settled_lr_restart: false,
+            cost_limit: None,
         }
     }
 }

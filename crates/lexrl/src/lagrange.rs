@@ -9,7 +9,7 @@
 //! c_{m−1} = β_{m−1}
 //! ```
 //!
-//! Once per rollout each multiplier moves, driven by one of five rules (`lppo.signal`), each in
+//! Once per rollout each multiplier moves, driven by one of six rules (`lppo.signal`), each in
 //! a file of its own that holds its settings, its state and its doc:
 //!
 //! | `signal` | the rule | file |
@@ -19,6 +19,7 @@
 //! | `loss` | the paper's rule on the surrogate losses `K_j` | [`loss`] |
 //! | `return` | recent mean returns against their best, safety first | [`returns`] |
 //! | `alignment` | the weight that keeps the natural-gradient step from lowering objective `j` | [`alignment`] |
+//! | `lagrangian` | PPO-Lagrangian, a baseline: the weight is a multiplier that keeps the episode cost `−J_j` under `cost_limit` | [`lagrangian`] |
 //!
 //! What they share has a module each: the coefficient formula and the conversions between
 //! multipliers and weights ([`mod@coefficients`]), the Pareto helpers ([`pareto`]), the probe at the
@@ -63,6 +64,7 @@ pub mod alignment;
 pub mod coefficients;
 pub mod constraint;
 pub mod frontier;
+pub mod lagrangian;
 pub mod loss;
 pub mod pareto;
 pub mod probe;
@@ -121,6 +123,9 @@ rules! {
     /// The weight that keeps the combined natural-gradient step from lowering objective `j`
     /// at first order, from the batch's advantage second moments.
     Alignment => alignment::Alignment,
+    /// PPO-Lagrangian, the constrained-RL baseline: the weight on each higher priority is a
+    /// Lagrange multiplier keeping its episode cost under `cost_limit`.
+    Lagrangian => lagrangian::Lagrangian,
 }
 
 /// A multiplier rule: its settings (read from `[lppo]` when it is built) and its state, and

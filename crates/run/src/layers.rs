@@ -157,6 +157,7 @@ fn optional_keys(section: &str) -> &'static [&'static str] {
         "" => &["allow_negative_weights"],
         "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
         "selection" => &["training_env"],
+        "lppo" => &["cost_limit"],
         _ => &[],
     }
 }
