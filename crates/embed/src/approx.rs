@@ -258,6 +258,7 @@ pub fn run_approx(
         trajectories: BTreeMap::new(),
         notes,
         transfer: None,
+        baselines: None,
     };
     crate::report::write_report(&report, dir)?;
     Ok(report)

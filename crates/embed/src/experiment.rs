@@ -112,6 +112,39 @@ impl TransferConfig {
     }
 }
 
+/// Constrained-RL baselines (`[baselines]`), trained per seed on the source env with the PPO
+/// stages' fragment (`[ppo]`: the same budget and settings as π_s) and evaluated beside π_r,
+/// π_s and π_g: PPO on the task alone, and PPO-Lagrangian (`lppo.signal = "lagrangian"`,
+/// `crates/lexrl/src/lagrange/lagrangian.rs`) keeping every higher priority's episode cost
+/// (its negated return) under `cost_limit`. The task is the lowest priority of `[lppo.lppo]
+/// order`, which the section needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaselinesConfig {
+    /// PPO on the task alone (every higher priority weighted 0).
+    pub task_alone: bool,
+    /// PPO-Lagrangian at `cost_limit`.
+    pub lagrangian: bool,
+    /// The largest mean episode cost PPO-Lagrangian allows (OmniSafe: 25).
+    pub cost_limit: f64,
+    /// The multiplier PPO-Lagrangian starts from (OmniSafe: 0.001).
+    pub lambda_init: f64,
+    /// The multiplier's learning rate per update (OmniSafe: 0.035 per epoch).
+    pub lambda_lr: f64,
+}
+
+impl Default for BaselinesConfig {
+    fn default() -> Self {
+        BaselinesConfig {
+            task_alone: true,
+            lagrangian: true,
+            cost_limit: 25.0,
+            lambda_init: 0.001,
+            lambda_lr: 0.035,
+        }
+    }
+}
+
 /// The whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -149,6 +182,9 @@ pub struct ExperimentConfig {
     /// Evaluation (and an optional fine-tune) of the finished policies on further envs.
     #[serde(default)]
     pub transfer: Option<TransferConfig>,
+    /// Constrained-RL baselines on the source env (absent: none).
+    #[serde(default)]
+    pub baselines: Option<BaselinesConfig>,
 }
 
 /// The names of the built-in presets.
@@ -267,7 +303,65 @@ impl ExperimentConfig {
         for env in std::iter::once(&self.source).chain(&self.generalisation) {
             self.run(&self.ppo, "ppo", env, seed, None)?;
         }
+        if let Some(b) = &self.baselines {
+            let context = |e: anyhow::Error| anyhow!("`[baselines]`: {e:#}");
+            if b.task_alone {
+                self.task_alone_run(seed).map_err(context)?;
+            }
+            if b.lagrangian {
+                self.lagrangian_run(seed).map_err(context)?;
+            }
+        }
         self.check_transfer()
+    }
+
+    /// The priority order `[baselines]` reads its task and costs from: `[lppo.lppo] order`.
+    fn baseline_order(&self) -> Result<Vec<String>> {
+        let order: Vec<String> = self.lppo_run(self.seeds[0])?.lppo.order;
+        if order.len() < 2 {
+            bail!(
+                "`[baselines]` needs `[lppo.lppo] order` to name the costs and the task (the lowest priority), e.g. order = [\"safety\", \"task\"]"
+            );
+        }
+        Ok(order)
+    }
+
+    /// The PPO-on-the-task-alone baseline's run config for `seed`: `[ppo]` on the source env
+    /// with weight 1 on the lowest priority and 0 on the others.
+    pub fn task_alone_run(&self, seed: u64) -> Result<RunConfig> {
+        let order = self.baseline_order()?;
+        let task = order.last().expect("two objectives or more");
+        let weights = Weights::parse(&format!("{task}=1"))
+            .map_err(|e| anyhow!("`[lppo.lppo] order`'s task `{task}`: {e}"))?;
+        self.ppo_run(&self.source, seed, &weights)
+    }
+
+    /// The PPO-Lagrangian baseline's run config for `seed`: `[ppo]` on the source env, trained
+    /// by LPPO with the Lagrangian rule at `[baselines]`' cost limit.
+    pub fn lagrangian_run(&self, seed: u64) -> Result<RunConfig> {
+        let b = self
+            .baselines
+            .clone()
+            .ok_or_else(|| anyhow!("no `[baselines]` section"))?;
+        let order = self.baseline_order()?;
+        let mut lppo = Table::new();
+        lppo.insert("signal".into(), Value::String("lagrangian".into()));
+        lppo.insert("cost_limit".into(), Value::Float(b.cost_limit));
+        lppo.insert("lambda_init".into(), Value::Float(b.lambda_init));
+        lppo.insert("eta".into(), Value::Float(b.lambda_lr));
+        lppo.insert(
+            "floor".into(),
+            Value::Array(vec![Value::Float(0.0); order.len() - 1]),
+        );
+        lppo.insert(
+            "order".into(),
+            Value::Array(order.into_iter().map(Value::String).collect()),
+        );
+        let mut fragment = self.ppo.clone();
+        let mut over = Table::new();
+        over.insert("lppo".into(), Value::Table(lppo));
+        merge_tables(&mut fragment, over);
+        self.run(&fragment, "lppo", &self.source, seed, None)
     }
 
     /// `[transfer]`: its envs resolve (a native one is built once), its episodes are within

@@ -11,10 +11,12 @@
 //!   runs and one results table.
 //! * [`transfer`] — `[transfer]`: the finished policies evaluated (and fine-tuned) on further
 //!   envs, e.g. real MetaDrive.
+//! * [`baselines`] — `[baselines]`: PPO on the task alone and PPO-Lagrangian beside SE.
 //! * [`evaluation`] — policy tables and the safety-equivalence rule.
 //! * [`model`] — what `report.json` holds.   * [`report`] — Markdown, HTML and figures.
 
 pub mod approx;
+pub mod baselines;
 pub mod evaluation;
 pub mod executor;
 pub mod experiment;

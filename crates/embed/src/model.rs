@@ -110,6 +110,22 @@ pub struct Policies {
     pub scripted: BTreeMap<String, PolicyReport>,
 }
 
+/// The constrained-RL baselines (`[baselines]`), trained on the source env with the PPO
+/// stages' budget.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BaselinesReport {
+    /// PPO-Lagrangian's limit on each higher priority's mean episode cost.
+    pub cost_limit: f64,
+    /// PPO on the task alone (absent when not run).
+    pub task_alone: Option<PolicyReport>,
+    /// PPO-Lagrangian at `cost_limit` (absent when not run).
+    pub lagrangian: Option<PolicyReport>,
+    /// Per seed, PPO-Lagrangian's final multipliers: the weight on each higher priority (task 1),
+    /// averaged over the run's last updates as LPPO's weights are.
+    #[serde(default)]
+    pub multipliers: Vec<BTreeMap<String, f64>>,
+}
+
 /// What one stage of the pipeline cost.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageCost {
@@ -121,7 +137,8 @@ pub struct StageCost {
     pub wall_s: f64,
     /// `embedding` (what it took to obtain w), `verification` (checking it: π_s, π_g and
     /// the evaluations; reports written before the rename say `validation`) or `transfer`
-    /// (the `[transfer]` evaluations and fine-tunes).
+    /// (the `[transfer]` evaluations and fine-tunes) or `baseline` (`[baselines]`' trainings
+    /// and evaluations).
     pub purpose: String,
     /// Reused from an earlier invocation rather than recomputed now (its cost is still the
     /// cost of the stage, as first measured).
@@ -182,6 +199,11 @@ pub struct CostReport {
     pub transfer_env_steps: u64,
     #[serde(default)]
     pub transfer_wall_s: f64,
+    /// What training and evaluating the `[baselines]` took.
+    #[serde(default)]
+    pub baseline_env_steps: u64,
+    #[serde(default)]
+    pub baseline_wall_s: f64,
     pub total_env_steps: u64,
     pub total_wall_s: f64,
     /// The same stages summed per simulator (empty in reports written before it was recorded).
@@ -200,6 +222,7 @@ impl CostReport {
         let (es, ew) = sum("embedding");
         let (vs, vw) = sum("verification");
         let (ts, tw) = sum("transfer");
+        let (bs, bw) = sum("baseline");
         let mut simulators: Vec<SimulatorCost> = Vec::new();
         for s in stages.iter().filter(|s| !s.env.is_empty()) {
             let name = simulator_of(&s.env);
@@ -229,6 +252,8 @@ impl CostReport {
             verification_wall_s: vw,
             transfer_env_steps: ts,
             transfer_wall_s: tw,
+            baseline_env_steps: bs,
+            baseline_wall_s: bw,
             total_env_steps: stages.iter().map(|s| s.env_steps).sum(),
             total_wall_s: stages.iter().map(|s| s.wall_s).sum(),
             simulators,
@@ -397,4 +422,8 @@ pub struct Report {
     /// `[transfer]`: the policies on further envs (`null` without the section).
     #[serde(default)]
     pub transfer: Option<TransferReport>,
+    /// `[baselines]`: PPO on the task alone and PPO-Lagrangian (`null` without the section;
+    /// absent in reports written before it existed).
+    #[serde(default)]
+    pub baselines: Option<BaselinesReport>,
 }

@@ -10,7 +10,9 @@
 //! 5. With `[transfer]`: π_r, π_s and π_g evaluated on further envs (and, with
 //!    `[transfer.finetune]`, π_s and π_g fine-tuned there and evaluated again; see
 //!    [`crate::transfer`]).
-//! 6. The report.
+//! 6. With `[baselines]`: PPO on the task alone and PPO-Lagrangian on the source env, per seed
+//!    with the PPO stages' budget, evaluated beside them ([`crate::baselines`]).
+//! 7. The report.
 //!
 //! Each stage lives in `DIR/<stage>/seed-<s>/` and is reused when its resolved config is
 //! unchanged (see [`crate::stage`]), so re-running after a crash or Ctrl-C continues.
@@ -300,7 +302,7 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
         let ppo = cfg.ppo_run(&cfg.source, seed, &Weights::default())?.steps;
         total += ppo * if cfg.generalisation.is_some() { 2 } else { 1 };
     }
-    Ok(total + crate::transfer::planned_steps(cfg)?)
+    Ok(total + crate::transfer::planned_steps(cfg)? + crate::baselines::planned_steps(cfg)?)
 }
 
 fn now_unix() -> u64 {
@@ -378,6 +380,7 @@ pub fn run_embed<'a>(
         embedding,
     };
     let transfer_tasks = plan_transfer(&mut plan, cfg, dir, ctx, &native_tasks);
+    let baseline_tasks = crate::baselines::plan_baselines(&mut plan, cfg, dir, ctx);
     let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
 
     // The results, stage by stage and seed by seed.
@@ -426,6 +429,11 @@ pub fn run_embed<'a>(
         }
         None => None,
     };
+    let baselines = baseline_tasks.map(|tasks| {
+        let (report, c) = crate::baselines::baseline_results(cfg, dir, tasks, &mut done);
+        cost.extend(c);
+        report
+    });
 
     // Equivalence of π_s and π_r, seed by seed.
     let tol = &cfg.equivalence;
@@ -518,6 +526,7 @@ pub fn run_embed<'a>(
         trajectories,
         notes,
         transfer,
+        baselines,
     };
     if let (Some(ae_dir), Some(ae)) = (compare, &ae_report) {
         report.comparison = Some(compare_with(&report, ae, ae_dir)?);

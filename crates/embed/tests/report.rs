@@ -364,6 +364,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
         trajectories,
         notes: vec!["synthetic data for the report test".into()],
         transfer: None,
+        baselines: None,
     }
 }
 

@@ -38,6 +38,7 @@ pub fn blocks(report: &Report, figures: &[FigureInfo], warnings: &[String]) -> V
         b.push(Block::Paragraph(text));
     }
     super::equivalence::section(report, &mut b);
+    super::baselines::section(report, &mut b);
     transfer(report, &mut b);
     approximate_embedding(report, &mut b);
     comparison(report, &mut b);
@@ -140,6 +141,13 @@ fn summary(report: &Report) -> String {
             "; transfer {} env steps ({:.0} s)",
             thousands(report.cost.transfer_env_steps),
             report.cost.transfer_wall_s
+        );
+    }
+    if report.baselines.is_some() {
+        s += &format!(
+            "; baselines {} env steps ({:.0} s)",
+            thousands(report.cost.baseline_env_steps),
+            report.cost.baseline_wall_s
         );
     }
     s + "."
@@ -351,6 +359,7 @@ fn table_one_columns(report: &Report) -> Vec<(String, &PolicyReport)> {
     if let Some(g) = p.generalised.as_ref().filter(|g| present(g)) {
         columns.push((format!("π_g ({})", g.env), g));
     }
+    columns.extend(super::baselines::columns(report));
     if let Some(ae) = &report.ae {
         if let (Some(w), Some(policy)) = (ae.answer, ae.answer_policy.as_ref()) {
             columns.push((
@@ -418,7 +427,7 @@ const METRIC_ROWS: [(&str, &str, f64, usize); 9] = [
     ("Avg normalised r_c", "r_c_norm", 1.0, 3),
     ("Episode cost", "cost", 1.0, 2),
     ("Steps with a cost (%)", "cost_rate", 100.0, 1),
-    ("Episodes with cost > 25 (%)", "over_cost_limit", 100.0, 1),
+    ("Episodes with cost > 25 (%) (cost-violation rate)", "over_cost_limit", 100.0, 1),
 ];
 
 /// The Table 1 layout for the given columns: rows = metrics, returns per objective, length.

@@ -5,8 +5,10 @@
 //! * [`chart`] describes and draws figures with plotters;
 //! * [`figures`] builds the report's figures from the data;
 //! * [`content`] says what the report says (the weights, Table 1, probes, cost, …);
+//! * [`baselines`] adds `[baselines]`' columns to Table 1 and sets π_s beside them;
 //! * [`document`] renders that content as Markdown and as HTML.
 
+pub mod baselines;
 pub mod chart;
 pub mod content;
 pub mod document;
