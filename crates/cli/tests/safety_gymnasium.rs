@@ -74,7 +74,8 @@ fn a_tiny_safety_embedding_runs_on_two_velocity_tasks() {
                  [{s}.run]\ntensorboard = false\n";
     let config = format!(
         "name = \"tiny-safety\"\nsource = \"{CHEETAH}\"\ngeneralisation = \"{HOPPER}\"\n\
-         seeds = [0]\njobs = 1\n[eval]\nepisodes = 2\n[lppo]\n{}[ppo]\n{}",
+         seeds = [0]\njobs = 1\n[eval]\nepisodes = 2\n[baselines]\n[lppo]\n{}\
+         [lppo.lppo]\norder = [\"safety\", \"task\"]\n[ppo]\n{}",
         stage.replace("{s}", "lppo"),
         stage.replace("{s}", "ppo")
     );
@@ -114,7 +115,20 @@ fn a_tiny_safety_embedding_runs_on_two_velocity_tasks() {
         simulator["simulator"], "gym:safety_gymnasium",
         "{simulator}"
     );
-    assert_eq!(simulator["training_env_steps"], 3 * 4096, "{simulator}");
+    // LPPO, π_s, π_g and the two baselines.
+    assert_eq!(simulator["training_env_steps"], 5 * 4096, "{simulator}");
+    // The baselines, evaluated as every policy is, at OmniSafe's cost limit.
+    let baselines = &report["baselines"];
+    assert_eq!(baselines["cost_limit"], 25.0, "{baselines}");
+    for baseline in ["task_alone", "lagrangian"] {
+        let p = &baselines[baseline];
+        assert_eq!(p["env"], CHEETAH, "{baseline}: {p}");
+        assert_eq!(p["per_seed"][0]["episodes"], 2, "{baseline}: {p}");
+        assert!(p["metrics"]["cost"]["mean"].is_f64(), "{baseline}: {p}");
+    }
+    assert_eq!(baselines["task_alone"]["trained_on"]["task"], 1.0);
+    let multiplier = baselines["multipliers"][0]["safety"].as_f64().unwrap();
+    assert!(multiplier >= 0.0, "{baselines}");
     // Table 1 shows the cost rows, not the driving env's.
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
     for label in [
@@ -129,5 +143,7 @@ fn a_tiny_safety_embedding_runs_on_two_velocity_tasks() {
         );
     }
     assert!(!md.contains("| Avg speed (km/h) |"), "{md}");
+    assert!(md.contains("PPO-Lag, cost ≤ 25"), "{md}");
+    assert!(md.contains("| π_s's episode cost ≤ PPO-Lag's |"), "{md}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -142,3 +142,91 @@ pub fn section(report: &Report, b: &mut Vec<Block>) {
         )));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{BaselinesReport, MeanStd};
+
+    /// A policy whose mean episode cost is `cost` and whose task return is `task`.
+    fn policy(cost: f64, task: f64) -> PolicyReport {
+        let at = |v| MeanStd {
+            mean: Some(v),
+            std: Some(0.0),
+        };
+        PolicyReport {
+            env: "gym:safety_gymnasium:SafetyHalfCheetahVelocity-v1".into(),
+            metrics: [("cost".to_string(), at(cost))].into(),
+            returns: [("safety".to_string(), at(-cost)), ("task".to_string(), at(task))].into(),
+            ..PolicyReport::default()
+        }
+    }
+
+    fn report(baselines: Option<BaselinesReport>) -> Report {
+        let mut r = Report::default();
+        r.weights.order = vec!["safety".into(), "task".into()];
+        r.seeds = vec![0];
+        r.policies.reference = policy(10.0, 3000.0);
+        r.policies.scalarised = policy(10.5, 2800.0);
+        r.baselines = baselines;
+        r
+    }
+
+    fn rows(blocks: &[Block]) -> Vec<Vec<String>> {
+        blocks
+            .iter()
+            .find_map(|b| match b {
+                Block::Table { rows, .. } => Some(rows.clone()),
+                _ => None,
+            })
+            .expect("a table")
+    }
+
+    #[test]
+    fn the_checks_compare_pi_s_with_pi_r_and_both_baselines() {
+        let r = report(Some(BaselinesReport {
+            cost_limit: 25.0,
+            task_alone: Some(policy(900.0, 6000.0)),
+            lagrangian: Some(policy(8.0, 2500.0)),
+            multipliers: vec![[("safety".to_string(), 1.5)].into()],
+        }));
+        let labels: Vec<String> = columns(&r).into_iter().map(|(l, _)| l).collect();
+        assert!(labels[0].starts_with("PPO, task alone"), "{labels:?}");
+        assert!(labels[1].starts_with("PPO-Lag, cost ≤ 25 "), "{labels:?}");
+        let mut b = Vec::new();
+        section(&r, &mut b);
+        let verdicts: Vec<(String, String)> = rows(&b)
+            .into_iter()
+            .map(|row| (row[0].clone(), row[2].clone()))
+            .collect();
+        let expect = [
+            ("π_s's episode cost ≤ π_r's + 10 %", "pass"), // 10.5 ≤ 11
+            ("π_s's reward ≥ 90 % of π_r's", "pass"),      // 2800 ≥ 2700
+            ("π_s's episode cost < PPO-alone's", "pass"),  // 10.5 < 900
+            ("π_s's episode cost ≤ PPO-Lag's", "**miss**"), // 10.5 > 8
+            ("PPO-Lag's episode cost ≤ its limit 25", "pass"),
+        ];
+        for ((label, verdict), (l, v)) in verdicts.iter().zip(expect) {
+            assert_eq!((label.as_str(), verdict.as_str()), (l, v));
+        }
+        assert_eq!(verdicts.len(), expect.len());
+        assert!(matches!(&b[b.len() - 1], Block::Paragraph(p) if p.contains("seed 0: 1.50")));
+    }
+
+    #[test]
+    fn without_baselines_there_is_no_column_or_section_and_old_reports_load() {
+        let r = report(None);
+        assert!(columns(&r).is_empty());
+        let mut b = Vec::new();
+        section(&r, &mut b);
+        assert!(b.is_empty());
+        // A report.json written before `baselines` (and the cost's baseline fields) existed.
+        let mut json = serde_json::to_value(&r).unwrap();
+        json.as_object_mut().unwrap().remove("baselines");
+        let cost = json["cost"].as_object_mut().unwrap();
+        cost.remove("baseline_env_steps");
+        cost.remove("baseline_wall_s");
+        let back: Report = serde_json::from_value(json).unwrap();
+        assert_eq!(back, r);
+    }
+}

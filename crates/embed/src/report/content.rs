@@ -427,7 +427,7 @@ const METRIC_ROWS: [(&str, &str, f64, usize); 9] = [
     ("Avg normalised r_c", "r_c_norm", 1.0, 3),
     ("Episode cost", "cost", 1.0, 2),
     ("Steps with a cost (%)", "cost_rate", 100.0, 1),
-    ("Episodes with cost > 25 (%) (cost-violation rate)", "over_cost_limit", 100.0, 1),
+    ("Episodes with cost > 25 (%)", "over_cost_limit", 100.0, 1),
 ];
 
 /// The Table 1 layout for the given columns: rows = metrics, returns per objective, length.
