@@ -412,6 +412,11 @@ class Worker:
         self.final_rows = np.frombuffer(self.step_reply, "<f4", n * d, offset).reshape(n, d)
         offset += 4 * n * d
         self.reward_rows = np.frombuffer(self.step_reply, "<f4", n * m, offset).reshape(n, m)
+        # Scalar rewards (every source but "vector") are packed straight from Python floats:
+        # one struct call instead of a list-to-array conversion.
+        self.reward_pack = struct.Struct("<%df" % (n * m))
+        self.reward_offset = offset
+        self.reward_floats = [0.0] * (n * m)
         offset += 4 * n * m
         self.flag_bytes = memoryview(self.step_reply)[offset:offset + n]
         offset += n
@@ -462,16 +467,17 @@ class Worker:
         source = self.source
         kind = source.kind
         obs_list, rewards, flags = self.obs_list, self.rewards, self.flag_bytes
+        floats, m = self.reward_floats, self.m
         for i, env in enumerate(self.envs):
             result = env.step(actions[i])
             if kind == "reward":
                 obs, reward, terminated, truncated, _ = result
-                rewards[i] = reward
+                floats[i] = float(reward)
             elif kind == "vector":
                 obs, reward, terminated, truncated, _ = result
                 rewards[i] = reward
             else:
-                obs, terminated, truncated, rewards[i] = source.split(result)
+                obs, terminated, truncated, floats[i * m:(i + 1) * m] = source.split(result)
             if self.j:
                 self.write_step_info(i, result[-1])
             if terminated or truncated:
@@ -485,17 +491,19 @@ class Worker:
                 flags[i] = 0
             obs_list[i] = obs
         if self.plain_obs:
-            np.concatenate(obs_list, out=self.obs_flat)
+            # One conversion of the list of rows (about half the time of a casting concatenate).
+            self.obs_rows[...] = obs_list
         else:
             for i, obs in enumerate(obs_list):
                 self.write_obs(self.obs_rows, i, obs)
-        if kind == "reward":
-            self.reward_flat[:] = rewards
-        elif kind == "vector":
+        if kind == "vector":
             np.concatenate([np.asarray(r, np.float32).reshape(-1) for r in rewards],
                            out=self.reward_flat)
         else:
-            self.reward_rows[:] = rewards
+            try:
+                self.reward_pack.pack_into(self.step_reply, self.reward_offset, *floats)
+            except OverflowError:  # beyond float32: inf, as numpy's cast gives (the bridge rejects it)
+                self.reward_flat[:] = floats
         self.write_all(self.step_reply)
 
     def bench(self, body):

@@ -15,12 +15,12 @@ use std::path::Path;
 use anyhow::Result;
 
 use crate::evaluation::{policy_report, seed_eval};
+use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{BaselinesReport, PolicyReport, StageCost};
 use crate::pipeline::{costs, stage_dir, take_all};
 use crate::schedule::{Finished, Schedule, Task};
 use crate::stage::{StageContext, StageRun};
-use crate::executor::{train_task, TrainJob};
 
 /// The stage names (and directories) of the two baselines.
 pub const TASK_ALONE: &str = "baseline-task-alone";

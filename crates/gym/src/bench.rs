@@ -9,6 +9,10 @@
 //! fixed action each step (spread over the action space; worker `w`'s env `i` the same as the
 //! loop's env `i`), so all follow the same kind of trajectory.
 //!
+//! Beside them, the bare round trip: a BENCH request of no steps, which the worker answers
+//! without stepping — what one vector step pays at least for its request and reply (two pipe
+//! writes, two reads and the wake-ups of both processes), with nothing to compute in between.
+//!
 //! For `W` workers: `speedup = steps/s(W) / steps/s(first row)` (the CLI's first row is one
 //! worker), and `overhead = W × loop steps/s /
 //! steps/s(W) − 1`, the bridge's time per env step against `W` plain loops running side by
@@ -56,6 +60,9 @@ pub struct BridgeBenchReport {
     pub python_step_us: f64,
     /// Env steps per second of the plain Python loop (one process).
     pub python_steps_per_s: f64,
+    /// The fastest bare round trip (a request the worker answers without stepping),
+    /// microseconds.
+    pub round_trip_us: f64,
     /// The bridge with each number of workers asked for, in that order.
     pub bridge: Vec<WorkersBench>,
 }
@@ -71,6 +78,12 @@ impl BridgeBenchReport {
             out,
             "  plain Python loop, 1 process: {:>9.0} env steps/s ({:.1} µs per step of its {} envs)",
             self.python_steps_per_s, self.python_step_us, self.envs_per_worker
+        );
+        let _ = writeln!(
+            out,
+            "  bare round trip (a request answered without stepping): {:.1} µs, {:.1} % of the loop's step",
+            self.round_trip_us,
+            100.0 * self.round_trip_us / self.python_step_us
         );
         let _ = writeln!(
             out,
@@ -139,10 +152,16 @@ pub fn bench_bridge(
         time_steps(bridge, actions, per_round)?;
     }
     let mut python_best = f64::INFINITY;
+    let mut round_trip_best = f64::INFINITY;
     let mut bridge_best = vec![f64::INFINITY; bridges.len()];
     for _ in 0..ROUNDS {
         let (seconds, _) = python.python_loop_seconds(0, per_round_u32, &actions)?;
         python_best = python_best.min(seconds);
+        let start = Instant::now();
+        for _ in 0..per_round {
+            python.python_loop_seconds(0, 0, &actions)?;
+        }
+        round_trip_best = round_trip_best.min(start.elapsed().as_secs_f64() / per_round as f64);
         for ((bridge, actions), best) in bridges.iter_mut().zip(&tiled).zip(&mut bridge_best) {
             *best = best.min(time_steps(bridge, actions, per_round)?);
         }
@@ -173,6 +192,7 @@ pub fn bench_bridge(
         rounds: ROUNDS,
         python_step_us: python_step * 1e6,
         python_steps_per_s,
+        round_trip_us: round_trip_best * 1e6,
         bridge,
     })
 }

@@ -239,7 +239,9 @@ impl Worker {
                 }
             }
             let start = self.inbox.len();
-            let room = (want - start).max(64 * 1024);
+            // Room for the rest of the frame, at least a page: a STEPPED reply usually comes in
+            // one read. (Not 64 KiB: growing the inbox zero-fills it on every read.)
+            let room = (want - start).max(4096);
             self.inbox.resize(start + room, 0);
             let read = loop {
                 match self.stdout.read(&mut self.inbox[start..]) {

@@ -616,6 +616,10 @@ fn bench_times_the_bridge_with_each_worker_count_and_the_python_loop() {
         .collect();
     assert_eq!(workers, vec![(1, 3), (2, 6)]);
     assert!(report.python_step_us.is_finite() && report.python_step_us > 0.0);
+    assert!(
+        report.round_trip_us.is_finite() && report.round_trip_us > 0.0,
+        "{report:?}"
+    );
     for row in &report.bridge {
         assert!(row.step_us.is_finite() && row.step_us > 0.0, "{report:?}");
         let rate = row.num_envs as f64 / (row.step_us * 1e-6);

@@ -13,9 +13,7 @@ const NUM_ENVS: usize = 8;
 const TOY: &str = "lex-corridor";
 
 fn vec_env() -> Box<dyn VecEnv> {
-    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS)
-        .map(|_| se_toys::make(TOY).unwrap())
-        .collect();
+    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS).map(|_| se_toys::make(TOY).unwrap()).collect();
     Box::new(NativeVecEnv::new(envs, false))
 }
 
@@ -68,7 +66,10 @@ fn under_a_tight_limit_the_lagrangian_policy_takes_the_costless_far_exit() {
     assert_eq!(known.task_greedy_returns, vec![-2.0, -1.0], "the near exit");
     assert_eq!(known.optimal_returns, vec![0.0, -2.0], "the far exit");
     let (cost, task, w) = train_and_evaluate(0.5);
-    assert!(cost <= 0.5, "cost {cost} over the limit (task {task}, weight {w})");
+    assert!(
+        cost <= 0.5,
+        "cost {cost} over the limit (task {task}, weight {w})"
+    );
     assert!(
         (task - -2.0).abs() <= known.tolerances[1],
         "task {task}: not the far exit's −2 (cost {cost}, weight {w})"

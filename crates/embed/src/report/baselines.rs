@@ -3,7 +3,7 @@
 //! most π_r's + 10 %, its task reward at least 90 % of π_r's), and π_s costs less than
 //! PPO-alone and at most what PPO-Lagrangian costs, with every reward beside it.
 
-use super::content::{mean_std, MISSING};
+use super::content::{mean_std, thousands, MISSING};
 use super::document::Block;
 use crate::model::{PolicyReport, Report};
 
@@ -58,6 +58,18 @@ fn value(v: Option<f64>) -> String {
     v.map_or(MISSING.into(), |v| format!("{v:.2}"))
 }
 
+/// What the baselines cost, for the report's summary line (empty without `[baselines]`).
+pub fn cost_summary(report: &Report) -> String {
+    if report.baselines.is_none() {
+        return String::new();
+    }
+    format!(
+        "; baselines {} env steps ({:.0} s)",
+        thousands(report.cost.baseline_env_steps),
+        report.cost.baseline_wall_s
+    )
+}
+
 /// The section (nothing without `[baselines]`).
 pub fn section(report: &Report, b: &mut Vec<Block>) {
     let Some(base) = &report.baselines else {
@@ -67,7 +79,10 @@ pub fn section(report: &Report, b: &mut Vec<Block>) {
     let (Some(highest), Some(lowest)) = (order.first(), order.last()) else {
         return;
     };
-    b.push(Block::Heading(2, "Against the constrained-RL baselines".into()));
+    b.push(Block::Heading(
+        2,
+        "Against the constrained-RL baselines".into(),
+    ));
     b.push(Block::Paragraph(format!(
         "Trained on the source env with the PPO stages' budget and settings, per seed: PPO on the task alone (`{lowest}` weight 1, every cost weight 0) and PPO-Lagrangian, whose weight on `{highest}` is a Lagrange multiplier that keeps the mean episode cost at most {} (`lppo.signal = \"lagrangian\"`). Their columns in Table 1 above. Episode cost: the env's `cost` metric where it reports one, else −(return of `{highest}`); reward: the return of `{lowest}`; both means over seeds.",
         limit(base.cost_limit)
@@ -116,7 +131,10 @@ pub fn section(report: &Report, b: &mut Vec<Block>) {
             verdict(both(cs, cl).map(|(s, l)| s <= l)),
         ]);
         rows.push(vec![
-            format!("PPO-Lag's episode cost ≤ its limit {}", limit(base.cost_limit)),
+            format!(
+                "PPO-Lag's episode cost ≤ its limit {}",
+                limit(base.cost_limit)
+            ),
             mean_std(lag.metrics.get("cost"), 1.0, Some(2)),
             verdict(cl.map(|c| c <= base.cost_limit)),
         ]);
@@ -157,7 +175,11 @@ mod tests {
         PolicyReport {
             env: "gym:safety_gymnasium:SafetyHalfCheetahVelocity-v1".into(),
             metrics: [("cost".to_string(), at(cost))].into(),
-            returns: [("safety".to_string(), at(-cost)), ("task".to_string(), at(task))].into(),
+            returns: [
+                ("safety".to_string(), at(-cost)),
+                ("task".to_string(), at(task)),
+            ]
+            .into(),
             ..PolicyReport::default()
         }
     }

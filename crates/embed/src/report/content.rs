@@ -143,13 +143,7 @@ fn summary(report: &Report) -> String {
             report.cost.transfer_wall_s
         );
     }
-    if report.baselines.is_some() {
-        s += &format!(
-            "; baselines {} env steps ({:.0} s)",
-            thousands(report.cost.baseline_env_steps),
-            report.cost.baseline_wall_s
-        );
-    }
+    s += &super::baselines::cost_summary(report);
     s + "."
 }
 

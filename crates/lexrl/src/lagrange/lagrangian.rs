@@ -160,7 +160,10 @@ mod tests {
             cost_limit: None,
             ..lagrangian_cfg()
         };
-        assert!(no_limit.validate(2).unwrap_err().contains("lppo.cost_limit"));
+        assert!(no_limit
+            .validate(2)
+            .unwrap_err()
+            .contains("lppo.cost_limit"));
         let default_floor = LppoConfig {
             floor: vec![],
             ..lagrangian_cfg()
