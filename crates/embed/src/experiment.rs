@@ -600,6 +600,33 @@ mod tests {
     }
 
     #[test]
+    fn baselines_need_the_priority_order_and_train_with_the_ppo_stages_budget() {
+        let err = load_err("baselines-no-order", &with("[baselines]\n"));
+        assert!(
+            err.contains("`[baselines]` needs `[lppo.lppo] order`"),
+            "{err}"
+        );
+        let cfg: ExperimentConfig = toml::from_str(&with(
+            "[baselines]\ncost_limit = 10.0\n[lppo.lppo]\norder = [\"safety\", \"task\"]\n",
+        ))
+        .unwrap();
+        cfg.check().unwrap();
+        let alone = cfg.task_alone_run(3).unwrap();
+        assert_eq!(
+            (alone.algo.name(), alone.steps, alone.seed),
+            ("ppo", 4096, 3)
+        );
+        assert_eq!(alone.weights.as_text(), "task=1");
+        let lag = cfg.lagrangian_run(3).unwrap();
+        assert_eq!((lag.algo.name(), lag.steps, lag.seed), ("lppo", 4096, 3));
+        assert_eq!(lag.lppo.signal, se_lexrl::Signal::Lagrangian);
+        assert_eq!(lag.lppo.cost_limit, Some(10.0));
+        assert_eq!(lag.lppo.floor, vec![0.0]);
+        assert_eq!((lag.lppo.lambda_init, lag.lppo.eta), (0.001, 0.035));
+        assert!(lag.weights.is_empty());
+    }
+
+    #[test]
     fn the_unknown_key_error_names_its_line() {
         let err = load_err(
             "line",
