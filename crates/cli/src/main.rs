@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod cluster;
 mod signals;
 mod sweep;
 
@@ -42,6 +43,9 @@ enum Command {
     Bench(BenchArgs),
     /// Draw a driving scenario top-down, with trajectories.
     Render(RenderArgs),
+    /// One stage job from a JSON spec (what a Ray task runs on a node).
+    #[command(hide = true)]
+    Job(cluster::JobArgs),
 }
 
 #[derive(Args)]
@@ -83,6 +87,8 @@ struct ExperimentArgs {
     /// Print report.json to stdout.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    executor: cluster::ExecutorArgs,
 }
 
 #[derive(Args)]
@@ -207,6 +213,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Eval(args) => cmd_eval(args),
         Command::Bench(args) => cmd_bench(args),
         Command::Render(args) => cmd_render(args),
+        Command::Job(args) => cluster::cmd_job(args),
     }
 }
 
@@ -511,7 +518,7 @@ fn cmd_experiment(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         multi: Some(multi),
         overall: Some(overall.clone()),
         interrupt: Some(signals::install()?),
-        executor: None,
+        executor: cluster::executor(&cfg, &args.executor, &dir, quiet)?,
     };
     let result = match &which {
         Experiment::Embed(compare) => {

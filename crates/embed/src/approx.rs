@@ -158,7 +158,7 @@ pub fn run_approx(
                 )
             })
             .collect();
-        let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
+        let mut done = plan.run(ctx.job_limit(cfg.jobs()), ctx.interrupt_flag())?;
         if let Some(tasks) = &lppo_tasks {
             let runs = take_all(&mut done, tasks);
             let (reference, weights, c) = reference_results(cfg, dir, &runs)?;

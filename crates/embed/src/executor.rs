@@ -10,12 +10,12 @@
 //! once (`jobs` cores' worth); each job's thread hands it to the executor of the
 //! [`StageContext`].
 //!
-//! [`Local`], the default, runs the job in this process on the calling thread. Another
-//! executor — one that sends each job to a machine of a cluster, say — implements the same two
-//! methods: a job's fields are everything it needs (the run directory must be on storage both
-//! sides see), a stage's reuse and resume are decided by its directory's contents, so they
-//! hold wherever the job ran, and the outputs are read back from the directory. Its
-//! capacity would replace the local core count as the schedule's limit.
+//! [`Local`], the default, runs the job in this process on the calling thread. [`ray::Ray`]
+//! sends each job to a node of a Ray cluster as a task that runs this same binary on the job
+//! ([`spec`]): a job's fields are everything it needs, a stage's reuse and resume are decided
+//! by its directory's contents, so they hold wherever the job ran, and its outputs come back
+//! as the values `Local` returns. Its capacity (the cluster's CPUs) replaces the local core
+//! count as the schedule's limit. [`settings`] chooses between them.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -26,6 +26,10 @@ use se_run::{InitFrom, RunConfig};
 use crate::schedule::{Finished, Job, Schedule, Task, TaskId};
 use crate::stage::{run_stage_from, Interrupted, StageContext, StageRun};
 use crate::transfer::{evaluate_stage, evaluation_target, EvaluationRecord};
+
+pub mod ray;
+pub mod settings;
+pub mod spec;
 
 /// Train (or reuse, re-evaluate, resume) `cfg` in `dir`.
 #[derive(Clone, Debug)]
@@ -84,6 +88,11 @@ pub trait Executor: Send + Sync {
     fn train(&self, job: &TrainJob, ctx: &StageContext) -> Result<StageRun>;
     /// Runs `job` to its end; returns the record and whether it was reused.
     fn evaluate(&self, job: &EvaluateJob, ctx: &StageContext) -> Result<(EvaluationRecord, bool)>;
+    /// Cores' worth of jobs it runs at once, when it knows better than the experiment's
+    /// `jobs` (a cluster's CPUs); None for this machine's.
+    fn capacity(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Runs jobs in this process, on the calling thread.

@@ -185,6 +185,9 @@ pub struct ExperimentConfig {
     /// Constrained-RL baselines on the source env (absent: none).
     #[serde(default)]
     pub baselines: Option<BaselinesConfig>,
+    /// Where the jobs run (`crate::executor::settings`); none: this process.
+    #[serde(default)]
+    pub executor: Option<crate::executor::settings::ExecutorConfig>,
 }
 
 /// The names of the built-in presets.

@@ -381,7 +381,7 @@ pub fn run_embed<'a>(
     };
     let transfer_tasks = plan_transfer(&mut plan, cfg, dir, ctx, &native_tasks);
     let baseline_tasks = crate::baselines::plan_baselines(&mut plan, cfg, dir, ctx);
-    let mut done = plan.run(cfg.jobs(), ctx.interrupt_flag())?;
+    let mut done = plan.run(ctx.job_limit(cfg.jobs()), ctx.interrupt_flag())?;
 
     // The results, stage by stage and seed by seed.
     let lppo_runs = take_all(&mut done, &lppo);

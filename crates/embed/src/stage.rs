@@ -57,6 +57,12 @@ impl StageContext {
         self.executor.as_deref().unwrap_or(&Local)
     }
 
+    /// Cores' worth of jobs run at once: the executor's capacity, else `local` (the
+    /// experiment's `jobs`).
+    pub fn job_limit(&self, local: usize) -> usize {
+        self.executor().capacity().unwrap_or(local)
+    }
+
     /// The Ctrl-C flag, if any.
     pub fn interrupt_flag(&self) -> Option<&AtomicBool> {
         self.interrupt.as_deref()
