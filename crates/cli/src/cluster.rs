@@ -27,8 +27,8 @@ pub struct ExecutorArgs {
     ray_address: Option<String>,
     /// Whether every node sees the experiment directory: `yes`, `no` (run directories
     /// travel with the tasks) or `auto` (ask the nodes; the default).
-    #[arg(long, value_name = "yes|no|auto", value_parser = |s: &str| settings::parse_shared_dir(s).map_err(|e| e.to_string()))]
-    ray_shared_dir: Option<Option<bool>>,
+    #[arg(long, value_name = "yes|no|auto")]
+    ray_shared_dir: Option<String>,
 }
 
 /// The executor `args` and `cfg` choose for the experiment in `dir` (None: this process).
@@ -41,7 +41,11 @@ pub fn executor(
     let flags = ExecutorFlags {
         kind: args.executor,
         ray_address: args.ray_address.clone(),
-        shared_dir: args.ray_shared_dir,
+        shared_dir: args
+            .ray_shared_dir
+            .as_deref()
+            .map(settings::parse_shared_dir)
+            .transpose()?,
     };
     let Some(ray) = settings::resolve(cfg.executor.as_ref(), &flags)? else {
         return Ok(None);
