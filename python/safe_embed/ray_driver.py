@@ -137,12 +137,20 @@ class JobFailed(Exception):
     """A job that ran and failed: (node, error)."""
 
 
-def run_job(spec, cwd, ship, inputs, binary, blob, env, stopper):
-    """The task: `safe-embed job` on `spec`; see the module doc."""
+def stop_asked(stopper):
+    """Whether the driver asked for a stop (an unreachable stopper: not yet)."""
     import ray
 
+    try:
+        return ray.get(stopper.stopped.remote(), timeout=30)
+    except Exception:
+        return False
+
+
+def run_job(spec, cwd, ship, inputs, binary, blob, env, stopper):
+    """The task: `safe-embed job` on `spec`; see the module doc."""
     node = node_name()
-    if ray.get(stopper.stopped.remote()):
+    if stop_asked(stopper):
         return {"status": "stopped", "node": node}
     exe = node_binary(binary, blob)
     scratch = None
@@ -180,7 +188,7 @@ def run_job(spec, cwd, ship, inputs, binary, blob, env, stopper):
         asked = False
         while proc.poll() is None:
             time.sleep(0.5)
-            if not asked and ray.get(stopper.stopped.remote()):
+            if not asked and stop_asked(stopper):
                 proc.send_signal(signal.SIGTERM)
                 asked = True
         for r in readers:
@@ -243,7 +251,8 @@ class Driver:
             def stopped(self):
                 return self.stop
 
-        self.stopper = Stopper.remote()
+        # On the head node, which lives as long as the cluster.
+        self.stopper = Stopper.options(resources={"node:__internal_head__": 0.001}).remote()
         self.task = ray.remote(run_job)
         self.blob = None
         if self.args.ship_binary:
