@@ -123,7 +123,11 @@ fn assert_same_experiment(local: &Path, other: &Path) {
     for (name, text) in &a {
         assert!(text == &b[name], "{name} differs from the local run's");
     }
-    assert!(a.contains_key("report.json") && a.len() > 20, "{:?}", names(&a));
+    assert!(
+        a.contains_key("report.json") && a.len() > 20,
+        "{:?}",
+        names(&a)
+    );
 }
 
 #[test]
@@ -140,14 +144,28 @@ fn embed_and_approx_on_ray_match_a_local_run_with_and_without_a_shared_directory
         assert!(local.status.success(), "{}", stderr(&local));
         for shared in ["yes", "no"] {
             let out = format!("{command}-ray-shared-{shared}");
-            let extra: Vec<&str> = ray.iter().copied().chain(["--ray-shared-dir", shared]).collect();
+            let extra: Vec<&str> = ray
+                .iter()
+                .copied()
+                .chain(["--ray-shared-dir", shared])
+                .collect();
             let run = experiment(&root, command, &out, &extra, &python);
-            assert!(run.status.success(), "{command} shared {shared}: {}", stderr(&run));
+            assert!(
+                run.status.success(),
+                "{command} shared {shared}: {}",
+                stderr(&run)
+            );
             assert_same_experiment(&root.join(format!("{command}-local")), &root.join(&out));
         }
     }
     // Re-running on the cluster reuses every stage, wherever it ran.
-    let again = experiment(&root, "embed", "embed-ray-shared-no", &[&ray[..], &["--ray-shared-dir", "no", "--json"]].concat(), &python);
+    let again = experiment(
+        &root,
+        "embed",
+        "embed-ray-shared-no",
+        &[&ray[..], &["--ray-shared-dir", "no", "--json"]].concat(),
+        &python,
+    );
     assert!(again.status.success(), "{}", stderr(&again));
     let report: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
     let stages = report["cost"]["stages"].as_array().unwrap();
@@ -161,12 +179,30 @@ fn a_ray_address_without_the_ray_executor_or_a_wrong_one_is_a_clear_error() {
     std::fs::write(root.join("tiny.toml"), tiny(2048)).unwrap();
     let stray = experiment(&root, "embed", "x", &["--ray-address", "h:1"], "python3");
     assert!(!stray.status.success());
-    assert!(stderr(&stray).contains("--executor ray"), "{}", stderr(&stray));
+    assert!(
+        stderr(&stray).contains("--executor ray"),
+        "{}",
+        stderr(&stray)
+    );
     let wrong = experiment(&root, "embed", "x", &["--executor", "slurm"], "python3");
-    assert!(stderr(&wrong).contains("`local` or `ray`"), "{}", stderr(&wrong));
-    let no_ray = experiment(&root, "embed", "x", &["--executor", "ray"], "/nonexistent/python");
+    assert!(
+        stderr(&wrong).contains("`local` or `ray`"),
+        "{}",
+        stderr(&wrong)
+    );
+    let no_ray = experiment(
+        &root,
+        "embed",
+        "x",
+        &["--executor", "ray"],
+        "/nonexistent/python",
+    );
     assert!(!no_ray.status.success());
-    assert!(stderr(&no_ray).contains("SAFE_EMBED_RAY_PYTHON"), "{}", stderr(&no_ray));
+    assert!(
+        stderr(&no_ray).contains("SAFE_EMBED_RAY_PYTHON"),
+        "{}",
+        stderr(&no_ray)
+    );
     std::fs::remove_dir_all(&root).ok();
 }
 
@@ -237,7 +273,15 @@ fn a_node_killed_during_a_task_costs_a_retry_and_the_embed_completes_as_locally(
     let ray_bin = Path::new(&python).with_file_name("ray");
     let node_dir = PathBuf::from(format!("/tmp/se-ray-kill-{}", std::process::id()));
     let start = Command::new(&ray_bin)
-        .args(["start", "--address", address.as_str(), "--num-cpus", "1", "--node-ip-address", "127.0.0.4"])
+        .args([
+            "start",
+            "--address",
+            address.as_str(),
+            "--num-cpus",
+            "1",
+            "--node-ip-address",
+            "127.0.0.4",
+        ])
         .arg("--temp-dir")
         .arg(&node_dir)
         .arg("--disable-usage-stats")
@@ -249,7 +293,14 @@ fn a_node_killed_during_a_task_costs_a_retry_and_the_embed_completes_as_locally(
     let embed = bin()
         .current_dir(&root)
         .args(["embed", "--quiet", "--config", "tiny.toml", "--out", "ray"])
-        .args(["--executor", "ray", "--ray-address", address.as_str(), "--ray-shared-dir", "yes"])
+        .args([
+            "--executor",
+            "ray",
+            "--ray-address",
+            address.as_str(),
+            "--ray-shared-dir",
+            "yes",
+        ])
         .env("SAFE_EMBED_RAY_PYTHON", &python)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

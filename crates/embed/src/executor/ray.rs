@@ -61,12 +61,31 @@ pub struct Node {
 #[derive(Debug, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 enum Event {
-    Ready { cpus: f64, nodes: Vec<Node>, ray: String },
-    Error { error: String },
-    Done { id: u64, node: String, output: Value },
-    Stopped { id: u64, node: String },
-    Failed { id: u64, node: String, error: String },
-    Note { message: String },
+    Ready {
+        cpus: f64,
+        nodes: Vec<Node>,
+        ray: String,
+    },
+    Error {
+        error: String,
+    },
+    Done {
+        id: u64,
+        node: String,
+        output: Value,
+    },
+    Stopped {
+        id: u64,
+        node: String,
+    },
+    Failed {
+        id: u64,
+        node: String,
+        error: String,
+    },
+    Note {
+        message: String,
+    },
 }
 
 type Waiting = Arc<Mutex<HashMap<u64, mpsc::Sender<Event>>>>;

@@ -74,7 +74,10 @@ pub struct RaySettings {
 pub const DEFAULT_MAX_RETRIES: u32 = 3;
 
 /// The executor `flags` and the config's `[executor]` table choose: None for the local one.
-pub fn resolve(config: Option<&ExecutorConfig>, flags: &ExecutorFlags) -> Result<Option<RaySettings>> {
+pub fn resolve(
+    config: Option<&ExecutorConfig>,
+    flags: &ExecutorFlags,
+) -> Result<Option<RaySettings>> {
     let table = config.cloned().unwrap_or_default();
     let kind = flags.kind.unwrap_or(table.kind);
     if kind == ExecutorKind::Local {
@@ -96,12 +99,18 @@ pub fn resolve(config: Option<&ExecutorConfig>, flags: &ExecutorFlags) -> Result
     }
     let binary = match table.binary.as_deref() {
         None | Some("ship") => None,
-        Some("") => bail!("`[executor] binary` is empty: `ship` or the path of safe-embed on every node"),
+        Some("") => {
+            bail!("`[executor] binary` is empty: `ship` or the path of safe-embed on every node")
+        }
         Some(path) => Some(path.to_string()),
     };
     let python = table
         .python
-        .or_else(|| std::env::var("SAFE_EMBED_RAY_PYTHON").ok().filter(|p| !p.is_empty()))
+        .or_else(|| {
+            std::env::var("SAFE_EMBED_RAY_PYTHON")
+                .ok()
+                .filter(|p| !p.is_empty())
+        })
         .unwrap_or_else(|| "python3".into());
     Ok(Some(RaySettings {
         address,
@@ -135,9 +144,14 @@ mod tests {
             max_retries: Some(1),
             ..ExecutorConfig::default()
         };
-        let ray = resolve(Some(&table), &ExecutorFlags::default()).unwrap().unwrap();
+        let ray = resolve(Some(&table), &ExecutorFlags::default())
+            .unwrap()
+            .unwrap();
         assert_eq!(ray.address, "head:6379");
-        assert_eq!((ray.shared_dir, ray.max_retries, ray.binary), (Some(false), 1, None));
+        assert_eq!(
+            (ray.shared_dir, ray.max_retries, ray.binary),
+            (Some(false), 1, None)
+        );
         let flags = ExecutorFlags {
             ray_address: Some("other:1".into()),
             shared_dir: Some(None),
@@ -157,7 +171,11 @@ mod tests {
         };
         let err = resolve(None, &stray).unwrap_err().to_string();
         assert!(err.contains("--executor ray"), "{err}");
-        assert!("slurm".parse::<ExecutorKind>().unwrap_err().to_string().contains("`local` or `ray`"));
+        assert!("slurm"
+            .parse::<ExecutorKind>()
+            .unwrap_err()
+            .to_string()
+            .contains("`local` or `ray`"));
         assert!(parse_shared_dir("maybe").is_err());
         assert_eq!(parse_shared_dir("no").unwrap(), Some(false));
     }
