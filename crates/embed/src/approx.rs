@@ -64,7 +64,8 @@ pub fn planned_steps(cfg: &ExperimentConfig) -> Result<u64> {
         .iter()
         .map(|&s| cfg.lppo_run(s).map(|c| c.steps))
         .sum::<Result<u64>>()?;
-    let probes = rounds_for(cfg.ae.probes, cfg.ae_parallel()) * cfg.ae_parallel();
+    let parallel = cfg.ae_parallel(cfg.jobs());
+    let probes = rounds_for(cfg.ae.probes, parallel) * parallel;
     Ok(reference + per_probe * probes as u64)
 }
 
@@ -103,7 +104,7 @@ pub fn run_approx(
     let (initial_lo, initial_hi) = (lo, hi);
     let seeds = cfg.ae_seeds();
     let tol = &cfg.equivalence;
-    let parallel = cfg.ae_parallel();
+    let parallel = cfg.ae_parallel(ctx.job_limit(cfg.jobs()));
     let rounds = rounds_for(cfg.ae.probes, parallel);
     let mut bracket = Bracket { lo, hi };
     let mut lppo: Option<(Vec<StageRun>, PolicyReport, WeightsReport)> = None;

@@ -448,11 +448,12 @@ impl ExperimentConfig {
         cores.max(self.seeds.len()).max(self.ae_seeds().len())
     }
 
-    /// Probes per round of the AE search: `[ae] parallel`, or for 0 as many as `jobs` has
-    /// room for.
-    pub fn ae_parallel(&self) -> usize {
+    /// Probes per round of the AE search: `[ae] parallel`, or for 0 as many as `job_limit`
+    /// cores have room for (`jobs` locally, the cluster's CPUs on Ray:
+    /// `StageContext::job_limit`).
+    pub fn ae_parallel(&self, job_limit: usize) -> usize {
         match self.ae.parallel {
-            0 => (self.jobs() / self.ae_seeds().len().max(1)).max(1),
+            0 => (job_limit / self.ae_seeds().len().max(1)).max(1),
             n => n,
         }
     }
