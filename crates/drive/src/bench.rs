@@ -33,6 +33,37 @@ pub struct EnvBenchReport {
     pub vec_steps_per_s: f64,
 }
 
+/// The report as `safe-embed bench env --env drive:…` prints it, with MetaDrive's speed beside.
+impl std::fmt::Display for EnvBenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} (observation {} values), {:.1} s per measurement",
+            self.env, self.obs_dim, self.seconds_each
+        )?;
+        writeln!(
+            f,
+            "  1 thread, random actions:   {:>12.0} steps/s",
+            self.single_thread_random_steps_per_s
+        )?;
+        writeln!(
+            f,
+            "  1 thread, scripted driver:  {:>12.0} steps/s",
+            self.single_thread_scripted_steps_per_s
+        )?;
+        writeln!(
+            f,
+            "  {} envs on {} threads:      {:>12.0} steps/s",
+            self.vec_num_envs, self.vec_threads, self.vec_steps_per_s
+        )?;
+        writeln!(
+            f,
+            "  vs MetaDrive's ~700-1100 steps/s per core headless: {:.0}x (scripted, 1 thread)",
+            self.single_thread_scripted_steps_per_s / 900.0
+        )
+    }
+}
+
 /// Random actions that make the car move: steer in ±0.3, throttle in −0.2…1.
 fn random_action(rng: &mut ChaCha8Rng) -> [f32; 2] {
     [rng.random_range(-0.3..0.3), rng.random_range(-0.2..1.0)]

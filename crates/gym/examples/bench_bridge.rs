@@ -28,7 +28,7 @@ fn main() {
         Ok(report) => {
             // Printing may fail when the output is piped into `head`; that is not an error here.
             let mut out = std::io::stdout();
-            let _ = write!(out, "{}", report.table());
+            let _ = write!(out, "{}", report);
             let json = serde_json::to_string(&report).expect("report serialises");
             let _ = writeln!(out, "{json}");
         }

@@ -19,7 +19,6 @@
 //! side with nothing in between (for one worker: `(bridge time − loop time) / loop time`). With
 //! more workers than cores the overhead includes the cores' sharing, not only the bridge's.
 
-use std::fmt::Write as _;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -67,41 +66,42 @@ pub struct BridgeBenchReport {
     pub bridge: Vec<WorkersBench>,
 }
 
-impl BridgeBenchReport {
-    /// The report as a small text table (what `safe-embed bench env --env gym:ID` prints).
-    pub fn table(&self) -> String {
-        let mut out = format!(
-            "{}, {} envs per worker, {} vector steps per side in {} rounds (fastest round counts)\n",
+/// The report as a small text table (what `safe-embed bench env --env gym:ID` prints).
+impl std::fmt::Display for BridgeBenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{}, {} envs per worker, {} vector steps per side in {} rounds (fastest round counts)",
             self.env, self.envs_per_worker, self.steps, self.rounds
-        );
-        let _ = writeln!(
-            out,
+        )?;
+        writeln!(
+            f,
             "  plain Python loop, 1 process: {:>9.0} env steps/s ({:.1} µs per step of its {} envs)",
             self.python_steps_per_s, self.python_step_us, self.envs_per_worker
-        );
-        let _ = writeln!(
-            out,
+        )?;
+        writeln!(
+            f,
             "  bare round trip (a request answered without stepping): {:.1} µs, {:.1} % of the loop's step",
             self.round_trip_us,
             100.0 * self.round_trip_us / self.python_step_us
-        );
-        let _ = writeln!(
-            out,
+        )?;
+        writeln!(
+            f,
             "  {:>7} {:>6} {:>16} {:>9} {:>28}",
             "workers", "envs", "env steps/s", "speedup", "overhead vs parallel loops"
-        );
+        )?;
         for row in &self.bridge {
-            let _ = writeln!(
-                out,
+            writeln!(
+                f,
                 "  {:>7} {:>6} {:>16.0} {:>8.2}× {:>27.1} %",
                 row.workers,
                 row.num_envs,
                 row.steps_per_s,
                 row.speedup,
                 row.overhead * 100.0
-            );
+            )?;
         }
-        out
+        Ok(())
     }
 }
 

@@ -630,7 +630,7 @@ fn bench_times_the_bridge_with_each_worker_count_and_the_python_loop() {
     assert_eq!(report.bridge[0].speedup, 1.0);
     let speedup = report.bridge[1].steps_per_s / report.bridge[0].steps_per_s;
     assert!((report.bridge[1].speedup - speedup).abs() < 1e-12);
-    assert!(report.table().contains("overhead vs parallel loops"));
+    assert!(report.to_string().contains("overhead vs parallel loops"));
     let err = bench_bridge("Pendulum-v1", &config(py), 3, &[0], 40).unwrap_err();
     assert!(err.to_string().contains("worker counts"), "{err}");
 }

@@ -139,6 +139,31 @@ pub struct EvalSummary {
     pub metrics: BTreeMap<String, Stat>,
 }
 
+/// The summary as `safe-embed train` and `eval` print it: one line per return, the length
+/// and one line per metric, each `mean ± std`.
+impl std::fmt::Display for EvalSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let stat = |s: &Stat| match (s.mean, s.std) {
+            (Some(m), Some(sd)) => format!("{m:.3} ± {sd:.3}"),
+            _ => "n/a".to_string(),
+        };
+        let actions = if self.deterministic {
+            "mean actions"
+        } else {
+            "sampled actions"
+        };
+        writeln!(f, "evaluation over {} episodes ({actions}):", self.episodes)?;
+        for (name, s) in &self.returns {
+            writeln!(f, "  return/{name:<12} {}", stat(s))?;
+        }
+        writeln!(f, "  length{:<13} {}", "", stat(&self.length))?;
+        for (name, s) in &self.metrics {
+            writeln!(f, "  {name:<19} {} (n={})", stat(s), s.count)?;
+        }
+        Ok(())
+    }
+}
+
 impl EvalSummary {
     pub fn new(spec: &EnvSpec, episodes: &[Episode], deterministic: bool) -> Self {
         let returns = spec

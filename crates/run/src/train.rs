@@ -118,6 +118,23 @@ pub struct Summary {
     pub eval_wall_s: f64,
 }
 
+/// What `safe-embed train` prints when a run finishes: its speed, the weights it reports
+/// and its final evaluation.
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} env steps in {:.1} s ({:.0} steps/s)",
+            self.env_steps, self.wall_s, self.steps_per_s
+        )?;
+        if let Some(w) = &self.weights {
+            let w: Vec<String> = w.iter().map(|(k, v)| format!("{k}={v:.3}")).collect();
+            writeln!(f, "weights: {}", w.join(","))?;
+        }
+        write!(f, "{}", self.eval)
+    }
+}
+
 /// How a run ended.
 pub enum TrainOutcome {
     Finished {
@@ -335,6 +352,16 @@ fn resume_trainer(cfg: &RunConfig, dir: &Path, opts: &TrainOptions) -> Result<Tr
     ))
 }
 
+/// The one progress-bar style of the project: a run's bar, and the CLI's bar over all the
+/// stages of an experiment.
+pub fn progress_style() -> ProgressStyle {
+    ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}  {msg}",
+    )
+    .expect("valid template")
+    .progress_chars("=> ")
+}
+
 fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> ProgressBar {
     if opts.quiet {
         return ProgressBar::hidden();
@@ -343,13 +370,7 @@ fn progress_bar(cfg: &RunConfig, trainer: &Trainer, opts: &TrainOptions) -> Prog
     if let Some((multi, _)) = &opts.multi {
         bar = multi.add(bar);
     }
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {human_pos}/{human_len} steps  {per_sec}  ETA {eta}  {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
+    bar.set_style(progress_style());
     match &opts.multi {
         Some((_, prefix)) => bar.set_prefix(prefix.clone()),
         None => bar.set_prefix(format!("{} {} seed {}", cfg.algo.name(), cfg.env, cfg.seed)),

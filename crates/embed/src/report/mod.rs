@@ -6,7 +6,8 @@
 //! * [`figures`] builds the report's figures from the data;
 //! * [`content`] says what the report says (the weights, Table 1, probes, cost, …);
 //! * [`baselines`] adds `[baselines]`' columns to Table 1 and sets π_s beside them;
-//! * [`document`] renders that content as Markdown and as HTML.
+//! * [`document`] renders that content as Markdown and as HTML;
+//! * [`summary`] is the few lines the CLI prints when an experiment finishes.
 
 pub mod baselines;
 pub mod chart;
@@ -15,6 +16,7 @@ pub mod document;
 mod equivalence;
 pub mod figures;
 pub mod progress;
+pub mod summary;
 
 use std::path::{Path, PathBuf};
 

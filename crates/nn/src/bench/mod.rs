@@ -56,6 +56,52 @@ pub struct LearnerBench {
     pub rows: Vec<LearnerBenchRow>,
 }
 
+/// The benchmark as `safe-embed bench learner` prints it: one line per minibatch size.
+impl std::fmt::Display for LearnerBench {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "actor+critic update, 296→64→64→(2|2), forward+backward+Adam, one core"
+        )?;
+        writeln!(
+            f,
+            "{} kernels; this core's FMA peak (register-only loop): {:.1} GFLOP/s",
+            self.isa, self.fma_peak_gflops
+        )?;
+        writeln!(
+            f,
+            "{:>9} {:>11} {:>8} {:>6} {:>11} {:>12} {:>8} {:>10}",
+            "minibatch",
+            "samples/s",
+            "GFLOP/s",
+            "peak",
+            "sgemm GF/s",
+            "old samples/s",
+            "new/old",
+            "ms/update"
+        )?;
+        for r in &self.rows {
+            writeln!(
+                f,
+                "{:>9} {:>11.0} {:>8.1} {:>5.0}% {:>11.1} {:>13.0} {:>7.2}x {:>10.3}",
+                r.minibatch,
+                r.samples_per_s,
+                r.update_gflops,
+                r.peak_fraction * 100.0,
+                r.sgemm_gflops,
+                r.old_samples_per_s,
+                r.speedup,
+                r.ms_per_update
+            )?;
+        }
+        writeln!(
+            f,
+            "(sgemm: matrixmultiply on the same GEMM shapes; old: today's learner path, \
+             matrixmultiply with the minibatch copied; fastest of interleaved rounds)"
+        )
+    }
+}
+
 /// One minibatch size's result.
 #[derive(Clone, Debug, Serialize)]
 pub struct LearnerBenchRow {

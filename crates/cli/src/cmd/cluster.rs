@@ -80,7 +80,7 @@ pub fn cmd_job(args: JobArgs) -> Result<ExitCode> {
             .with_context(|| format!("cannot read {}", args.spec.display()))?
     };
     let spec: JobSpec = serde_json::from_str(&text).context("the job spec")?;
-    crate::set_threads(1);
+    super::set_threads(1);
     let ctx = StageContext {
         quiet: true,
         interrupt: Some(crate::signals::install()?),

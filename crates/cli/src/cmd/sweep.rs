@@ -24,7 +24,7 @@ pub struct SweepArgs {
 }
 
 pub fn cmd_sweep(args: SweepArgs) -> Result<ExitCode> {
-    crate::set_threads(0);
+    super::set_threads(0);
     let sweep = Sweep::load(&args.file)?;
     let dir = args
         .out
