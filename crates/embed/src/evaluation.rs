@@ -149,14 +149,15 @@ pub fn equivalent_mean(
     )
 }
 
-/// The scripted driver on a `drive:` env, one episode per seed (the env is deterministic
+/// The scripted driver on an env that drives a scenario (`drive:…`, see
+/// [`se_run::families::scenario_of`]; `None` for any other), one episode per seed (the env is deterministic
 /// unless spawn jitter is on). Returns the report and the first episode's trajectory.
 pub fn scripted_driver(
     env: &str,
     cfg: &RunConfig,
     seeds: &[u64],
 ) -> Result<Option<(PolicyReport, se_drive::render::Trajectory)>> {
-    let Some(scenario) = env.strip_prefix("drive:") else {
+    let Some(scenario) = se_run::families::scenario_of(env) else {
         return Ok(None);
     };
     let drive_cfg: se_drive::DriveConfig =

@@ -71,10 +71,10 @@ impl EvaluateJob {
     }
 }
 
-/// One core for a native env, one per env for a Python one (at most one worker per env).
+/// One core for a native env, one per env for one whose envs run in worker processes (Python;
+/// at most one worker per env).
 fn env_cores(env: &str, num_envs: usize) -> usize {
-    let python = se_run::families::family_of(env).is_ok_and(|f| f.name == "gym");
-    if python {
+    if se_run::families::runs_in_workers(env) {
         num_envs.max(1)
     } else {
         1

@@ -386,7 +386,7 @@ impl ExperimentConfig {
             se_run::config::check(&probe).map_err(context)?;
             // A native env is cheap to build: a scenario that does not exist fails now. A
             // Python env is opened once before any training (`pipeline::probe_transfer_envs`).
-            if !env.starts_with("gym:") {
+            if !se_run::families::runs_in_workers(env) {
                 se_run::registry::make_eval_vec_env(env, 1, &target).map_err(context)?;
             }
         }

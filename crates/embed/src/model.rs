@@ -166,22 +166,10 @@ pub struct SimulatorCost {
     pub evaluation_wall_s: f64,
 }
 
-/// The simulator an env name runs in: its family (`drive`, `toys`), or for a Python env the
-/// module that registers it (`gym:safe_embed.metadrive:Turns-v0` → `gym:safe_embed.metadrive`;
-/// `gym:Pendulum-v1` → `gym`).
-pub fn simulator_of(env: &str) -> String {
-    if let Some(id) = env.strip_prefix("gym:") {
-        return match id.rsplit_once(':') {
-            Some((module, _)) => format!("gym:{module}"),
-            None => "gym".into(),
-        };
-    }
-    match env.split_once(':') {
-        Some((family, _)) => family.to_string(),
-        None if env.is_empty() => String::new(),
-        None => "toys".into(),
-    }
-}
+/// The simulator an env name runs in, as its family names it: `toys`, `drive`, or for a
+/// Python env the module that registers it (`gym:safe_embed.metadrive:Turns-v0` →
+/// `gym:safe_embed.metadrive`; `gym:Pendulum-v1` → `gym`).
+pub use se_run::families::simulator_of;
 
 /// The `cost` section (docs/design.md §5's accounting).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -5,10 +5,14 @@
 //! `gym:<id>`. A family's entry says everything the rest of the workspace needs to know about
 //! it: which names it makes, how it builds `num_envs` copies from the run's `[env_config]`
 //! section, which of those settings are training aids left out when a policy is evaluated,
-//! and the tuned hyperparameters (a preset) it ships for some of its envs.
+//! the tuned hyperparameters (a preset) it ships for some of its envs, the simulator its
+//! stages are costed under, whether its envs run in worker processes, the driving scenario
+//! an env drives (which gives it the scripted driver as a baseline and a track figure), and
+//! how `safe-embed bench env` measures it.
 //!
 //! **Adding a family** (the next simulator) is one more [`EnvFamily`] in [`FAMILIES`]: nothing
-//! else in the workspace matches on env-name prefixes.
+//! else in the workspace matches on env-name prefixes; the rest asks through
+//! [`family_of`], [`simulator_of`], [`runs_in_workers`], [`scenario_of`] and [`bench_env`].
 
 use std::sync::Arc;
 
@@ -17,6 +21,7 @@ use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::{Env, NativeVecEnv, VecEnv};
 use se_gym::{GymConfig, GymVecEnv};
 use serde::de::DeserializeOwned;
+use serde::Serialize;
 use toml::Table;
 
 /// What a family is asked to build.
@@ -30,6 +35,34 @@ pub struct EnvRequest<'a> {
     pub objectives: &'a [String],
     /// Step native envs on the rayon pool.
     pub parallel: bool,
+}
+
+/// What `safe-embed bench env` asks a family to measure.
+pub struct BenchRequest<'a> {
+    /// The full env name (`drive:turns`).
+    pub name: &'a str,
+    /// Threads for a native vector env.
+    pub threads: usize,
+    /// Envs per worker process (families whose envs run in workers).
+    pub envs_per_worker: usize,
+    /// Seconds per measurement (a family that cannot know its speed in advance reads it as
+    /// a length instead, and says how).
+    pub seconds: f64,
+}
+
+/// A benchmark's result, as the text table and as the JSON its report type gives.
+pub struct BenchResult {
+    pub text: String,
+    pub json: String,
+}
+
+impl BenchResult {
+    fn of(report: &(impl Serialize + std::fmt::Display)) -> Result<BenchResult> {
+        Ok(BenchResult {
+            text: report.to_string(),
+            json: serde_json::to_string_pretty(report)?,
+        })
+    }
 }
 
 /// One kind of environment.
@@ -53,6 +86,16 @@ pub struct EnvFamily {
     pub preset: fn(env: &str) -> Option<&'static str>,
     /// Whether a run may rename this family's objectives (`objectives = […]`).
     pub renames_objectives: bool,
+    /// The simulator `env` runs in, the name the cost accounting sums stages under.
+    pub simulator: fn(env: &str) -> String,
+    /// Do its envs step in worker processes (Python)? Such an env is slow to open, so a config
+    /// check does not build one, and it keeps a core busy per env.
+    pub runs_in_workers: bool,
+    /// The driving scenario `env` drives, if it drives one: such an env gets the scripted
+    /// driver as a baseline and a track figure in reports.
+    pub scenario: fn(env: &str) -> Option<&str>,
+    /// How `safe-embed bench env` measures this family's envs, if it can.
+    pub bench: Option<fn(&BenchRequest<'_>) -> Result<BenchResult>>,
 }
 
 /// Every family, in the order names are matched.
@@ -74,11 +117,15 @@ pub static FAMILIES: &[EnvFamily] = &[
         training_only: &[],
         preset: |env| (env == "pendulum").then_some(PENDULUM_PRESET),
         renames_objectives: false,
+        simulator: |_| "toys".into(),
+        runs_in_workers: false,
+        scenario: |_| None,
+        bench: None,
     },
     EnvFamily {
         name: "drive",
         pattern: "drive:<scenario>",
-        claims: |env| env.starts_with("drive:"),
+        claims: |env| drive_scenario(env).is_some(),
         names: || {
             Scenario::builtin_names()
                 .iter()
@@ -90,11 +137,15 @@ pub static FAMILIES: &[EnvFamily] = &[
         training_only: &["exploring_starts", "vehicle_randomisation"],
         preset: |_| None,
         renames_objectives: false,
+        simulator: |_| "drive".into(),
+        runs_in_workers: false,
+        scenario: drive_scenario,
+        bench: Some(bench_drive),
     },
     EnvFamily {
         name: "gym",
         pattern: "gym:<gymnasium id>",
-        claims: |env| env.starts_with("gym:"),
+        claims: |env| gym_id(env).is_some(),
         names: Vec::new,
         make: make_gym,
         check_env_config: |t| read_env_config::<GymConfig>(t, "gym").map(drop),
@@ -110,8 +161,27 @@ pub static FAMILIES: &[EnvFamily] = &[
             _ => None,
         },
         renames_objectives: true,
+        // The module that registers the env (`gym:safe_embed.metadrive:Turns-v0` →
+        // `gym:safe_embed.metadrive`), or `gym` for an env gymnasium itself registers.
+        simulator: |env| match gym_id(env).and_then(|id| id.rsplit_once(':')) {
+            Some((module, _)) => format!("gym:{module}"),
+            None => "gym".into(),
+        },
+        runs_in_workers: true,
+        scenario: |_| None,
+        bench: Some(bench_gym),
     },
 ];
+
+/// `drive:<scenario>` → the scenario.
+fn drive_scenario(env: &str) -> Option<&str> {
+    env.strip_prefix("drive:")
+}
+
+/// `gym:<id>` → the gymnasium id.
+fn gym_id(env: &str) -> Option<&str> {
+    env.strip_prefix("gym:")
+}
 
 /// RL-Zoo's PPO Pendulum-v1 settings (γ 0.9, lr 1e-3, 4 × 1024 steps, 10 epochs), with a larger
 /// minibatch and a smaller initial action noise instead of gSDE.
@@ -139,6 +209,42 @@ pub fn known_env_names() -> Vec<String> {
             }
         })
         .collect()
+}
+
+/// The simulator `env` runs in (`toys`, `drive`, `gym:safe_embed.metadrive`, …); an unknown
+/// name is its own.
+pub fn simulator_of(env: &str) -> String {
+    family_of(env).map_or_else(|_| env.to_string(), |f| (f.simulator)(env))
+}
+
+/// Does `env` step in worker processes (see [`EnvFamily::runs_in_workers`])? No for an
+/// unknown name.
+pub fn runs_in_workers(env: &str) -> bool {
+    family_of(env).is_ok_and(|f| f.runs_in_workers)
+}
+
+/// The driving scenario `env` drives, if any (see [`EnvFamily::scenario`]).
+pub fn scenario_of(env: &str) -> Option<&str> {
+    family_of(env).ok().and_then(|f| (f.scenario)(env))
+}
+
+/// `safe-embed bench env`: the measurement of `req.name` by its family.
+pub fn bench_env(req: &BenchRequest<'_>) -> Result<BenchResult> {
+    match family_of(req.name).ok().and_then(|f| f.bench) {
+        Some(bench) => bench(req),
+        None => {
+            let patterns: Vec<&str> = FAMILIES
+                .iter()
+                .filter(|f| f.bench.is_some())
+                .map(|f| f.pattern)
+                .collect();
+            Err(anyhow!(
+                "bench env measures {}, not `{}`",
+                patterns.join(" or "),
+                req.name
+            ))
+        }
+    }
 }
 
 /// The preset `env` ships, if any (unknown envs have none).
@@ -188,7 +294,7 @@ fn check_drive_config(env_config: &Table) -> Result<()> {
 fn make_drive(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
     check_drive_config(req.env_config)?;
     let drive_cfg: DriveConfig = read_env_config(req.env_config, "drive")?;
-    let scenario = req.name.strip_prefix("drive:").unwrap_or(req.name);
+    let scenario = drive_scenario(req.name).unwrap_or(req.name);
     let scenario = Arc::new(Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);
     let envs = (0..req.num_envs)
         .map(|_| Box::new(DriveEnv::new(scenario.clone(), &drive_cfg)) as Box<dyn Env>)
@@ -201,10 +307,35 @@ fn make_gym(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
     if !req.objectives.is_empty() {
         gym_cfg.objective_names = Some(req.objectives.to_vec());
     }
-    let id = req.name.strip_prefix("gym:").unwrap_or(req.name);
+    let id = gym_id(req.name).unwrap_or(req.name);
     Ok(Box::new(
         GymVecEnv::new(id, req.num_envs, &gym_cfg).map_err(|e| anyhow!("{e}"))?,
     ))
+}
+
+/// Steps/s of one driving env on one thread (random and scripted actions) and of a vector env
+/// on `req.threads` threads.
+fn bench_drive(req: &BenchRequest<'_>) -> Result<BenchResult> {
+    let scenario = Scenario::load(drive_scenario(req.name).unwrap_or(req.name))?;
+    let report =
+        se_drive::bench::bench_env(&scenario, &DriveConfig::default(), req.threads, req.seconds);
+    BenchResult::of(&report)
+}
+
+/// The bridge's steps/s with 1, 2 and 4 workers next to a plain Python loop over the same
+/// envs, in the same run. Its speed is not known in advance, so `req.seconds` sets the length:
+/// 2000 vector steps per second asked for.
+fn bench_gym(req: &BenchRequest<'_>) -> Result<BenchResult> {
+    let steps = (req.seconds * 2000.0).max(200.0) as usize;
+    let id = gym_id(req.name).unwrap_or(req.name);
+    let report = se_gym::bench_bridge(
+        id,
+        &GymConfig::default(),
+        req.envs_per_worker,
+        &[1, 2, 4],
+        steps,
+    )?;
+    BenchResult::of(&report)
 }
 
 fn unknown_env(name: &str) -> anyhow::Error {
@@ -251,6 +382,42 @@ mod tests {
             }
         }
         assert!(preset("drive:turns").is_none());
+    }
+
+    #[test]
+    fn the_hooks_answer_for_each_family() {
+        assert_eq!(simulator_of("lex-grid"), "toys");
+        assert_eq!(simulator_of("drive:turns-wide"), "drive");
+        assert_eq!(simulator_of("gym:Pendulum-v1"), "gym");
+        assert_eq!(
+            simulator_of("gym:safe_embed.metadrive:Turns-v0"),
+            "gym:safe_embed.metadrive"
+        );
+        assert_eq!(simulator_of(""), "");
+        assert!(runs_in_workers("gym:Pendulum-v1"));
+        assert!(!runs_in_workers("drive:turns") && !runs_in_workers("pendulum"));
+        assert_eq!(scenario_of("drive:turns"), Some("turns"));
+        assert_eq!(scenario_of("gym:safe_embed.metadrive:Turns-v0"), None);
+        assert_eq!(scenario_of("pendulum"), None);
+        let req = |name| BenchRequest {
+            name,
+            threads: 1,
+            envs_per_worker: 1,
+            seconds: 0.01,
+        };
+        let err = bench_env(&req("pendulum")).err().unwrap().to_string();
+        assert_eq!(
+            err,
+            "bench env measures drive:<scenario> or gym:<gymnasium id>, not `pendulum`"
+        );
+        let drive = bench_env(&req("drive:turns")).unwrap();
+        assert!(
+            drive.text.starts_with("drive:turns (observation"),
+            "{}",
+            drive.text
+        );
+        let json: serde_json::Value = serde_json::from_str(&drive.json).unwrap();
+        assert_eq!(json["env"], "drive:turns");
     }
 
     #[test]

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use serde::Serialize;
+use se_run::families::BenchRequest;
 
 use super::one_sgemm_thread;
 
@@ -36,49 +36,30 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
             // is one core's.
             one_sgemm_thread();
             let bench = se_nn::bench::learner_bench(&[64, 256, 1024], 2, 2, args.seconds);
-            show(&bench, args.json)
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&bench)?);
+            } else {
+                print!("{bench}");
+            }
+            Ok(ExitCode::SUCCESS)
         }
         "env" => bench_env(&args),
         other => bail!("unknown benchmark `{other}`; available: learner, env"),
     }
 }
 
+/// The env's steps/s, measured as its family measures it.
 fn bench_env(args: &BenchArgs) -> Result<ExitCode> {
-    if let Some(id) = args.env.strip_prefix("gym:") {
-        // The bridge's steps/s with 1, 2 and 4 workers next to a plain Python loop over the
-        // same envs, in the same run.
-        let steps = (args.seconds * 2000.0).max(200.0) as usize;
-        let report = se_gym::bench_bridge(
-            id,
-            &se_gym::GymConfig::default(),
-            args.envs,
-            &[1, 2, 4],
-            steps,
-        )?;
-        return show(&report, args.json);
-    }
-    let Some(scenario) = args.env.strip_prefix("drive:") else {
-        bail!(
-            "bench env measures drive:<scenario> or gym:<id>, not `{}`",
-            args.env
-        );
-    };
-    let scenario = se_drive::Scenario::load(scenario)?;
-    let report = se_drive::bench::bench_env(
-        &scenario,
-        &se_drive::DriveConfig::default(),
-        args.threads,
-        args.seconds,
-    );
-    show(&report, args.json)
-}
-
-/// Prints a benchmark's result as JSON or as its text table.
-fn show(report: &(impl Serialize + std::fmt::Display), json: bool) -> Result<ExitCode> {
-    if json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+    let result = se_run::families::bench_env(&BenchRequest {
+        name: &args.env,
+        threads: args.threads,
+        envs_per_worker: args.envs,
+        seconds: args.seconds,
+    })?;
+    if args.json {
+        println!("{}", result.json);
     } else {
-        print!("{report}");
+        print!("{}", result.text);
     }
     Ok(ExitCode::SUCCESS)
 }

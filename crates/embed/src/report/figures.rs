@@ -301,7 +301,7 @@ impl<'a> FigureContext<'a> {
     fn tracks(&mut self) -> Result<()> {
         let trajectories = self.report.trajectories.clone();
         for (env, files) in &trajectories {
-            let Some(scenario_name) = env.strip_prefix("drive:") else {
+            let Some(scenario_name) = se_run::families::scenario_of(env) else {
                 continue;
             };
             // A scenario file named relative to the experiment directory is found there.
