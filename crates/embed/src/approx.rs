@@ -28,9 +28,7 @@ use crate::experiment::ExperimentConfig;
 use crate::model::{
     AeReport, CostReport, Equivalence, Policies, PolicyReport, Probe, Report, WeightsReport,
 };
-use crate::pipeline::{
-    plan_reference, plan_scalarised, reference_results, scalarised_results, take_all,
-};
+use crate::pipeline::{plan_reference, plan_scalarised, reference_results, scalarised_results};
 use crate::schedule::{Schedule, TaskId};
 use crate::search::{rounds_for, Bracket};
 use crate::stage::{StageContext, StageRun};
@@ -161,7 +159,7 @@ pub fn run_approx(
             .collect();
         let mut done = plan.run(ctx.job_limit(cfg.jobs()), ctx.interrupt_flag())?;
         if let Some(tasks) = &lppo_tasks {
-            let runs = take_all(&mut done, tasks);
+            let runs = done.take_all(tasks);
             let (reference, weights, c) = reference_results(cfg, dir, &runs)?;
             // Checked here too when there is no probe.
             probe_weights(&runs[0], 1.0, &cfg.source)?;
@@ -176,7 +174,7 @@ pub fn run_approx(
         let mut verdicts = Vec::new();
         for ((&w, stage), tasks) in weights.iter().zip(&stages).zip(&probe_tasks) {
             let (_, weights_map) = probe_weights(&runs[0], w, &cfg.source)?;
-            let probe_runs = take_all(&mut done, tasks);
+            let probe_runs = done.take_all(tasks);
             probe_env_steps += probe_runs.iter().map(|r| r.summary.env_steps).sum::<u64>();
             let (policy, c) = scalarised_results(
                 dir,

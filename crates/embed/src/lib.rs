@@ -6,6 +6,7 @@
 //! * [`stage`] — one training stage with reuse/resume keyed on its resolved config.
 //! * [`schedule`] — a pool of jobs with dependencies that keeps every core busy.
 //! * [`executor`] — where a stage job (train this run config into this directory) runs.
+//! * [`embedding`] — the weights the LPPO runs give, averaged over seeds.
 //! * [`pipeline`] — `embed`: SE.   * [`approx`] — `approx`: AE, by [`search`], a k-ary search.
 //! * [`export`] — `reward.json`.   * [`sweep`] — `sweep`: a [`grid`] of `train` or `embed`
 //!   runs and one results table.
@@ -17,6 +18,7 @@
 
 pub mod approx;
 pub mod baselines;
+pub mod embedding;
 pub mod evaluation;
 pub mod executor;
 pub mod experiment;

@@ -32,6 +32,7 @@ use anyhow::{bail, Context, Result};
 use se_run::evaluate::{evaluate_run, EvalRequest};
 use se_run::{RunConfig, Weights};
 
+use crate::embedding::{plan_embedding, weights_report};
 use crate::evaluation::{equivalent, policy_report, scripted_driver, seed_eval};
 use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
@@ -39,40 +40,13 @@ use crate::model::{
     Comparison, CostReport, Equivalence, EquivalenceSeed, Policies, PolicyReport, Report, SeedEval,
     StageCost, WeightsReport,
 };
-use crate::schedule::{Finished, Job, Schedule, Task, TaskId};
+use crate::schedule::{Finished, Schedule, Task, TaskId};
 use crate::stage::{StageContext, StageRun};
 use crate::transfer::{plan_transfer, transfer_results, NativeRuns, NativeTasks};
 
 /// Stage dir for `stage` and `seed`.
 pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
     dir.join(stage).join(format!("seed-{seed}"))
-}
-
-/// The training cost of a stage run and the evaluation cost folded into it, with their
-/// purposes.
-pub fn costs(name: &str, run: &StageRun, purpose: &str, eval_purpose: &str) -> [StageCost; 2] {
-    let s = &run.summary;
-    let eval_steps = (s.eval.episodes as f64 * s.eval.length.mean.unwrap_or(0.0)).round() as u64;
-    [
-        StageCost {
-            name: name.to_string(),
-            seed: Some(s.seed),
-            env_steps: s.env_steps,
-            wall_s: s.wall_s,
-            purpose: purpose.to_string(),
-            reused: run.reused,
-            env: s.env.clone(),
-        },
-        StageCost {
-            name: format!("eval-{name}"),
-            seed: Some(s.seed),
-            env_steps: eval_steps,
-            wall_s: s.eval_wall_s,
-            purpose: eval_purpose.to_string(),
-            reused: run.reused && !run.reevaluated,
-            env: s.env.clone(),
-        },
-    ]
 }
 
 /// Plans one training stage, `name`, over `seeds` on `env`: per seed a task that waits for
@@ -105,11 +79,6 @@ fn plan_stage<'a>(
         .collect()
 }
 
-/// Every output of `tasks`, in their order.
-pub fn take_all<T: 'static>(done: &mut Finished, tasks: &[Task<T>]) -> Vec<T> {
-    tasks.iter().map(|t| done.take(*t)).collect()
-}
-
 /// Plans LPPO over the seeds: the reference policies.
 pub fn plan_reference<'a>(
     plan: &mut Schedule<'a>,
@@ -137,7 +106,7 @@ pub fn reference_results(
 ) -> Result<(PolicyReport, WeightsReport, Vec<StageCost>)> {
     let cost = runs
         .iter()
-        .flat_map(|run| costs("lppo", run, "embedding", "verification"))
+        .flat_map(|run| run.costs("lppo", "embedding", "verification"))
         .collect();
     let per_seed: Vec<SeedEval> = runs
         .iter()
@@ -146,86 +115,6 @@ pub fn reference_results(
     let reference = policy_report(&cfg.source, None, per_seed);
     let weights = weights_report(&runs.iter().collect::<Vec<_>>(), cfg.margin)?;
     Ok((reference, weights, cost))
-}
-
-/// The embedding weights, named, and the env's objectives (the order a run config takes them
-/// in).
-pub struct Embedding {
-    pub weights: BTreeMap<String, f64>,
-    pub objectives: Vec<String>,
-}
-
-impl Embedding {
-    /// The weights as a run config takes them.
-    pub fn in_order(&self) -> Weights {
-        Weights::from_map(&self.weights, &self.objectives)
-    }
-}
-
-/// Plans the embedding: the weights, once every LPPO run (`reference`) finished.
-pub fn plan_embedding(
-    plan: &mut Schedule<'_>,
-    reference: &[Task<StageRun>],
-    margin: f64,
-) -> Task<Embedding> {
-    let ids: Vec<TaskId> = reference.iter().map(|t| t.id()).collect();
-    let reference = reference.to_vec();
-    plan.add(&ids, move |done| {
-        let runs: Vec<&StageRun> = reference.iter().map(|t| done.get(*t)).collect();
-        Ok(Job::done(Embedding {
-            weights: weights_report(&runs, margin)?.embedding,
-            objectives: runs[0].summary.objectives.clone(),
-        }))
-    })
-}
-
-fn weights_report(runs: &[&StageRun], margin: f64) -> Result<WeightsReport> {
-    let order = runs[0].summary.order.clone();
-    let per_seed: Vec<BTreeMap<String, f64>> = runs
-        .iter()
-        .map(|r| {
-            r.summary
-                .weights
-                .clone()
-                .with_context(|| format!("{}: summary has no weights", r.dir.display()))
-        })
-        .collect::<Result<_>>()?;
-    let mut mean = BTreeMap::new();
-    let mut std = BTreeMap::new();
-    let mut cv = BTreeMap::new();
-    let mut embedding = BTreeMap::new();
-    let lowest = order.last().cloned().unwrap_or_default();
-    for o in &order {
-        let v: Vec<f64> = per_seed.iter().map(|w| w[o]).collect();
-        let m = v.iter().sum::<f64>() / v.len() as f64;
-        let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
-        mean.insert(o.clone(), m);
-        std.insert(o.clone(), s);
-        if *o != lowest {
-            cv.insert(o.clone(), if m != 0.0 { s / m } else { f64::NAN });
-            embedding.insert(o.clone(), m * (1.0 + margin));
-        } else {
-            embedding.insert(o.clone(), m);
-        }
-    }
-    Ok(WeightsReport {
-        order,
-        per_seed,
-        mean,
-        std,
-        cv,
-        margin,
-        embedding,
-        floor: runs[0].summary.weight_floor.clone().unwrap_or_default(),
-        threshold_estimates: runs
-            .iter()
-            .map(|r| r.summary.threshold_estimates.clone().unwrap_or_default())
-            .collect(),
-        thresholds: runs
-            .iter()
-            .map(|r| r.summary.thresholds.clone().unwrap_or_default())
-            .collect(),
-    })
 }
 
 /// Plans PPO over `seeds` on `env` (stage `name`), scalarised with the weights `weights` reads
@@ -267,7 +156,7 @@ pub fn scalarised_results(
 ) -> (PolicyReport, Vec<StageCost>) {
     let cost = runs
         .iter()
-        .flat_map(|run| costs(name, run, purpose, "verification"))
+        .flat_map(|run| run.costs(name, purpose, "verification"))
         .collect();
     let per_seed = runs
         .iter()
@@ -384,10 +273,10 @@ pub fn run_embed<'a>(
     let mut done = plan.run(ctx.job_limit(cfg.jobs()), ctx.interrupt_flag())?;
 
     // The results, stage by stage and seed by seed.
-    let lppo_runs = take_all(&mut done, &lppo);
+    let lppo_runs = done.take_all(&lppo);
     let (reference, weights, mut cost) = reference_results(cfg, dir, &lppo_runs)?;
     let highest = weights.order.first().cloned().unwrap_or_default();
-    let s_runs = take_all(&mut done, &s);
+    let s_runs = done.take_all(&s);
     let (scalarised, c) = scalarised_results(
         dir,
         "scalarised",
@@ -399,7 +288,7 @@ pub fn run_embed<'a>(
     cost.extend(c);
     let generalised = match (&cfg.generalisation, &g) {
         (Some(env), Some(g)) => {
-            let g_runs = take_all(&mut done, g);
+            let g_runs = done.take_all(g);
             let (report, c) = scalarised_results(
                 dir,
                 "generalised",

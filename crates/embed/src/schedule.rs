@@ -120,6 +120,11 @@ impl Finished {
         }
     }
 
+    /// Every output of `tasks`, moved out, in their order.
+    pub fn take_all<T: 'static>(&mut self, tasks: &[Task<T>]) -> Vec<T> {
+        tasks.iter().map(|t| self.take(*t)).collect()
+    }
+
     fn succeeded(&self, id: TaskId) -> bool {
         matches!(self.results[id.0], Some(Ok(_)))
     }

@@ -16,6 +16,7 @@ use se_run::{train, InitFrom, RunConfig, Summary, TrainOptions, TrainOutcome};
 use se_runlog::move_aside;
 
 use crate::executor::{Executor, Local};
+use crate::model::StageCost;
 
 /// A finished stage.
 pub struct StageRun {
@@ -26,6 +27,36 @@ pub struct StageRun {
     pub reused: bool,
     /// Its evaluation was run again because only `[eval]` changed.
     pub reevaluated: bool,
+}
+
+impl StageRun {
+    /// What the stage cost: its training (`purpose`) and the evaluation folded into it
+    /// (`eval_purpose`), as the report's `cost` section counts them.
+    pub fn costs(&self, name: &str, purpose: &str, eval_purpose: &str) -> [StageCost; 2] {
+        let s = &self.summary;
+        let eval_steps =
+            (s.eval.episodes as f64 * s.eval.length.mean.unwrap_or(0.0)).round() as u64;
+        [
+            StageCost {
+                name: name.to_string(),
+                seed: Some(s.seed),
+                env_steps: s.env_steps,
+                wall_s: s.wall_s,
+                purpose: purpose.to_string(),
+                reused: self.reused,
+                env: s.env.clone(),
+            },
+            StageCost {
+                name: format!("eval-{name}"),
+                seed: Some(s.seed),
+                env_steps: eval_steps,
+                wall_s: s.eval_wall_s,
+                purpose: eval_purpose.to_string(),
+                reused: self.reused && !self.reevaluated,
+                env: s.env.clone(),
+            },
+        ]
+    }
 }
 
 /// The error a stage returns when Ctrl-C stopped it (after its checkpoint was written).

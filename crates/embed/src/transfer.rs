@@ -30,13 +30,13 @@ use se_run::registry::{config_for_env, make_eval_vec_env, make_raw_vec_env};
 use se_run::{InitFrom, Weights};
 use serde::{Deserialize, Serialize};
 
+use crate::embedding::Embedding;
 use crate::evaluation::{policy_report, seed_eval_of};
 use crate::executor::{run_evaluate, train_task, EvaluateJob, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{
     FinetuneReport, PolicyReport, SeedEval, StageCost, TransferPolicies, TransferReport,
 };
-use crate::pipeline::{take_all, Embedding};
 use crate::schedule::{Finished, Job, Schedule, Task};
 use crate::stage::{StageContext, StageRun};
 
@@ -452,7 +452,7 @@ pub fn transfer_results(
     let mut reports: BTreeMap<&str, PolicyReport> = BTreeMap::new();
     for (policy, env, seeds) in &tasks.evaluations {
         let runs = native.of(policy).expect("a native policy of every target");
-        let evaluated = take_all(done, seeds);
+        let evaluated = done.take_all(seeds);
         let per_seed: Vec<SeedEval> = evaluated
             .iter()
             .zip(runs)
@@ -481,10 +481,10 @@ pub fn transfer_results(
         let mut tuned_reports: BTreeMap<&str, PolicyReport> = BTreeMap::new();
         for (policy, env, seeds) in &tasks.finetunes {
             let name = format!("finetune-{policy}");
-            let tuned = take_all(done, seeds);
+            let tuned = done.take_all(seeds);
             for run in &tuned {
                 steps = run.summary.env_steps;
-                cost.extend(crate::pipeline::costs(&name, run, "transfer", "transfer"));
+                cost.extend(run.costs(&name, "transfer", "transfer"));
             }
             let per_seed = tuned
                 .iter()

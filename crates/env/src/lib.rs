@@ -9,10 +9,12 @@
 //! * [`VecEnv`] — `N` copies stepped together with auto-reset; [`NativeVecEnv`] runs native
 //!   [`Env`]s in parallel with rayon and gathers results in a fixed order, so runs are
 //!   bit-for-bit reproducible whatever the thread count. Other back ends (the Python bridge)
-//!   implement [`VecEnv`] directly.
+//!   implement [`VecEnv`] directly; every back end keeps its step results in one
+//!   [`StepBuffers`].
 //! * [`Scalarised`] — turns an `m`-objective vector env into a 1-objective one with
 //!   `R = Σ_j w_j R_j`, keeping each objective's episode return as an episode metric.
 
+mod buffers;
 mod episode;
 mod scalarise;
 mod space;
@@ -20,6 +22,7 @@ mod spec;
 pub mod state;
 mod vector;
 
+pub use buffers::StepBuffers;
 pub use episode::Episode;
 pub use scalarise::Scalarised;
 pub use space::Space;

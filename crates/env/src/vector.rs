@@ -3,7 +3,7 @@
 use rayon::prelude::*;
 
 use crate::state::{StateReader, StateWriter};
-use crate::{Env, EnvError, EnvSpec, Episode};
+use crate::{Env, EnvError, EnvSpec, Episode, StepBuffers};
 
 /// `N` environments stepped in lock-step. After every [`VecEnv::step`], an environment whose
 /// episode ended has already been reset: [`VecEnv::observations`] holds the first observation
@@ -82,13 +82,8 @@ pub struct NativeVecEnv {
     spec: EnvSpec,
     slots: Vec<Slot>,
     parallel: bool,
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    rewards: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
+    buf: StepBuffers,
     record_info: bool,
-    info: Vec<f64>,
 }
 
 impl NativeVecEnv {
@@ -100,8 +95,8 @@ impl NativeVecEnv {
             "a vector env needs at least one environment"
         );
         let spec = envs[0].spec().clone();
-        let n = envs.len();
-        let (d, m) = (spec.obs_dim(), spec.num_objectives());
+        let buf = StepBuffers::new(&spec, envs.len());
+        let m = spec.num_objectives();
         let slots = envs
             .into_iter()
             .map(|env| Slot {
@@ -112,16 +107,10 @@ impl NativeVecEnv {
             })
             .collect();
         NativeVecEnv {
+            buf,
             slots,
             parallel,
-            obs: vec![0.0; n * d],
-            final_obs: vec![0.0; n * d],
-            rewards: vec![0.0; n * m],
-            terminated: vec![false; n],
-            truncated: vec![false; n],
             record_info: false,
-            // At least one slot per env so the buffer can be cut into per-env chunks.
-            info: vec![0.0; n * spec.step_info.len().max(1)],
             spec,
         }
     }
@@ -184,7 +173,7 @@ impl VecEnv for NativeVecEnv {
         for (i, (slot, obs)) in self
             .slots
             .iter_mut()
-            .zip(self.obs.chunks_mut(d))
+            .zip(self.buf.obs.chunks_mut(d))
             .enumerate()
         {
             slot.env.reset(Some(seed_for_env(seed, i)), obs);
@@ -192,8 +181,7 @@ impl VecEnv for NativeVecEnv {
             slot.length = 0;
             slot.finished = None;
         }
-        self.terminated.iter_mut().for_each(|t| *t = false);
-        self.truncated.iter_mut().for_each(|t| *t = false);
+        self.buf.clear_flags();
         Ok(())
     }
 
@@ -212,17 +200,18 @@ impl VecEnv for NativeVecEnv {
         );
         let record = self.record_info;
         // Every per-environment buffer is cut into one slice per environment.
-        let kk = k.max(1);
+        let kk = self.buf.info_stride();
+        let buf = &mut self.buf;
         let targets = self
             .slots
             .iter_mut()
             .zip(actions.chunks(a))
-            .zip(self.obs.chunks_mut(d))
-            .zip(self.final_obs.chunks_mut(d))
-            .zip(self.rewards.chunks_mut(m))
-            .zip(self.terminated.iter_mut())
-            .zip(self.truncated.iter_mut())
-            .zip(self.info.chunks_mut(kk))
+            .zip(buf.obs.chunks_mut(d))
+            .zip(buf.final_obs.chunks_mut(d))
+            .zip(buf.rewards.chunks_mut(m))
+            .zip(buf.terminated.iter_mut())
+            .zip(buf.truncated.iter_mut())
+            .zip(buf.info.chunks_mut(kk))
             .map(
                 |(
                     ((((((slot, action), obs), final_obs), reward), terminated), truncated),
@@ -255,24 +244,23 @@ impl VecEnv for NativeVecEnv {
     }
 
     fn observations(&self) -> &[f32] {
-        &self.obs
+        &self.buf.obs
     }
 
     fn rewards(&self) -> &[f32] {
-        &self.rewards
+        &self.buf.rewards
     }
 
     fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.buf.terminated
     }
 
     fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.buf.truncated
     }
 
     fn final_observation(&self, i: usize) -> &[f32] {
-        let d = self.spec.obs_dim();
-        &self.final_obs[i * d..(i + 1) * d]
+        self.buf.final_observation(i)
     }
 
     fn drain_episodes(&mut self, out: &mut Vec<Episode>) {
@@ -284,12 +272,12 @@ impl VecEnv for NativeVecEnv {
     }
 
     fn step_info(&self) -> &[f64] {
-        &self.info[..self.slots.len() * self.spec.step_info.len()]
+        self.buf.step_info()
     }
 
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new();
-        w.f32s(&self.obs);
+        w.f32s(&self.buf.obs);
         for slot in &self.slots {
             w.bytes(&slot.env.save_state()?)
                 .f64s(&slot.returns)
@@ -302,10 +290,10 @@ impl VecEnv for NativeVecEnv {
         let fail = |e: String| EnvError::Backend(format!("{}: {e}", self.spec.name));
         let mut r = StateReader::new(bytes);
         let obs = r.f32s().map_err(fail)?;
-        if obs.len() != self.obs.len() {
+        if obs.len() != self.buf.obs.len() {
             return Err(fail("saved state is for a different number of envs".into()));
         }
-        self.obs = obs;
+        self.buf.obs = obs;
         for slot in &mut self.slots {
             let env_bytes = r.bytes().map_err(fail)?;
             slot.env.load_state(env_bytes).map_err(fail)?;

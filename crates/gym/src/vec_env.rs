@@ -9,7 +9,7 @@ use std::collections::VecDeque;
 use std::ops::Range;
 use std::time::{Duration, Instant};
 
-use se_env::{seed_for_env, EnvError, EnvSpec, Episode, VecEnv};
+use se_env::{seed_for_env, EnvError, EnvSpec, Episode, StepBuffers, VecEnv};
 
 use crate::protocol::{self, WorkerSpec};
 use crate::worker::Worker;
@@ -37,17 +37,11 @@ pub struct GymVecEnv {
     /// The envs of each worker.
     blocks: Vec<Range<usize>>,
     timeout: Duration,
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    rewards: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
+    buf: StepBuffers,
     /// Running per-objective returns and lengths of each env's episode.
     returns: Vec<f64>,
     /// The metrics of the episodes that ended at the last step (`num_envs × metrics`).
     metrics: Vec<f64>,
-    /// The step info of the last step (`num_envs × step_info`).
-    step_info: Vec<f64>,
     lengths: Vec<usize>,
     /// Finished episodes not yet drained, per env.
     finished: Vec<VecDeque<Episode>>,
@@ -150,23 +144,17 @@ impl GymVecEnv {
             step_info: spec.step_info,
             max_episode_steps: spec.max_episode_steps,
         };
-        let (d, m) = (env_spec.obs_dim(), env_spec.num_objectives());
+        let m = env_spec.num_objectives();
         let k = env_spec.metrics.len();
-        let j = env_spec.step_info.len();
         Ok(GymVecEnv {
             id: id.to_string(),
             reward_source: spec.reward_source,
             workers,
             blocks,
             timeout,
-            obs: vec![0.0; num_envs * d],
-            final_obs: vec![0.0; num_envs * d],
-            rewards: vec![0.0; num_envs * m],
-            terminated: vec![false; num_envs],
-            truncated: vec![false; num_envs],
+            buf: StepBuffers::new(&env_spec, num_envs),
             returns: vec![0.0; num_envs * m],
             metrics: vec![0.0; num_envs * k],
-            step_info: vec![0.0; num_envs * j],
             lengths: vec![0; num_envs],
             finished: (0..num_envs).map(|_| VecDeque::new()).collect(),
             steps: 0,
@@ -280,7 +268,7 @@ impl GymVecEnv {
         let timeout_s = self.timeout.as_secs_f64();
         for (worker, block) in self.workers.iter_mut().zip(&self.blocks) {
             let body = worker.receive(protocol::RESET, protocol::OBS, deadline, timeout_s)?;
-            let rows = &mut self.obs[block.start * d..block.end * d];
+            let rows = &mut self.buf.obs[block.start * d..block.end * d];
             if body.len() != rows.len() * 4 {
                 let detail = format!(
                     "OBS body has {} bytes, expected {}",
@@ -292,9 +280,8 @@ impl GymVecEnv {
             protocol::get_f32s(body, rows);
         }
         self.steps = 0;
-        self.check_finite(&self.obs, d, "observation", None)?;
-        self.terminated.iter_mut().for_each(|t| *t = false);
-        self.truncated.iter_mut().for_each(|t| *t = false);
+        self.check_finite(&self.buf.obs, d, "observation", None)?;
+        self.buf.clear_flags();
         self.returns.iter_mut().for_each(|r| *r = 0.0);
         self.lengths.iter_mut().for_each(|l| *l = 0);
         self.finished.iter_mut().for_each(VecDeque::clear);
@@ -307,7 +294,7 @@ impl GymVecEnv {
             self.spec.num_objectives(),
             self.spec.action_dim(),
         );
-        let n = self.terminated.len();
+        let n = self.buf.num_envs();
         let n_metrics = self.spec.metrics.len();
         let n_info = self.spec.step_info.len();
         if actions.len() != n * a {
@@ -340,33 +327,33 @@ impl GymVecEnv {
             let (rewards, rest) = rest.split_at(4 * k * m);
             let (flags, rest) = rest.split_at(k);
             let (metrics, step_info) = rest.split_at(8 * k * n_metrics);
-            protocol::get_f32s(obs, &mut self.obs[block.start * d..block.end * d]);
+            let buf = &mut self.buf;
+            protocol::get_f32s(obs, &mut buf.obs[block.start * d..block.end * d]);
             protocol::get_f32s(
                 final_obs,
-                &mut self.final_obs[block.start * d..block.end * d],
+                &mut buf.final_obs[block.start * d..block.end * d],
             );
-            protocol::get_f32s(rewards, &mut self.rewards[block.start * m..block.end * m]);
+            protocol::get_f32s(rewards, &mut buf.rewards[block.start * m..block.end * m]);
             protocol::get_f64s(
                 metrics,
                 &mut self.metrics[block.start * n_metrics..block.end * n_metrics],
             );
             protocol::get_f64s(
                 step_info,
-                &mut self.step_info[block.start * n_info..block.end * n_info],
+                &mut buf.info[block.start * n_info..block.end * n_info],
             );
             for (i, &flag) in block.clone().zip(flags) {
-                self.terminated[i] = flag & protocol::TERMINATED != 0;
-                self.truncated[i] = flag & protocol::TRUNCATED != 0 && !self.terminated[i];
+                buf.terminated[i] = flag & protocol::TERMINATED != 0;
+                buf.truncated[i] = flag & protocol::TRUNCATED != 0 && !buf.terminated[i];
             }
         }
         let step = Some(self.steps);
-        self.check_finite(&self.obs, d, "observation", step)?;
-        self.check_finite(&self.rewards, m, "reward", step)?;
+        let buf = &self.buf;
+        self.check_finite(&buf.obs, d, "observation", step)?;
+        self.check_finite(&buf.rewards, m, "reward", step)?;
         let bad_final = (0..n).find(|&i| {
-            (self.terminated[i] || self.truncated[i])
-                && self.final_obs[i * d..(i + 1) * d]
-                    .iter()
-                    .any(|v| !v.is_finite())
+            (buf.terminated[i] || buf.truncated[i])
+                && buf.final_observation(i).iter().any(|v| !v.is_finite())
         });
         if let Some(env) = bad_final {
             return Err(GymError::Env(EnvError::NonFinite {
@@ -381,19 +368,20 @@ impl GymVecEnv {
 
     /// Adds the last rewards to the running returns and records the episodes that ended.
     fn account_episodes(&mut self, m: usize, n_metrics: usize) {
-        for i in 0..self.terminated.len() {
+        let buf = &self.buf;
+        for i in 0..buf.num_envs() {
             let returns = &mut self.returns[i * m..(i + 1) * m];
-            for (acc, r) in returns.iter_mut().zip(&self.rewards[i * m..(i + 1) * m]) {
+            for (acc, r) in returns.iter_mut().zip(&buf.rewards[i * m..(i + 1) * m]) {
                 *acc += *r as f64;
             }
             self.lengths[i] += 1;
-            if self.terminated[i] || self.truncated[i] {
+            if buf.terminated[i] || buf.truncated[i] {
                 self.finished[i].push_back(Episode {
                     env_index: i,
                     returns: returns.to_vec(),
                     length: self.lengths[i],
                     metrics: self.metrics[i * n_metrics..(i + 1) * n_metrics].to_vec(),
-                    truncated: self.truncated[i],
+                    truncated: buf.truncated[i],
                 });
                 returns.iter_mut().for_each(|r| *r = 0.0);
                 self.lengths[i] = 0;
@@ -430,7 +418,7 @@ impl VecEnv for GymVecEnv {
     }
 
     fn num_envs(&self) -> usize {
-        self.terminated.len()
+        self.buf.num_envs()
     }
 
     fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
@@ -446,24 +434,23 @@ impl VecEnv for GymVecEnv {
     }
 
     fn observations(&self) -> &[f32] {
-        &self.obs
+        &self.buf.obs
     }
 
     fn rewards(&self) -> &[f32] {
-        &self.rewards
+        &self.buf.rewards
     }
 
     fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.buf.terminated
     }
 
     fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.buf.truncated
     }
 
     fn final_observation(&self, i: usize) -> &[f32] {
-        let d = self.spec.obs_dim();
-        &self.final_obs[i * d..(i + 1) * d]
+        self.buf.final_observation(i)
     }
 
     fn drain_episodes(&mut self, out: &mut Vec<Episode>) {
@@ -476,7 +463,7 @@ impl VecEnv for GymVecEnv {
     fn record_step_info(&mut self, _on: bool) {}
 
     fn step_info(&self) -> &[f64] {
-        &self.step_info
+        self.buf.step_info()
     }
 }
 
