@@ -424,7 +424,7 @@ impl ExperimentConfig {
         let env_config = if family(env)? == family(&self.source)? {
             self.env_config.clone()
         } else {
-            Table::new()
+            se_run::families::adopted_env_config(env, &self.env_config)
         };
         let mut t = Table::new();
         t.insert("env_config".into(), Value::Table(env_config));
@@ -668,6 +668,21 @@ mod tests {
         // On a native env of the source's family the shared settings carry over.
         let native = cfg.finetune_run("drive:turns-wide", 3, &w).unwrap();
         assert!(native.env_config.contains_key("soft_terms"));
+        // The penalty form of the soft terms reaches MetaDrive as its adapter's keyword.
+        let penalty: ExperimentConfig = toml::from_str(&with(
+            "[env_config]\nsoft_terms = \"penalty\"\n\
+             [transfer]\nsource = \"gym:safe_embed.metadrive:Turns-v0\"\n\
+             [transfer.finetune]\nsteps = 2048\n",
+        ))
+        .unwrap();
+        let run = penalty
+            .finetune_run("gym:safe_embed.metadrive:Turns-v0", 3, &w)
+            .unwrap();
+        assert_eq!(
+            run.env_config["env_kwargs"]["soft_terms"].as_str(),
+            Some("penalty")
+        );
+        assert_eq!(run.env_config["envs_per_worker"].as_integer(), Some(1));
     }
 
     #[test]

@@ -34,8 +34,8 @@
 //! over every method (one match arm per rule in each), where a trait keeps a rule's settings,
 //! state and behaviour in its file; the dispatch costs one virtual call per update. `signal` is
 //! matched in one place, the `rules!` table below, which builds the rule and runs its own
-//! config checks. **A sixth rule** is one new file `lagrange/<name>.rs` implementing [`Rule`],
-//! its `mod` line, and one row in the table.
+//! config checks. **A sixth rule** is one new file `lagrange/<name>.rs` implementing [`Rule`]
+//! and one row in the table (the table declares the rule's module).
 //!
 //! **Restarts** are the rule's call: after each update [`Rule::restart`] says whether the
 //! networks start again from scratch (the end of a probe, or the constraint rule's request)
@@ -60,16 +60,10 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-pub mod alignment;
 pub mod coefficients;
-pub mod constraint;
-pub mod frontier;
-pub mod lagrangian;
-pub mod loss;
 pub mod pareto;
 pub mod probe;
 pub mod report;
-pub mod returns;
 pub mod saved;
 pub mod signal_buffer;
 
@@ -79,11 +73,14 @@ pub use pareto::{frontier_thresholds, lex_best};
 pub use report::{set_by_floor, Estimate, ThresholdReport, MIN_WEIGHT};
 pub use saved::SavedMultipliers;
 
-/// The rule table: each row is one `lppo.signal` value (a [`Signal`] variant, its doc and the
-/// type implementing [`Rule`]). It writes the [`Signal`] enum and the one place that matches
-/// on it, which builds the rule and runs its config checks.
+/// The rule table: each row is one `lppo.signal` value (a [`Signal`] variant, its doc, and
+/// `module::Type`: the rule's file `lagrange/<module>.rs` and the type in it implementing
+/// [`Rule`]). It declares the rules' modules and writes the [`Signal`] enum and the one place
+/// that matches on it, which builds the rule and runs its config checks.
 macro_rules! rules {
-    ($($(#[$doc:meta])* $variant:ident => $rule:ty,)*) => {
+    ($($(#[$doc:meta])* $variant:ident => $module:ident :: $rule:ident,)*) => {
+        $(pub mod $module;)*
+
         /// Which rule moves the multipliers (`lppo.signal`; see the module doc).
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
         #[serde(rename_all = "lowercase")]
@@ -95,14 +92,16 @@ macro_rules! rules {
             /// The rule's own checks of the `[lppo]` section (after the shared ones).
             pub(crate) fn check(self, cfg: &LppoConfig) -> Result<(), String> {
                 match self {
-                    $(Signal::$variant => <$rule as Rule>::check(cfg),)*
+                    $(Signal::$variant => <$module::$rule as Rule>::check(cfg),)*
                 }
             }
 
             /// The rule, with its settings from `cfg`, on the coefficients a run starts from.
             fn build(self, cfg: &LppoConfig, coefficients: &mut Coefficients) -> Box<dyn Rule> {
                 match self {
-                    $(Signal::$variant => Box::new(<$rule as Rule>::new(cfg, coefficients)),)*
+                    $(Signal::$variant => {
+                        Box::new(<$module::$rule as Rule>::new(cfg, coefficients))
+                    })*
                 }
             }
         }

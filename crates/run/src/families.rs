@@ -10,16 +10,15 @@
 //! an env drives (which gives it the scripted driver as a baseline and a track figure), and
 //! how `safe-embed bench env` measures it.
 //!
-//! **Adding a family** (the next simulator) is one more [`EnvFamily`] in [`FAMILIES`]: nothing
-//! else in the workspace matches on env-name prefixes; the rest asks through
-//! [`family_of`], [`simulator_of`], [`runs_in_workers`], [`scenario_of`] and [`bench_env`].
-
-use std::sync::Arc;
+//! Each family's entry, with the code only it needs, is one file: `families/toys.rs`,
+//! `families/drive.rs`, `families/gym.rs`. **Adding a family** (the next simulator) is one
+//! more file `families/<name>.rs` holding `pub static FAMILY: EnvFamily`, and its name in the
+//! `families!` line of this file. Nothing else in the workspace matches on env-name prefixes;
+//! the rest asks through [`family_of`], [`simulator_of`], [`runs_in_workers`],
+//! [`scenario_of`], [`adopted_env_config`] and [`bench_env`].
 
 use anyhow::{anyhow, Result};
-use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::{Env, NativeVecEnv, VecEnv};
-use se_gym::{GymConfig, GymVecEnv};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use toml::Table;
@@ -96,92 +95,23 @@ pub struct EnvFamily {
     pub scenario: fn(env: &str) -> Option<&str>,
     /// How `safe-embed bench env` measures this family's envs, if it can.
     pub bench: Option<fn(&BenchRequest<'_>) -> Result<BenchResult>>,
+    /// What `env` takes of the `[env_config]` of a run of another family (its policy
+    /// evaluated or fine-tuned here), written into `env_config`.
+    pub adopt: fn(env: &str, other: &Table, env_config: &mut Table),
 }
 
-/// Every family, in the order names are matched.
-pub static FAMILIES: &[EnvFamily] = &[
-    EnvFamily {
-        name: "toys",
-        pattern: "a toy name",
-        claims: |env| se_toys::names().contains(&env),
-        names: || se_toys::names().iter().map(|s| s.to_string()).collect(),
-        make: make_toy,
-        check_env_config: |t| {
-            if let Some(key) = t.keys().next() {
-                return Err(anyhow!(
-                    "env_config (toys): unknown field `{key}`; the toys take no settings"
-                ));
-            }
-            Ok(())
-        },
-        training_only: &[],
-        preset: |env| (env == "pendulum").then_some(PENDULUM_PRESET),
-        renames_objectives: false,
-        simulator: |_| "toys".into(),
-        runs_in_workers: false,
-        scenario: |_| None,
-        bench: None,
-    },
-    EnvFamily {
-        name: "drive",
-        pattern: "drive:<scenario>",
-        claims: |env| drive_scenario(env).is_some(),
-        names: || {
-            Scenario::builtin_names()
-                .iter()
-                .map(|s| format!("drive:{s}"))
-                .collect()
-        },
-        make: make_drive,
-        check_env_config: check_drive_config,
-        training_only: &["exploring_starts", "vehicle_randomisation"],
-        preset: |_| None,
-        renames_objectives: false,
-        simulator: |_| "drive".into(),
-        runs_in_workers: false,
-        scenario: drive_scenario,
-        bench: Some(bench_drive),
-    },
-    EnvFamily {
-        name: "gym",
-        pattern: "gym:<gymnasium id>",
-        claims: |env| gym_id(env).is_some(),
-        names: Vec::new,
-        make: make_gym,
-        check_env_config: |t| read_env_config::<GymConfig>(t, "gym").map(drop),
-        training_only: &[],
-        preset: |env| match env {
-            "gym:Pendulum-v1" => Some(PENDULUM_PRESET),
-            // MetaDrive allows one simulator per process: one env per worker, as many envs as
-            // a 2-core machine has cores (raise ppo.num_envs together with --workers).
-            _ if env.starts_with("gym:safe_embed.metadrive:") => Some(
-                "[ppo]\nnum_envs = 2\nn_steps = 1024\n[eval]\nnum_envs = 2\n\
-                 [selection]\nnum_envs = 2\n[env_config]\nenvs_per_worker = 1\n",
-            ),
-            _ => None,
-        },
-        renames_objectives: true,
-        // The module that registers the env (`gym:safe_embed.metadrive:Turns-v0` →
-        // `gym:safe_embed.metadrive`), or `gym` for an env gymnasium itself registers.
-        simulator: |env| match gym_id(env).and_then(|id| id.rsplit_once(':')) {
-            Some((module, _)) => format!("gym:{module}"),
-            None => "gym".into(),
-        },
-        runs_in_workers: true,
-        scenario: |_| None,
-        bench: Some(bench_gym),
-    },
-];
+/// The family table: each name is a module `families/<name>.rs` whose `FAMILY` is the
+/// family's entry. It declares the modules and writes [`FAMILIES`].
+macro_rules! families {
+    ($($family:ident),* $(,)?) => {
+        $(mod $family;)*
 
-/// `drive:<scenario>` → the scenario.
-fn drive_scenario(env: &str) -> Option<&str> {
-    env.strip_prefix("drive:")
+        /// Every family, in the order names are matched.
+        pub static FAMILIES: &[&EnvFamily] = &[$(&$family::FAMILY),*];
+    };
 }
 
-/// `gym:<id>` → the gymnasium id.
-fn gym_id(env: &str) -> Option<&str> {
-    env.strip_prefix("gym:")
-}
+families![toys, drive, gym];
 
 /// RL-Zoo's PPO Pendulum-v1 settings (γ 0.9, lr 1e-3, 4 × 1024 steps, 10 epochs), with a larger
 /// minibatch and a smaller initial action noise instead of gSDE.
@@ -193,6 +123,7 @@ pub fn family_of(env: &str) -> Result<&'static EnvFamily> {
     FAMILIES
         .iter()
         .find(|f| (f.claims)(env))
+        .copied()
         .ok_or_else(|| unknown_env(env))
 }
 
@@ -247,6 +178,16 @@ pub fn bench_env(req: &BenchRequest<'_>) -> Result<BenchResult> {
     }
 }
 
+/// The `[env_config]` a run of another family hands `env` (see [`EnvFamily::adopt`]); empty for
+/// an unknown env.
+pub fn adopted_env_config(env: &str, other: &Table) -> Table {
+    let mut env_config = Table::new();
+    if let Ok(f) = family_of(env) {
+        (f.adopt)(env, other, &mut env_config);
+    }
+    env_config
+}
+
 /// The preset `env` ships, if any (unknown envs have none).
 pub fn preset(env: &str) -> Option<&'static str> {
     family_of(env).ok().and_then(|f| (f.preset)(env))
@@ -261,81 +202,6 @@ pub fn read_env_config<T: DeserializeOwned>(env_config: &Table, family: &str) ->
 
 fn native(envs: Vec<Box<dyn Env>>, parallel: bool) -> Box<dyn VecEnv> {
     Box::new(NativeVecEnv::new(envs, parallel))
-}
-
-fn make_toy(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
-    let envs = (0..req.num_envs)
-        .map(|_| se_toys::make(req.name).ok_or_else(|| unknown_env(req.name)))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(native(envs, req.parallel))
-}
-
-fn check_drive_config(env_config: &Table) -> Result<()> {
-    let cfg: DriveConfig = read_env_config(env_config, "drive")?;
-    if !(0.0..=0.5).contains(&cfg.edge_contact_m) {
-        return Err(anyhow!(
-            "env_config.edge_contact_m = {}: expected metres in [0, 0.5] (MetaDrive's is {})",
-            cfg.edge_contact_m,
-            se_drive::env::EDGE_CONTACT_M
-        ));
-    }
-    if let Err((key, msg)) = cfg.vehicle_randomisation.check() {
-        return Err(anyhow!("env_config.vehicle_randomisation.{key} = {msg}"));
-    }
-    let max = se_drive::scenario::MAX_HORIZON;
-    match cfg.horizon {
-        Some(h) if !(1..=max).contains(&h) => Err(anyhow!(
-            "env_config.horizon = {h} steps; expected 1 to {max}"
-        )),
-        _ => Ok(()),
-    }
-}
-
-fn make_drive(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
-    check_drive_config(req.env_config)?;
-    let drive_cfg: DriveConfig = read_env_config(req.env_config, "drive")?;
-    let scenario = drive_scenario(req.name).unwrap_or(req.name);
-    let scenario = Arc::new(Scenario::load(scenario).map_err(|e| anyhow!("{e}"))?);
-    let envs = (0..req.num_envs)
-        .map(|_| Box::new(DriveEnv::new(scenario.clone(), &drive_cfg)) as Box<dyn Env>)
-        .collect();
-    Ok(native(envs, req.parallel))
-}
-
-fn make_gym(req: &EnvRequest<'_>) -> Result<Box<dyn VecEnv>> {
-    let mut gym_cfg: GymConfig = read_env_config(req.env_config, "gym")?;
-    if !req.objectives.is_empty() {
-        gym_cfg.objective_names = Some(req.objectives.to_vec());
-    }
-    let id = gym_id(req.name).unwrap_or(req.name);
-    Ok(Box::new(
-        GymVecEnv::new(id, req.num_envs, &gym_cfg).map_err(|e| anyhow!("{e}"))?,
-    ))
-}
-
-/// Steps/s of one driving env on one thread (random and scripted actions) and of a vector env
-/// on `req.threads` threads.
-fn bench_drive(req: &BenchRequest<'_>) -> Result<BenchResult> {
-    let scenario = Scenario::load(drive_scenario(req.name).unwrap_or(req.name))?;
-    let report =
-        se_drive::bench::bench_env(&scenario, &DriveConfig::default(), req.threads, req.seconds);
-    BenchResult::of(&report)
-}
-
-/// The bridge's steps/s with 1, 2 and 4 workers next to a plain Python loop over the same
-/// envs, in the same run. Its speed is not known in advance, so `req.seconds` sets the length:
-/// 2000 vector steps per second asked for.
-fn bench_gym(req: &BenchRequest<'_>) -> Result<BenchResult> {
-    let steps = (req.seconds * 2000.0).max(200.0) as usize;
-    let id = gym_id(req.name).unwrap_or(req.name);
-    let report = se_gym::bench_bridge(
-        id,
-        &GymConfig::default(),
-        req.envs_per_worker,
-        &[1, 2, 4],
-        steps,
-    )?;
-    BenchResult::of(&report)
 }
 
 fn unknown_env(name: &str) -> anyhow::Error {

@@ -46,7 +46,8 @@ pub fn make_eval_vec_env(name: &str, num_envs: usize, cfg: &RunConfig) -> Result
 /// A run's config pointed at another env `env` (evaluating its policy there). Within one
 /// family the run's env settings carry over; across families they mean nothing to the target,
 /// so `env` starts from its own preset: its `[env_config]` (or none) and its `[eval]` settings
-/// over the run's, and the run's objective names are dropped.
+/// over the run's, and the run's objective names are dropped; what the target's family adopts
+/// of the run's settings (`EnvFamily::adopt`: MetaDrive's soft-term form) is added.
 pub fn config_for_env(cfg: &RunConfig, env: &str) -> Result<RunConfig> {
     let (from, to) = (family_of(&cfg.env)?, family_of(env)?);
     let mut out = cfg.clone();
@@ -70,6 +71,7 @@ pub fn config_for_env(cfg: &RunConfig, env: &str) -> Result<RunConfig> {
                 EvalConfig::deserialize(Value::Table(t)).context("the preset's [eval] section")?;
         }
     }
+    (to.adopt)(env, &cfg.env_config, &mut out.env_config);
     (to.check_env_config)(&out.env_config)?;
     Ok(out)
 }
@@ -220,5 +222,18 @@ mod tests {
         let back = config_for_env(&gym, "drive:turns").unwrap();
         assert!(back.env_config.is_empty() && back.objectives.is_empty());
         make_eval_vec_env("drive:turns", 1, &back).unwrap();
+        // The penalty form of the soft terms reaches MetaDrive, as its adapter's keyword;
+        // no other Python env gets it.
+        cfg.env_config.insert("soft_terms".into(), "penalty".into());
+        let md = config_for_env(&cfg, "gym:safe_embed.metadrive:Turns-v0").unwrap();
+        assert_eq!(
+            md.env_config,
+            toml::from_str("envs_per_worker = 1\nenv_kwargs = { soft_terms = \"penalty\" }")
+                .unwrap()
+        );
+        assert!(config_for_env(&cfg, "gym:CartPole-v1")
+            .unwrap()
+            .env_config
+            .is_empty());
     }
 }
