@@ -130,8 +130,10 @@ mod tests {
 
     #[test]
     fn shows_the_weights_and_only_the_policies_that_were_evaluated() {
-        let mut report = Report::default();
-        report.seeds = vec![4];
+        let mut report = Report {
+            seeds: vec![4],
+            ..Report::default()
+        };
         report.weights.order = vec!["safety".into(), "task".into()];
         let weights: BTreeMap<String, f64> = [("safety".into(), 5.7), ("task".into(), 1.0)].into();
         report.weights.per_seed = vec![weights.clone()];
