@@ -6,7 +6,8 @@
 //! * [`config`] — the run config's sections as types, and the checks on their values (every
 //!   count within its bound among them);
 //! * [`limits`] — the memory a run of a config needs, against the machine's;
-//! * [`families`] — the env families (toys, `drive:`, `gym:`): one entry each;
+//! * [`families`] — the env families (toys, `drive:`, `gym:`): one file each in `families/`,
+//!   and the hooks through which the rest of the workspace asks about an env name;
 //! * [`layers`] — defaults → the env's preset → file → `--set` → flags, resolved into a config;
 //! * [`flags`] — the command-line flags of a run, each defined once;
 //! * [`registry`] — env names → vector envs (raw, evaluation, training);
