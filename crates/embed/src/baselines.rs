@@ -18,7 +18,7 @@ use crate::evaluation::{policy_report, seed_eval};
 use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{BaselinesReport, PolicyReport, StageCost};
-use crate::pipeline::{costs, stage_dir, take_all};
+use crate::pipeline::stage_dir;
 use crate::schedule::{Finished, Schedule, Task};
 use crate::stage::{StageContext, StageRun};
 
@@ -83,7 +83,7 @@ pub fn baseline_results(
     let mut report = |name: &str, runs: &[StageRun], trained_on| -> PolicyReport {
         cost.extend(
             runs.iter()
-                .flat_map(|run| costs(name, run, "baseline", "baseline")),
+                .flat_map(|run| run.costs(name, "baseline", "baseline")),
         );
         let per_seed = runs
             .iter()
@@ -101,10 +101,10 @@ pub fn baseline_results(
     });
     let task_alone = tasks
         .task_alone
-        .map(|t| report(TASK_ALONE, &take_all(done, &t), task_weights));
+        .map(|t| report(TASK_ALONE, &done.take_all(&t), task_weights));
     let mut multipliers = Vec::new();
     let lagrangian = tasks.lagrangian.map(|t| {
-        let runs = take_all(done, &t);
+        let runs = done.take_all(&t);
         multipliers = runs
             .iter()
             .map(|r| r.summary.weights.clone().unwrap_or_default())
