@@ -94,6 +94,19 @@ impl StageContext {
         self.executor().capacity().unwrap_or(local)
     }
 
+    /// Prints a progress line unless quiet (above the progress bars, if any).
+    pub fn say(&self, line: &str) {
+        if self.quiet {
+            return;
+        }
+        match &self.multi {
+            Some(m) => {
+                let _ = m.println(line);
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+
     /// The Ctrl-C flag, if any.
     pub fn interrupt_flag(&self) -> Option<&AtomicBool> {
         self.interrupt.as_deref()

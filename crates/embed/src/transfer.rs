@@ -203,19 +203,6 @@ pub fn transfer_dir(dir: &Path, name: &str, seed: u64) -> PathBuf {
     dir.join("transfer").join(name).join(format!("seed-{seed}"))
 }
 
-/// Prints a progress line unless quiet.
-fn say(ctx: &StageContext, line: &str) {
-    if ctx.quiet {
-        return;
-    }
-    match &ctx.multi {
-        Some(m) => {
-            let _ = m.println(line);
-        }
-        None => eprintln!("{line}"),
-    }
-}
-
 /// Whether every transfer stage of `cfg` already has its result on disk (then the transfer
 /// envs need not be opened before the native stages).
 fn all_recorded(cfg: &ExperimentConfig, dir: &Path) -> bool {
@@ -337,8 +324,7 @@ pub fn plan_transfer<'a>(
                     Ok(Job::new(job.cores()?, move || {
                         let (record, reused) = run_evaluate(&job, ctx)
                             .with_context(|| format!("transfer: {policy} seed {seed} on {env}"))?;
-                        say(
-                            ctx,
+                        ctx.say(
                             &format!(
                                 "[transfer {n}/{total}] {policy} seed {seed} on {env}: {} episodes, {} env steps, {:.0} s{}",
                                 record.eval.episodes,
@@ -416,13 +402,10 @@ fn finetune_job(
     if stage_dir.exists() && recorded.as_ref() != Some(&origin) {
         let stale = se_runlog::move_aside(&stage_dir)
             .with_context(|| format!("cannot move {} aside", stage_dir.display()))?;
-        say(
-            ctx,
-            &format!(
-                "[{name}] seed {seed}: the policy it starts from changed; previous run kept as {}",
-                stale.display()
-            ),
-        );
+        ctx.say(&format!(
+            "[{name}] seed {seed}: the policy it starts from changed; previous run kept as {}",
+            stale.display()
+        ));
     }
     std::fs::create_dir_all(dir.join("transfer").join(&name))?;
     se_runlog::write_json_atomic(&origin_path, &origin)

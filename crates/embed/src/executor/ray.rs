@@ -292,24 +292,21 @@ impl Ray {
                 Ok(Event::Done { node, output, .. }) => {
                     let output: JobOutput = serde_json::from_value(output)
                         .with_context(|| format!("{label}: the job's answer from {node}"))?;
-                    say(
-                        ctx,
-                        &format!(
-                            "{label}: done on {node} in {:.0} s",
-                            start.elapsed().as_secs_f64()
-                        ),
-                    );
+                    ctx.say(&format!(
+                        "{label}: done on {node} in {:.0} s",
+                        start.elapsed().as_secs_f64()
+                    ));
                     return Ok(output);
                 }
                 Ok(Event::Stopped { node, .. }) => {
-                    say(ctx, &format!("{label}: stopped on {node}"));
+                    ctx.say(&format!("{label}: stopped on {node}"));
                     return Err(anyhow!(Interrupted));
                 }
                 Ok(Event::Failed { node, error, .. }) => bail!(
                     "{label} failed on {node} (run directory {}): {error}",
                     writes.display()
                 ),
-                Ok(Event::Note { message }) => say(ctx, &format!("{label}: {message}")),
+                Ok(Event::Note { message }) => ctx.say(&format!("{label}: {message}")),
                 Ok(other) => bail!("{label}: unexpected answer from the Ray driver: {other:?}"),
                 Err(RecvTimeoutError::Timeout) => {
                     if self.gone.load(Ordering::SeqCst)
@@ -338,18 +335,6 @@ fn remote_path(p: &Path) -> PathBuf {
     let mut r = PathBuf::from("root");
     r.extend(p.components().filter(|c| matches!(c, Component::Normal(_))));
     r
-}
-
-fn say(ctx: &StageContext, line: &str) {
-    if ctx.quiet {
-        return;
-    }
-    match &ctx.multi {
-        Some(m) => {
-            let _ = m.println(line);
-        }
-        None => eprintln!("{line}"),
-    }
 }
 
 /// Hands the driver's events to the jobs waiting for them; the first one (`ready` or
