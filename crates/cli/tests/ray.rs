@@ -335,3 +335,72 @@ fn a_node_killed_during_a_task_costs_a_retry_and_the_embed_completes_as_locally(
     std::fs::remove_dir_all(&root).ok();
     std::fs::remove_dir_all(&node_dir).ok();
 }
+
+/// A grid of 2 envs × 2 settings × 2 seeds of tiny trainings.
+const SWEEP: &str = r#"
+command = "train"
+envs = ["lex-grid", "lex-corridor"]
+seeds = [0, 1]
+figures = ["eval.return.safety", "eval.length"]
+
+[base]
+algo = "lppo"
+steps = 512
+ppo.num_envs = 4
+ppo.n_steps = 64
+ppo.minibatch_size = 128
+eval.episodes = 4
+run.tensorboard = false
+
+[grid]
+"lppo.eta" = [0.1, 0.2]
+"#;
+
+#[test]
+fn a_sweep_on_ray_without_a_shared_directory_matches_a_local_one() {
+    let Some((address, python)) = cluster("ray: sweep") else {
+        return;
+    };
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = temp_dir("ray-sweep");
+    std::fs::write(root.join("grid.toml"), SWEEP).unwrap();
+    let sweep = |out: &str, extra: &[&str]| {
+        let o = bin()
+            .current_dir(&root)
+            .args(["sweep", "grid.toml", "--quiet", "--out", out])
+            .args(extra)
+            .env("SAFE_EMBED_RAY_PYTHON", &python)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{out}: {}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    sweep("local", &[]);
+    let ray = [
+        "--executor",
+        "ray",
+        "--ray-address",
+        address.as_str(),
+        "--ray-shared-dir",
+        "no",
+    ];
+    assert!(sweep("on-ray", &ray).contains("8 runs (0 reused)"));
+    let (local, on_ray) = (
+        timeless_files(&root.join("local")),
+        timeless_files(&root.join("on-ray")),
+    );
+    assert_eq!(
+        local.keys().collect::<Vec<_>>(),
+        on_ray.keys().collect::<Vec<_>>()
+    );
+    assert!(local.contains_key("results.csv"), "{:?}", local.keys());
+    for (name, text) in &local {
+        assert!(
+            text == &on_ray[name],
+            "{name} differs from the local sweep's"
+        );
+    }
+    // Run again on the cluster: every run is reused.
+    assert!(sweep("on-ray", &ray).contains("8 runs (8 reused)"));
+    std::fs::remove_dir_all(&root).ok();
+}

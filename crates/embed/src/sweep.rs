@@ -124,7 +124,7 @@ fn run_trainings(sweep: &Sweep, dir: &Path, ctx: &StageContext) -> Result<Vec<bo
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
     };
-    let mut done = plan.run(jobs, ctx.interrupt_flag())?;
+    let mut done = plan.run(ctx.job_limit(jobs), ctx.interrupt_flag())?;
     Ok(tasks.into_iter().map(|t| done.take(t).reused).collect())
 }
 

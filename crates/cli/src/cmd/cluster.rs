@@ -1,4 +1,4 @@
-//! Running experiments on a cluster: the executor flags of `embed` and `approx`, and the
+//! Running experiments on a cluster: the executor flags of `embed`, `approx` and `sweep`, and the
 //! hidden `safe-embed job` that a Ray task runs on a node (`se_embed::executor::ray`).
 
 use std::io::Read;
@@ -9,10 +9,9 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use clap::Args;
 use se_embed::executor::ray::Ray;
-use se_embed::executor::settings::{self, ExecutorFlags, ExecutorKind};
+use se_embed::executor::settings::{self, ExecutorConfig, ExecutorFlags, ExecutorKind};
 use se_embed::executor::spec::{run_spec, JobSpec};
 use se_embed::executor::Executor;
-use se_embed::experiment::ExperimentConfig;
 use se_embed::stage::{Interrupted, StageContext};
 
 /// Where an experiment's jobs run.
@@ -31,9 +30,10 @@ pub struct ExecutorArgs {
     ray_shared_dir: Option<String>,
 }
 
-/// The executor `args` and `cfg` choose for the experiment in `dir` (None: this process).
+/// The executor `args` and a config's `[executor]` (`config`) choose for the experiment in
+/// `dir` (None: this process).
 pub fn executor(
-    cfg: &ExperimentConfig,
+    config: Option<&ExecutorConfig>,
     args: &ExecutorArgs,
     dir: &Path,
     quiet: bool,
@@ -47,7 +47,7 @@ pub fn executor(
             .map(settings::parse_shared_dir)
             .transpose()?,
     };
-    let Some(ray) = settings::resolve(cfg.executor.as_ref(), &flags)? else {
+    let Some(ray) = settings::resolve(config, &flags)? else {
         return Ok(None);
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

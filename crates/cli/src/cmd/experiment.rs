@@ -124,7 +124,7 @@ fn run(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         multi: Some(multi),
         overall: Some(overall.clone()),
         interrupt: Some(signals::install()?),
-        executor: super::cluster::executor(&cfg, &args.executor, &dir, quiet)?,
+        executor: super::cluster::executor(cfg.executor.as_ref(), &args.executor, &dir, quiet)?,
     };
     let result = match &which {
         Experiment::Embed { compare } => {

@@ -21,6 +21,8 @@ pub struct SweepArgs {
     /// No progress display.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    executor: super::cluster::ExecutorArgs,
 }
 
 pub fn cmd_sweep(args: SweepArgs) -> Result<ExitCode> {
@@ -40,8 +42,7 @@ pub fn cmd_sweep(args: SweepArgs) -> Result<ExitCode> {
         multi: (!args.quiet).then_some(multi),
         overall: None,
         interrupt: Some(crate::signals::install()?),
-        // The seam for another executor (`--executor`): none runs every job here.
-        executor: None,
+        executor: super::cluster::executor(None, &args.executor, &dir, args.quiet)?,
     };
     let results = match se_embed::sweep::run_sweep(&sweep, &dir, &ctx) {
         Ok(r) => r,
