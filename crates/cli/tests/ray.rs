@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{bin, stderr, temp_dir};
+use common::{bin, stderr, temp_dir, TINY_SWEEP};
 
 /// One test at a time on the cluster (its CPUs are few).
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -336,26 +336,6 @@ fn a_node_killed_during_a_task_costs_a_retry_and_the_embed_completes_as_locally(
     std::fs::remove_dir_all(&node_dir).ok();
 }
 
-/// A grid of 2 envs × 2 settings × 2 seeds of tiny trainings.
-const SWEEP: &str = r#"
-command = "train"
-envs = ["lex-grid", "lex-corridor"]
-seeds = [0, 1]
-figures = ["eval.return.safety", "eval.length"]
-
-[base]
-algo = "lppo"
-steps = 512
-ppo.num_envs = 4
-ppo.n_steps = 64
-ppo.minibatch_size = 128
-eval.episodes = 4
-run.tensorboard = false
-
-[grid]
-"lppo.eta" = [0.1, 0.2]
-"#;
-
 #[test]
 fn a_sweep_on_ray_without_a_shared_directory_matches_a_local_one() {
     let Some((address, python)) = cluster("ray: sweep") else {
@@ -363,7 +343,7 @@ fn a_sweep_on_ray_without_a_shared_directory_matches_a_local_one() {
     };
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let root = temp_dir("ray-sweep");
-    std::fs::write(root.join("grid.toml"), SWEEP).unwrap();
+    std::fs::write(root.join("grid.toml"), TINY_SWEEP).unwrap();
     let sweep = |out: &str, extra: &[&str]| {
         let o = bin()
             .current_dir(&root)

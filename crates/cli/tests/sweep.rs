@@ -3,32 +3,13 @@
 
 mod common;
 
-use common::{bin, stderr, temp_dir};
-
-const SWEEP: &str = r#"
-command = "train"
-envs = ["lex-grid", "lex-corridor"]
-seeds = [0, 1]
-figures = ["eval.return.safety", "eval.length"]
-
-[base]
-algo = "lppo"
-steps = 512
-ppo.num_envs = 4
-ppo.n_steps = 64
-ppo.minibatch_size = 128
-eval.episodes = 4
-run.tensorboard = false
-
-[grid]
-"lppo.eta" = [0.1, 0.2]
-"#;
+use common::{bin, stderr, temp_dir, TINY_SWEEP};
 
 #[test]
 fn a_sweep_runs_once_and_is_reused_after() {
     let dir = temp_dir("sweep");
     let file = dir.join("tiny.toml");
-    std::fs::write(&file, SWEEP).unwrap();
+    std::fs::write(&file, TINY_SWEEP).unwrap();
     let out = dir.join("out");
     let run = || {
         let o = bin()
@@ -50,7 +31,7 @@ fn a_sweep_runs_once_and_is_reused_after() {
 fn a_bad_key_fails_before_training_and_names_the_file_and_the_key() {
     let dir = temp_dir("sweep-bad");
     let file = dir.join("bad.toml");
-    std::fs::write(&file, SWEEP.replace("\"lppo.eta\"", "\"lppo.etta\"")).unwrap();
+    std::fs::write(&file, TINY_SWEEP.replace("\"lppo.eta\"", "\"lppo.etta\"")).unwrap();
     let out = dir.join("out");
     let o = bin()
         .args(["sweep", file.to_str().unwrap(), "--quiet", "--out"])

@@ -8,6 +8,27 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// A sweep file of `train` runs: 2 envs × 2 values of `lppo.eta` × 2 seeds, each a few
+/// hundred steps (tests/sweep.rs, tests/ray.rs).
+pub const TINY_SWEEP: &str = r#"
+command = "train"
+envs = ["lex-grid", "lex-corridor"]
+seeds = [0, 1]
+figures = ["eval.return.safety", "eval.length"]
+
+[base]
+algo = "lppo"
+steps = 512
+ppo.num_envs = 4
+ppo.n_steps = 64
+ppo.minibatch_size = 128
+eval.episodes = 4
+run.tensorboard = false
+
+[grid]
+"lppo.eta" = [0.1, 0.2]
+"#;
+
 /// The `safe-embed` binary under test.
 pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_safe-embed"))
