@@ -5,10 +5,12 @@
 //! * [`chart`] describes and draws figures with plotters;
 //! * [`figures`] builds the report's figures from the data;
 //! * [`content`] says what the report says (the weights, Table 1, probes, cost, …);
+//! * [`approx`] says what AE's search probed and found;
 //! * [`baselines`] adds `[baselines]`' columns to Table 1 and sets π_s beside them;
 //! * [`document`] renders that content as Markdown and as HTML;
 //! * [`summary`] is the few lines the CLI prints when an experiment finishes.
 
+mod approx;
 pub mod baselines;
 pub mod chart;
 pub mod content;
