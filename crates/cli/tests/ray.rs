@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{bin, stderr, temp_dir, TINY_SWEEP};
+use common::{bin, csv_without_time, stderr, temp_dir, TINY_SWEEP};
 
 /// One test at a time on the cluster (its CPUs are few).
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -93,18 +93,7 @@ fn timeless_files(dir: &Path) -> BTreeMap<String, String> {
                 strip(&mut v);
                 v.to_string()
             } else if name == "progress.csv" {
-                let text = String::from_utf8(bytes).unwrap();
-                let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-                let keep: Vec<usize> = (0..header.len())
-                    .filter(|&i| !header[i].starts_with("time/"))
-                    .collect();
-                text.lines()
-                    .map(|l| {
-                        let cells: Vec<&str> = l.split(',').collect();
-                        keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-                    })
-                    .collect::<Vec<_>>()
-                    .join("\n")
+                csv_without_time(&path).join("\n")
             } else {
                 format!("{:x?}", bytes)
             };
