@@ -30,9 +30,14 @@ case "$cmd" in
     port=${3:?the head port}
     mkdir -p "$root/head" "$root/node2"
     export RAY_USAGE_STATS_ENABLED=0
+    # Less of Ray's own work on cores the jobs need (docs/cluster.md, "Ray's own CPU"): no
+    # metrics, no task events (both feed the dashboard, which is off), and no log monitor (the
+    # driver does not print the workers' logs). A variable set by the caller wins.
+    export RAY_enable_metrics_collection=${RAY_enable_metrics_collection:-0}
+    export RAY_enable_task_events=${RAY_enable_task_events:-0}
     # Since Ray 2.59 a cluster needs a token (kept in ~/.ray/auth_token; made once).
     ray get-auth-token --generate >/dev/null
-    common=(--num-cpus 1 --disable-usage-stats)
+    common=(--num-cpus 1 --disable-usage-stats --include-log-monitor false)
     ray start --head --node-ip-address 127.0.0.2 --port "$port" --temp-dir "$root/head" \
       --node-manager-port $((port + 1)) --object-manager-port $((port + 2)) \
       --dashboard-port $((port + 3)) --dashboard-agent-listen-port $((port + 4)) \

@@ -51,6 +51,9 @@ import uuid
 
 # How long tasks may take to stop at a checkpoint after `stop` before they are cancelled.
 STOP_GRACE_S = 120.0
+# How often a running task asks whether the driver wants it stopped (a call to an actor on the
+# head: cheap, but every task makes it all along).
+STOP_POLL_S = 2.0
 
 
 def parse_args():
@@ -186,8 +189,12 @@ def run_job(spec, cwd, ship, inputs, binary, blob, env, stopper):
         proc.stdin.write(json.dumps(spec).encode())
         proc.stdin.close()
         asked = False
-        while proc.poll() is None:
-            time.sleep(0.5)
+        while True:
+            try:
+                proc.wait(timeout=STOP_POLL_S)  # returns as soon as the job ends
+                break
+            except subprocess.TimeoutExpired:
+                pass
             if not asked and stop_asked(stopper):
                 proc.send_signal(signal.SIGTERM)
                 asked = True
