@@ -14,8 +14,10 @@
 //! sends each job to a node of a Ray cluster as a task that runs this same binary on the job
 //! ([`spec`]): a job's fields are everything it needs, a stage's reuse and resume are decided
 //! by its directory's contents, so they hold wherever the job ran, and its outputs come back
-//! as the values `Local` returns. Its capacity (the cluster's CPUs) replaces the local core
-//! count as the schedule's limit. [`settings`] chooses between them.
+//! as the values `Local` returns. Its capacity — the local pool's rule (as many jobs as
+//! cores, never fewer than a stage's seeds) on the cluster's CPUs, [`ray::CpuShare`] —
+//! replaces the local `jobs` as the schedule's limit, so both executors run the same jobs side
+//! by side on the same number of cores. [`settings`] chooses between them.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -89,7 +91,7 @@ pub trait Executor: Send + Sync {
     /// Runs `job` to its end; returns the record and whether it was reused.
     fn evaluate(&self, job: &EvaluateJob, ctx: &StageContext) -> Result<(EvaluationRecord, bool)>;
     /// Cores' worth of jobs it runs at once, when it knows better than the experiment's
-    /// `jobs` (a cluster's CPUs); None for this machine's.
+    /// `jobs` (a cluster's: [`ray::CpuShare`]); None for this machine's.
     fn capacity(&self) -> Option<usize> {
         None
     }

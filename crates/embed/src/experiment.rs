@@ -219,6 +219,8 @@ pub struct Overrides {
     pub episodes: Option<usize>,
     /// Evaluate mean actions (false = keep the config's choice).
     pub deterministic: bool,
+    /// Replace `[ae] parallel`, the probes per round of AE's search (`approx --parallel`).
+    pub ae_parallel: Option<usize>,
 }
 
 impl ExperimentConfig {
@@ -240,6 +242,10 @@ impl ExperimentConfig {
         if overrides.deterministic {
             cfg.eval.deterministic = true;
             text.push_str("# --deterministic\n");
+        }
+        if let Some(k) = overrides.ae_parallel {
+            cfg.ae.parallel = k;
+            text.push_str(&format!("# --parallel {k}\n"));
         }
         cfg.check()?;
         Ok((cfg, text))
@@ -440,12 +446,19 @@ impl ExperimentConfig {
     /// them when there are more seeds than cores) and finish together, so no core waits at the
     /// step after the stage that needs all of them (the weights, a probe's verdict) while a
     /// last seed trains alone.
+    /// On a Ray cluster the same rule runs on the cluster's CPUs (`executor::ray::CpuShare`,
+    /// from [`Self::side_by_side`]; `jobs` describes this machine and is not used there).
     pub fn jobs(&self) -> usize {
         if self.jobs != 0 {
             return self.jobs;
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        cores.max(self.seeds.len()).max(self.ae_seeds().len())
+        cores.max(self.side_by_side())
+    }
+
+    /// The jobs a stage wants at once: its seeds (the LPPO and PPO stages', or AE's probes').
+    pub fn side_by_side(&self) -> usize {
+        self.seeds.len().max(self.ae_seeds().len())
     }
 
     /// Probes per round of the AE search: `[ae] parallel`, or for 0 as many as `job_limit`

@@ -31,12 +31,14 @@ pub struct ExecutorArgs {
 }
 
 /// The executor `args` and a config's `[executor]` (`config`) choose for the experiment in
-/// `dir` (None: this process).
+/// `dir` (None: this process); `side_by_side` is how many jobs it wants at once (a stage's
+/// seeds: `ExperimentConfig::side_by_side`).
 pub fn executor(
     config: Option<&ExecutorConfig>,
     args: &ExecutorArgs,
     dir: &Path,
     quiet: bool,
+    side_by_side: usize,
 ) -> Result<Option<Arc<dyn Executor>>> {
     let flags = ExecutorFlags {
         kind: args.executor,
@@ -51,7 +53,7 @@ pub fn executor(
         return Ok(None);
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let ray = Ray::connect(&ray, dir)?;
+    let ray = Ray::connect(&ray, dir, side_by_side)?;
     if !quiet {
         eprintln!("{}", ray.describe());
     }

@@ -57,12 +57,22 @@ pub struct ApproxArgs {
     /// Start the bisection's upper bound at the weight of this `embed` directory.
     #[arg(long)]
     upper_from: Option<PathBuf>,
+    /// Probes trained at once in each round of the search (a K+1-ary search; 1 = the
+    /// bisection; 0 = as many as the cores, or the Ray cluster's CPUs, have room for). Wins
+    /// over the config's `[ae] parallel`.
+    #[arg(long, value_name = "K")]
+    parallel: Option<usize>,
 }
 
 /// Which experiment, with its own argument.
 enum Experiment {
-    Embed { compare: Option<PathBuf> },
-    Approx { upper_from: Option<PathBuf> },
+    Embed {
+        compare: Option<PathBuf>,
+    },
+    Approx {
+        upper_from: Option<PathBuf>,
+        parallel: Option<usize>,
+    },
 }
 
 impl Experiment {
@@ -88,6 +98,7 @@ pub fn approx(args: ApproxArgs) -> Result<ExitCode> {
         args.common,
         Experiment::Approx {
             upper_from: args.upper_from,
+            parallel: args.parallel,
         },
     )
 }
@@ -98,6 +109,10 @@ fn run(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         seeds: args.seeds.clone(),
         episodes: args.episodes,
         deterministic: args.deterministic,
+        ae_parallel: match which {
+            Experiment::Approx { parallel, .. } => parallel,
+            Experiment::Embed { .. } => None,
+        },
     };
     let (cfg, text) = ExperimentConfig::load_with(&args.config, &overrides)?;
     let command = which.command();
@@ -124,13 +139,19 @@ fn run(args: ExperimentArgs, which: Experiment) -> Result<ExitCode> {
         multi: Some(multi),
         overall: Some(overall.clone()),
         interrupt: Some(signals::install()?),
-        executor: super::cluster::executor(cfg.executor.as_ref(), &args.executor, &dir, quiet)?,
+        executor: super::cluster::executor(
+            cfg.executor.as_ref(),
+            &args.executor,
+            &dir,
+            quiet,
+            cfg.side_by_side(),
+        )?,
     };
     let result = match &which {
         Experiment::Embed { compare } => {
             se_embed::pipeline::run_embed(&cfg, &text, &dir, &ctx, compare.as_deref())
         }
-        Experiment::Approx { upper_from } => {
+        Experiment::Approx { upper_from, .. } => {
             se_embed::approx::run_approx(&cfg, &text, &dir, &ctx, upper_from.as_deref())
         }
     };

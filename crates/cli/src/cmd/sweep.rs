@@ -42,7 +42,8 @@ pub fn cmd_sweep(args: SweepArgs) -> Result<ExitCode> {
         multi: (!args.quiet).then_some(multi),
         overall: None,
         interrupt: Some(crate::signals::install()?),
-        executor: super::cluster::executor(None, &args.executor, &dir, args.quiet)?,
+        // A sweep's runs are independent: as many at once as the cluster has CPUs.
+        executor: super::cluster::executor(None, &args.executor, &dir, args.quiet, 1)?,
     };
     let results = match se_embed::sweep::run_sweep(&sweep, &dir, &ctx) {
         Ok(r) => r,

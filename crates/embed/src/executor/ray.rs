@@ -3,9 +3,9 @@
 //! [`Ray::connect`] starts the driver, `python/safe_embed/ray_driver.py` (compiled into this
 //! binary and run as `python -c`), one per experiment, and talks to it in JSON lines over its
 //! stdin and stdout, as the Gymnasium bridge talks to its workers. The driver joins the
-//! cluster, says how many CPUs it has (the schedule's limit, [`Executor::capacity`]) and
-//! whether every node sees the experiment directory, then runs each submitted job as a task
-//! with `num_cpus` = the job's cores. A task runs `safe-embed job` — this same binary, shipped
+//! cluster, says how many CPUs it has and whether every node sees the experiment directory,
+//! then runs each submitted job as a task asking for [`CpuShare`] of the job's cores. A task
+//! runs `safe-embed job` — this same binary, shipped
 //! to the nodes through Ray's object store unless `[executor] binary` names its path there —
 //! on the job's [`JobSpec`], so a job does on a node exactly what [`super::Local`] does here.
 //!
@@ -47,6 +47,49 @@ pub const DRIVER_SOURCE: &str = include_str!("../../../../python/safe_embed/ray_
 
 /// How long joining the cluster may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// How many jobs run at once on the cluster and what each asks Ray for: the local pool's rule
+/// (`ExperimentConfig::jobs`: as many as there are cores, and never fewer than the jobs the
+/// experiment wants side by side — a stage's seeds, which then finish together) applied to
+/// the cluster's CPUs.
+///
+/// With at least as many CPUs as that, each job asks for its cores. With fewer (a small
+/// cluster, e.g. two 1-CPU nodes and three seeds), the schedule still starts them side by side
+/// and each asks for `share` = 1 / ⌈limit / CPUs⌉ of a CPU per core — a whole fraction, so a
+/// node of c CPUs takes c / share jobs and the cluster has room for every one the schedule
+/// starts; Ray still picks the node of each. Ray's CPUs are a count for placing tasks, not a
+/// pinning: the jobs of a node share its cores as the threads of the local pool share this
+/// machine's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CpuShare {
+    /// Cores' worth of jobs the schedule runs at once.
+    pub limit: usize,
+    /// CPUs a job asks for per core it keeps busy (1, or 1/k).
+    pub share: f64,
+}
+
+impl CpuShare {
+    /// For a cluster of `cpus` CPUs and an experiment that wants `side_by_side` jobs at once.
+    pub fn new(cpus: usize, side_by_side: usize) -> CpuShare {
+        let cpus = cpus.max(1);
+        let limit = cpus.max(side_by_side);
+        CpuShare {
+            limit,
+            share: 1.0 / limit.div_ceil(cpus) as f64,
+        }
+    }
+
+    /// Ray's `num_cpus` for a job of `cores` cores: below 1 a fraction (Ray counts them to
+    /// 1e-4), from 1 on a whole number (Ray refuses fractions above 1).
+    pub fn request(&self, cores: usize) -> f64 {
+        let r = cores as f64 * self.share;
+        if r <= 1.0 {
+            r
+        } else {
+            r.ceil()
+        }
+    }
+}
 
 /// A node of the cluster, as the driver saw it at the start.
 #[derive(Clone, Debug, Deserialize)]
@@ -100,6 +143,7 @@ pub struct Ray {
     next_id: AtomicU64,
     stop_sent: AtomicBool,
     cpus: usize,
+    cpu_share: CpuShare,
     largest_node: f64,
     ship: bool,
     cwd: PathBuf,
@@ -110,7 +154,12 @@ pub struct Ray {
 impl Ray {
     /// Starts the driver, joins the cluster of `settings` and decides whether the nodes share
     /// `experiment_dir` (which must exist: its own nodes are asked whether they see it).
-    pub fn connect(settings: &RaySettings, experiment_dir: &Path) -> Result<Ray> {
+    /// `side_by_side` is how many jobs the experiment wants at once (its seeds; [`CpuShare`]).
+    pub fn connect(
+        settings: &RaySettings,
+        experiment_dir: &Path,
+        side_by_side: usize,
+    ) -> Result<Ray> {
         let cwd = std::env::current_dir().context("the current directory")?;
         let binary = match &settings.binary {
             Some(path) => path.clone(),
@@ -193,6 +242,7 @@ impl Ray {
             None => !blind.is_empty(),
         };
         let largest_node = nodes.iter().map(|n| n.cpus).fold(0.0, f64::max);
+        let cpus = (cpus.floor() as usize).max(1);
         Ok(Ray {
             stdin: Mutex::new(Some(stdin)),
             child: Mutex::new(child),
@@ -200,7 +250,8 @@ impl Ray {
             gone,
             next_id: AtomicU64::new(0),
             stop_sent: AtomicBool::new(false),
-            cpus: (cpus.floor() as usize).max(1),
+            cpus,
+            cpu_share: CpuShare::new(cpus, side_by_side),
             largest_node,
             ship,
             cwd,
@@ -216,8 +267,16 @@ impl Ray {
 
     /// One line about the cluster, for the user.
     pub fn describe(&self) -> String {
+        let at_once = if self.cpu_share.share < 1.0 {
+            format!(
+                "{} jobs at once, {} CPU each",
+                self.cpu_share.limit, self.cpu_share.share
+            )
+        } else {
+            format!("{} jobs at once", self.cpu_share.limit)
+        };
         format!(
-            "Ray {}: {} node(s), {} CPUs; {}",
+            "Ray {}: {} node(s), {} CPUs, {at_once}; {}",
             self.ray_version,
             self.nodes.len(),
             self.cpus,
@@ -239,8 +298,9 @@ impl Ray {
             .context("the Ray driver has stopped")
     }
 
-    /// Runs `spec` as a task on `cores` CPUs; `reads` and `writes` are the directories it
-    /// reads and writes (shipped when there is no shared directory).
+    /// Runs `spec` as a task of `cores` cores (asking Ray for [`CpuShare::request`] CPUs);
+    /// `reads` and `writes` are the directories it reads and writes (shipped when there is no
+    /// shared directory).
     fn run(
         &self,
         mut spec: JobSpec,
@@ -250,9 +310,10 @@ impl Ray {
         writes: &Path,
         ctx: &StageContext,
     ) -> Result<JobOutput> {
-        if cores as f64 > self.largest_node {
+        let cpus = self.cpu_share.request(cores);
+        if cpus > self.largest_node {
             bail!(
-                "{label} needs {cores} CPUs, but the largest node of the Ray cluster has {}",
+                "{label} needs {cpus} CPUs, but the largest node of the Ray cluster has {}",
                 self.largest_node
             );
         }
@@ -273,7 +334,7 @@ impl Ray {
         self.send(&json!({
             "op": "submit",
             "id": id,
-            "cpus": cores,
+            "cpus": cpus,
             "label": label,
             "dir": writes,
             "spec": spec,
@@ -431,7 +492,7 @@ impl Executor for Ray {
     }
 
     fn capacity(&self) -> Option<usize> {
-        Some(self.cpus)
+        Some(self.cpu_share.limit)
     }
 }
 
@@ -449,5 +510,40 @@ impl Drop for Ray {
         }
         let _ = child.kill();
         let _ = child.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CpuShare;
+
+    #[test]
+    fn a_small_cluster_runs_a_stages_seeds_side_by_side_as_the_local_pool_does() {
+        // Two 1-CPU nodes, three seeds: three at once, half a CPU each, so both nodes have
+        // room (2 + 1) for the three the schedule starts.
+        let two_nodes = CpuShare::new(2, 3);
+        assert_eq!(
+            two_nodes,
+            CpuShare {
+                limit: 3,
+                share: 0.5
+            }
+        );
+        assert_eq!(two_nodes.request(1), 0.5);
+        assert!(two_nodes.limit as f64 * two_nodes.request(1) <= 2.0);
+        // A 4-env Python job asks for whole CPUs above one.
+        assert_eq!(two_nodes.request(4), 2.0);
+        assert_eq!(CpuShare::new(2, 3).request(3), 2.0);
+        // Five seeds on two CPUs: a third of a CPU each; room for 6 ≥ 5.
+        let five = CpuShare::new(2, 5);
+        assert_eq!(five.limit, 5);
+        assert!((five.request(1) - 1.0 / 3.0).abs() < 1e-12);
+        // A cluster with a CPU for every seed: a CPU per core, as many at once as CPUs.
+        for (cpus, seeds) in [(3, 3), (64, 3), (4, 1)] {
+            let s = CpuShare::new(cpus, seeds);
+            assert_eq!((s.limit, s.share, s.request(2)), (cpus, 1.0, 2.0));
+        }
+        // No CPU reported (a cluster still starting): one at a time rather than none.
+        assert_eq!(CpuShare::new(0, 1).limit, 1);
     }
 }
