@@ -462,7 +462,7 @@ impl ExperimentConfig {
     }
 
     /// Probes per round of the AE search: `[ae] parallel`, or for 0 as many as `job_limit`
-    /// cores have room for (`jobs` locally, the cluster's CPUs on Ray:
+    /// cores have room for (`jobs` locally; on Ray the same rule on the cluster's CPUs:
     /// `StageContext::job_limit`).
     pub fn ae_parallel(&self, job_limit: usize) -> usize {
         match self.ae.parallel {

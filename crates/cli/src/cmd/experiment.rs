@@ -58,7 +58,7 @@ pub struct ApproxArgs {
     #[arg(long)]
     upper_from: Option<PathBuf>,
     /// Probes trained at once in each round of the search (a K+1-ary search; 1 = the
-    /// bisection; 0 = as many as the cores, or the Ray cluster's CPUs, have room for). Wins
+    /// bisection; 0 = as many as the jobs at once have room for, locally or on Ray). Wins
     /// over the config's `[ae] parallel`.
     #[arg(long, value_name = "K")]
     parallel: Option<usize>,
