@@ -26,7 +26,7 @@
 //! floor and the network restart after it ([`probe`], frontier and constraint), the signal
 //! buffers ([`signal_buffer`], loss and return), what a run reports ([`report`]) and the
 //! multipliers as a checkpoint holds them ([`saved`]). The `[lppo]` keys are
-//! [`crate::LppoConfig`]'s.
+//! [`LppoConfig`]'s ([`settings`]).
 //!
 //! **One rule, one type.** Every rule is a type implementing [`Rule`]; [`Multipliers`] holds
 //! the state every rule shares (the coefficients, the update count, the `η` and `τ` schedules)
@@ -65,13 +65,14 @@ pub mod pareto;
 pub mod probe;
 pub mod report;
 pub mod saved;
+pub mod settings;
 pub mod signal_buffer;
 
-pub use crate::config::{Combine, LppoConfig};
 pub use coefficients::{coefficients, Coefficients};
 pub use pareto::{frontier_thresholds, lex_best};
 pub use report::{set_by_floor, Estimate, ThresholdReport, MIN_WEIGHT};
 pub use saved::SavedMultipliers;
+pub use settings::{Combine, LppoConfig};
 
 /// The rule table: each row is one `lppo.signal` value (a [`Signal`] variant, its doc, and
 /// `module::Type`: the rule's file `lagrange/<module>.rs` and the type in it implementing

@@ -10,8 +10,9 @@
 //!   value error).
 //! * `lexicographic` — LPPO's bookkeeping: priority order, the evidence handed to the
 //!   multipliers, the warm-up, the reported weights.
+//! * `config` — PPO's hyperparameters (`[ppo]`).
 //! * [`lagrange`] — lexicographic coefficients and the multiplier rules (one file each in
-//!   `lagrange/`).
+//!   `lagrange/`), and LPPO's settings (`[lppo]`, `lagrange::settings`).
 //! * [`progress`] — an update's named `(key, value)` records (`progress.csv`'s columns).
 //! * `state` — `TrainerState`, what a checkpoint saves besides the envs.
 //! * [`checkpoint`] — saving and resuming.

@@ -27,24 +27,20 @@ impl Collector {
         }
     }
 
-    /// Runs `policy` in the envs for `cfg.n_steps`, filling the buffer (observations as the
-    /// policy saw them, sampled actions, log-probabilities, values, rewards with time-limit
-    /// bootstraps, dones) and its GAE advantages and returns. Updates the observation and
-    /// value normalisers. Returns the episodes that finished, in the order they finished;
-    /// with `discounted` (LPPO), their discounted returns from their first step go into
-    /// `discounted_out` in the same order (see [`crate::discounted`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn collect(
-        &mut self,
-        policy: &mut Policy,
-        ws: &mut PolicyWorkspace,
-        rng: &mut ChaCha8Rng,
-        noise: &mut HeldNoise,
-        cfg: &PpoConfig,
-        env_steps: &mut u64,
-        mut discounted: Option<&mut DiscountedReturns>,
-        discounted_out: &mut Vec<Vec<f64>>,
-    ) -> Result<Vec<Episode>, TrainError> {
+    /// Runs the actor's policy in the envs for `cfg.n_steps`, filling the buffer (observations
+    /// as the policy saw them, sampled actions, log-probabilities, values, rewards with
+    /// time-limit bootstraps, dones) and its GAE advantages and returns. Updates the observation
+    /// and value normalisers and advances the actor's sampling state and env-step count.
+    pub fn collect(&mut self, actor: Actor<'_>, cfg: &PpoConfig) -> Result<Rollout, TrainError> {
+        let Actor {
+            policy,
+            ws,
+            rng,
+            noise,
+            env_steps,
+            mut discounted,
+        } = actor;
+        let mut discounted_out = Vec::new();
         let (env, buffer) = (&mut self.env, &mut self.buffer);
         env.set_training_progress(*env_steps);
         let spec = env.spec();
@@ -133,8 +129,31 @@ impl Collector {
         if let Some(norm) = &mut policy.value_norm {
             norm.update(&buffer.returns, buffer.len());
         }
-        Ok(episodes)
+        Ok(Rollout {
+            episodes,
+            discounted: discounted_out,
+        })
     }
+}
+
+/// What a rollout runs and advances: the policy (its normalisers learn from the rollout) and
+/// its workspace, the sampling state, the run's env-step count and, for LPPO, the discounted
+/// returns of the episodes under way (see [`crate::discounted`]).
+pub(crate) struct Actor<'a> {
+    pub policy: &'a mut Policy,
+    pub ws: &'a mut PolicyWorkspace,
+    pub rng: &'a mut ChaCha8Rng,
+    pub noise: &'a mut HeldNoise,
+    pub env_steps: &'a mut u64,
+    pub discounted: Option<&'a mut DiscountedReturns>,
+}
+
+/// What a rollout gives besides its buffer: the episodes that finished, in the order they
+/// finished, and (with [`Actor::discounted`]) their discounted returns from their first step in
+/// the same order.
+pub(crate) struct Rollout {
+    pub episodes: Vec<Episode>,
+    pub discounted: Vec<Vec<f64>>,
 }
 
 /// Each env's standard-normal exploration noise and how many steps it has been held

@@ -20,7 +20,7 @@ use crate::lexicographic::Lexicographic;
 use crate::optimise::{self, LearnSettings};
 use crate::policy::{Policy, PolicyWorkspace};
 use crate::progress::Records;
-use crate::rollout::Collector;
+use crate::rollout::{Actor, Collector, Rollout};
 use crate::state::TrainerState;
 use crate::{PpoConfig, TrainError};
 
@@ -100,17 +100,18 @@ impl Trainer {
         let s = &mut self.state;
 
         // Rollout: n_steps in every env, then GAE per objective.
-        let mut discounted = Vec::new();
-        let finished = self.collector.collect(
-            &mut s.policy,
-            &mut self.ws,
-            &mut s.rng,
-            &mut s.noise,
-            &self.cfg.ppo,
-            &mut s.env_steps,
-            s.discounted.as_mut(),
-            &mut discounted,
-        )?;
+        let actor = Actor {
+            policy: &mut s.policy,
+            ws: &mut self.ws,
+            rng: &mut s.rng,
+            noise: &mut s.noise,
+            env_steps: &mut s.env_steps,
+            discounted: s.discounted.as_mut(),
+        };
+        let Rollout {
+            episodes: finished,
+            discounted,
+        } = self.collector.collect(actor, &self.cfg.ppo)?;
         for ep in &finished {
             s.window.push(ep.clone());
         }

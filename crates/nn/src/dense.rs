@@ -53,11 +53,9 @@
 //! builds are in [`crate::microkernel`].
 
 use crate::activation::{fast_tanh, Activation};
-use crate::microkernel::{self, tile_columns, tile_rows, Arith, CheckedRows, Isa, Job};
+use crate::microkernel::{self, tile_columns, tile_rows, Arith, CheckedRows, Isa, Job, PANEL};
 use crate::rows::Rows;
 
-/// Width of a panel: `B` operands are stored as column panels of this many columns.
-pub(crate) const PANEL: usize = 16;
 /// Rows of a register tile.
 const TILE_ROWS: usize = 6;
 /// Batch rows per block of the weight gradient: the block's panel of `δ` (8 KB) and the input

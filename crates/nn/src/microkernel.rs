@@ -33,7 +33,9 @@
 //! before the add, so its results differ from the fused paths in the last bits; each path on its
 //! own is deterministic.
 
-use crate::dense::PANEL;
+/// Width of a panel: `B` operands are stored as column panels of this many columns (the
+/// layout is [`crate::dense`]'s; the tile reads it).
+pub(crate) const PANEL: usize = 16;
 
 /// How one multiply-add of a product is computed.
 pub(crate) trait Arith {

@@ -10,7 +10,7 @@
 //! This is a *local* trade-off rate: it cannot see a route change that no single-step
 //! deviation reveals.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::{Coefficients, Evidence, Moment, Rule};
 
@@ -70,7 +70,7 @@ impl Rule for Alignment {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::LppoConfig;
+    use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     #[test]

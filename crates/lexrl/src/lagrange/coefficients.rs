@@ -2,7 +2,7 @@
 //! multipliers `λ` and the weight floors, with the conversions between a multiplier and the
 //! weight it gives (relative to the lowest priority), all in priority order.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::SavedMultipliers;
 

@@ -96,7 +96,7 @@
 pub mod controller;
 pub mod measure;
 
-use crate::config::{warmup_factor, LppoConfig};
+use crate::lagrange::settings::{warmup_factor, LppoConfig};
 
 use super::probe::Probe;
 use super::{Coefficients, Estimate, Evidence, Moment, Rule, SavedMultipliers};

@@ -22,7 +22,7 @@
 //! The rule is exact on deterministic discrete toys but reads single episodes, which is
 //! optimistic on noisy ones.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::pareto::{dominates, frontier_thresholds};
 use super::probe::Probe;

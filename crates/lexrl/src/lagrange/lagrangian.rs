@@ -34,7 +34,7 @@
 //! free to reach 0. No probe, no restart, no threshold estimate: the run's result is its policy.
 //! The state is `λ` alone, which the checkpoint's coefficients already hold.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::{Coefficients, Evidence, Moment, Rule};
 
@@ -104,7 +104,7 @@ impl Rule for Lagrangian {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::LppoConfig;
+    use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     fn lagrangian_cfg() -> LppoConfig {

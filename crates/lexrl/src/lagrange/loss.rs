@@ -3,7 +3,7 @@
 //! `buffer_size` losses ([`super::signal_buffer`]; with `scale_free` the difference and `τ` are
 //! in units of the buffer's standard deviation). Multipliers start at `lambda_init`.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::signal_buffer::SignalBuffers;
 use super::{Coefficients, Evidence, Moment, Rule, SavedMultipliers};
@@ -41,7 +41,7 @@ impl Rule for Loss {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::LppoConfig;
+    use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     fn loss_cfg() -> LppoConfig {

@@ -3,7 +3,7 @@
 //! task-greedy behaviour the threshold is about — and with `restart` the networks then start
 //! again from scratch, since a policy settled on the probe's behaviour would not leave it.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 /// `explore_frac` and `restart` of `[lppo]`.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -7,7 +7,7 @@
 //! units of the signal buffer's standard deviation with `scale_free`
 //! ([`super::signal_buffer`], the loss rule's buffers).
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::signal_buffer::SignalBuffers;
 use super::{Coefficients, Evidence, Moment, Rule, SavedMultipliers};
@@ -65,7 +65,7 @@ impl Rule for Return {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::LppoConfig;
+    use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     fn return_cfg() -> LppoConfig {

@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 
 use super::{Coefficients, SavedMultipliers};
 

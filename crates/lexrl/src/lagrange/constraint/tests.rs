@@ -2,7 +2,7 @@
 //! the floor sees the greedy behaviour, the measurement phase the safe one; their exchange
 //! rate is lex-corridor-hard's `w* = 10`.
 
-use crate::config::LppoConfig;
+use crate::lagrange::LppoConfig;
 use crate::lagrange::{Evidence, MultiplierStep, Multipliers, SavedMultipliers, Signal};
 
 /// Update `k`'s evidence from the greedy behaviour (safety −0.1, task ≈ −1) and from the

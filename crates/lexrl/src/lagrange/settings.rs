@@ -1,0 +1,304 @@
+//! LPPO's settings, the `[lppo]` config section: the priority order and base weights, the
+//! choice of multiplier rule, and every rule's keys side by side.
+//!
+//! `[lppo]` is one flat section for every multiplier rule, as it always was (old configs load
+//! unchanged, and a run's resolved `config.toml` — whose hash decides stage reuse — lists every
+//! key whatever the rule). Each key's doc names the rules that read it; each rule takes its own
+//! settings out of it when it is built (one file per rule beside this one).
+
+use serde::{Deserialize, Serialize};
+
+use super::Signal;
+
+/// How the per-objective advantages become the actor's loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Combine {
+    /// One clipped surrogate on `Σ_j c_j A_j / Z` — exactly PPO on the scalarised reward.
+    Advantage,
+    /// The paper's Eq. 1: `Σ_j c_j K_j`, each objective clipped on its own.
+    Surrogate,
+}
+
+/// LPPO settings (the `[lppo]` config section): the priority order and base weights, the
+/// choice of multiplier rule (`signal`), and every rule's keys side by side. Each key says which
+/// rules read it; the others ignore it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LppoConfig {
+    /// Objective names, highest priority first; empty = the env's own order.
+    pub order: Vec<String>,
+    /// Base weights in priority order; empty = `β_j = m − j`.
+    pub beta: Vec<f64>,
+    /// The multiplier rule (see [`Signal`]).
+    pub signal: Signal,
+    pub combine: Combine,
+    /// Multiplier learning rate `η` (every rule; the constraint rule's integral gain).
+    pub eta: f64,
+    /// If > 0, `η_t = η / (1 + t / eta_decay_updates)` (two-timescale schedule; every rule).
+    pub eta_decay_updates: f64,
+    /// Signal buffer length `b_s` ([`Signal::Loss`], [`Signal::Return`]).
+    pub buffer_size: usize,
+    /// Initial tolerance `τ_0` ([`Signal::Loss`], [`Signal::Return`]; logged for every rule).
+    pub tau0: f64,
+    /// Tolerance once annealed (the paper anneals to 0).
+    pub tau_final: f64,
+    /// Fraction of training over which `τ` moves from `tau0` to `tau_final`.
+    pub tau_anneal_frac: f64,
+    /// Initial multipliers `λ_j` (the same for every `j`; every rule). The probes of
+    /// [`Signal::Frontier`] with `restart` and of [`Signal::Constraint`] run at the floor
+    /// instead; the constraint rule's hold starts here.
+    pub lambda_init: f64,
+    /// Measure steps and `τ` in units of the signal buffer's standard deviation
+    /// ([`Signal::Loss`], [`Signal::Return`]); `resolution` as a fraction of the archive's
+    /// spread ([`Signal::Frontier`]).
+    pub scale_free: bool,
+    /// Fraction of the last updates whose coefficients are averaged into the final ones.
+    pub final_average_frac: f64,
+    /// [`Signal::Frontier`], [`Signal::Alignment`]: the target weight is the estimated
+    /// threshold times `1 + margin`; [`Signal::Constraint`]: the same for the lower
+    /// priorities' weights in its exchange rate.
+    pub margin: f64,
+    /// [`Signal::Frontier`]: returns of objective `j` closer than this count as equal —
+    /// a fraction of the spread of `j`'s returns over the archive when `scale_free`,
+    /// raw reward units otherwise.
+    pub resolution: f64,
+    /// [`Signal::Frontier`], [`Signal::Alignment`]: multipliers stay at their start for
+    /// this first fraction of training (evidence is still gathered). [`Signal::Constraint`]:
+    /// the length of its probe at the floor.
+    pub explore_frac: f64,
+    /// [`Signal::Frontier`]: the exploration phase runs at the floor, and at its end the
+    /// trainer starts learning again from freshly initialised networks (the probe's policy
+    /// has settled on what the base coefficients prefer and would not leave it). The probe's
+    /// env steps count in the run's budget. [`Signal::Constraint`]: the same restart after
+    /// its probe; without it the probe runs on the networks the rest of training keeps.
+    pub restart: bool,
+    /// [`Signal::Frontier`] with `restart`: the fresh policy starts at this multiple of the
+    /// target weights and relaxes towards them at rate `eta`. [`Signal::Constraint`]: the
+    /// second hold (after a held policy that learned what the floor prefers) starts at this
+    /// multiple of `lambda_init`'s weight.
+    pub restart_boost: f64,
+    /// Coefficient warm-up, in fractions of training: the actor learns with every coefficient
+    /// but the lowest priority's scaled by 0 for the first `warmup_hold`, then by a factor
+    /// growing linearly to 1 over `warmup_ramp` (the multipliers, their logs and the final
+    /// weights are not scaled): a policy first competent at the task keeps that competence
+    /// while the higher priorities take over, where one trained on large penalties from the
+    /// start may learn to do nothing. [`Signal::Constraint`] holds its weights until the
+    /// warm-up is over. Not read from `[lppo]`: a run sets both from its `[warmup]` section,
+    /// the one warm-up PPO and LPPO share.
+    #[serde(skip)]
+    pub warmup_hold: f64,
+    #[serde(skip)]
+    pub warmup_ramp: f64,
+    /// The lowest weight each higher priority may get (priority order, `m − 1` values,
+    /// relative to the lowest priority's weight 1); empty = the base ratios `β_j / β_{m−1}`.
+    /// A weight at its floor was set by this bound, not measured (every rule).
+    pub floor: Vec<f64>,
+    /// [`Signal::Constraint`]: the slack `ε_j` of `J_j ≥ best J_j − ε_j`, as a fraction of
+    /// the spread of objective `j`'s policy-level returns seen so far.
+    pub tolerance: f64,
+    /// [`Signal::Constraint`]: after the probe (`explore_frac`, at the floor) and the network
+    /// restart, the weights stay at their start (`lambda_init`) for this fraction of training
+    /// (counted from the end of any coefficient warm-up), so the fresh policy learns the
+    /// higher priorities first and `best J_j` is measured.
+    pub hold_frac: f64,
+    /// [`Signal::Constraint`]: at this fraction of training the estimate `ŵ_j` is read off
+    /// the probe and the constrained policy (their exchange rate) and the weights are fixed
+    /// at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for the rest, so the policy settles on them.
+    pub settle_frac: f64,
+    /// [`Signal::Constraint`]: PID gains on the constraint error (in units of `ε_j`, clipped
+    /// to ±1) acting on the log weight; the integral gain is `eta`.
+    pub kp: f64,
+    pub kd: f64,
+    /// [`Signal::Constraint`]: the settled weight is `(1 + settle_margin)` times the upper end
+    /// of the estimate's interval.
+    pub settle_margin: f64,
+    /// [`Signal::Constraint`]: the normal quantile of the one-sided bounds (policy means
+    /// `± z·se`) used for `best J_j` and the constraint test.
+    pub z: f64,
+    /// [`Signal::Constraint`]: measure the policies on their episode returns discounted with
+    /// `ppo.gamma` from the episode's first step — the objective the downstream PPO
+    /// optimises, so `ŵ_j` is its threshold (default) — rather than on undiscounted returns.
+    /// A saved `config.toml` without the key (a run of before it) means `false`, the rule as
+    /// it was; `false` is left out of `config.toml`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub discounted_estimate: bool,
+    /// [`Signal::Constraint`]: the interval of `ŵ_j` also spans the 95 % t-interval of the
+    /// exchange rates of five consecutive batches of the two pooling windows (a policy still
+    /// moving within its window), not only the pooled means' standard errors (default). A
+    /// saved `config.toml` without the key means `false`; `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interval_from_batches: bool,
+    /// [`Signal::Constraint`]: the final phase at the settled weights (from `settle_frac`) is
+    /// plain PPO on the scalarised reward with the multipliers frozen; with this its learning
+    /// rate follows `ppo.lr_schedule` afresh over that phase, from `ppo.learning_rate`, as a
+    /// PPO run at those weights would. Off by default (the run's schedule goes on: a linear
+    /// schedule has 0.3 of its rate left there): on `lex-boundary-hard` it left 3/5 seeds at
+    /// the optimum against 5/5 without (docs/lppo-rules.md). `false` is left out of
+    /// `config.toml`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub settled_lr_restart: bool,
+    /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
+    /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
+    /// `config.toml` only when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost_limit: Option<f64>,
+}
+
+impl Default for LppoConfig {
+    fn default() -> Self {
+        LppoConfig {
+            order: Vec::new(),
+            beta: Vec::new(),
+            signal: Signal::Constraint,
+            combine: Combine::Advantage,
+            eta: 0.05,
+            eta_decay_updates: 0.0,
+            buffer_size: 20,
+            tau0: 1.0,
+            tau_final: 1.0,
+            tau_anneal_frac: 0.5,
+            lambda_init: 20.0,
+            scale_free: true,
+            final_average_frac: 0.05,
+            margin: 0.2,
+            resolution: 0.01,
+            explore_frac: 0.2,
+            restart: true,
+            restart_boost: 3.0,
+            warmup_hold: 0.0,
+            warmup_ramp: 0.0,
+            floor: Vec::new(),
+            tolerance: 0.05,
+            hold_frac: 0.1,
+            settle_frac: 0.7,
+            kp: 0.0,
+            kd: 0.0,
+            settle_margin: 0.5,
+            z: 2.0,
+            discounted_estimate: true,
+            interval_from_batches: true,
+            settled_lr_restart: false,
+            cost_limit: None,
+        }
+    }
+}
+
+impl LppoConfig {
+    /// Checks the section for an env with `m` objectives, naming the key: the keys every rule
+    /// shares here, then the chosen rule's own checks.
+    pub fn validate(&self, m: usize) -> Result<(), String> {
+        if !self.beta.is_empty() && self.beta.len() != m {
+            return Err(format!(
+                "lppo.beta has {} values; this env has {m} objectives",
+                self.beta.len()
+            ));
+        }
+        if self.beta.iter().any(|b| !(b.is_finite() && *b > 0.0)) {
+            return Err("lppo.beta values must be finite and > 0".into());
+        }
+        if !self.floor.is_empty() && self.floor.len() + 1 != m {
+            return Err(format!(
+                "lppo.floor has {} values; it needs one per objective but the lowest priority ({})",
+                self.floor.len(),
+                m.saturating_sub(1)
+            ));
+        }
+        if self.floor.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
+            return Err(format!(
+                "lppo.floor = {:?}: every value must be a finite weight ≥ 0",
+                self.floor
+            ));
+        }
+        if self.buffer_size < 2 {
+            return Err("lppo.buffer_size must be at least 2".into());
+        }
+        for (key, v) in [
+            ("lppo.eta", self.eta),
+            ("lppo.tau0", self.tau0),
+            ("lppo.tau_final", self.tau_final),
+            ("lppo.lambda_init", self.lambda_init),
+            ("lppo.margin", self.margin),
+            ("lppo.resolution", self.resolution),
+            ("lppo.restart_boost", self.restart_boost),
+            ("lppo.tolerance", self.tolerance),
+            ("lppo.kp", self.kp),
+            ("lppo.kd", self.kd),
+            ("lppo.settle_margin", self.settle_margin),
+            ("lppo.z", self.z),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} = {v} must be a finite number ≥ 0"));
+            }
+        }
+        for (key, v) in [
+            ("lppo.tau_anneal_frac", self.tau_anneal_frac),
+            ("lppo.final_average_frac", self.final_average_frac),
+            ("lppo.explore_frac", self.explore_frac),
+            ("warmup.hold", self.warmup_hold),
+            ("warmup.ramp", self.warmup_ramp),
+            ("lppo.hold_frac", self.hold_frac),
+            ("lppo.settle_frac", self.settle_frac),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{key} = {v} is outside [0, 1]"));
+            }
+        }
+        // The chosen rule's own checks (e.g. the constraint rule's phases).
+        self.signal.check(self)
+    }
+
+    /// The section with the keys only the constraint rule reads (`discounted_estimate`,
+    /// `interval_from_batches`, `settled_lr_restart`) off when another rule is chosen: they
+    /// change nothing there, and off they are left out of `config.toml`, so a frontier-rule
+    /// run resolves to the config (and hash) it had before the keys existed.
+    pub fn without_unread_keys(mut self) -> Self {
+        if self.signal != Signal::Constraint {
+            self.discounted_estimate = false;
+            self.interval_from_batches = false;
+            self.settled_lr_restart = false;
+        }
+        self
+    }
+
+    /// The warm-up factor on the higher-priority coefficients at `progress` ∈ [0, 1].
+    pub fn warmup_factor(&self, progress: f64) -> f64 {
+        warmup_factor(self.warmup_hold, self.warmup_ramp, progress)
+    }
+}
+
+/// The coefficient warm-up's factor at `progress` ∈ [0, 1]: 0 for the first `hold`, then
+/// linear to 1 over `ramp` (see [`LppoConfig::warmup_hold`]).
+pub fn warmup_factor(hold: f64, ramp: f64, progress: f64) -> f64 {
+    if progress < hold {
+        0.0
+    } else if ramp <= 0.0 {
+        1.0
+    } else {
+        ((progress - hold) / ramp).min(1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warmup_factor_holds_at_zero_then_ramps_to_one() {
+        let cfg = LppoConfig {
+            warmup_hold: 0.2,
+            warmup_ramp: 0.4,
+            ..LppoConfig::default()
+        };
+        assert_eq!(cfg.warmup_factor(0.0), 0.0);
+        assert_eq!(cfg.warmup_factor(0.19), 0.0);
+        assert!((cfg.warmup_factor(0.3) - 0.25).abs() < 1e-12);
+        assert_eq!(cfg.warmup_factor(0.61), 1.0);
+        assert_eq!(cfg.warmup_factor(1.0), 1.0);
+        assert_eq!(
+            LppoConfig::default().warmup_factor(0.0),
+            1.0,
+            "off by default"
+        );
+    }
+}
