@@ -119,33 +119,53 @@ impl PackedLayer {
     }
 }
 
-/// Work done one block of `R` consecutive output rows at a time.
-trait RowBlocks {
-    fn block<A: Arith, const R: usize, const WIDE: usize, const NARROW: usize>(
-        &mut self,
-        first: usize,
-    );
+/// A product computed one column tile of its output at a time, each in blocks of `R`
+/// consecutive rows.
+trait ColumnTiled {
+    /// The column tile being computed: first column, wide or not.
+    fn tile(&mut self) -> &mut (usize, bool);
+    /// The tile of rows `first..first + R` at the current column tile, `NR` columns wide.
+    fn tile_at<A: Arith, const R: usize, const NR: usize>(&mut self, first: usize);
 }
 
-/// Runs `work` over rows `0..rows` in blocks of [`TILE_ROWS`], then one block of the remainder.
+/// Runs `work` over the column tiles of `cols` columns, outside, and in each over rows
+/// `0..rows` in blocks of [`TILE_ROWS`], then one block of the remainder: the tile's panel of
+/// `B` stays in L1 while every row goes past it.
 #[inline(always)]
-fn for_each_row_block<A: Arith, const WIDE: usize, const NARROW: usize>(
+fn by_tiles<A: Arith, const WIDE: usize, const NARROW: usize>(
+    cols: usize,
     rows: usize,
-    work: &mut impl RowBlocks,
+    work: &mut impl ColumnTiled,
 ) {
-    let mut first = 0;
-    while first + TILE_ROWS <= rows {
-        work.block::<A, TILE_ROWS, WIDE, NARROW>(first);
-        first += TILE_ROWS;
+    for tile in column_tiles::<WIDE, NARROW>(cols) {
+        *work.tile() = tile;
+        let mut first = 0;
+        while first + TILE_ROWS <= rows {
+            block::<A, TILE_ROWS, WIDE, NARROW>(work, first);
+            first += TILE_ROWS;
+        }
+        match rows - first {
+            0 => {}
+            1 => block::<A, 1, WIDE, NARROW>(work, first),
+            2 => block::<A, 2, WIDE, NARROW>(work, first),
+            3 => block::<A, 3, WIDE, NARROW>(work, first),
+            4 => block::<A, 4, WIDE, NARROW>(work, first),
+            5 => block::<A, 5, WIDE, NARROW>(work, first),
+            _ => unreachable!("fewer than TILE_ROWS rows remain"),
+        }
     }
-    match rows - first {
-        0 => {}
-        1 => work.block::<A, 1, WIDE, NARROW>(first),
-        2 => work.block::<A, 2, WIDE, NARROW>(first),
-        3 => work.block::<A, 3, WIDE, NARROW>(first),
-        4 => work.block::<A, 4, WIDE, NARROW>(first),
-        5 => work.block::<A, 5, WIDE, NARROW>(first),
-        _ => unreachable!("fewer than TILE_ROWS rows remain"),
+}
+
+/// The block of rows `first..first + R` at `work`'s column tile, in that tile's width.
+#[inline(always)]
+fn block<A: Arith, const R: usize, const WIDE: usize, const NARROW: usize>(
+    work: &mut impl ColumnTiled,
+    first: usize,
+) {
+    if work.tile().1 {
+        work.tile_at::<A, R, WIDE>(first);
+    } else {
+        work.tile_at::<A, R, NARROW>(first);
     }
 }
 
@@ -223,16 +243,16 @@ impl Job for Forward<'_> {
     type Output = ();
     #[inline(always)]
     fn run<A: Arith, const WIDE: usize, const NARROW: usize>(mut self) {
-        // Column tiles outside, rows inside: the tile's panel of `Wᵀ` stays in L1 while every
-        // row goes past it.
-        for tile in column_tiles::<WIDE, NARROW>(self.bias.len()) {
-            self.tile = tile;
-            for_each_row_block::<A, WIDE, NARROW>(self.input.len(), &mut self);
-        }
+        by_tiles::<A, WIDE, NARROW>(self.bias.len(), self.input.len(), &mut self);
     }
 }
 
-impl Forward<'_> {
+impl ColumnTiled for Forward<'_> {
+    #[inline(always)]
+    fn tile(&mut self) -> &mut (usize, bool) {
+        &mut self.tile
+    }
+
     /// The tile of rows `first..first + R` at the current column tile.
     #[inline(always)]
     fn tile_at<A: Arith, const R: usize, const NR: usize>(&mut self, first: usize) {
@@ -251,20 +271,6 @@ impl Forward<'_> {
                 Epilogue::Tanh => lanes.for_each(|(y, (v, b))| *y = fast_tanh(v + b)),
                 Epilogue::Relu => lanes.for_each(|(y, (v, b))| *y = (v + b).max(0.0)),
             }
-        }
-    }
-}
-
-impl RowBlocks for Forward<'_> {
-    #[inline(always)]
-    fn block<A: Arith, const R: usize, const WIDE: usize, const NARROW: usize>(
-        &mut self,
-        first: usize,
-    ) {
-        if self.tile.1 {
-            self.tile_at::<A, R, WIDE>(first);
-        } else {
-            self.tile_at::<A, R, NARROW>(first);
         }
     }
 }
@@ -314,14 +320,16 @@ impl Job for BackwardInput<'_> {
     type Output = ();
     #[inline(always)]
     fn run<A: Arith, const WIDE: usize, const NARROW: usize>(mut self) {
-        for tile in column_tiles::<WIDE, NARROW>(self.y.width()) {
-            self.tile = tile;
-            for_each_row_block::<A, WIDE, NARROW>(self.y.len(), &mut self);
-        }
+        by_tiles::<A, WIDE, NARROW>(self.y.width(), self.y.len(), &mut self);
     }
 }
 
-impl BackwardInput<'_> {
+impl ColumnTiled for BackwardInput<'_> {
+    #[inline(always)]
+    fn tile(&mut self) -> &mut (usize, bool) {
+        &mut self.tile
+    }
+
     /// The tile of rows `first..first + R` at the current column tile.
     #[inline(always)]
     fn tile_at<A: Arith, const R: usize, const NR: usize>(&mut self, first: usize) {
@@ -356,20 +364,6 @@ impl BackwardInput<'_> {
                     }
                 }
             }
-        }
-    }
-}
-
-impl RowBlocks for BackwardInput<'_> {
-    #[inline(always)]
-    fn block<A: Arith, const R: usize, const WIDE: usize, const NARROW: usize>(
-        &mut self,
-        first: usize,
-    ) {
-        if self.tile.1 {
-            self.tile_at::<A, R, WIDE>(first);
-        } else {
-            self.tile_at::<A, R, NARROW>(first);
         }
     }
 }
@@ -434,10 +428,7 @@ impl Job for BackwardWeights<'_> {
                 tile: (0, false),
             };
             // The tile's rows are the input features, its columns the layer's outputs (`Xᵀ·δ`).
-            for tile in column_tiles::<WIDE, NARROW>(fan_out) {
-                block.tile = tile;
-                for_each_row_block::<A, WIDE, NARROW>(fan_in, &mut block);
-            }
+            by_tiles::<A, WIDE, NARROW>(fan_out, fan_in, &mut block);
         }
         for col in (0..fan_out).step_by(PANEL) {
             let sums = &mut self.grad_bias[col..(col + PANEL).min(fan_out)];
@@ -461,7 +452,12 @@ struct WeightBlock<'a> {
     tile: (usize, bool),
 }
 
-impl WeightBlock<'_> {
+impl ColumnTiled for WeightBlock<'_> {
+    #[inline(always)]
+    fn tile(&mut self) -> &mut (usize, bool) {
+        &mut self.tile
+    }
+
     /// The tile of input features `first..first + R` at the current column tile: loaded from
     /// the sum so far, the block's terms added in order, stored back.
     #[inline(always)]
@@ -484,20 +480,6 @@ impl WeightBlock<'_> {
                 let start = part(r, half);
                 self.sum[start..start + values.len()].copy_from_slice(values);
             }
-        }
-    }
-}
-
-impl RowBlocks for WeightBlock<'_> {
-    #[inline(always)]
-    fn block<A: Arith, const R: usize, const WIDE: usize, const NARROW: usize>(
-        &mut self,
-        first: usize,
-    ) {
-        if self.tile.1 {
-            self.tile_at::<A, R, WIDE>(first);
-        } else {
-            self.tile_at::<A, R, NARROW>(first);
         }
     }
 }
