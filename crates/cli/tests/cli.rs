@@ -6,7 +6,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, csv_without_time, run_dir_of, stderr, temp_dir};
+use common::{bin, csv_without_time, python_with_gym, run_dir_of, stderr, temp_dir};
 
 /// The run directory a finished `train --out root` made.
 fn expect_run_dir(root: &Path) -> PathBuf {
@@ -388,17 +388,9 @@ gym.register(id="Twin-v0", entry_point=Twin)
 
 #[test]
 fn a_drive_run_evaluates_on_a_python_env_without_its_drive_settings() {
-    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_gym = Command::new(&python)
-        .args(["-c", "import gymnasium"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_gym {
-        println!(
-            "skipped: {python} has no gymnasium (set SAFE_EMBED_PYTHON to an interpreter with it)"
-        );
+    let Some(python) = python_with_gym() else {
         return;
-    }
+    };
     let dir = temp_dir("cross");
     let out = train(&[
         "--algo",
@@ -451,17 +443,9 @@ fn a_drive_run_evaluates_on_a_python_env_without_its_drive_settings() {
 
 #[test]
 fn trains_a_python_env_through_the_bridge() {
-    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_gym = Command::new(&python)
-        .args(["-c", "import gymnasium"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_gym {
-        println!(
-            "skipped: {python} has no gymnasium (set SAFE_EMBED_PYTHON to an interpreter with it)"
-        );
+    let Some(python) = python_with_gym() else {
         return;
-    }
+    };
     let dir = temp_dir("gym");
     let out = train(&[
         "--env",

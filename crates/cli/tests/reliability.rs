@@ -11,7 +11,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, csv_without_time, run_dir_of, stderr, temp_dir};
+use common::{bin, csv_without_time, python_with_gym, run_dir_of, stderr, temp_dir};
 
 const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../python");
 
@@ -292,23 +292,6 @@ fn resume_from_a_named_checkpoint_cuts_progress_back_to_whole_rows() {
     std::fs::remove_dir_all(run_dir.parent().unwrap().parent().unwrap()).unwrap();
 }
 
-/// The interpreter for the worker tests, if it has gymnasium and numpy.
-fn python() -> Option<String> {
-    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&python)
-        .args(["-c", "import gymnasium, numpy"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        Some(python)
-    } else {
-        println!("skipped: `{python}` cannot import gymnasium and numpy (set SAFE_EMBED_PYTHON)");
-        None
-    }
-}
-
 /// Starts training on a Python env whose worker hangs in `step()` (with a 60 s `timeout_s`),
 /// and returns the trainer and the hanging worker's PID once it hangs.
 fn start_hanging_run(python: &str, name: &str) -> (Child, u32, PathBuf) {
@@ -350,7 +333,9 @@ fn start_hanging_run(python: &str, name: &str) -> (Child, u32, PathBuf) {
 
 #[test]
 fn kill_9_of_the_trainer_leaves_no_worker_behind() {
-    let Some(python) = python() else { return };
+    let Some(python) = python_with_gym() else {
+        return;
+    };
     let (child, worker, root) = start_hanging_run(&python, "kill9");
     send("KILL", child.id());
     let (out, _) = wait_exit(child, Duration::from_secs(10));
@@ -361,7 +346,9 @@ fn kill_9_of_the_trainer_leaves_no_worker_behind() {
 
 #[test]
 fn sigterm_during_a_hung_worker_exits_143_promptly_and_leaves_no_worker_behind() {
-    let Some(python) = python() else { return };
+    let Some(python) = python_with_gym() else {
+        return;
+    };
     let (child, worker, root) = start_hanging_run(&python, "termhang");
     let pid = child.id();
     send("TERM", pid);
@@ -382,7 +369,9 @@ fn sigterm_during_a_hung_worker_exits_143_promptly_and_leaves_no_worker_behind()
 
 #[test]
 fn one_ctrl_c_during_a_hung_worker_exits_130_promptly() {
-    let Some(python) = python() else { return };
+    let Some(python) = python_with_gym() else {
+        return;
+    };
     let (child, worker, root) = start_hanging_run(&python, "inthang");
     send("INT", child.id());
     let (out, took) = wait_exit(child, Duration::from_secs(30));
@@ -395,7 +384,9 @@ fn one_ctrl_c_during_a_hung_worker_exits_130_promptly() {
 
 #[test]
 fn double_ctrl_c_during_a_hung_worker_exits_at_once_and_leaves_no_worker_behind() {
-    let Some(python) = python() else { return };
+    let Some(python) = python_with_gym() else {
+        return;
+    };
     let (child, worker, root) = start_hanging_run(&python, "int2hang");
     send("INT", child.id());
     std::thread::sleep(Duration::from_millis(200));

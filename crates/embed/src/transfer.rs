@@ -99,6 +99,23 @@ impl NativeTasks<'_> {
             _ => None,
         }
     }
+
+    /// One task per seed of `cfg` on `policy`'s trainings: `make(k, seed, run)` for the `k`-th
+    /// seed and its training.
+    fn per_seed<T>(
+        &self,
+        cfg: &ExperimentConfig,
+        policy: &str,
+        mut make: impl FnMut(usize, u64, Task<StageRun>) -> Task<T>,
+    ) -> Vec<Task<T>> {
+        let runs = self.of(policy).expect("a native policy of every target");
+        cfg.seeds
+            .iter()
+            .zip(runs)
+            .enumerate()
+            .map(|(k, (&seed, &run))| make(k, seed, run))
+            .collect()
+    }
 }
 
 /// A fingerprint of the policy a run reports (`policy/`'s files).
@@ -304,13 +321,7 @@ pub fn plan_transfer<'a>(
     let total = targets.len() * cfg.seeds.len();
     let mut evaluations = Vec::new();
     for (i, &(policy, env)) in targets.iter().enumerate() {
-        let runs = native.of(policy).expect("a native policy of every target");
-        let tasks = cfg
-            .seeds
-            .iter()
-            .zip(runs)
-            .enumerate()
-            .map(|(k, (&seed, &run))| {
+        let tasks = native.per_seed(cfg, policy, |k, seed, run| {
                 plan.add(&[run.id()], move |done| {
                     let job = EvaluateJob {
                         run_dir: done.get(run).dir.clone(),
@@ -336,28 +347,20 @@ pub fn plan_transfer<'a>(
                         Ok((record, reused))
                     }))
                 })
-            })
-            .collect();
+            });
         evaluations.push((policy, env, tasks));
     }
     let mut finetunes = Vec::new();
     if t.finetune.is_some() {
         for &(policy, env) in targets.iter().filter(|(p, _)| *p != "reference") {
-            let runs = native.of(policy).expect("a native policy of every target");
-            let tasks = cfg
-                .seeds
-                .iter()
-                .zip(runs)
-                .enumerate()
-                .map(|(k, (&seed, &run))| {
-                    let embedding = native.embedding;
-                    train_task(plan, &[embedding.id(), run.id()], ctx, move |done| {
-                        finetune_job(cfg, dir, ctx, policy, env, (k, seed), done.get(run), {
-                            done.get(embedding)
-                        })
+            let embedding = native.embedding;
+            let tasks = native.per_seed(cfg, policy, |k, seed, run| {
+                train_task(plan, &[embedding.id(), run.id()], ctx, move |done| {
+                    finetune_job(cfg, dir, ctx, policy, env, (k, seed), done.get(run), {
+                        done.get(embedding)
                     })
                 })
-                .collect();
+            });
             finetunes.push((policy, env, tasks));
         }
     }

@@ -1,9 +1,41 @@
 //! The buffers a vector env's step writes and its reader reads: one row per env of
 //! observations, final observations, rewards, the two end flags and step info. Every back end
 //! ([`crate::NativeVecEnv`], the Python bridge) keeps one [`StepBuffers`] and answers the
-//! [`crate::VecEnv`] accessors from it.
+//! [`crate::VecEnv`] accessors from it ([`step_buffer_accessors!`](crate::step_buffer_accessors)).
 
 use crate::EnvSpec;
+
+/// The [`crate::VecEnv`] accessors of a back end that keeps its step's results in the
+/// [`StepBuffers`] field `$buf`: `observations`, `rewards`, `terminated`, `truncated`,
+/// `final_observation` and `step_info`, written inside the back end's `impl VecEnv` block.
+#[macro_export]
+macro_rules! step_buffer_accessors {
+    ($buf:ident) => {
+        fn observations(&self) -> &[f32] {
+            &self.$buf.obs
+        }
+
+        fn rewards(&self) -> &[f32] {
+            &self.$buf.rewards
+        }
+
+        fn terminated(&self) -> &[bool] {
+            &self.$buf.terminated
+        }
+
+        fn truncated(&self) -> &[bool] {
+            &self.$buf.truncated
+        }
+
+        fn final_observation(&self, i: usize) -> &[f32] {
+            self.$buf.final_observation(i)
+        }
+
+        fn step_info(&self) -> &[f64] {
+            self.$buf.step_info()
+        }
+    };
+}
 
 /// One step's results for `num_envs` envs, each buffer `num_envs` rows wide.
 #[derive(Clone, Debug)]

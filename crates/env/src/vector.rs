@@ -243,25 +243,7 @@ impl VecEnv for NativeVecEnv {
         Ok(())
     }
 
-    fn observations(&self) -> &[f32] {
-        &self.buf.obs
-    }
-
-    fn rewards(&self) -> &[f32] {
-        &self.buf.rewards
-    }
-
-    fn terminated(&self) -> &[bool] {
-        &self.buf.terminated
-    }
-
-    fn truncated(&self) -> &[bool] {
-        &self.buf.truncated
-    }
-
-    fn final_observation(&self, i: usize) -> &[f32] {
-        self.buf.final_observation(i)
-    }
+    crate::step_buffer_accessors!(buf);
 
     fn drain_episodes(&mut self, out: &mut Vec<Episode>) {
         out.extend(self.slots.iter_mut().filter_map(|s| s.finished.take()));
@@ -269,10 +251,6 @@ impl VecEnv for NativeVecEnv {
 
     fn record_step_info(&mut self, on: bool) {
         self.record_info = on;
-    }
-
-    fn step_info(&self) -> &[f64] {
-        self.buf.step_info()
     }
 
     fn save_state(&self) -> Option<Vec<u8>> {

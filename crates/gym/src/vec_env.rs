@@ -433,25 +433,7 @@ impl VecEnv for GymVecEnv {
         Ok(self.poison_on_error(result)?)
     }
 
-    fn observations(&self) -> &[f32] {
-        &self.buf.obs
-    }
-
-    fn rewards(&self) -> &[f32] {
-        &self.buf.rewards
-    }
-
-    fn terminated(&self) -> &[bool] {
-        &self.buf.terminated
-    }
-
-    fn truncated(&self) -> &[bool] {
-        &self.buf.truncated
-    }
-
-    fn final_observation(&self, i: usize) -> &[f32] {
-        self.buf.final_observation(i)
-    }
+    se_env::step_buffer_accessors!(buf);
 
     fn drain_episodes(&mut self, out: &mut Vec<Episode>) {
         for queue in &mut self.finished {
@@ -461,10 +443,6 @@ impl VecEnv for GymVecEnv {
 
     /// The workers always send the step info their envs declare (none for most envs).
     fn record_step_info(&mut self, _on: bool) {}
-
-    fn step_info(&self) -> &[f64] {
-        self.buf.step_info()
-    }
 }
 
 impl Drop for GymVecEnv {

@@ -81,6 +81,21 @@ fn assert_reaped(pids: &[u32]) {
     }
 }
 
+/// Drops `env` and asserts that none of its workers is left a child of this process.
+fn drop_and_assert_reaped(env: GymVecEnv) {
+    let pids = env.worker_pids();
+    drop(env);
+    assert_reaped(&pids);
+}
+
+/// `Misbehaving-v0` in `n` envs on `cfg` with the env kwargs `kwargs` (its mode), reset.
+fn misbehaving(mut cfg: GymConfig, kwargs: &str, n: usize) -> GymVecEnv {
+    cfg.set_env_kwargs_json(kwargs).unwrap();
+    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), n, &cfg).unwrap();
+    env.reset(0).unwrap();
+    env
+}
+
 fn drain(env: &mut GymVecEnv) -> Vec<Episode> {
     let mut out = Vec::new();
     env.drain_episodes(&mut out);
@@ -188,9 +203,7 @@ fn pendulum_matches_a_direct_python_rollout_bit_for_bit() {
         assert!(episode.metrics.is_empty());
         assert!(episode.returns[0] < 0.0);
     }
-    let pids = env.worker_pids();
-    drop(env);
-    assert_reaped(&pids);
+    drop_and_assert_reaped(env);
 }
 
 #[test]
@@ -347,11 +360,7 @@ fn dict_observations_are_flattened_and_discrete_actions_work() {
 fn a_worker_that_raises_gives_its_traceback_and_env_id() {
     let Some(py) = python() else { return };
     let id = test_env("Misbehaving-v0");
-    let mut cfg = config(py);
-    cfg.set_env_kwargs_json(r#"{"mode": "raise", "at": 2}"#)
-        .unwrap();
-    let mut env = GymVecEnv::new(&id, 2, &cfg).unwrap();
-    env.reset(0).unwrap();
+    let mut env = misbehaving(config(py), r#"{"mode": "raise", "at": 2}"#, 2);
     env.step(&[0.0, 0.0]).unwrap();
     let err = env.step(&[0.0, 0.0]).unwrap_err().to_string();
     assert!(err.contains("Traceback"), "{err}");
@@ -362,19 +371,13 @@ fn a_worker_that_raises_gives_its_traceback_and_env_id() {
     assert!(err.contains(&id), "{err}");
     let again = env.step(&[0.0, 0.0]).unwrap_err().to_string();
     assert!(again.contains("unusable after an earlier error"), "{again}");
-    let pids = env.worker_pids();
-    drop(env);
-    assert_reaped(&pids);
+    drop_and_assert_reaped(env);
 }
 
 #[test]
 fn a_worker_that_exits_is_reported_with_status_and_stderr() {
     let Some(py) = python() else { return };
-    let mut cfg = config(py);
-    cfg.set_env_kwargs_json(r#"{"mode": "exit", "at": 2}"#)
-        .unwrap();
-    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 1, &cfg).unwrap();
-    env.reset(0).unwrap();
+    let mut env = misbehaving(config(py), r#"{"mode": "exit", "at": 2}"#, 1);
     env.step(&[0.0]).unwrap();
     let err = env.step(&[0.0]).unwrap_err();
     let text = err.to_string();
@@ -384,18 +387,13 @@ fn a_worker_that_exits_is_reported_with_status_and_stderr() {
         text.contains("Misbehaving-v0 is exiting on purpose"),
         "{text}"
     );
-    let pids = env.worker_pids();
-    drop(env);
-    assert_reaped(&pids);
+    drop_and_assert_reaped(env);
 }
 
 #[test]
 fn an_env_that_prints_on_stdout_does_not_corrupt_the_protocol() {
     let Some(py) = python() else { return };
-    let mut cfg = config(py);
-    cfg.set_env_kwargs_json(r#"{"mode": "print"}"#).unwrap();
-    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 2, &cfg).unwrap();
-    env.reset(0).unwrap();
+    let mut env = misbehaving(config(py), r#"{"mode": "print"}"#, 2);
     for t in 1..=3 {
         env.step(&[0.5, 0.5]).unwrap();
         assert_eq!(env.observations()[0], t as f32);
@@ -406,14 +404,11 @@ fn an_env_that_prints_on_stdout_does_not_corrupt_the_protocol() {
 #[test]
 fn a_worker_that_hangs_times_out_and_is_killed() {
     let Some(py) = python() else { return };
-    let mut cfg = GymConfig {
+    let cfg = GymConfig {
         timeout_s: 1.0,
         ..config(py)
     };
-    cfg.set_env_kwargs_json(r#"{"mode": "hang", "at": 2}"#)
-        .unwrap();
-    let mut env = GymVecEnv::new(&test_env("Misbehaving-v0"), 1, &cfg).unwrap();
-    env.reset(0).unwrap();
+    let mut env = misbehaving(cfg, r#"{"mode": "hang", "at": 2}"#, 1);
     env.step(&[0.0]).unwrap();
     let pids = env.worker_pids();
     let err = env.step(&[0.0]).unwrap_err().to_string();

@@ -41,9 +41,14 @@
 
 use std::time::Instant;
 
-use se_env::{Env, NativeVecEnv, Scalarised, VecEnv};
+use se_env::{Scalarised, VecEnv};
 use se_lexrl::eval::evaluate;
-use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
+use se_lexrl::{LppoConfig, Signal, TrainConfig, Trainer};
+
+/// The toys' setup, shared with the LPPO tests.
+#[path = "../tests/common/mod.rs"]
+mod common;
+use common::{toy_ppo, vec_env};
 use serde_json::Value;
 
 /// Every lexicographic toy: the registered envs with a known answer.
@@ -63,7 +68,6 @@ const METHODS: [&str; 6] = [
     "ppo-task",
     "ppo-3w*",
 ];
-const NUM_ENVS: usize = 8;
 const EVAL_EPISODES: usize = 20;
 
 struct Args {
@@ -166,25 +170,6 @@ where
     serde_json::from_value(json).map_err(|e| format!("override: {e}"))
 }
 
-/// The PPO settings of the toys' measurements (se_toys' doc): 8 × 128 steps per rollout.
-fn base_ppo() -> PpoConfig {
-    PpoConfig {
-        num_envs: NUM_ENVS,
-        n_steps: 128,
-        minibatch_size: 64,
-        learning_rate: 1e-3,
-        parallel_envs: false,
-        ..PpoConfig::default()
-    }
-}
-
-fn vec_env(name: &str) -> Box<dyn VecEnv> {
-    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS)
-        .map(|_| se_toys::make(name).expect("a registered toy"))
-        .collect();
-    Box::new(NativeVecEnv::new(envs, false))
-}
-
 /// What one training run produced.
 struct RunResult {
     /// At the lexicographic optimum with mean actions, and with sampled actions.
@@ -224,7 +209,7 @@ fn thread_cpu_s() -> f64 {
 fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, String> {
     let known = se_toys::known_answer(toy).expect("checked");
     let m = known.objectives.len();
-    let ppo = with_overrides(&base_ppo(), &args.ppo)?;
+    let ppo = with_overrides(&toy_ppo(), &args.ppo)?;
     let default_lppo = with_overrides(&LppoConfig::default(), &args.lppo)?;
     let rule = |base: LppoConfig| with_overrides(&base, &args.lppo);
     let (lppo, env, fixed_weights) = match method {

@@ -5,19 +5,15 @@
 //! the near exit is within the limit and the best at the task. The Lagrangian policy, evaluated
 //! with mean actions, must meet the limit and reach that task return in both.
 
-use se_env::{Env, NativeVecEnv, VecEnv};
 use se_lexrl::eval::evaluate;
-use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
+use se_lexrl::{LppoConfig, Signal, TrainConfig, Trainer};
 
-const NUM_ENVS: usize = 8;
+mod common;
+use common::{toy_ppo, vec_env};
+
 const TOY: &str = "lex-corridor";
 
-fn vec_env() -> Box<dyn VecEnv> {
-    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS).map(|_| se_toys::make(TOY).unwrap()).collect();
-    Box::new(NativeVecEnv::new(envs, false))
-}
-
-/// The toys' PPO settings (as `tests/lppo.rs`) with the Lagrangian at `limit`, started at
+/// The toys' PPO settings (`common::toy_ppo`) with the Lagrangian at `limit`, started at
 /// OmniSafe's multiplier 0.001. Its rate is 0.2 per update: at 0.05 the policy settles on the
 /// near exit before the multiplier passes the exit's price (0.5 per unit of cost), and a
 /// policy that has settled does not find the far exit however high the multiplier then goes
@@ -26,14 +22,7 @@ fn lagrangian(limit: f64) -> TrainConfig {
     TrainConfig {
         seed: 0,
         total_steps: 100_000,
-        ppo: PpoConfig {
-            num_envs: NUM_ENVS,
-            n_steps: 128,
-            minibatch_size: 64,
-            learning_rate: 1e-3,
-            parallel_envs: false,
-            ..PpoConfig::default()
-        },
+        ppo: toy_ppo(),
         lppo: Some(LppoConfig {
             signal: Signal::Lagrangian,
             cost_limit: Some(limit),
@@ -48,11 +37,11 @@ fn lagrangian(limit: f64) -> TrainConfig {
 /// Trains the Lagrangian at `limit`; the mean (cost, task return) of deterministic episodes
 /// and the final weight on safety.
 fn train_and_evaluate(limit: f64) -> (f64, f64, f64) {
-    let mut t = Trainer::new(lagrangian(limit), vec_env()).unwrap();
+    let mut t = Trainer::new(lagrangian(limit), vec_env(TOY)).unwrap();
     while !t.is_done() {
         t.update().unwrap();
     }
-    let mut env = vec_env();
+    let mut env = vec_env(TOY);
     let out = evaluate(t.policy(), env.as_mut(), 16, true, 1234, 0).unwrap();
     let n = out.episodes.len() as f64;
     let mean = |j: usize| out.episodes.iter().map(|e| e.returns[j]).sum::<f64>() / n;

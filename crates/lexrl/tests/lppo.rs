@@ -2,32 +2,19 @@
 //! lexicographic optimum in the hard regime and returns a weight above `w*`; PPO on the task
 //! alone does not; coefficients become weights on raw rewards, lowest priority = 1.
 
-use se_env::{Env, NativeVecEnv, Scalarised, VecEnv};
+use se_env::{Scalarised, VecEnv};
 use se_lexrl::eval::evaluate;
-use se_lexrl::{LppoConfig, PpoConfig, Signal, TrainConfig, Trainer};
+use se_lexrl::{LppoConfig, Signal, TrainConfig, Trainer};
 
-const NUM_ENVS: usize = 8;
-
-fn vec_env(name: &str) -> Box<dyn VecEnv> {
-    let envs: Vec<Box<dyn Env>> = (0..NUM_ENVS)
-        .map(|_| se_toys::make(name).unwrap())
-        .collect();
-    Box::new(NativeVecEnv::new(envs, false))
-}
+mod common;
+use common::{toy_ppo, vec_env};
 
 /// The toys' PPO settings (se_toys' doc): 8 × 128 steps per rollout.
 fn config(seed: u64, steps: u64, lppo: Option<LppoConfig>) -> TrainConfig {
     TrainConfig {
         seed,
         total_steps: steps,
-        ppo: PpoConfig {
-            num_envs: NUM_ENVS,
-            n_steps: 128,
-            minibatch_size: 64,
-            learning_rate: 1e-3,
-            parallel_envs: false,
-            ..PpoConfig::default()
-        },
+        ppo: toy_ppo(),
         lppo,
     }
 }

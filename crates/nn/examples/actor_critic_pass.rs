@@ -53,44 +53,17 @@ fn main() {
     let mut actor_grads = vec![0.0; actor.num_params()];
     let mut critic_grads = vec![0.0; critic.num_params()];
 
+    let run = |mlp: &Mlp, cache: &mut MlpCache, grads: &mut [f32]| {
+        pass(mlp, &x, batch, cache, &grad_out, grads)
+    };
     let sequential = best_seconds(|| {
-        pass(
-            &actor,
-            &x,
-            batch,
-            &mut actor_cache,
-            &grad_out,
-            &mut actor_grads,
-        );
-        pass(
-            &critic,
-            &x,
-            batch,
-            &mut critic_cache,
-            &grad_out,
-            &mut critic_grads,
-        );
+        run(&actor, &mut actor_cache, &mut actor_grads);
+        run(&critic, &mut critic_cache, &mut critic_grads);
     });
     let parallel = best_seconds(|| {
         std::thread::scope(|scope| {
-            scope.spawn(|| {
-                pass(
-                    &actor,
-                    &x,
-                    batch,
-                    &mut actor_cache,
-                    &grad_out,
-                    &mut actor_grads,
-                )
-            });
-            pass(
-                &critic,
-                &x,
-                batch,
-                &mut critic_cache,
-                &grad_out,
-                &mut critic_grads,
-            );
+            scope.spawn(|| run(&actor, &mut actor_cache, &mut actor_grads));
+            run(&critic, &mut critic_cache, &mut critic_grads);
         });
     });
     println!(

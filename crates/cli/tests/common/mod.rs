@@ -1,12 +1,12 @@
 //! What the binary's integration tests share: the binary itself, a scratch directory per
-//! test, finding the run directory a `train --out ROOT` made, and its `progress.csv` without
-//! the wall-clock columns.
+//! test, finding the run directory a `train --out ROOT` made, its `progress.csv` without
+//! the wall-clock columns, and the Python interpreter for the bridge tests.
 
 // Each test file uses part of this.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 /// A sweep file of `train` runs: 2 envs × 2 values of `lppo.eta` × 2 seeds, each a few
 /// hundred steps (tests/sweep.rs, tests/ray.rs).
@@ -28,6 +28,24 @@ run.tensorboard = false
 [grid]
 "lppo.eta" = [0.1, 0.2]
 "#;
+
+/// The interpreter for the tests of Python envs (`SAFE_EMBED_PYTHON`, else `python3`), if it
+/// has gymnasium and numpy; None (the test skips itself, saying why) otherwise.
+pub fn python_with_gym() -> Option<String> {
+    let python = std::env::var("SAFE_EMBED_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import gymnasium, numpy"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        Some(python)
+    } else {
+        println!("skipped: `{python}` cannot import gymnasium and numpy (set SAFE_EMBED_PYTHON)");
+        None
+    }
+}
 
 /// The `safe-embed` binary under test.
 pub fn bin() -> Command {

@@ -41,20 +41,12 @@ impl Rule for Loss {
 
 #[cfg(test)]
 mod tests {
+    use crate::lagrange::signal_buffer::test_config;
     use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     fn loss_cfg() -> LppoConfig {
-        LppoConfig {
-            signal: Signal::Loss,
-            scale_free: false,
-            eta: 0.1,
-            buffer_size: 4,
-            tau0: 0.0,
-            tau_final: 0.0,
-            lambda_init: 0.0,
-            ..LppoConfig::default()
-        }
+        test_config(Signal::Loss)
     }
 
     /// One update on surrogate loss `k` at `progress`.

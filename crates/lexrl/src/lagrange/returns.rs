@@ -65,20 +65,12 @@ impl Rule for Return {
 
 #[cfg(test)]
 mod tests {
+    use crate::lagrange::signal_buffer::test_config;
     use crate::lagrange::LppoConfig;
     use crate::lagrange::{Evidence, Multipliers, Signal};
 
     fn return_cfg() -> LppoConfig {
-        LppoConfig {
-            signal: Signal::Return,
-            scale_free: false,
-            eta: 0.1,
-            buffer_size: 4,
-            tau0: 0.0,
-            tau_final: 0.0,
-            lambda_init: 0.0,
-            ..LppoConfig::default()
-        }
+        test_config(Signal::Return)
     }
 
     /// One update on a recent mean return `r` (NaN: none yet).

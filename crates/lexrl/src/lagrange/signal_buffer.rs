@@ -95,6 +95,22 @@ impl SignalBuffers {
     }
 }
 
+/// The settings the tests of the two buffered rules (loss and return) start from: `signal`
+/// with a 4-entry buffer, raw units, `η = 0.1`, no tolerance and multipliers starting at 0.
+#[cfg(test)]
+pub(super) fn test_config(signal: super::Signal) -> LppoConfig {
+    LppoConfig {
+        signal,
+        scale_free: false,
+        eta: 0.1,
+        buffer_size: 4,
+        tau0: 0.0,
+        tau_final: 0.0,
+        lambda_init: 0.0,
+        ..LppoConfig::default()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

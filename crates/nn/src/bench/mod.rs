@@ -211,14 +211,22 @@ trait NetworkPath {
     );
 }
 
-/// The kernels of [`crate::dense`]: the rows are read where they lie in the rollout.
-struct KernelPath {
-    actor: MlpCache,
-    critic: MlpCache,
+/// One `C` for each network.
+#[derive(Default)]
+struct PerNet<C> {
+    actor: C,
+    critic: C,
 }
 
-impl KernelPath {
-    fn cache(&mut self, net: Net) -> &mut MlpCache {
+impl<C> PerNet<C> {
+    fn of(&self, net: Net) -> &C {
+        match net {
+            Net::Actor => &self.actor,
+            Net::Critic => &self.critic,
+        }
+    }
+
+    fn of_mut(&mut self, net: Net) -> &mut C {
         match net {
             Net::Actor => &mut self.actor,
             Net::Critic => &mut self.critic,
@@ -226,19 +234,22 @@ impl KernelPath {
     }
 }
 
+/// The kernels of [`crate::dense`]: the rows are read where they lie in the rollout.
+#[derive(Default)]
+struct KernelPath {
+    caches: PerNet<MlpCache>,
+}
+
 impl NetworkPath for KernelPath {
     fn gather(&mut self, _rollout: &[f32], _rows: &[usize]) {}
 
     fn forward(&mut self, net: Net, mlp: &Mlp, rollout: &[f32], rows: &[usize]) -> &[f32] {
         let input = Rows::gathered(rollout, mlp.in_dim(), rows);
-        mlp.forward_rows(input, self.cache(net))
+        mlp.forward_rows(input, self.caches.of_mut(net))
     }
 
     fn output(&self, net: Net) -> &[f32] {
-        match net {
-            Net::Actor => self.actor.output(),
-            Net::Critic => self.critic.output(),
-        }
+        self.caches.of(net).output()
     }
 
     fn backward(
@@ -251,7 +262,7 @@ impl NetworkPath for KernelPath {
         grads: &mut [f32],
     ) {
         let input = Rows::gathered(rollout, mlp.in_dim(), rows);
-        mlp.backward(input, self.cache(net), grad_out, grads);
+        mlp.backward(input, self.caches.of_mut(net), grad_out, grads);
     }
 }
 
@@ -259,8 +270,7 @@ impl NetworkPath for KernelPath {
 #[derive(Default)]
 struct OldLearnerPath {
     minibatch: Vec<f32>,
-    actor: OldCache,
-    critic: OldCache,
+    caches: PerNet<OldCache>,
 }
 
 impl NetworkPath for OldLearnerPath {
@@ -273,18 +283,12 @@ impl NetworkPath for OldLearnerPath {
     }
 
     fn forward(&mut self, net: Net, mlp: &Mlp, _rollout: &[f32], rows: &[usize]) -> &[f32] {
-        let cache = match net {
-            Net::Actor => &mut self.actor,
-            Net::Critic => &mut self.critic,
-        };
+        let cache = self.caches.of_mut(net);
         old_path::forward(mlp, &self.minibatch, rows.len(), cache)
     }
 
     fn output(&self, net: Net) -> &[f32] {
-        match net {
-            Net::Actor => self.actor.output(),
-            Net::Critic => self.critic.output(),
-        }
+        self.caches.of(net).output()
     }
 
     fn backward(
@@ -296,11 +300,7 @@ impl NetworkPath for OldLearnerPath {
         grad_out: &[f32],
         grads: &mut [f32],
     ) {
-        let cache = match net {
-            Net::Actor => &mut self.actor,
-            Net::Critic => &mut self.critic,
-        };
-        old_path::backward(mlp, cache, grad_out, grads);
+        old_path::backward(mlp, self.caches.of_mut(net), grad_out, grads);
     }
 }
 
@@ -533,11 +533,7 @@ pub fn learner_bench(
     seconds_each: f64,
 ) -> LearnerBench {
     let isa = Isa::best();
-    let kernel_path = KernelPath {
-        actor: MlpCache::new(),
-        critic: MlpCache::new(),
-    };
-    let mut learner = Learner::new(kernel_path, act_dim, heads, 7);
+    let mut learner = Learner::new(KernelPath::default(), act_dim, heads, 7);
     let mut old_learner = Learner::new(OldLearnerPath::default(), act_dim, heads, 7);
     let mut rng = rand::rngs::StdRng::seed_from_u64(8);
     let mut peak_seconds = f64::INFINITY;
@@ -669,11 +665,7 @@ mod tests {
             advantages: random_vec(rows, &mut rng),
             returns: random_vec(rows * 2, &mut rng),
         };
-        let kernel_path = KernelPath {
-            actor: MlpCache::new(),
-            critic: MlpCache::new(),
-        };
-        let mut new = Learner::new(kernel_path, 2, 2, 5);
+        let mut new = Learner::new(KernelPath::default(), 2, 2, 5);
         let mut old = Learner::new(OldLearnerPath::default(), 2, 2, 5);
         for _ in 0..3 {
             new.update(&batch);
