@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 mod common;
-use common::{bin, run_dir_of};
+use common::{bin, run_dir_of, stderr};
 
 #[test]
 fn a_natively_trained_policy_evaluates_on_metadrive() {
@@ -34,11 +34,7 @@ fn a_natively_trained_policy_evaluates_on_metadrive() {
         .args(["--out", dir.to_str().unwrap(), "--quiet"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", stderr(&out));
     let run = run_dir_of(&dir).expect("a run directory");
     let out = bin()
         .args(["eval", run.to_str().unwrap()])
@@ -52,11 +48,7 @@ fn a_natively_trained_policy_evaluates_on_metadrive() {
         .env("PYTHONPATH", python_dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", stderr(&out));
     let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(eval["episodes"], 2, "{eval}");
     let text = eval.to_string();

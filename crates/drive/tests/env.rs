@@ -31,6 +31,19 @@ fn make(text: &str, cfg: DriveConfig) -> DriveEnv {
     env
 }
 
+/// [`STRAIGHT`] with two objectives and with three, each with its objective set.
+fn straight_under_each_objective_set() -> impl Iterator<Item = (ObjectiveSet, DriveEnv)> {
+    [ObjectiveSet::Two, ObjectiveSet::Three]
+        .map(|objectives| {
+            let cfg = DriveConfig {
+                objectives,
+                ..Default::default()
+            };
+            (objectives, make(STRAIGHT, cfg))
+        })
+        .into_iter()
+}
+
 fn step(env: &mut DriveEnv, a: [f32; 2]) -> (Status, Vec<f32>) {
     let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     let mut r = vec![0.0; env.spec().num_objectives()];
@@ -93,14 +106,7 @@ fn a_step_at_the_right_lane_centre_at_10_kmh_earns_the_formula_values() {
 
 #[test]
 fn a_crash_terminates_with_minus_2000_on_safety_and_on_hard() {
-    for objectives in [ObjectiveSet::Two, ObjectiveSet::Three] {
-        let mut env = make(
-            STRAIGHT,
-            DriveConfig {
-                objectives,
-                ..Default::default()
-            },
-        );
+    for (objectives, mut env) in straight_under_each_objective_set() {
         let right = env.scenario().road.lane_centre(1);
         // 5 m behind the broken-down car's rear bumper at 30 km/h, no braking.
         place(&mut env, 60.0 - 4.515 - 5.0, right, 30.0);
@@ -158,14 +164,7 @@ fn with_metadrives_edge_contact_a_corner_within_7_cm_of_the_edge_is_out_of_road(
 
 #[test]
 fn leaving_the_road_terminates_with_minus_2000() {
-    for objectives in [ObjectiveSet::Two, ObjectiveSet::Three] {
-        let mut env = make(
-            STRAIGHT,
-            DriveConfig {
-                objectives,
-                ..Default::default()
-            },
-        );
+    for (_, mut env) in straight_under_each_objective_set() {
         place(&mut env, 100.0, 0.0, 30.0);
         let mut steps = 0;
         let (status, r) = loop {

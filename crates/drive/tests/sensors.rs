@@ -143,37 +143,42 @@ fn broad_phases_agree_with_brute_force_casts() {
         });
         env.observe(&mut obs);
         let (o, f) = (Vec2::new(p.x, p.y), Vec2::from_angle(heading));
-        for (b, &got) in obs[LIDAR].iter().enumerate() {
-            let d = lidar_ring.world(b, f);
-            let best = scenario
-                .grid
-                .shapes
+        // Each beam of `ring` (read in `got`, in units of `range`) against the nearest hit
+        // of every one of `hits`; returns how many beams hit something.
+        let check = |what: &str,
+                     got: &[f32],
+                     ring: &BeamRing,
+                     range: f64,
+                     hits: &dyn Fn(Vec2) -> Vec<f64>| {
+            let mut hit = 0;
+            for (b, &got) in got.iter().enumerate() {
+                let best = hits(ring.world(b, f)).into_iter().fold(range, f64::min);
+                let got = got as f64;
+                assert!(
+                    (got - best / range).abs() < 1e-6,
+                    "point {k} {what} beam {b}: {got} vs {}",
+                    best / range
+                );
+                hit += (best < range) as usize;
+            }
+            hit
+        };
+        let shapes = &scenario.grid.shapes;
+        let lidar_cast = |d| {
+            shapes
                 .iter()
                 .filter_map(|s| s.ray_hit(o, d, LIDAR_RANGE))
-                .fold(LIDAR_RANGE, f64::min);
-            let got = got as f64;
-            assert!(
-                (got - best / LIDAR_RANGE).abs() < 1e-6,
-                "point {k} beam {b}: {got} vs {}",
-                best / LIDAR_RANGE
-            );
-            lidar_hits += (best < LIDAR_RANGE) as usize;
-        }
-        for (b, &got) in obs[SIDE].iter().enumerate() {
-            let d = side_ring.world(b, f);
-            let best = scenario
-                .road
-                .edges
+                .collect()
+        };
+        lidar_hits += check("lidar", &obs[LIDAR], &lidar_ring, LIDAR_RANGE, &lidar_cast);
+        let edges = &scenario.road.edges;
+        let side_cast = |d| {
+            edges
                 .iter()
                 .filter_map(|e| e.ray_hit(o, d, SIDE_RANGE))
-                .fold(SIDE_RANGE, f64::min);
-            let got = got as f64;
-            assert!(
-                (got - best / SIDE_RANGE).abs() < 1e-6,
-                "point {k} side beam {b}: {got} vs {}",
-                best / SIDE_RANGE
-            );
-        }
+                .collect()
+        };
+        check("side", &obs[SIDE], &side_ring, SIDE_RANGE, &side_cast);
     }
     assert!(
         lidar_hits > 100,

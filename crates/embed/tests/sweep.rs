@@ -35,6 +35,14 @@ run.tensorboard = false
 "ppo.learning_rate" = [3e-4, 1e-3]
 "#;
 
+/// Stages that print nothing.
+fn quiet() -> StageContext {
+    StageContext {
+        quiet: true,
+        ..StageContext::default()
+    }
+}
+
 /// `results.csv` as rows of fields (no field of this sweep holds a comma).
 fn csv_rows(path: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(path)
@@ -52,10 +60,7 @@ fn a_sweeps_table_is_its_runs_summaries_and_a_rerun_trains_nothing() {
     let sweep = Sweep::load(&file).unwrap();
     assert_eq!((sweep.points.len(), sweep.runs.len()), (4, 8));
     let out = root.join("out");
-    let ctx = StageContext {
-        quiet: true,
-        ..StageContext::default()
-    };
+    let ctx = quiet();
     let first = se_embed::sweep::run_sweep(&sweep, &out, &ctx).unwrap();
     assert!(first.runs.iter().all(|r| !r.reused));
 
@@ -138,10 +143,7 @@ fn a_figure_no_run_has_is_an_error_naming_the_file_and_the_figure() {
         );
     std::fs::write(&file, text).unwrap();
     let sweep = Sweep::load(&file).unwrap();
-    let ctx = StageContext {
-        quiet: true,
-        ..StageContext::default()
-    };
+    let ctx = quiet();
     let err = se_embed::sweep::run_sweep(&sweep, &root.join("out"), &ctx).unwrap_err();
     let err = format!("{err:#}");
     assert!(
@@ -182,10 +184,7 @@ margin = [0.0, 0.5]
     .unwrap();
     let sweep = Sweep::load(&file).unwrap();
     let out = root.join("out");
-    let ctx = StageContext {
-        quiet: true,
-        ..StageContext::default()
-    };
+    let ctx = quiet();
     let first = se_embed::sweep::run_sweep(&sweep, &out, &ctx).unwrap();
     assert!(first.runs.iter().all(|r| !r.reused));
     // The same LPPO runs (the margin does not enter them): the same mean weight, and the

@@ -54,6 +54,15 @@ fn config(python: &str) -> GymConfig {
     }
 }
 
+/// [`config`] with `workers` worker processes of `envs_per_worker` envs each.
+fn pooled(python: &str, workers: usize, envs_per_worker: usize) -> GymConfig {
+    GymConfig {
+        workers,
+        envs_per_worker,
+        ..config(python)
+    }
+}
+
 fn test_env(name: &str) -> String {
     format!("{TEST_ENVS}:{name}")
 }
@@ -135,11 +144,7 @@ fn as_f32s(value: &serde_json::Value) -> Vec<f32> {
 #[test]
 fn pendulum_matches_a_direct_python_rollout_bit_for_bit() {
     let Some(py) = python() else { return };
-    let cfg = GymConfig {
-        envs_per_worker: 2,
-        workers: 2,
-        ..config(py)
-    };
+    let cfg = pooled(py, 2, 2);
     let (n, steps, seed) = (3, 205, 7);
     let mut env = GymVecEnv::new("Pendulum-v1", n, &cfg).unwrap();
     assert_eq!(env.worker_sizes(), vec![2, 1]);
@@ -422,11 +427,7 @@ fn a_worker_that_hangs_times_out_and_is_killed() {
 fn non_finite_rewards_and_observations_name_env_and_step() {
     let Some(py) = python() else { return };
     for (mode, what) in [("nan_reward", "reward"), ("nan_obs", "observation")] {
-        let mut cfg = GymConfig {
-            workers: 2,
-            envs_per_worker: 2,
-            ..config(py)
-        };
+        let mut cfg = pooled(py, 2, 2);
         let bad_seed = seed_for_env(5, 2);
         cfg.set_env_kwargs_json(&format!(
             r#"{{"mode": "{mode}", "at": 3, "only_seed": {bad_seed}}}"#
@@ -450,11 +451,7 @@ fn non_finite_rewards_and_observations_name_env_and_step() {
 #[test]
 fn no_worker_outlives_its_env() {
     let Some(py) = python() else { return };
-    let cfg = GymConfig {
-        workers: 2,
-        envs_per_worker: 1,
-        ..config(py)
-    };
+    let cfg = pooled(py, 2, 1);
     let mut env = GymVecEnv::new("Pendulum-v1", 2, &cfg).unwrap();
     env.reset(0).unwrap();
     env.step(&[0.0, 0.0]).unwrap();
@@ -521,10 +518,8 @@ fn metadrive_adapter_gives_the_paper_rewards_deterministically() {
         return;
     }
     let cfg = GymConfig {
-        envs_per_worker: 1,
-        workers: 2,
         timeout_s: 120.0,
-        ..config(py)
+        ..pooled(py, 2, 1)
     };
     let mut env = GymVecEnv::new("safe_embed.metadrive:Turns-v0", 2, &cfg).unwrap();
     assert_eq!(env.spec().objectives, vec!["safety", "task"]);
@@ -642,11 +637,7 @@ fn compare_with_safety_gymnasium(
     kwargs: &serde_json::Value,
     action: impl Fn(usize, usize) -> Vec<f32>,
 ) -> (GymVecEnv, Vec<Episode>) {
-    let mut cfg = GymConfig {
-        envs_per_worker: 1,
-        workers: n,
-        ..config(py)
-    };
+    let mut cfg = pooled(py, n, 1);
     cfg.set_env_kwargs_json(&kwargs.to_string()).unwrap();
     let seed = 5;
     let mut env = GymVecEnv::new(&format!("safety_gymnasium:{id}"), n, &cfg).unwrap();

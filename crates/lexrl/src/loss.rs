@@ -40,6 +40,42 @@ impl Grads {
     }
 }
 
+/// What both losses of one minibatch read and write: the policy and its workspace, the
+/// minibatch (its observations `obs` in place, the rest gathered in `mb`), the gradient
+/// buffers and PPO's settings.
+pub(crate) struct LossInputs<'a> {
+    pub policy: &'a Policy,
+    pub ws: &'a mut PolicyWorkspace,
+    pub obs: Rows<'a>,
+    pub mb: &'a mut Minibatch,
+    pub grads: &'a mut Grads,
+    pub cfg: &'a PpoConfig,
+}
+
+impl LossInputs<'_> {
+    /// Every field, the mutable ones reborrowed.
+    #[allow(clippy::type_complexity)]
+    fn reborrow(
+        &mut self,
+    ) -> (
+        &Policy,
+        &mut PolicyWorkspace,
+        Rows<'_>,
+        &mut Minibatch,
+        &mut Grads,
+        &PpoConfig,
+    ) {
+        (
+            self.policy,
+            &mut *self.ws,
+            self.obs,
+            &mut *self.mb,
+            &mut *self.grads,
+            self.cfg,
+        )
+    }
+}
+
 /// The actor's part of the loss on one minibatch (means over its rows).
 pub(crate) struct PolicyLoss {
     /// `−mean min(r Â, clip(r) Â)` on the combined, scaled advantage.
@@ -56,17 +92,12 @@ pub(crate) struct PolicyLoss {
 /// The clipped surrogate of `mb` under `policy`, and its gradient (with the entropy bonus
 /// `cfg.ent_coef`) accumulated into `grads.actor` and `grads.log_std`, which it zeroes first.
 /// Leaves the actor's forward pass in `ws.actor`. `obs` are the minibatch's observations.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn policy_loss(
-    policy: &Policy,
-    ws: &mut PolicyWorkspace,
-    obs: Rows<'_>,
-    mb: &mut Minibatch,
-    grads: &mut Grads,
-    cfg: &PpoConfig,
+    inputs: &mut LossInputs<'_>,
     coefs: &[f64],
     combine: Combine,
 ) -> PolicyLoss {
+    let (policy, ws, obs, mb, grads, cfg) = inputs.reborrow();
     let (b, m) = (mb.len, mb.m);
     let eps = cfg.clip_range;
     let inv_b = 1.0 / b as f32;
@@ -186,14 +217,8 @@ pub(crate) fn policy_loss(
 /// targets, summed over objectives and averaged over rows (with `clip_range_vf`, the larger of
 /// the plain and the clipped error, as in PPO2). Its gradient goes into `grads.critics`, which
 /// it zeroes first. Returns the unweighted mean squared error.
-pub(crate) fn value_loss(
-    policy: &Policy,
-    ws: &mut PolicyWorkspace,
-    obs: Rows<'_>,
-    mb: &mut Minibatch,
-    grads: &mut Grads,
-    cfg: &PpoConfig,
-) -> f64 {
+pub(crate) fn value_loss(inputs: &mut LossInputs<'_>) -> f64 {
+    let (policy, ws, obs, mb, grads, cfg) = inputs.reborrow();
     let (b, m) = (mb.len, mb.m);
     let inv_b = 1.0 / b as f32;
     policy.critic.forward(obs, &mut ws.critics, &mut mb.values);

@@ -10,7 +10,7 @@ use se_nn::{clip_grad_norm, Adam, NnError, Rows, TensorMap};
 
 use crate::buffer::RolloutBuffer;
 use crate::lagrange::Combine;
-use crate::loss::{mean_std, policy_loss, value_loss, Grads, Minibatch, PolicyLoss};
+use crate::loss::{mean_std, policy_loss, value_loss, Grads, LossInputs, Minibatch, PolicyLoss};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::progress::Records;
 use crate::{PpoConfig, TrainError};
@@ -217,11 +217,19 @@ fn minibatch_step(
         update: step.update,
     };
     let cfg = step.cfg;
-    let pl = policy_loss(policy, ws, obs, mb, grads, cfg, step.coefs, step.combine);
+    let mut inputs = LossInputs {
+        policy,
+        ws,
+        obs,
+        mb,
+        grads,
+        cfg,
+    };
+    let pl = policy_loss(&mut inputs, step.coefs, step.combine);
     if !pl.loss.is_finite() {
         return Err(non_finite("policy loss"));
     }
-    let vl = value_loss(policy, ws, obs, mb, grads, cfg);
+    let vl = value_loss(&mut inputs);
     if !vl.is_finite() {
         return Err(non_finite("value loss"));
     }

@@ -285,47 +285,21 @@ pub const MAX_LPPO_BUFFER: usize = 1_000_000;
 /// Checks every count of `cfg` against its bound (no env needed).
 fn check_bounds(cfg: &RunConfig) -> Result<()> {
     let p = &cfg.ppo;
+    // `(key, value, limit)`, counts of every integer type as u64.
+    let count = |key: &'static str, value: usize, limit: usize| (key, value as u64, limit as u64);
     let counts: [(&str, u64, u64); 13] = [
-        ("threads", cfg.threads as u64, MAX_THREADS as u64),
+        count("threads", cfg.threads, MAX_THREADS),
         ("steps", cfg.steps, MAX_STEPS),
-        ("ppo.num_envs", p.num_envs as u64, MAX_NUM_ENVS as u64),
-        ("ppo.n_steps", p.n_steps as u64, MAX_N_STEPS as u64),
-        ("ppo.epochs", p.epochs as u64, MAX_EPOCHS as u64),
-        (
-            "ppo.noise_repeat",
-            p.noise_repeat as u64,
-            MAX_NOISE_REPEAT as u64,
-        ),
-        (
-            "ppo.hidden (layers)",
-            p.hidden.len() as u64,
-            MAX_LAYERS as u64,
-        ),
-        (
-            "eval.episodes",
-            cfg.eval.episodes as u64,
-            MAX_EPISODES as u64,
-        ),
-        (
-            "eval.num_envs",
-            cfg.eval.num_envs as u64,
-            MAX_NUM_ENVS as u64,
-        ),
-        (
-            "selection.episodes",
-            cfg.selection.episodes as u64,
-            MAX_EPISODES as u64,
-        ),
-        (
-            "selection.num_envs",
-            cfg.selection.num_envs as u64,
-            MAX_NUM_ENVS as u64,
-        ),
-        (
-            "lppo.buffer_size",
-            cfg.lppo.buffer_size as u64,
-            MAX_LPPO_BUFFER as u64,
-        ),
+        count("ppo.num_envs", p.num_envs, MAX_NUM_ENVS),
+        count("ppo.n_steps", p.n_steps, MAX_N_STEPS),
+        count("ppo.epochs", p.epochs, MAX_EPOCHS),
+        count("ppo.noise_repeat", p.noise_repeat, MAX_NOISE_REPEAT),
+        count("ppo.hidden (layers)", p.hidden.len(), MAX_LAYERS),
+        count("eval.episodes", cfg.eval.episodes, MAX_EPISODES),
+        count("eval.num_envs", cfg.eval.num_envs, MAX_NUM_ENVS),
+        count("selection.episodes", cfg.selection.episodes, MAX_EPISODES),
+        count("selection.num_envs", cfg.selection.num_envs, MAX_NUM_ENVS),
+        count("lppo.buffer_size", cfg.lppo.buffer_size, MAX_LPPO_BUFFER),
         (
             "ppo.minibatch_size",
             p.minibatch_size as u64,

@@ -194,21 +194,22 @@ enum Net {
     Critic,
 }
 
+/// One network's pass over the minibatch's rows of the rollout.
+#[derive(Clone, Copy)]
+struct Pass<'a> {
+    net: Net,
+    mlp: &'a Mlp,
+    rollout: &'a [f32],
+    rows: &'a [usize],
+}
+
 /// How an update runs its networks on the minibatch's rows of the rollout.
 trait NetworkPath {
     /// Called once per update, before the first forward.
     fn gather(&mut self, rollout: &[f32], rows: &[usize]);
-    fn forward(&mut self, net: Net, mlp: &Mlp, rollout: &[f32], rows: &[usize]) -> &[f32];
+    fn forward(&mut self, pass: Pass<'_>) -> &[f32];
     fn output(&self, net: Net) -> &[f32];
-    fn backward(
-        &mut self,
-        net: Net,
-        mlp: &Mlp,
-        rollout: &[f32],
-        rows: &[usize],
-        grad_out: &[f32],
-        grads: &mut [f32],
-    );
+    fn backward(&mut self, pass: Pass<'_>, grad_out: &[f32], grads: &mut [f32]);
 }
 
 /// One `C` for each network.
@@ -243,26 +244,19 @@ struct KernelPath {
 impl NetworkPath for KernelPath {
     fn gather(&mut self, _rollout: &[f32], _rows: &[usize]) {}
 
-    fn forward(&mut self, net: Net, mlp: &Mlp, rollout: &[f32], rows: &[usize]) -> &[f32] {
-        let input = Rows::gathered(rollout, mlp.in_dim(), rows);
-        mlp.forward_rows(input, self.caches.of_mut(net))
+    fn forward(&mut self, pass: Pass<'_>) -> &[f32] {
+        let input = Rows::gathered(pass.rollout, pass.mlp.in_dim(), pass.rows);
+        pass.mlp.forward_rows(input, self.caches.of_mut(pass.net))
     }
 
     fn output(&self, net: Net) -> &[f32] {
         self.caches.of(net).output()
     }
 
-    fn backward(
-        &mut self,
-        net: Net,
-        mlp: &Mlp,
-        rollout: &[f32],
-        rows: &[usize],
-        grad_out: &[f32],
-        grads: &mut [f32],
-    ) {
-        let input = Rows::gathered(rollout, mlp.in_dim(), rows);
-        mlp.backward(input, self.caches.of_mut(net), grad_out, grads);
+    fn backward(&mut self, pass: Pass<'_>, grad_out: &[f32], grads: &mut [f32]) {
+        let input = Rows::gathered(pass.rollout, pass.mlp.in_dim(), pass.rows);
+        pass.mlp
+            .backward(input, self.caches.of_mut(pass.net), grad_out, grads);
     }
 }
 
@@ -282,25 +276,17 @@ impl NetworkPath for OldLearnerPath {
         }
     }
 
-    fn forward(&mut self, net: Net, mlp: &Mlp, _rollout: &[f32], rows: &[usize]) -> &[f32] {
-        let cache = self.caches.of_mut(net);
-        old_path::forward(mlp, &self.minibatch, rows.len(), cache)
+    fn forward(&mut self, pass: Pass<'_>) -> &[f32] {
+        let cache = self.caches.of_mut(pass.net);
+        old_path::forward(pass.mlp, &self.minibatch, pass.rows.len(), cache)
     }
 
     fn output(&self, net: Net) -> &[f32] {
         self.caches.of(net).output()
     }
 
-    fn backward(
-        &mut self,
-        net: Net,
-        mlp: &Mlp,
-        _rollout: &[f32],
-        _rows: &[usize],
-        grad_out: &[f32],
-        grads: &mut [f32],
-    ) {
-        old_path::backward(mlp, self.caches.of_mut(net), grad_out, grads);
+    fn backward(&mut self, pass: Pass<'_>, grad_out: &[f32], grads: &mut [f32]) {
+        old_path::backward(pass.mlp, self.caches.of_mut(pass.net), grad_out, grads);
     }
 }
 
@@ -379,7 +365,13 @@ impl<P: NetworkPath> Learner<P> {
         self.critic_grads.fill(0.0);
 
         self.path.gather(rollout, picked);
-        let mean = self.path.forward(Net::Actor, &self.actor, rollout, picked);
+        let pass = |net, mlp| Pass {
+            net,
+            mlp,
+            rollout,
+            rows: picked,
+        };
+        let mean = self.path.forward(pass(Net::Actor, &self.actor));
         self.log_prob.resize(rows, 0.0);
         dist::gaussian_log_prob(mean, &self.log_std, &batch.actions, &mut self.log_prob);
         self.grad_log_prob.resize(rows, 0.0);
@@ -407,27 +399,19 @@ impl<P: NetworkPath> Learner<P> {
             *g -= ent_coef;
         }
         self.path.backward(
-            Net::Actor,
-            &self.actor,
-            rollout,
-            picked,
+            pass(Net::Actor, &self.actor),
             &self.grad_mean,
             &mut self.actor_grads,
         );
 
-        let values = self
-            .path
-            .forward(Net::Critic, &self.critic, rollout, picked);
+        let values = self.path.forward(pass(Net::Critic, &self.critic));
         self.grad_values.resize(rows * heads, 0.0);
         let scale = 2.0 * vf_coef / (rows * heads) as f32;
         for ((g, v), target) in self.grad_values.iter_mut().zip(values).zip(&batch.returns) {
             *g = scale * (v - target);
         }
         self.path.backward(
-            Net::Critic,
-            &self.critic,
-            rollout,
-            picked,
+            pass(Net::Critic, &self.critic),
             &self.grad_values,
             &mut self.critic_grads,
         );
