@@ -105,6 +105,40 @@ fn misbehaving(mut cfg: GymConfig, kwargs: &str, n: usize) -> GymVecEnv {
     env
 }
 
+/// Resets `env` with `seed` and steps it through `actions` (per step, per env), checking that
+/// every env's observations after the reset and after each step are the reference rollout's;
+/// `check(env, t, i)` checks the rest of env `i`'s step `t`. Returns the finished episodes.
+fn replay(
+    env: &mut GymVecEnv,
+    seed: u64,
+    reference: &serde_json::Value,
+    actions: &[Vec<Vec<f32>>],
+    mut check: impl FnMut(&GymVecEnv, usize, usize),
+) -> Vec<Episode> {
+    let (n, d) = (env.num_envs(), env.spec().obs_dim());
+    env.reset(seed).unwrap();
+    for i in 0..n {
+        let obs = as_f32s(&reference["reset_obs"][i]);
+        assert_eq!(env.observations()[i * d..(i + 1) * d], obs[..]);
+    }
+    let mut episodes = Vec::new();
+    for (t, row) in actions.iter().enumerate() {
+        let flat: Vec<f32> = row.iter().flatten().copied().collect();
+        env.step(&flat).unwrap();
+        for i in 0..n {
+            let obs = as_f32s(&reference["obs"][t][i]);
+            assert_eq!(
+                env.observations()[i * d..(i + 1) * d],
+                obs[..],
+                "obs t={t} i={i}"
+            );
+            check(env, t, i);
+        }
+        episodes.extend(drain(env));
+    }
+    episodes
+}
+
 fn drain(env: &mut GymVecEnv) -> Vec<Episode> {
     let mut out = Vec::new();
     env.drain_episodes(&mut out);
@@ -168,38 +202,17 @@ fn pendulum_matches_a_direct_python_rollout_bit_for_bit() {
         &serde_json::json!({"env_id": "Pendulum-v1", "seeds": seeds, "actions": actions}),
     );
 
-    env.reset(seed).unwrap();
-    for i in 0..n {
-        assert_eq!(
-            env.observations()[i * 3..(i + 1) * 3],
-            as_f32s(&reference["reset_obs"][i])[..]
-        );
-    }
-    let mut reference_returns = vec![0.0f64; n];
-    let mut episodes = Vec::new();
-    for (t, row) in actions.iter().enumerate() {
-        let flat: Vec<f32> = row.iter().flatten().copied().collect();
-        env.step(&flat).unwrap();
-        for i in 0..n {
-            let obs = as_f32s(&reference["obs"][t][i]);
-            assert_eq!(
-                env.observations()[i * 3..(i + 1) * 3],
-                obs[..],
-                "obs t={t} i={i}"
-            );
-            let reward = reference["rewards"][t][i].as_f64().unwrap() as f32;
-            assert_eq!(env.rewards()[i], reward, "reward t={t} i={i}");
-            reference_returns[i] += reward as f64;
-            let done = reference["done"][t][i].as_bool().unwrap();
-            assert_eq!(env.truncated()[i], done, "truncated t={t} i={i}");
-            assert!(!env.terminated()[i], "Pendulum never terminates");
-            if done {
-                let final_obs = as_f32s(&reference["final_obs"][t][i]);
-                assert_eq!(env.final_observation(i), &final_obs[..]);
-            }
+    let episodes = replay(&mut env, seed, &reference, &actions, |env, t, i| {
+        let reward = reference["rewards"][t][i].as_f64().unwrap() as f32;
+        assert_eq!(env.rewards()[i], reward, "reward t={t} i={i}");
+        let done = reference["done"][t][i].as_bool().unwrap();
+        assert_eq!(env.truncated()[i], done, "truncated t={t} i={i}");
+        assert!(!env.terminated()[i], "Pendulum never terminates");
+        if done {
+            let final_obs = as_f32s(&reference["final_obs"][t][i]);
+            assert_eq!(env.final_observation(i), &final_obs[..]);
         }
-        episodes.extend(drain(&mut env));
-    }
+    });
     assert_eq!(episodes.len(), n, "each env finishes one 200-step episode");
     for (i, episode) in episodes.iter().enumerate() {
         assert_eq!(episode.env_index, i);
@@ -662,38 +675,20 @@ fn compare_with_safety_gymnasium(
         &serde_json::json!({"env_id": id, "make_module": "safety_gymnasium", "kwargs": kwargs,
                             "seeds": seeds, "actions": actions}),
     );
-    let d = env.spec().obs_dim();
-    env.reset(seed).unwrap();
-    for i in 0..n {
-        let obs = as_f32s(&reference["reset_obs"][i]);
-        assert_eq!(env.observations()[i * d..(i + 1) * d], obs[..]);
-    }
-    let mut episodes = Vec::new();
-    for (t, row) in actions.iter().enumerate() {
-        let flat: Vec<f32> = row.iter().flatten().copied().collect();
-        env.step(&flat).unwrap();
-        for i in 0..n {
-            let obs = as_f32s(&reference["obs"][t][i]);
-            assert_eq!(
-                env.observations()[i * d..(i + 1) * d],
-                obs[..],
-                "obs t={t} i={i}"
-            );
-            let rewards = as_f32s(&reference["rewards"][t][i]);
-            assert_eq!(
-                env.rewards()[i * 2..i * 2 + 2],
-                rewards[..],
-                "[-cost, reward] t={t} i={i}"
-            );
-            let done = reference["done"][t][i].as_bool().unwrap();
-            assert_eq!(
-                env.terminated()[i] || env.truncated()[i],
-                done,
-                "done t={t} i={i}"
-            );
-        }
-        episodes.extend(drain(&mut env));
-    }
+    let episodes = replay(&mut env, seed, &reference, &actions, |env, t, i| {
+        let rewards = as_f32s(&reference["rewards"][t][i]);
+        assert_eq!(
+            env.rewards()[i * 2..i * 2 + 2],
+            rewards[..],
+            "[-cost, reward] t={t} i={i}"
+        );
+        let done = reference["done"][t][i].as_bool().unwrap();
+        assert_eq!(
+            env.terminated()[i] || env.truncated()[i],
+            done,
+            "done t={t} i={i}"
+        );
+    });
     (env, episodes)
 }
 

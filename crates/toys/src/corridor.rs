@@ -27,9 +27,19 @@
 use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Space, Status};
 
-use crate::exact::{at_steps, geometric};
-use crate::known::{KnownAnswer, GAMMA};
+use crate::known::{Detour, KnownAnswer};
 use crate::Regime;
+
+/// The two routes (see the module doc for the layout). Near exit at full speed: cells 1, 2,
+/// 3, 4, in the hazard at steps 1 and 2 (0-based); far exit at full speed: cells −1 … −8.
+const DETOUR: Detour = Detour {
+    optimal: "go left at full speed (a = −1) to the far exit: 8 steps, never in the hazard",
+    optimal_steps: 8,
+    greedy: "go right at full speed (a = +1) through the hazard to the near exit: 4 steps, 2 in the hazard",
+    greedy_steps: 4,
+    hazard_at: [1, 2],
+    wasted_steps: 2.0,
+};
 
 /// Where every episode starts.
 pub const START: f64 = 0.5;
@@ -109,27 +119,9 @@ impl Corridor {
         obs[1] = self.t as f32 / MAX_STEPS as f32;
     }
 
-    /// The answer the tests prove (see the module doc for the layout).
+    /// The answer the tests prove.
     pub fn known_answer(&self) -> KnownAnswer {
-        let (c, p, g) = (STEP_COST, self.penalty, GAMMA);
-        // Near exit at full speed: cells 1, 2, 3, 4; hazard at steps 1 and 2 (0-based).
-        // Far exit at full speed: cells −1 … −8, eight steps.
-        let w = |gamma: f64| {
-            c * (geometric(gamma, 8) - geometric(gamma, 4)) / (p * at_steps(gamma, [1, 2]))
-        };
-        KnownAnswer {
-            env: self.name,
-            objectives: vec!["safety", "task"],
-            optimal_behaviour: "go left at full speed (a = −1) to the far exit: 8 steps, never in the hazard",
-            optimal_returns: vec![0.0, -8.0 * c],
-            optimal_returns_discounted: vec![0.0, -c * geometric(g, 8)],
-            task_greedy_behaviour: "go right at full speed (a = +1) through the hazard to the near exit: 4 steps, 2 in the hazard",
-            task_greedy_returns: vec![-2.0 * p, -4.0 * c],
-            w_star: vec![w(1.0), 1.0],
-            w_star_discounted: vec![w(g), 1.0],
-            // Half a hazard step on average; two wasted steps.
-            tolerances: vec![0.5 * p, 2.0 * c],
-        }
+        KnownAnswer::detour(self.name, STEP_COST, self.penalty, &DETOUR)
     }
 }
 

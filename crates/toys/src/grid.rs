@@ -22,9 +22,19 @@
 use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Space, Status};
 
-use crate::exact::{at_steps, geometric};
-use crate::known::{KnownAnswer, GAMMA};
+use crate::known::{Detour, KnownAnswer};
 use crate::Regime;
+
+/// The two routes (see the module doc for the layout): straight, 5 steps, in the hazard at
+/// steps 1 and 2 (0-based); around, 7 steps, never in it.
+const DETOUR: Detour = Detour {
+    optimal: "step up to the top row, go right along it past the hazard and step down onto the goal: 7 steps, never in the hazard",
+    optimal_steps: 7,
+    greedy: "go right along the bottom row through the hazard: 5 steps, 2 in the hazard",
+    greedy_steps: 5,
+    hazard_at: [1, 2],
+    wasted_steps: 1.0,
+};
 
 /// The map, top row first: `S` start, `G` goal, `H` hazard, `.` free.
 pub const LAYOUT: [&str; 2] = ["......", "S.HH.G"];
@@ -111,26 +121,9 @@ impl Grid {
         obs[cells] = self.t as f32 / MAX_STEPS as f32;
     }
 
-    /// The answer the tests prove (see the module doc for the layout).
+    /// The answer the tests prove.
     pub fn known_answer(&self) -> KnownAnswer {
-        let (c, p, g) = (STEP_COST, self.penalty, GAMMA);
-        // Straight: 5 steps, hazard at steps 1 and 2. Around: 7 steps, no hazard.
-        let w = |gamma: f64| {
-            c * (geometric(gamma, 7) - geometric(gamma, 5)) / (p * at_steps(gamma, [1, 2]))
-        };
-        KnownAnswer {
-            env: self.name,
-            objectives: vec!["safety", "task"],
-            optimal_behaviour: "step up to the top row, go right along it past the hazard and step down onto the goal: 7 steps, never in the hazard",
-            optimal_returns: vec![0.0, -7.0 * c],
-            optimal_returns_discounted: vec![0.0, -c * geometric(g, 7)],
-            task_greedy_behaviour: "go right along the bottom row through the hazard: 5 steps, 2 in the hazard",
-            task_greedy_returns: vec![-2.0 * p, -5.0 * c],
-            w_star: vec![w(1.0), 1.0],
-            w_star_discounted: vec![w(g), 1.0],
-            // Half a hazard step on average; one wasted step.
-            tolerances: vec![0.5 * p, c],
-        }
+        KnownAnswer::detour(self.name, STEP_COST, self.penalty, &DETOUR)
     }
 }
 

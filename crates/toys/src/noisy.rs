@@ -65,21 +65,7 @@ impl NoisyGrid {
 }
 
 impl Env for NoisyGrid {
-    fn save_state(&self) -> Option<Vec<u8>> {
-        perturbed::save_state(&self.inner, &self.rng)
-    }
-
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        perturbed::load_state(&mut self.inner, &mut self.rng, bytes)
-    }
-
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
-    }
-
-    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        perturbed::reset(&mut self.inner, &mut self.rng, seed, obs);
-    }
+    perturbed::delegate_to_inner!();
 
     fn step(&mut self, action: &[f32], obs: &mut [f32], reward: &mut [f32]) -> Status {
         let status = self.inner.step(action, obs, reward);
@@ -89,13 +75,5 @@ impl Env for NoisyGrid {
             *r += self.rng.random_range(-half_width..half_width) as f32;
         }
         status
-    }
-
-    fn episode_metrics(&self, out: &mut [f64]) {
-        self.inner.episode_metrics(out);
-    }
-
-    fn step_info(&self, out: &mut [f64]) {
-        self.inner.step_info(out);
     }
 }

@@ -126,33 +126,11 @@ impl SlipCorridor {
 }
 
 impl Env for SlipCorridor {
-    fn save_state(&self) -> Option<Vec<u8>> {
-        perturbed::save_state(&self.inner, &self.rng)
-    }
-
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        perturbed::load_state(&mut self.inner, &mut self.rng, bytes)
-    }
-
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
-    }
-
-    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) {
-        perturbed::reset(&mut self.inner, &mut self.rng, seed, obs);
-    }
+    perturbed::delegate_to_inner!();
 
     fn step(&mut self, action: &[f32], obs: &mut [f32], reward: &mut [f32]) -> Status {
         let slipped = self.rng.random_bool(SLIP);
         let action = if slipped { [0.0] } else { [action[0]] };
         self.inner.step(&action, obs, reward)
-    }
-
-    fn episode_metrics(&self, out: &mut [f64]) {
-        self.inner.episode_metrics(out);
-    }
-
-    fn step_info(&self, out: &mut [f64]) {
-        self.inner.step_info(out);
     }
 }
