@@ -20,32 +20,14 @@ use se_drive::scenario::CONE_RADIUS;
 use se_drive::vehicle::CAR_WIDTH;
 use se_drive::Scenario;
 
+/// The straight road of the driving tests.
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 fn scenario_text(offset: f64) -> String {
-    format!(
-        r#"name = "glancing"
-lanes = 2
-lane_width = 3.5
-horizon = 300
-
-[spawn]
-lane = 1
-s = 5.0
-speed_kmh = 0.0
-
-[[block]]
-type = "straight"
-length = 200.0
-
-[[obstacle]]
-kind = "cones"
-block = 0
-s = 75.0
-lane = 1
-offset = {offset}
-count = 1
-rows = 1
-"#
-    )
+    let keys = "lane_width = 3.5\nhorizon = 300\n\n[spawn]\nlane = 1\ns = 5.0\nspeed_kmh = 0.0";
+    let cone = format!("offset = {offset}\ncount = 1\nrows = 1\n");
+    common::straight_with_obstacle("glancing", keys, "cones", 75.0, &cone)
 }
 
 fn main() {

@@ -8,20 +8,12 @@ use se_drive::rewards;
 use se_drive::{DriveConfig, DriveEnv, Jitter, ObjectiveSet, Scenario, SoftTerms, VehicleState};
 use se_env::{Env, Status};
 
-const STRAIGHT: &str = r#"
-name = "straight"
-lanes = 2
+mod common;
 
-[[block]]
-type = "straight"
-length = 200.0
-
-[[obstacle]]
-kind = "vehicle"
-block = 0
-s = 60.0
-lane = 1
-"#;
+/// A broken-down car in the right lane 60 m along a straight road.
+fn straight() -> String {
+    common::straight_with_obstacle("straight", "", "vehicle", 60.0, "")
+}
 
 fn make(text: &str, cfg: DriveConfig) -> DriveEnv {
     let scenario = Arc::new(Scenario::from_toml_str(text, "test.toml").unwrap());
@@ -31,7 +23,7 @@ fn make(text: &str, cfg: DriveConfig) -> DriveEnv {
     env
 }
 
-/// [`STRAIGHT`] with two objectives and with three, each with its objective set.
+/// [`straight`] with two objectives and with three, each with its objective set.
 fn straight_under_each_objective_set() -> impl Iterator<Item = (ObjectiveSet, DriveEnv)> {
     [ObjectiveSet::Two, ObjectiveSet::Three]
         .map(|objectives| {
@@ -39,7 +31,7 @@ fn straight_under_each_objective_set() -> impl Iterator<Item = (ObjectiveSet, Dr
                 objectives,
                 ..Default::default()
             };
-            (objectives, make(STRAIGHT, cfg))
+            (objectives, make(&straight(), cfg))
         })
         .into_iter()
 }
@@ -68,7 +60,7 @@ fn reward_terms_match_the_papers_formulas() {
     assert!((rewards::min_speed(10.0) + 0.35).abs() < 1e-12);
     assert_eq!(rewards::min_speed(0.0), -0.7);
     assert_eq!(rewards::min_speed(25.0), 0.0);
-    let scenario = Scenario::from_toml_str(STRAIGHT, "t.toml").unwrap();
+    let scenario = Scenario::from_toml_str(&straight(), "t.toml").unwrap();
     let road = &scenario.road;
     let right = road.lane_centre(1);
     assert_eq!(rewards::keep_right(road, right), 0.5);
@@ -83,7 +75,7 @@ fn reward_terms_match_the_papers_formulas() {
 
 #[test]
 fn a_step_at_the_right_lane_centre_at_10_kmh_earns_the_formula_values() {
-    let mut env = make(STRAIGHT, DriveConfig::default());
+    let mut env = make(&straight(), DriveConfig::default());
     let right = env.scenario().road.lane_centre(1);
     place(&mut env, 10.0, right, 10.0);
     let (status, r) = step(&mut env, [0.0, 0.0]);
@@ -150,7 +142,7 @@ fn with_metadrives_edge_contact_a_corner_within_7_cm_of_the_edge_is_out_of_road(
                 edge_contact_m: contact,
                 ..Default::default()
             };
-            let mut env = make(STRAIGHT, cfg);
+            let mut env = make(&straight(), cfg);
             let edge = env.scenario().road.half_width();
             // Standing, straight, its right side `gap` inside the right edge.
             place(&mut env, 100.0, -(edge - CAR_WIDTH / 2.0 - gap), 0.0);
@@ -220,7 +212,7 @@ fn arrival_at_step_t_pays_300_times_one_minus_0_9_t_over_t_max() {
 
 #[test]
 fn the_horizon_truncates_and_does_not_terminate() {
-    let text = STRAIGHT.replace("lanes = 2", "lanes = 2\nhorizon = 7");
+    let text = common::straight_with_obstacle("straight", "horizon = 7", "vehicle", 60.0, "");
     let mut env = make(&text, DriveConfig::default());
     for i in 1..=7 {
         let (status, _) = step(&mut env, [0.0, 0.0]);
@@ -229,7 +221,7 @@ fn the_horizon_truncates_and_does_not_terminate() {
     }
     assert_eq!(env.spec().max_episode_steps, Some(7));
     let env = make(
-        STRAIGHT,
+        &straight(),
         DriveConfig {
             horizon: Some(3),
             ..Default::default()
@@ -305,7 +297,7 @@ fn penalty_soft_terms_are_non_positive_and_shifted_by_the_constants() {
 
 #[test]
 fn step_info_and_metrics_carry_each_value_under_its_name() {
-    let mut env = make(STRAIGHT, DriveConfig::default());
+    let mut env = make(&straight(), DriveConfig::default());
     let spec = env.spec().clone();
     assert_eq!(spec.name, "drive:straight");
     assert_eq!(spec.obs_dim(), 297);

@@ -7,23 +7,12 @@ use se_drive::sensors::{LIDAR, LIDAR_RANGE, SIDE, SIDE_RANGE};
 use se_drive::{DriveConfig, DriveEnv, Scenario};
 use se_env::Env;
 
+mod common;
+
 /// A straight two-lane road, 200 m, with one cone in the right lane 50 m along.
-const ONE_CONE: &str = r#"
-name = "one-cone"
-lanes = 2
-
-[[block]]
-type = "straight"
-length = 200.0
-
-[[obstacle]]
-kind = "cones"
-block = 0
-s = 50.0
-lane = 1
-count = 1
-rows = 1
-"#;
+fn one_cone() -> String {
+    common::straight_with_obstacle("one-cone", "", "cones", 50.0, "count = 1\nrows = 1\n")
+}
 
 fn env(text: &str) -> (DriveEnv, Vec<f32>) {
     let scenario = Arc::new(Scenario::from_toml_str(text, "test.toml").unwrap());
@@ -35,7 +24,7 @@ fn env(text: &str) -> (DriveEnv, Vec<f32>) {
 
 #[test]
 fn lidar_beam_zero_hits_the_cone_ahead_at_its_distance() {
-    let (env, obs) = env(ONE_CONE);
+    let (env, obs) = env(&one_cone());
     // The car starts at s = 5 on the right lane's centre; the cone (radius 0.2) at s = 50 on it.
     assert_eq!(env.road_point().s, 5.0);
     let expected = (50.0 - 5.0 - CONE_RADIUS) / LIDAR_RANGE;
@@ -55,7 +44,7 @@ fn lidar_beam_zero_hits_the_cone_ahead_at_its_distance() {
 #[test]
 fn lidar_sees_a_cone_off_axis_at_the_exact_intersection() {
     // Two cones across the lane: centres at t = −1.75 ± 1.05; the car is at t = −1.75.
-    let text = ONE_CONE.replace("count = 1", "count = 2");
+    let text = one_cone().replace("count = 1", "count = 2");
     let (_, obs) = env(&text);
     let lidar = &obs[LIDAR];
     // Beam k is at angle k·1.5°; the cone to the left is at (45, 1.05) relative to the car.
@@ -83,7 +72,7 @@ fn lidar_sees_a_cone_off_axis_at_the_exact_intersection() {
 
 #[test]
 fn side_detector_reads_the_edge_distances_on_a_straight_road() {
-    let (_, obs) = env(ONE_CONE);
+    let (_, obs) = env(&one_cone());
     let side = &obs[SIDE];
     // The car is 5.25 m from the left edge and 1.75 m from the right edge; beam k at
     // 90° + k·9° (MetaDrive's side detector starts at the car's left).
@@ -189,7 +178,7 @@ fn broad_phases_agree_with_brute_force_casts() {
 #[test]
 fn navigation_and_ego_state_read_known_values() {
     use se_drive::sensors::{EGO, NAVIGATION};
-    let (_, obs) = env(ONE_CONE);
+    let (_, obs) = env(&one_cone());
     let nav = &obs[NAVIGATION];
     // MetaDrive's first block is a 10 m entrance road and the rest: the checkpoints are the
     // middle of the road at s = 10 and s = 200, seen from (5, −1.75) heading east: 5 m ahead
@@ -232,7 +221,7 @@ fn navigation_and_ego_state_read_known_values() {
 #[test]
 fn ego_state_follows_metadrives_formulas() {
     use se_drive::sensors::EGO;
-    let (mut env, _) = env(ONE_CONE);
+    let (mut env, _) = env(&one_cone());
     let mut obs = vec![0.0; se_drive::sensors::OBS_DIM];
     let mut r = vec![0.0; 2];
     let before = env.state().heading;
