@@ -79,17 +79,52 @@ pub enum BlockShape {
         /// Unit direction of travel.
         dir: Vec2,
     },
-    Curve {
-        centre: Vec2,
-        /// Radius of the reference line.
-        radius: f64,
-        /// Angle (seen from the centre) of the block's start point.
-        start_angle: f64,
-        /// Swept angle, positive (radians).
-        sweep: f64,
-        /// +1 for a left (counter-clockwise) turn, −1 for a right turn.
-        turn: f64,
-    },
+    Curve(Curve),
+}
+
+/// A circular arc of road: its reference line and where it starts and ends on its circle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Curve {
+    pub centre: Vec2,
+    /// Radius of the reference line.
+    pub radius: f64,
+    /// Angle (seen from the centre) of the block's start point.
+    pub start_angle: f64,
+    /// Swept angle, positive (radians).
+    pub sweep: f64,
+    /// +1 for a left (counter-clockwise) turn, −1 for a right turn.
+    pub turn: f64,
+}
+
+impl Curve {
+    /// The world point at arc length `u` along the reference line and offset `t` (to the left).
+    fn point(&self, u: f64, t: f64) -> Vec2 {
+        let phi = self.start_angle + self.turn * u / self.radius;
+        self.centre + Vec2::from_angle(phi).scale(self.radius - self.turn * t)
+    }
+
+    /// Arc-local `(u, t)` of a world point; `u` may fall outside `[0, length]`.
+    fn project(&self, p: Vec2) -> (f64, f64) {
+        let v = p - self.centre;
+        let r = v.norm();
+        let phi = v.y.atan2(v.x);
+        // Angle travelled from the start, split in the middle of the unused part of the
+        // circle so that points before the start get a small negative value.
+        let mut a = self.turn * (phi - self.start_angle);
+        let gap = 2.0 * PI - self.sweep;
+        a = (a + gap / 2.0).rem_euclid(2.0 * PI) - gap / 2.0;
+        (a * self.radius, self.turn * (self.radius - r))
+    }
+
+    /// The road edge at offset `t` from the reference line.
+    fn edge(&self, t: f64) -> EdgePiece {
+        EdgePiece::Arc {
+            centre: self.centre,
+            radius: self.radius - self.turn * t,
+            mid: Vec2::from_angle(self.start_angle + self.turn * self.sweep / 2.0),
+            cos_half_sweep: (self.sweep / 2.0).cos(),
+        }
+    }
 }
 
 /// One block of road with its placement in the world.
@@ -146,13 +181,13 @@ impl Block {
         let centre = start + left.scale(turn * radius);
         let start_angle = heading - turn * PI / 2.0;
         let mut b = Block {
-            shape: BlockShape::Curve {
+            shape: BlockShape::Curve(Curve {
                 centre,
                 radius,
                 start_angle,
                 sweep,
                 turn,
-            },
+            }),
             start,
             start_heading: heading,
             length: radius * sweep,
@@ -186,16 +221,7 @@ impl Block {
     pub fn point(&self, u: f64, t: f64) -> Vec2 {
         match self.shape {
             BlockShape::Straight { dir } => self.start + dir.scale(u) + dir.perp().scale(t),
-            BlockShape::Curve {
-                centre,
-                radius,
-                start_angle,
-                turn,
-                ..
-            } => {
-                let phi = start_angle + turn * u / radius;
-                centre + Vec2::from_angle(phi).scale(radius - turn * t)
-            }
+            BlockShape::Curve(c) => c.point(u, t),
         }
     }
 
@@ -203,7 +229,7 @@ impl Block {
     pub fn heading(&self, u: f64) -> f64 {
         match self.shape {
             BlockShape::Straight { .. } => self.start_heading,
-            BlockShape::Curve { radius, turn, .. } => self.start_heading + turn * u / radius,
+            BlockShape::Curve(c) => self.start_heading + c.turn * u / c.radius,
         }
     }
 
@@ -214,23 +240,7 @@ impl Block {
                 let d = p - self.start;
                 (d.dot(dir), d.dot(dir.perp()))
             }
-            BlockShape::Curve {
-                centre,
-                radius,
-                start_angle,
-                sweep,
-                turn,
-            } => {
-                let v = p - centre;
-                let r = v.norm();
-                let phi = v.y.atan2(v.x);
-                // Angle travelled from the start, split in the middle of the unused part of the
-                // circle so that points before the start get a small negative value.
-                let mut a = turn * (phi - start_angle);
-                let gap = 2.0 * PI - sweep;
-                a = (a + gap / 2.0).rem_euclid(2.0 * PI) - gap / 2.0;
-                (a * radius, turn * (radius - r))
-            }
+            BlockShape::Curve(c) => c.project(p),
         }
     }
 }
@@ -372,18 +382,7 @@ impl Road {
                         a: b.point(0.0, t),
                         b: b.point(b.length, t),
                     },
-                    BlockShape::Curve {
-                        centre,
-                        radius,
-                        start_angle,
-                        sweep,
-                        turn,
-                    } => EdgePiece::Arc {
-                        centre,
-                        radius: radius - turn * t,
-                        mid: Vec2::from_angle(start_angle + turn * sweep / 2.0),
-                        cos_half_sweep: (sweep / 2.0).cos(),
-                    },
+                    BlockShape::Curve(c) => c.edge(t),
                 });
             }
         }

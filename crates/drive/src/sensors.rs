@@ -232,15 +232,10 @@ impl Route {
         for (i, b) in road.blocks.iter().enumerate() {
             let shape = match b.shape {
                 BlockShape::Straight { .. } => [0.0, 0.5, 0.5],
-                BlockShape::Curve {
-                    radius,
-                    turn,
-                    sweep,
-                    ..
-                } => [
-                    ((radius - turn * leftmost) / scale).clamp(0.0, 1.0) as f32,
-                    unit(-turn),
-                    unit(sweep.to_degrees() / MAX_CURVE_ANGLE_DEG),
+                BlockShape::Curve(c) => [
+                    ((c.radius - c.turn * leftmost) / scale).clamp(0.0, 1.0) as f32,
+                    unit(-c.turn),
+                    unit(c.sweep.to_degrees() / MAX_CURVE_ANGLE_DEG),
                 ],
             };
             let is_straight = matches!(b.shape, BlockShape::Straight { .. });
