@@ -27,7 +27,8 @@
 use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Space, Status};
 
-use crate::known::{Detour, KnownAnswer};
+use crate::detour::{self, Detour};
+use crate::known::KnownAnswer;
 use crate::Regime;
 
 /// The two routes (see the module doc for the layout). Near exit at full speed: cells 1, 2,
@@ -121,7 +122,7 @@ impl Corridor {
 
     /// The answer the tests prove.
     pub fn known_answer(&self) -> KnownAnswer {
-        KnownAnswer::detour(self.name, STEP_COST, self.penalty, &DETOUR)
+        DETOUR.known_answer(self.name, STEP_COST, self.penalty)
     }
 }
 
@@ -162,19 +163,18 @@ impl Env for Corridor {
         self.x += a;
         self.t += 1;
         let hazard = self.in_hazard();
-        if hazard {
-            self.hazard_steps += 1;
-        }
-        reward[0] = if hazard { -self.penalty as f32 } else { 0.0 };
-        reward[1] = -STEP_COST as f32;
+        detour::rewards(
+            hazard,
+            self.penalty,
+            STEP_COST,
+            &mut self.hazard_steps,
+            reward,
+        );
         let cell = self.cell();
         self.far_exit = cell <= FAR_EXIT;
         let terminated = cell >= NEAR_EXIT || self.far_exit;
         self.write_obs(obs);
-        Status {
-            terminated,
-            truncated: !terminated && self.t >= MAX_STEPS,
-        }
+        detour::status(terminated, self.t, MAX_STEPS)
     }
 
     fn episode_metrics(&self, out: &mut [f64]) {

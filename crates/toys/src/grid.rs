@@ -22,7 +22,8 @@
 use se_env::state::{StateReader, StateWriter};
 use se_env::{Env, EnvSpec, Space, Status};
 
-use crate::known::{Detour, KnownAnswer};
+use crate::detour::{self, Detour};
+use crate::known::KnownAnswer;
 use crate::Regime;
 
 /// The two routes (see the module doc for the layout): straight, 5 steps, in the hazard at
@@ -123,7 +124,7 @@ impl Grid {
 
     /// The answer the tests prove.
     pub fn known_answer(&self) -> KnownAnswer {
-        KnownAnswer::detour(self.name, STEP_COST, self.penalty, &DETOUR)
+        DETOUR.known_answer(self.name, STEP_COST, self.penalty)
     }
 }
 
@@ -169,17 +170,16 @@ impl Env for Grid {
         self.y = (self.y + dy).clamp(0, HEIGHT - 1);
         self.t += 1;
         let hazard = is_hazard(self.x, self.y);
-        if hazard {
-            self.hazard_steps += 1;
-        }
-        reward[0] = if hazard { -self.penalty as f32 } else { 0.0 };
-        reward[1] = -STEP_COST as f32;
+        detour::rewards(
+            hazard,
+            self.penalty,
+            STEP_COST,
+            &mut self.hazard_steps,
+            reward,
+        );
         let terminated = tile(self.x, self.y) == b'G';
         self.write_obs(obs);
-        Status {
-            terminated,
-            truncated: !terminated && self.t >= MAX_STEPS,
-        }
+        detour::status(terminated, self.t, MAX_STEPS)
     }
 
     fn episode_metrics(&self, out: &mut [f64]) {

@@ -1,7 +1,5 @@
 //! What the tests know about a lexicographic toy before any training: [`KnownAnswer`].
 
-use crate::exact::{at_steps, geometric};
-
 /// The discount factor the trainer optimises; every toy states its answers for it too.
 pub const GAMMA: f64 = 0.99;
 
@@ -54,46 +52,10 @@ impl KnownAnswer {
                 .all(|((r, best), tol)| *r >= best - tol)
     }
 
-    /// The answer of a two-objective toy (safety, task) where every step costs `step_cost` on
-    /// the task and every step in the hazard `penalty` on safety, and whose optimum takes the
-    /// longer way round the hazard ([`Detour`]). `w*` is the safety weight at which the two
-    /// routes tie; the tolerances are half a hazard step and the detour's `wasted_steps`.
-    pub(crate) fn detour(env: &'static str, step_cost: f64, penalty: f64, d: &Detour) -> Self {
-        let (c, p) = (step_cost, penalty);
-        let (long, short, hazard) = (d.optimal_steps, d.greedy_steps, d.hazard_at);
-        let w = |gamma: f64| {
-            c * (geometric(gamma, long) - geometric(gamma, short)) / (p * at_steps(gamma, hazard))
-        };
-        KnownAnswer {
-            env,
-            objectives: vec!["safety", "task"],
-            optimal_behaviour: d.optimal,
-            optimal_returns: vec![0.0, -(long as f64) * c],
-            optimal_returns_discounted: vec![0.0, -c * geometric(GAMMA, long)],
-            task_greedy_behaviour: d.greedy,
-            task_greedy_returns: vec![-(hazard.len() as f64) * p, -(short as f64) * c],
-            w_star: vec![w(1.0), 1.0],
-            w_star_discounted: vec![w(GAMMA), 1.0],
-            tolerances: vec![0.5 * p, d.wasted_steps * c],
-        }
-    }
-
     /// `w_star[0]`: the safety weight threshold of a two-objective toy.
     pub fn w_star_safety(&self) -> f64 {
         self.w_star[0]
     }
-}
-
-/// The two routes of a [`KnownAnswer::detour`] toy: the optimum round the hazard and the
-/// task-greedy one through it (in the hazard at its 0-based steps `hazard_at`), in words and in
-/// steps, and how many steps an optimal policy may waste.
-pub(crate) struct Detour {
-    pub optimal: &'static str,
-    pub optimal_steps: usize,
-    pub greedy: &'static str,
-    pub greedy_steps: usize,
-    pub hazard_at: [usize; 2],
-    pub wasted_steps: f64,
 }
 
 #[cfg(test)]

@@ -62,6 +62,7 @@
 pub mod boundary;
 pub mod corridor;
 pub mod delay;
+mod detour;
 pub mod exact;
 pub mod grid;
 pub mod known;
