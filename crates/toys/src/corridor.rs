@@ -70,10 +70,7 @@ pub struct Corridor {
 
 impl Corridor {
     pub fn new(regime: Regime) -> Self {
-        let name = match regime {
-            Regime::Easy => "lex-corridor",
-            Regime::Hard => "lex-corridor-hard",
-        };
+        let name = regime.pick("lex-corridor", "lex-corridor-hard");
         let spec = EnvSpec {
             name: name.into(),
             observation: Space::Box {

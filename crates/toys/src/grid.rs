@@ -81,10 +81,7 @@ pub struct Grid {
 
 impl Grid {
     pub fn new(regime: Regime) -> Self {
-        let name = match regime {
-            Regime::Easy => "lex-grid",
-            Regime::Hard => "lex-grid-hard",
-        };
+        let name = regime.pick("lex-grid", "lex-grid-hard");
         let spec = EnvSpec {
             name: name.into(),
             observation: Space::uniform_box((WIDTH * HEIGHT) as usize + 1, 0.0, 1.0),

@@ -34,10 +34,7 @@ pub struct NoisyGrid {
 
 impl NoisyGrid {
     pub fn new(regime: Regime) -> Self {
-        let name = match regime {
-            Regime::Easy => "lex-grid-noisy",
-            Regime::Hard => "lex-grid-noisy-hard",
-        };
+        let name = regime.pick("lex-grid-noisy", "lex-grid-noisy-hard");
         let inner = Grid::new(regime);
         let mut spec = inner.spec().clone();
         spec.name = name.into();

@@ -14,6 +14,14 @@ pub enum Regime {
 }
 
 impl Regime {
+    /// `easy` in the easy regime, `hard` in the hard one (a toy's name, its penalty).
+    pub fn pick<T>(self, easy: T, hard: T) -> T {
+        match self {
+            Regime::Easy => easy,
+            Regime::Hard => hard,
+        }
+    }
+
     /// The penalty per step inside the hazard.
     pub fn hazard_penalty(self) -> f64 {
         match self {

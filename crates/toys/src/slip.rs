@@ -44,10 +44,7 @@ pub struct SlipCorridor {
 
 impl SlipCorridor {
     pub fn new(regime: Regime) -> Self {
-        let name = match regime {
-            Regime::Easy => "lex-slip",
-            Regime::Hard => "lex-slip-hard",
-        };
+        let name = regime.pick("lex-slip", "lex-slip-hard");
         let inner = Corridor::new(regime);
         let mut spec = inner.spec().clone();
         spec.name = name.into();
