@@ -24,6 +24,7 @@ use anyhow::{bail, Context, Result};
 use se_run::Weights;
 
 use crate::evaluation::equivalent_mean;
+use crate::executor::StageContext;
 use crate::experiment::ExperimentConfig;
 use crate::model::{
     AeReport, CostReport, Equivalence, Policies, PolicyReport, Probe, Report, WeightsReport,
@@ -31,7 +32,7 @@ use crate::model::{
 use crate::pipeline::{plan_reference, plan_scalarised, reference_results, scalarised_results};
 use crate::schedule::{Schedule, TaskId};
 use crate::search::{rounds_for, Bracket};
-use crate::stage::{StageContext, StageRun};
+use crate::stage::StageRun;
 
 /// The SE weight of the highest-priority objective in an `embed` experiment directory.
 pub fn se_weight(se_dir: &Path) -> Result<f64> {

@@ -15,12 +15,12 @@ use std::path::Path;
 use anyhow::Result;
 
 use crate::evaluation::{policy_report, seed_eval};
+use crate::executor::StageContext;
 use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{BaselinesReport, PolicyReport, StageCost};
-use crate::pipeline::stage_dir;
 use crate::schedule::{Finished, Schedule, Task};
-use crate::stage::{StageContext, StageRun};
+use crate::stage::{stage_dir, StageRun};
 
 /// The stage names (and directories) of the two baselines.
 pub const TASK_ALONE: &str = "baseline-task-alone";

@@ -3,12 +3,14 @@
 //! A stage job is plain data: [`TrainJob`], "train this stage's run config into this run
 //! directory" (or reuse, re-evaluate or resume what the directory holds, by the rules of
 //! [`crate::stage`]), and [`EvaluateJob`], "evaluate the policy of this run directory on this
-//! env into this directory" (a `[transfer]` evaluation, [`crate::transfer`]). An [`Executor`]
-//! runs one job to its end and returns what it left in the directory. The pipelines
+//! env into this directory" (a `[transfer]` evaluation, by the rules of [`crate::eval_stage`]).
+//! An [`Executor`] runs one job to its end and returns what it left in the directory. The pipelines
 //! ([`crate::pipeline`], [`crate::approx`]) plan their jobs with their dependencies on a
 //! [`crate::schedule::Schedule`], which gives each job a thread and decides how many run at
 //! once (`jobs` cores' worth); each job's thread hands it to the executor of the
-//! [`StageContext`].
+//! [`StageContext`], which is the context every job runs in (its progress bars, the Ctrl-C
+//! flag, the executor). The jobs' bodies, `crate::stage` and `crate::eval_stage`, know
+//! nothing of executors: the dependency points one way, executor → stage bodies.
 //!
 //! [`Local`], the default, runs the job in this process on the calling thread. [`ray::Ray`]
 //! sends each job to a node of a Ray cluster as a task that runs this same binary on the job
@@ -20,14 +22,16 @@
 //! by side on the same number of cores. [`settings`] chooses between them.
 
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use anyhow::{anyhow, Result};
-use se_run::{InitFrom, RunConfig};
+use indicatif::{MultiProgress, ProgressBar};
+use se_run::{InitFrom, RunConfig, TrainOptions};
 
+use crate::eval_stage::{evaluate_stage, evaluation_target, EvaluationRecord};
 use crate::schedule::{Finished, Job, Schedule, Task, TaskId};
-use crate::stage::{run_stage_from, Interrupted, StageContext, StageRun};
-use crate::transfer::{evaluate_stage, evaluation_target, EvaluationRecord};
+use crate::stage::{run_stage, Interrupted, StageRun};
 
 pub mod ray;
 pub mod settings;
@@ -83,10 +87,66 @@ fn env_cores(env: &str, num_envs: usize) -> usize {
     }
 }
 
+/// How stages report progress, learn about Ctrl-C, and where they run.
+#[derive(Clone, Default)]
+pub struct StageContext {
+    pub quiet: bool,
+    pub multi: Option<MultiProgress>,
+    pub overall: Option<ProgressBar>,
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Where jobs run (none: in this process, [`Local`]).
+    pub executor: Option<Arc<dyn Executor>>,
+}
+
+impl StageContext {
+    /// The executor jobs run on.
+    pub fn executor(&self) -> &dyn Executor {
+        self.executor.as_deref().unwrap_or(&Local)
+    }
+
+    /// Cores' worth of jobs run at once: the executor's capacity, else `local` (the
+    /// experiment's `jobs`).
+    pub fn job_limit(&self, local: usize) -> usize {
+        self.executor().capacity().unwrap_or(local)
+    }
+
+    /// Prints a progress line unless quiet (above the progress bars, if any).
+    pub fn say(&self, line: &str) {
+        if self.quiet {
+            return;
+        }
+        match &self.multi {
+            Some(m) => {
+                let _ = m.println(line);
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+
+    /// The Ctrl-C flag, if any.
+    pub fn interrupt_flag(&self) -> Option<&AtomicBool> {
+        self.interrupt.as_deref()
+    }
+
+    /// How a training stage labelled `label` runs here ([`crate::stage::run_stage`]): quiet or
+    /// not, its bar among the progress bars, the overall bar, the Ctrl-C flag, and where a
+    /// fine-tune's networks start.
+    pub fn train_options(&self, label: &str, init_from: Option<InitFrom>) -> TrainOptions {
+        TrainOptions {
+            quiet: self.quiet,
+            interrupt: self.interrupt.clone(),
+            multi: self.multi.clone().map(|m| (m, label.to_string())),
+            overall: self.overall.clone(),
+            init_from,
+            ..TrainOptions::default()
+        }
+    }
+}
+
 /// Runs stage jobs.
 pub trait Executor: Send + Sync {
     /// Runs `job` to its end; Ctrl-C (`ctx.interrupt`) stops a training after its current
-    /// update with [`crate::stage::Interrupted`].
+    /// update with [`Interrupted`].
     fn train(&self, job: &TrainJob, ctx: &StageContext) -> Result<StageRun>;
     /// Runs `job` to its end; returns the record and whether it was reused.
     fn evaluate(&self, job: &EvaluateJob, ctx: &StageContext) -> Result<(EvaluationRecord, bool)>;
@@ -102,7 +162,8 @@ pub struct Local;
 
 impl Executor for Local {
     fn train(&self, job: &TrainJob, ctx: &StageContext) -> Result<StageRun> {
-        run_stage_from(&job.dir, &job.cfg, &job.label, ctx, job.init_from.clone())
+        let opts = ctx.train_options(&job.label, job.init_from.clone());
+        run_stage(&job.dir, &job.cfg, &job.label, &opts)
     }
 
     fn evaluate(&self, job: &EvaluateJob, _ctx: &StageContext) -> Result<(EvaluationRecord, bool)> {

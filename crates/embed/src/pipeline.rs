@@ -25,7 +25,7 @@
 //! Where the jobs run is the [`crate::executor`]'s business.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context, Result};
@@ -34,6 +34,7 @@ use se_run::{RunConfig, Weights};
 
 use crate::embedding::{plan_embedding, weights_report};
 use crate::evaluation::{equivalent, policy_report, scripted_driver, seed_eval};
+use crate::executor::StageContext;
 use crate::executor::{train_task, TrainJob};
 use crate::experiment::ExperimentConfig;
 use crate::model::{
@@ -41,13 +42,8 @@ use crate::model::{
     StageCost, WeightsReport,
 };
 use crate::schedule::{Finished, Schedule, Task, TaskId};
-use crate::stage::{StageContext, StageRun};
+use crate::stage::{stage_dir, StageRun};
 use crate::transfer::{plan_transfer, transfer_results, NativeRuns, NativeTasks};
-
-/// Stage dir for `stage` and `seed`.
-pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
-    dir.join(stage).join(format!("seed-{seed}"))
-}
 
 /// Plans one training stage, `name`, over `seeds` on `env`: per seed a task that waits for
 /// `after` and trains the run config `run_cfg(done, seed)` gives in `DIR/<name>/seed-<s>/`.

@@ -4,19 +4,21 @@
 //! one whose config changed otherwise is moved aside (never deleted) and recomputed.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use anyhow::{anyhow, Context, Result};
-use indicatif::{MultiProgress, ProgressBar};
 use se_run::config::{config_hash, text_hash};
 use se_run::layers::load_resolved;
 use se_run::train::{reevaluate, same_training};
-use se_run::{train, InitFrom, RunConfig, Summary, TrainOptions, TrainOutcome};
+use se_run::{train, RunConfig, Summary, TrainOptions, TrainOutcome};
 use se_runlog::move_aside;
 
-use crate::executor::{Executor, Local};
 use crate::model::StageCost;
+
+/// The directory of the training stage `stage` for `seed` in the experiment directory `dir`:
+/// `DIR/<stage>/seed-<s>`.
+pub fn stage_dir(dir: &Path, stage: &str, seed: u64) -> PathBuf {
+    dir.join(stage).join(format!("seed-{seed}"))
+}
 
 /// A finished stage.
 pub struct StageRun {
@@ -71,62 +73,16 @@ impl std::fmt::Display for Interrupted {
 
 impl std::error::Error for Interrupted {}
 
-/// How stages report progress, learn about Ctrl-C, and where they run.
-#[derive(Clone, Default)]
-pub struct StageContext {
-    pub quiet: bool,
-    pub multi: Option<MultiProgress>,
-    pub overall: Option<ProgressBar>,
-    pub interrupt: Option<Arc<AtomicBool>>,
-    /// Where jobs run (none: in this process, [`Local`]).
-    pub executor: Option<Arc<dyn Executor>>,
-}
-
-impl StageContext {
-    /// The executor jobs run on.
-    pub fn executor(&self) -> &dyn Executor {
-        self.executor.as_deref().unwrap_or(&Local)
-    }
-
-    /// Cores' worth of jobs run at once: the executor's capacity, else `local` (the
-    /// experiment's `jobs`).
-    pub fn job_limit(&self, local: usize) -> usize {
-        self.executor().capacity().unwrap_or(local)
-    }
-
-    /// Prints a progress line unless quiet (above the progress bars, if any).
-    pub fn say(&self, line: &str) {
-        if self.quiet {
-            return;
-        }
-        match &self.multi {
-            Some(m) => {
-                let _ = m.println(line);
-            }
-            None => eprintln!("{line}"),
-        }
-    }
-
-    /// The Ctrl-C flag, if any.
-    pub fn interrupt_flag(&self) -> Option<&AtomicBool> {
-        self.interrupt.as_deref()
-    }
-}
-
-/// Runs (or reuses, or resumes) the training `cfg` in `dir`.
-pub fn run_stage(dir: &Path, cfg: &RunConfig, label: &str, ctx: &StageContext) -> Result<StageRun> {
-    run_stage_from(dir, cfg, label, ctx, None)
-}
-
-/// [`run_stage`] for a training whose networks start from another run's (`init_from`, a
-/// fine-tune). The caller keys the stage on the policy it starts from, which the config does
-/// not name (see `crate::transfer`).
-pub fn run_stage_from(
+/// Runs (or reuses, or resumes) the training `cfg` in `dir`, labelled `label` in its messages.
+/// `opts` says how it reports (`quiet`, its progress bars, the pipeline's overall bar), its
+/// Ctrl-C flag and, with `init_from`, where a fresh training's networks start (a fine-tune:
+/// the caller keys the stage on the policy it starts from, which the config does not name,
+/// see `crate::transfer`); the stage itself sets where it runs and whether it resumes.
+pub fn run_stage(
     dir: &Path,
     cfg: &RunConfig,
     label: &str,
-    ctx: &StageContext,
-    init_from: Option<InitFrom>,
+    opts: &TrainOptions,
 ) -> Result<StageRun> {
     let hash = config_hash(cfg);
     let stored = load_resolved(&dir.join("config.toml")).ok();
@@ -137,7 +93,7 @@ pub fn run_stage_from(
         .ok();
     let same_config = stored.as_ref().is_some_and(|c| config_hash(c) == hash);
     let reused = |summary: Summary, reevaluated: bool| {
-        if let Some(overall) = &ctx.overall {
+        if let Some(overall) = &opts.overall {
             overall.inc(summary.env_steps);
         }
         StageRun {
@@ -177,11 +133,8 @@ pub fn run_stage_from(
         resume: resume.then(|| dir.to_path_buf()),
         resume_from: None,
         run_dir: Some(dir.to_path_buf()),
-        quiet: ctx.quiet,
-        interrupt: ctx.interrupt.clone(),
-        multi: ctx.multi.clone().map(|m| (m, label.to_string())),
-        overall: ctx.overall.clone(),
-        init_from: if resume { None } else { init_from },
+        init_from: if resume { None } else { opts.init_from.clone() },
+        ..opts.clone()
     };
     match train(cfg, &opts).with_context(|| format!("stage {label}"))? {
         TrainOutcome::Finished { run_dir, summary } => Ok(StageRun {
@@ -220,16 +173,16 @@ mod tests {
     fn a_stage_is_reused_reevaluated_or_recomputed_by_what_changed() {
         let (root, cfg) = toy_stage("reuse");
         let dir = root.join("lppo").join("seed-0");
-        let ctx = StageContext {
+        let opts = TrainOptions {
             quiet: true,
-            ..StageContext::default()
+            ..TrainOptions::default()
         };
-        let first = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        let first = run_stage(&dir, &cfg, "toy", &opts).unwrap();
         assert!(!first.reused);
         let progress = std::fs::read(dir.join("progress.csv")).unwrap();
 
         // Same config: nothing runs.
-        let again = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        let again = run_stage(&dir, &cfg, "toy", &opts).unwrap();
         assert!(again.reused && !again.reevaluated);
         assert_eq!(again.summary.eval, first.summary.eval);
 
@@ -237,7 +190,7 @@ mod tests {
         let mut det = cfg.clone();
         det.eval.deterministic = true;
         det.eval.episodes = 6;
-        let re = run_stage(&dir, &det, "toy", &ctx).unwrap();
+        let re = run_stage(&dir, &det, "toy", &opts).unwrap();
         assert!(re.reused && re.reevaluated);
         assert!(re.summary.eval.deterministic);
         assert_eq!(re.summary.eval.episodes, 6);
@@ -249,20 +202,20 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
                 .unwrap();
         assert_eq!(stored.eval.episodes, 6);
-        let reused = run_stage(&dir, &det, "toy", &ctx).unwrap();
+        let reused = run_stage(&dir, &det, "toy", &opts).unwrap();
         assert!(reused.reused && !reused.reevaluated);
         // A summary that disagrees with config.toml (a re-evaluation cut short between its
         // two writes) is evaluated again, not trusted.
         se_runlog::write_text_atomic(&dir.join("config.toml"), &se_run::config::to_toml(&cfg))
             .unwrap();
-        let back = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        let back = run_stage(&dir, &cfg, "toy", &opts).unwrap();
         assert!(back.reevaluated && !back.summary.eval.deterministic);
         assert_eq!(back.summary.eval, first.summary.eval);
 
         // A training setting changed: the old run is moved aside and the stage recomputed.
         let mut longer = det.clone();
         longer.steps *= 2;
-        let fresh = run_stage(&dir, &longer, "toy", &ctx).unwrap();
+        let fresh = run_stage(&dir, &longer, "toy", &opts).unwrap();
         assert!(!fresh.reused);
         assert!(dir
             .with_file_name("seed-0.stale-1")
@@ -279,11 +232,11 @@ mod tests {
         cfg.selection.every = 1;
         cfg.selection.episodes = 2;
         let dir = root.join("lppo").join("seed-0");
-        let ctx = StageContext {
+        let opts = TrainOptions {
             quiet: true,
-            ..StageContext::default()
+            ..TrainOptions::default()
         };
-        let first = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        let first = run_stage(&dir, &cfg, "toy", &opts).unwrap();
         // What the previous version wrote for this config: `[validation]`, LPPO's warm-up in
         // `[lppo]`, an unused `[weight_warmup]`, candidates in `validation/`, and the hash of
         // that text in the summary.
@@ -303,7 +256,7 @@ mod tests {
         let mut summary = first.summary.clone();
         summary.config_hash = text_hash(&old_text);
         se_runlog::write_json_atomic(&dir.join("summary.json"), &summary).unwrap();
-        let again = run_stage(&dir, &cfg, "toy", &ctx).unwrap();
+        let again = run_stage(&dir, &cfg, "toy", &opts).unwrap();
         assert!(
             again.reused && !again.reevaluated,
             "reused without evaluating again"

@@ -17,12 +17,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
+use crate::executor::StageContext;
 use crate::executor::{train_task, TrainJob};
 use crate::grid::{Command, RunSpec, Sweep};
 use crate::model::MeanStd;
 use crate::report::chart::{colour, write_figure, Content, Figure, Markers, Panel};
 use crate::schedule::Schedule;
-use crate::stage::StageContext;
 
 /// One finished run's figures.
 #[derive(Clone, Debug)]

@@ -5,8 +5,8 @@
 
 use std::path::PathBuf;
 
+use se_embed::executor::StageContext;
 use se_embed::experiment::ExperimentConfig;
-use se_embed::stage::StageContext;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("se-approx-{}-{name}", std::process::id()));

@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+use se_embed::executor::StageContext;
 use se_embed::grid::Sweep;
-use se_embed::stage::StageContext;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("se-sweep-{}-{name}", std::process::id()));

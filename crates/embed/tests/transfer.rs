@@ -5,10 +5,10 @@
 
 use std::path::PathBuf;
 
+use se_embed::eval_stage::EVALUATION_FILE;
+use se_embed::executor::StageContext;
 use se_embed::experiment::ExperimentConfig;
 use se_embed::pipeline::run_embed;
-use se_embed::stage::StageContext;
-use se_embed::transfer::EVALUATION_FILE;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("se-transfer-{}-{name}", std::process::id()));

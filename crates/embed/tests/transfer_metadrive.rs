@@ -6,9 +6,9 @@
 
 use std::time::Instant;
 
+use se_embed::executor::StageContext;
 use se_embed::experiment::ExperimentConfig;
 use se_embed::pipeline::run_embed;
-use se_embed::stage::StageContext;
 
 #[test]
 fn natively_trained_policies_are_evaluated_on_metadrive_and_reported() {

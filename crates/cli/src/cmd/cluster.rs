@@ -12,7 +12,8 @@ use se_embed::executor::ray::Ray;
 use se_embed::executor::settings::{self, ExecutorConfig, ExecutorFlags, ExecutorKind};
 use se_embed::executor::spec::{run_spec, JobSpec};
 use se_embed::executor::Executor;
-use se_embed::stage::{Interrupted, StageContext};
+use se_embed::executor::StageContext;
+use se_embed::stage::Interrupted;
 
 /// Where an experiment's jobs run.
 #[derive(Args, Clone, Debug, Default)]

@@ -6,9 +6,10 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
+use se_embed::executor::StageContext;
 use se_embed::experiment::{ExperimentConfig, Overrides};
 use se_embed::report::summary::Summary;
-use se_embed::stage::{Interrupted, StageContext};
+use se_embed::stage::Interrupted;
 
 use super::set_threads;
 use crate::signals;

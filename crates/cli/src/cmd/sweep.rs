@@ -6,8 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
+use se_embed::executor::StageContext;
 use se_embed::grid::Sweep;
-use se_embed::stage::{Interrupted, StageContext};
+use se_embed::stage::Interrupted;
 
 #[derive(Args)]
 pub struct SweepArgs {

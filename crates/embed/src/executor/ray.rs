@@ -38,9 +38,9 @@ use serde_json::{json, Value};
 
 use super::settings::RaySettings;
 use super::spec::{JobOutput, JobSpec};
-use super::{EvaluateJob, Executor, TrainJob};
-use crate::stage::{Interrupted, StageContext, StageRun};
-use crate::transfer::EvaluationRecord;
+use super::{EvaluateJob, Executor, StageContext, TrainJob};
+use crate::eval_stage::EvaluationRecord;
+use crate::stage::{Interrupted, StageRun};
 
 /// The driver's source.
 pub const DRIVER_SOURCE: &str = include_str!("../../../../python/safe_embed/ray_driver.py");

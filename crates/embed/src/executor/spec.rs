@@ -15,9 +15,8 @@ use se_run::config::{config_hash, to_toml};
 use se_run::{InitFrom, RunConfig, Summary};
 use serde::{Deserialize, Serialize};
 
-use crate::executor::{EvaluateJob, Executor, Local, TrainJob};
-use crate::stage::StageContext;
-use crate::transfer::EvaluationRecord;
+use crate::eval_stage::EvaluationRecord;
+use crate::executor::{EvaluateJob, Executor, Local, StageContext, TrainJob};
 
 /// The version of this binary (a spec made by another is refused).
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
