@@ -114,6 +114,8 @@ pub struct Gains {
     pub settle_margin: f64,
     /// `lppo.interval_from_batches`.
     pub batch_interval: bool,
+    /// `lppo.runaway_restart`.
+    pub runaway: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -223,6 +225,7 @@ impl Rule for Constraint {
                 margin: cfg.margin,
                 settle_margin: cfg.settle_margin,
                 batch_interval: cfg.interval_from_batches,
+                runaway: cfg.runaway_restart,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -316,6 +319,7 @@ mod test_support {
             margin: 0.2,
             settle_margin: 0.5,
             batch_interval: false,
+            runaway: false,
         }
     }
 

@@ -138,6 +138,17 @@ pub struct LppoConfig {
     /// `config.toml`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub settled_lr_restart: bool,
+    /// [`Signal::Constraint`]: a learner stuck on a less safe behaviour is not a floor. When
+    /// the controller's weight has run up to `restart_boost` times its start while the policy
+    /// still misses the constraint, fresh networks take over and hold at the boosted weight
+    /// (the second restart, if not used yet); and where the probe `G` was not less safe than
+    /// the constrained policy, the policies that missed the constraint but that the floor
+    /// weights prefer to `G` stand in for it (the probe did not find what the floor prefers),
+    /// with the probe standing in for a constrained policy that never met the constraint
+    /// (docs/lppo-rules.md, "A learner that is stuck is not a floor"). Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub runaway_restart: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -179,6 +190,7 @@ impl Default for LppoConfig {
             discounted_estimate: true,
             interval_from_batches: true,
             settled_lr_restart: false,
+            runaway_restart: true,
             cost_limit: None,
         }
     }
@@ -249,7 +261,7 @@ impl LppoConfig {
     }
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
-    /// `interval_from_batches`, `settled_lr_restart`) off when another rule is chosen: they
+    /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`) off when another rule is chosen: they
     /// change nothing there, and off they are left out of `config.toml`, so a frontier-rule
     /// run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -257,6 +269,7 @@ impl LppoConfig {
             self.discounted_estimate = false;
             self.interval_from_batches = false;
             self.settled_lr_restart = false;
+            self.runaway_restart = false;
         }
         self
     }

@@ -1,7 +1,9 @@
 //! The constraint rule's controller: its state (saved in checkpoints), one step per rollout
 //! in the phase the rule's schedule gives ([`Phase`]), the PID-style Lagrangian in log space,
-//! the second restart and hold, and the settle that reads the estimates off the two pooled
-//! policies (the rule's doc, [`super`], says why).
+//! the second restart and hold (for a held policy that fell to the probe's behaviour, or one
+//! stuck below the constraint while its weight runs away), and the settle that reads the
+//! estimates off the two pooled policies — or off their stand-ins where the probe did not
+//! find what the floor prefers (the rule's doc, [`super`], says why).
 
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +66,15 @@ pub struct Controller {
     /// Set by the step that asks for the second restart; the trainer takes it.
     #[serde(default)]
     restart_requested: bool,
+    /// With `lppo.runaway_restart`: the measured snapshots (hold and control) that missed a
+    /// constraint, one part each — the policies a stuck learner or a drifting one showed.
+    /// Where the floor weights prefer them to the probe, the probe did not find what the
+    /// floor prefers, and they stand in for `G` at the settle.
+    #[serde(default)]
+    missed_parts: Vec<Pool>,
+    /// Whether the settle read the rate off the stand-ins (for the report).
+    #[serde(default)]
+    stood_in: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -106,6 +117,8 @@ impl Controller {
             episode_best: Vec::new(),
             retried_at: None,
             restart_requested: false,
+            missed_parts: Vec::new(),
+            stood_in: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -151,6 +164,13 @@ impl Controller {
         self.rate.as_deref()
     }
 
+    /// Whether the settle read the rate off the stand-ins: the policies that missed the
+    /// constraint for `G` (the probe had not found what the floor prefers), and the probe for
+    /// `S` where no policy met the constraint.
+    pub fn stood_in(&self) -> bool {
+        self.stood_in
+    }
+
     /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
     /// objectives) are the episodes that finished in this rollout; `floor` the weight
     /// floors; the gains as in [`crate::LppoConfig`].
@@ -172,12 +192,12 @@ impl Controller {
                 ..
             } = phase
             {
-                if self.history.is_empty()
-                    && self.retried_at.is_none()
-                    && self.fell_to_probe(s, gains)
-                {
-                    // The safety-first policy learned what the floor prefers: fresh networks
-                    // and a second hold.
+                let fell = self.history.is_empty() && self.fell_to_probe(s, gains);
+                let stuck = gains.runaway && self.ran_away(s, gains, boost);
+                if self.retried_at.is_none() && (fell || stuck) {
+                    // The safety-first policy learned what the floor prefers, or it is stuck
+                    // below the constraint at a weight `boost` times its start: fresh
+                    // networks and a second hold.
                     self.retried_at = Some(progress);
                     self.restart_requested = true;
                     for w in self.start.iter_mut() {
@@ -219,6 +239,11 @@ impl Controller {
         let meets_all = snapshot
             .as_ref()
             .is_some_and(|s| (0..k).all(|j| self.meets(j, s, gains)));
+        if gains.runaway && measuring && snapshot.is_some() && !meets_all {
+            if let Some(part) = Pool::part(returns) {
+                self.missed_parts.push(part);
+            }
+        }
         match phase {
             Phase::Probe { pooling } => {
                 if pooling {
@@ -322,6 +347,18 @@ impl Controller {
         !safer && room
     }
 
+    /// Is the policy `s` stuck? Some higher priority's weight has run up to `boost` times its
+    /// start while `s` still misses that constraint: the controller has asked for the
+    /// constraint far beyond the weight the hold started at, and the policy has not moved (a
+    /// policy saturated on the greedy route sees no gradient towards the safe one: on
+    /// `lex-delay-hard` the weight went on to 1 000 without one snapshot meeting it).
+    fn ran_away(&self, s: &Snapshot, gains: Gains, boost: f64) -> bool {
+        (0..self.log_weights.len()).any(|j| {
+            self.log_weights[j] >= (boost * self.start[j]).max(MIN_WEIGHT).ln() - 1e-12
+                && !self.meets(j, s, gains)
+        })
+    }
+
     /// `ε_j`: the tolerance times the spread of objective `j`'s snapshot means.
     fn slack(&self, j: usize, gains: Gains) -> f64 {
         let (lo, hi) = self.spread[j].unwrap_or((0.0, 0.0));
@@ -368,31 +405,43 @@ impl Controller {
             })
             .collect();
         let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
+        let probe_weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        let task: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
+        let measured = |s: (&Pool, &[Pool]), g: (&Pool, &[Pool])| {
+            Measured {
+                s: s.0,
+                s_parts: chosen_parts(s.1, &task, gains),
+                g: g.0,
+                g_parts: chosen_parts(g.1, &probe_weights, gains),
+            }
+            .rate(floor, &slack, gains)
+        };
         let probe = self.preferred_probe(floor, gains);
         let constrained = self.cheapest_constrained(gains);
-        let mut rate = match (constrained.snapshot(), probe.snapshot()) {
-            (Some(s), Some(g)) => exchange_rate(&s, &g, floor, &slack, gains),
-            _ => vec![NO_ESTIMATE; k],
-        };
-        // The interval also spans the rate's spread over the pooling windows
-        // (`lppo.interval_from_batches`).
-        if gains.batch_interval {
-            let probe_weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-            let task: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
-            if let (Some(s_parts), Some(g_parts)) = (
-                chosen_parts(&self.constrained_parts, &task, gains),
-                chosen_parts(&self.probe_parts, &probe_weights, gains),
-            ) {
-                for (j, e) in rate.iter_mut().enumerate() {
-                    if !e.estimate.is_finite() {
-                        continue;
-                    }
-                    if let Some((lo, hi)) =
-                        batch_interval(&s_parts, &g_parts, floor, &slack, gains, j)
-                    {
-                        e.low = e.low.min(lo.max(0.0));
-                        e.high = e.high.max(hi);
-                    }
+        let mut rate = measured(
+            (&constrained, &self.constrained_parts),
+            (&probe, &self.probe_parts),
+        );
+        // The probe not less safe than the constrained policy (no trade-off seen) means the
+        // floor gave a safe learner only if the probe found what the floor prefers. The
+        // policies that missed the constraint, where the floor prefers them, say it did not:
+        // they stand in for `G`, and the probe for an `S` that never met the constraint.
+        if gains.runaway && on_floor(&rate, floor) {
+            if let Some(missed) = self.preferred_missed(&probe, &probe_weights, gains) {
+                let stand_in_rate = if constrained.episodes >= 2 {
+                    measured(
+                        (&constrained, &self.constrained_parts),
+                        (&missed, &self.missed_parts),
+                    )
+                } else {
+                    measured((&probe, &self.probe_parts), (&missed, &self.missed_parts))
+                };
+                if !on_floor(&stand_in_rate, floor) {
+                    rate = stand_in_rate;
+                    self.stood_in = true;
+                    // The policy now is stuck on what the floor prefers (no snapshot met the
+                    // constraint): fresh networks learn at the settled weight.
+                    self.restart_requested = constrained.episodes < 2;
                 }
             }
         }
@@ -419,11 +468,7 @@ impl Controller {
         // is no safer than the probe and worse at the lowest priority (at the boosted weight
         // it may have learned to avoid the task altogether) is of no use: a fresh learner at
         // the floor takes the rest of training, as the probe did.
-        let floored = estimates
-            .iter()
-            .zip(floor)
-            .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f);
-        if self.retried_at.is_some() && floored {
+        if self.retried_at.is_some() && on_floor(&estimates, floor) {
             if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
                 let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
                 let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(slack[j]));
@@ -449,6 +494,21 @@ impl Controller {
         best_parts(&self.probe_parts, &weights, gains).unwrap_or_else(|| self.probe.clone())
     }
 
+    /// The policies that missed a constraint which the floor weights prefer to the probe `g`:
+    /// those of [`best_parts`] under the floor weights, if their weighted return beats `g`'s
+    /// by more than `z` standard errors of the difference; `None` otherwise.
+    fn preferred_missed(&self, g: &Pool, floor_weights: &[f64], gains: Gains) -> Option<Pool> {
+        let missed = best_parts(&self.missed_parts, floor_weights, gains)?;
+        let score = |p: &Pool| -> Option<(f64, f64)> {
+            let s = p.snapshot()?;
+            let mean = floor_weights.iter().zip(&s.mean).map(|(w, m)| w * m);
+            let var = floor_weights.iter().zip(&s.se).map(|(w, e)| (w * e).powi(2));
+            Some((mean.sum(), var.sum::<f64>().sqrt()))
+        };
+        let ((m, m_se), (p, p_se)) = (score(&missed)?, score(g)?);
+        (m - p > gains.z * m_se.hypot(p_se)).then_some(missed)
+    }
+
     /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
     /// lowest-priority return reaches, within its error bar and the slack, the best lower
     /// bound among them; without parts, every pooled episode.
@@ -457,6 +517,51 @@ impl Controller {
         let weights: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
         best_parts(&self.constrained_parts, &weights, gains)
             .unwrap_or_else(|| self.constrained.clone())
+    }
+}
+
+/// Whether every estimate leaves the weight on its floor (none, or at or below it).
+fn on_floor(estimates: &[Estimate], floor: &[f64]) -> bool {
+    estimates
+        .iter()
+        .zip(floor)
+        .all(|(e, f)| !e.estimate.is_finite() || e.estimate <= *f)
+}
+
+/// Two measured policies, `S` and `G`, with the parts each was chosen from (for the batch
+/// interval).
+struct Measured<'a> {
+    s: &'a Pool,
+    s_parts: Option<Vec<&'a Pool>>,
+    g: &'a Pool,
+    g_parts: Option<Vec<&'a Pool>>,
+}
+
+impl Measured<'_> {
+    /// The exchange rate between `S` and `G` ([`exchange_rate`]); with
+    /// `lppo.interval_from_batches` its interval also spans the rate's spread over the
+    /// pooling windows ([`batch_interval`]).
+    fn rate(&self, floor: &[f64], slack: &[f64], gains: Gains) -> Vec<Estimate> {
+        let k = floor.len();
+        let mut rate = match (self.s.snapshot(), self.g.snapshot()) {
+            (Some(s), Some(g)) => exchange_rate(&s, &g, floor, slack, gains),
+            _ => vec![NO_ESTIMATE; k],
+        };
+        if !gains.batch_interval {
+            return rate;
+        }
+        if let (Some(s_parts), Some(g_parts)) = (&self.s_parts, &self.g_parts) {
+            for (j, e) in rate.iter_mut().enumerate() {
+                if !e.estimate.is_finite() {
+                    continue;
+                }
+                if let Some((lo, hi)) = batch_interval(s_parts, g_parts, floor, slack, gains, j) {
+                    e.low = e.low.min(lo.max(0.0));
+                    e.high = e.high.max(hi);
+                }
+            }
+        }
+        rate
     }
 }
 
@@ -632,6 +737,74 @@ mod tests {
             } else {
                 assert!((own.estimate / w_star - 1.0).abs() < 0.25, "{own:?}");
             }
+        }
+    }
+
+    /// The case of `lex-delay-hard` seed 4, on the segment between the safe behaviour (0, −5)
+    /// and the greedy one (−1, −1), whose threshold is `w* = 4` (floor 2): the probe at the
+    /// floor happens to learn the safe behaviour, and the fresh learner after the restart
+    /// takes the greedy one and keeps it whatever its weight (a saturated policy with no
+    /// gradient towards the other). Without `runaway` the weight runs away, no snapshot meets
+    /// the constraint, `S` is empty and the weight is "floored" at 2. With it the runaway
+    /// asks for the second restart, the stuck learner's snapshots stand in for `G` and the
+    /// probe for `S`: `ŵ` = 4, and fresh networks learn at the settled weight.
+    #[test]
+    fn a_learner_stuck_on_the_greedy_route_is_not_a_floor() {
+        let w_star = 4.0;
+        for runaway in [false, true] {
+            let gains = Gains { runaway, ..gains() };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let (mut safety, mut restarts, mut settled_restart) = (-0.5f64, 0, false);
+            for t in 0..300 {
+                let progress = t as f64 / 300.0;
+                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
+                let phase = if t < 40 {
+                    Phase::Probe { pooling: t >= 20 }
+                } else if t >= 250 {
+                    Phase::Settled
+                } else if (t as f64) < hold_start + 20.0 {
+                    Phase::Hold {
+                        measuring: true,
+                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
+                    }
+                } else {
+                    Phase::Control {
+                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
+                        can_retry: t + 40 <= 250,
+                        boost: 3.0,
+                    }
+                };
+                // The probe and the learner after the settle's restart find the safe
+                // behaviour above w*; the learners in between drift to the greedy one.
+                let target = if t < 40 || (settled_restart && c.weights()[0] > w_star) {
+                    0.0
+                } else {
+                    -1.0
+                };
+                safety += 0.2 * (target - safety);
+                let ret = [safety, -5.0 - 4.0 * safety];
+                c.step(&episodes(&ret, &[0.005, 0.005]), phase, &floor, gains, progress);
+                if t == 39 || c.take_restart_request() {
+                    // Fresh networks: a wandering policy, between the two.
+                    safety = -0.3;
+                    restarts += 1;
+                    settled_restart |= t >= 250;
+                }
+            }
+            let e = c.estimates().unwrap()[0];
+            if !runaway {
+                assert!(e.estimate.is_nan(), "no S, no rate: {e:?}");
+                assert!((c.weights()[0] - 2.0).abs() < 1e-9, "floored");
+                assert!(c.retried_at().is_none() && !c.stood_in());
+                continue;
+            }
+            assert!(c.retried_at().is_some(), "the runaway asked for the second hold");
+            assert!(c.stood_in() && settled_restart && restarts == 3, "{restarts}");
+            assert!((e.estimate / w_star - 1.0).abs() < 0.05, "{e:?}");
+            assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
+            assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
+            assert!(safety > -0.01, "the fresh learner at the settled weight is safe");
         }
     }
 }
