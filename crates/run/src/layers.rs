@@ -306,6 +306,7 @@ mod tests {
             "{constraint}"
         );
         assert!(constraint.contains("interval_from_batches = true"));
+        assert!(constraint.contains("runaway_restart = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -313,8 +314,10 @@ mod tests {
         ])
         .unwrap();
         assert!(!frontier.lppo.discounted_estimate && !frontier.lppo.interval_from_batches);
+        assert!(!frontier.lppo.runaway_restart);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
+        assert!(!text.contains("runaway_restart"));
     }
 
     #[test]

@@ -36,6 +36,34 @@
 //!    episode can ask for it), its boosted learner learned to avoid the task, and fresh
 //!    networks at the floor take the rest of training.
 //!
+//! **A learner that is stuck is not a floor** (`lppo.runaway_restart`, default). "`G` is not
+//! less safe than `S`" means the floor is enough only if the probe found what the floor
+//! prefers. On `lex-delay-hard` (seed 4) it did not: the probe at the floor happened to learn
+//! to wait (safe), the fresh learner at 22 took the hazard route and kept it while the
+//! controller raised its weight to 1 000 (a saturated Gaussian that never waits sees no
+//! gradient towards waiting), no snapshot met the constraint, `S` was empty and the weight
+//! fell to the floor, 2 against `w*` 7.29. Two things tell the cases apart, both from
+//! measurements the rule already makes:
+//!
+//! * a weight that has run up to `restart_boost` times its start while the policy still
+//!   misses the constraint is a learner that does not respond to its weight: it gets the
+//!   second restart and hold (if not used yet), as a held policy that fell to `G` does;
+//! * a policy seen in hold or control that missed the constraint and that the floor weights
+//!   prefer to `G` (by `z` standard errors of the difference) is a behaviour the probe should
+//!   have found. At the settle, where `G` gave no trade-off, those policies stand in for `G`
+//!   (pooled as `G` is, from the parts the floor prefers), and, where no snapshot met the
+//!   constraint, the probe — safe, and what the floor did not prefer — stands in for `S`; the
+//!   policy then is stuck on the route the floor prefers, so fresh networks learn at the
+//!   settled weight (on `lex-delay-hard` seed 4 they learn to wait within the last 0.3 of
+//!   training, where a fresh learner at 22 and at 66 did not).
+//!
+//! Where the floor really is enough, no policy the floor prefers to the safe one exists, so
+//! the stand-ins never beat `G` and the floor stands; where they do, the rate between them and
+//! a safe policy is a trade-off that was seen, so the weight is measured. It can be a lower
+//! bound: the stand-ins are whatever less safe behaviour the learners showed (on
+//! `lex-delay-hard` seed 3 a policy drifting to one hazard step, rate 3.8 against the greedy
+//! route's 7.29).
+//!
 //! **Which returns.** With `lppo.discounted_estimate` (default) every snapshot and pool is of
 //! episode returns discounted with `ppo.gamma` from the episode's first step
 //! ([`crate::lagrange::Evidence::episode_discounted_returns`]): the objective the downstream PPO

@@ -468,6 +468,18 @@ impl Controller {
         // is no safer than the probe and worse at the lowest priority (at the boosted weight
         // it may have learned to avoid the task altogether) is of no use: a fresh learner at
         // the floor takes the rest of training, as the probe did.
+        // A policy that has gone back more than half-way from `S` to `G` on a measured
+        // objective by the settle (on `lex-grid-noisy-hard` the safe route flipped to the
+        // hazard while the controller's weight sat near the floor) is as stuck as one that
+        // never left `G`: the last 0.3 of training at the settled weight did not bring it back
+        // (seeds 1 and 4), fresh networks at that weight learn the safe route.
+        if gains.runaway && !self.stood_in && !on_floor(&estimates, floor) {
+            if let (Some(n), Some(s), Some(g)) = (now, constrained.snapshot(), probe.snapshot()) {
+                self.restart_requested = (0..k).any(|j| {
+                    estimates[j].estimate.is_finite() && n.mean[j] < (s.mean[j] + g.mean[j]) / 2.0
+                });
+            }
+        }
         if self.retried_at.is_some() && on_floor(&estimates, floor) {
             if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
                 let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
@@ -805,6 +817,50 @@ mod tests {
             assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
             assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
             assert!(safety > -0.01, "the fresh learner at the settled weight is safe");
+        }
+    }
+
+    /// A policy back on the greedy behaviour at the settle (`lex-grid-noisy-hard` seeds 1 and
+    /// 4: the safe route flipped to the hazard while the weight sat near the floor) gets fresh
+    /// networks at the settled weight; one still on the safe behaviour carries on. The segment
+    /// of the test above, `w* = 4`; the learner is safe from the hold on and, in the second
+    /// case, greedy again over the last 15 control steps.
+    #[test]
+    fn a_policy_back_on_the_greedy_route_at_the_settle_gets_fresh_networks() {
+        for flips in [false, true] {
+            let gains = Gains {
+                runaway: true,
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let mut safety = -1.0f64;
+            let mut fresh = false;
+            for t in 0..251 {
+                let target = if t < 40 || (flips && t >= 235) {
+                    -1.0
+                } else {
+                    0.0
+                };
+                safety += 0.2 * (target - safety);
+                let ret = [safety, -5.0 - 4.0 * safety];
+                let phase = match t {
+                    0..40 => Phase::Probe { pooling: t >= 20 },
+                    40..60 => HOLD,
+                    60..250 => Phase::Control {
+                        pooling: t >= 155,
+                        can_retry: false,
+                        boost: 3.0,
+                    },
+                    _ => Phase::Settled,
+                };
+                let episodes = episodes(&ret, &[0.005, 0.005]);
+                c.step(&episodes, phase, &floor, gains, t as f64 / 300.0);
+                fresh |= c.take_restart_request();
+            }
+            let e = c.estimates().unwrap()[0];
+            assert!((e.estimate / 4.0 - 1.0).abs() < 0.05, "flips {flips}: {e:?}");
+            assert_eq!(fresh, flips, "fresh networks only for the flipped policy");
         }
     }
 }
