@@ -70,10 +70,10 @@ pub struct Controller {
     /// constraint, one part each — the policies a stuck learner or a drifting one showed.
     /// Where the floor weights prefer them to the probe, the probe did not find what the
     /// floor prefers, and they stand in for `G` at the settle.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     missed_parts: Vec<Pool>,
     /// Whether the settle read the rate off the stand-ins (for the report).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     stood_in: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
