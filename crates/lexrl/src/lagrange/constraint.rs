@@ -57,6 +57,12 @@
 //!   settled weight (on `lex-delay-hard` seed 4 they learn to wait within the last 0.3 of
 //!   training, where a fresh learner at 22 and at 66 did not).
 //!
+//! Two more policies are stuck and get fresh networks for the rest of training: one that is, at
+//! the settle, more than half-way back from `S` to `G` on a measured objective (at the settled
+//! weight it would have to unlearn the greedy route; `lex-grid-noisy-hard` seeds 1 and 4 did
+//! not), and a floored one no safer than `G` and worse at the lowest priority (it learned to
+//! avoid the task at the hold's weight — before, only after a second hold).
+//!
 //! Where the floor really is enough, no policy the floor prefers to the safe one exists, so
 //! the stand-ins never beat `G` and the floor stands; where they do, the rate between them and
 //! a safe policy is a trade-off that was seen, so the weight is measured. It can be a lower

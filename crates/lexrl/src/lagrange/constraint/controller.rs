@@ -480,7 +480,11 @@ impl Controller {
                 });
             }
         }
-        if self.retried_at.is_some() && on_floor(&estimates, floor) {
+        // With `lppo.runaway_restart` the same holds without a second hold: a floored policy
+        // that learned to avoid the task at the hold's weight (`lex-delay` with a new user's
+        // settings: standing still from the hold to the end) is stuck, and a fresh learner at
+        // the floor learns what the probe learned in less time than is left.
+        if (self.retried_at.is_some() || gains.runaway) && on_floor(&estimates, floor) {
             if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
                 let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
                 let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(slack[j]));

@@ -266,6 +266,34 @@ fn a_failed_second_hold_hands_a_policy_that_avoids_the_task_to_a_fresh_learner()
     }
 }
 
+/// A floored run without a second hold (probe and held policy both safe: the floor is
+/// enough) whose policy at the settle has learned to avoid the task (as safe as `G`, slower)
+/// gets a fresh learner at the floor with `runaway_restart`, not without; a policy as good as
+/// `G` carries on either way.
+#[test]
+fn a_floored_policy_that_avoids_the_task_gets_a_fresh_learner_with_runaway_restart() {
+    for runaway in [false, true] {
+        let cfg = LppoConfig {
+            runaway_restart: runaway,
+            ..LppoConfig::default()
+        };
+        let mut mult = Multipliers::new(2, &cfg);
+        let mut restarts = Vec::new();
+        for k in 0..70 {
+            if update(&mut mult, &of([0.0, -1.0], k), k).restart {
+                restarts.push(k);
+            }
+        }
+        assert_eq!(restarts, vec![19], "the probe's end only: no second hold");
+        for (now, fresh) in [([0.0, -7.5], runaway), ([0.0, -1.0], false)] {
+            let mut m = mult.clone();
+            let step = update(&mut m, &of(now, 70), 70);
+            assert!(m.threshold_report()[0].floored);
+            assert_eq!(step.restart, fresh, "runaway {runaway}, settling on {now:?}");
+        }
+    }
+}
+
 /// `G` is what the floor prefers and `S` the cheapest safe behaviour: a probe that
 /// collapses for a while, a constrained policy that still wanders on the safe route, and
 /// one that flips to the greedy route (breaking the constraint) are left out of the pools,
