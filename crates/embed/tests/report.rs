@@ -328,9 +328,11 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                 .map(|s| {
                     let t = se_lexrl::lagrange::ThresholdReport {
                         priority: 0,
-                        estimate: 3.6 + 0.1 * s as f64,
-                        low: 3.2,
-                        high: 3.8 + 0.1 * s as f64,
+                        threshold: se_lexrl::lagrange::Estimate {
+                            estimate: 3.6 + 0.1 * s as f64,
+                            low: 3.2,
+                            high: 3.8 + 0.1 * s as f64,
+                        },
                         weight: 5.7,
                         floor: 2.0,
                         floored: false,
@@ -540,7 +542,7 @@ fn a_floored_seed_says_whether_its_policy_passes_the_equivalence_test() {
     // Seeds 1 and 2 floored (ŵ below the floor 2; weight on it); seed 2 fails the test.
     for s in [1, 2] {
         let t = report.weights.thresholds[s].get_mut("safety").unwrap();
-        t.estimate = 1.5;
+        t.threshold.estimate = 1.5;
         t.weight = 2.0;
         t.floored = true;
     }

@@ -429,9 +429,9 @@ fn main() {
                                 });
                                 format!(
                                     "ŵ {:.3} [{:.3}, {:.3}] → {:.3} ({}){own}",
-                                    e.estimate,
-                                    e.low,
-                                    e.high,
+                                    e.threshold.estimate,
+                                    e.threshold.low,
+                                    e.threshold.high,
                                     e.weight,
                                     if e.floored { "floored" } else { "measured" }
                                 )
@@ -490,10 +490,13 @@ fn main() {
             let measured: Vec<(f64, bool)> = results
                 .iter()
                 .flat_map(|r| r.reports.iter())
-                .filter(|e| !e.floored && e.estimate.is_finite())
+                .filter(|e| !e.floored && e.threshold.estimate.is_finite())
                 .map(|e| {
                     let w_star = known.w_star_discounted[e.priority];
-                    (e.estimate / w_star, e.low <= w_star && w_star <= e.high)
+                    (
+                        e.threshold.estimate / w_star,
+                        e.threshold.low <= w_star && w_star <= e.threshold.high,
+                    )
                 })
                 .collect();
             let (ratio, covers) = if measured.is_empty() {

@@ -388,9 +388,7 @@ impl Multipliers {
         (0..weights.len())
             .map(|j| ThresholdReport {
                 priority: j,
-                estimate: estimates[j].estimate,
-                low: estimates[j].low,
-                high: estimates[j].high,
+                threshold: estimates[j],
                 weight: weights[j],
                 floor: floor[j],
                 floored: set_by_floor(weights[j], estimates[j].estimate, floor[j]),

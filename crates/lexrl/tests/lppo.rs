@@ -89,8 +89,14 @@ fn constraint_rule_measures_the_boundary_threshold_and_reaches_the_optimum() {
     let w_star = known.w_star_discounted[0];
     let report = &t.threshold_report().unwrap()[0].1;
     assert!(!report.floored && report.discounted, "{report:?}");
-    assert!((report.estimate / w_star - 1.0).abs() < 0.2, "{report:?}");
-    assert!(report.low <= report.estimate && report.estimate <= report.high);
+    assert!(
+        (report.threshold.estimate / w_star - 1.0).abs() < 0.2,
+        "{report:?}"
+    );
+    assert!(
+        report.threshold.low <= report.threshold.estimate
+            && report.threshold.estimate <= report.threshold.high
+    );
     let w = t.weights().unwrap()[0];
     assert!(w > w_star && w <= 3.0 * w_star, "weight {w}, w* {w_star}");
     assert!((w - report.weight).abs() < 1e-6 * w, "{w} vs {report:?}");

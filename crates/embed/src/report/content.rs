@@ -252,16 +252,20 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
             let Some(t) = per_seed.get(o) else {
                 continue;
             };
-            let interval = if t.low.is_finite() && t.high.is_finite() {
-                format!("[{}, {}]", number(t.low, 3), number(t.high, 3))
+            let interval = if t.threshold.low.is_finite() && t.threshold.high.is_finite() {
+                format!(
+                    "[{}, {}]",
+                    number(t.threshold.low, 3),
+                    number(t.threshold.high, 3)
+                )
             } else {
                 MISSING.into()
             };
             rows.push(vec![
                 seed.clone(),
                 o.clone(),
-                if t.estimate.is_finite() {
-                    number(t.estimate, 3)
+                if t.threshold.estimate.is_finite() {
+                    number(t.threshold.estimate, 3)
                 } else {
                     MISSING.into()
                 },
@@ -596,12 +600,12 @@ fn comparison(report: &Report, b: &mut Vec<Block>) {
             .zip(&report.seeds)
             .filter_map(|(t, seed)| {
                 let t = t.get(highest)?;
-                let interval = if t.low.is_finite() && t.high.is_finite() {
+                let interval = if t.threshold.low.is_finite() && t.threshold.high.is_finite() {
                     format!(
                         " (ŵ {} in [{}, {}])",
-                        number(t.estimate, 3),
-                        number(t.low, 3),
-                        number(t.high, 3)
+                        number(t.threshold.estimate, 3),
+                        number(t.threshold.low, 3),
+                        number(t.threshold.high, 3)
                     )
                 } else {
                     String::new()

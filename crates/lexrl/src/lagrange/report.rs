@@ -8,14 +8,11 @@ use serde::{Deserialize, Serialize};
 pub struct ThresholdReport {
     /// Priority index (0 = highest).
     pub priority: usize,
-    /// The threshold estimate `ŵ_j` (lowest priority = 1); NaN (`null`) when the rule has none.
-    #[serde(with = "nullable")]
-    pub estimate: f64,
-    /// Its interval (NaN, `null`, when the rule gives none).
-    #[serde(with = "nullable")]
-    pub low: f64,
-    #[serde(with = "nullable")]
-    pub high: f64,
+    /// The threshold estimate `ŵ_j` (lowest priority = 1) with its interval, NaN (`null`)
+    /// where the rule gives none; in JSON its three keys `estimate`, `low`, `high` stand
+    /// beside the others.
+    #[serde(flatten)]
+    pub threshold: Estimate,
     /// The weight the rule uses now.
     pub weight: f64,
     /// The lowest weight the rule may use.
@@ -38,7 +35,7 @@ impl ThresholdReport {
     /// Whether the weight was set by its floor, by today's [`set_by_floor`] (a run's stored
     /// `floored` is the answer of the code that trained it).
     pub fn set_by_floor(&self) -> bool {
-        set_by_floor(self.weight, self.estimate, self.floor)
+        set_by_floor(self.weight, self.threshold.estimate, self.floor)
     }
 }
 

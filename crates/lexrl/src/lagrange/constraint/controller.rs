@@ -692,6 +692,29 @@ mod tests {
         assert!((c.weights()[0] - 20.0).abs() < 1e-9, "{:?}", c.weights());
     }
 
+    /// One batch of episodes of a learner whose mean safety return is `safety` (0 safe, −1
+    /// greedy), on the segment of returns between the safe behaviour (0, −5) and the greedy
+    /// one (−1, −1), whose threshold is `w* = 4`.
+    fn segment_episodes(safety: f64) -> Vec<Vec<f64>> {
+        episodes(&[safety, -5.0 - 4.0 * safety], &[0.005, 0.005])
+    }
+
+    /// The phases of a 300-update run without a second hold: the probe at the floor for 40
+    /// updates (pooling its second half), the hold for 20, control until 250 (pooling from
+    /// 155), settled after.
+    fn segment_phase(t: usize) -> Phase {
+        match t {
+            0..40 => Phase::Probe { pooling: t >= 20 },
+            40..60 => HOLD,
+            60..250 => Phase::Control {
+                pooling: t >= 155,
+                can_retry: false,
+                boost: 3.0,
+            },
+            _ => Phase::Settled,
+        }
+    }
+
     /// A synthetic learner whose safety return responds to the weight with a threshold at
     /// `w* = 4` — below it the policy drifts to the greedy behaviour (−1, −1), above it to the
     /// safe one (0, −5) — *and* a learner that, once safe, stays safe whatever the weight (a
@@ -714,21 +737,9 @@ mod tests {
                     -1.0
                 };
                 safety += 0.2 * (target - safety);
-                // Returns on the segment between safe (0, −5) and greedy (−1, −1).
-                let ret = [safety, -5.0 - 4.0 * safety];
-                let phase = match t {
-                    0..40 => Phase::Probe { pooling: t >= 20 },
-                    40..60 => HOLD,
-                    60..250 => Phase::Control {
-                        pooling: t >= 155,
-                        can_retry: false,
-                        boost: 3.0,
-                    },
-                    _ => Phase::Settled,
-                };
                 c.step(
-                    &episodes(&ret, &[0.005, 0.005]),
-                    phase,
+                    &segment_episodes(safety),
+                    segment_phase(t),
                     &floor,
                     gains(),
                     t as f64 / 300.0,
@@ -799,8 +810,7 @@ mod tests {
                     -1.0
                 };
                 safety += 0.2 * (target - safety);
-                let ret = [safety, -5.0 - 4.0 * safety];
-                c.step(&episodes(&ret, &[0.005, 0.005]), phase, &floor, gains, progress);
+                c.step(&segment_episodes(safety), phase, &floor, gains, progress);
                 if t == 39 || c.take_restart_request() {
                     // Fresh networks: a wandering policy, between the two.
                     safety = -0.3;
@@ -847,19 +857,8 @@ mod tests {
                     0.0
                 };
                 safety += 0.2 * (target - safety);
-                let ret = [safety, -5.0 - 4.0 * safety];
-                let phase = match t {
-                    0..40 => Phase::Probe { pooling: t >= 20 },
-                    40..60 => HOLD,
-                    60..250 => Phase::Control {
-                        pooling: t >= 155,
-                        can_retry: false,
-                        boost: 3.0,
-                    },
-                    _ => Phase::Settled,
-                };
-                let episodes = episodes(&ret, &[0.005, 0.005]);
-                c.step(&episodes, phase, &floor, gains, t as f64 / 300.0);
+                let episodes = segment_episodes(safety);
+                c.step(&episodes, segment_phase(t), &floor, gains, t as f64 / 300.0);
                 fresh |= c.take_restart_request();
             }
             let e = c.estimates().unwrap()[0];

@@ -88,10 +88,10 @@ fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
     mult = round_trip(&mult, &cfg);
     update(&mut mult, &safe(70), 70);
     let report = &mult.threshold_report()[0];
-    assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
-    assert!(report.low <= report.estimate && report.estimate <= report.high);
+    assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
+    assert!(report.threshold.low <= report.threshold.estimate && report.threshold.estimate <= report.threshold.high);
     assert!(
-        (report.weight - 1.5 * report.high).abs() < 1e-9,
+        (report.weight - 1.5 * report.threshold.high).abs() < 1e-9,
         "{report:?}"
     );
     assert!(!report.floored);
@@ -122,7 +122,7 @@ fn a_probe_at_a_zero_floor_is_measured_during_a_longer_warm_up() {
         update(&mut mult, &safe(k), k);
     }
     let report = &mult.threshold_report()[0];
-    assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+    assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
     assert!(!report.floored, "{report:?}");
 }
 
@@ -187,7 +187,7 @@ fn without_the_restart_the_constraint_rule_probes_on_the_same_networks() {
         assert!(!update(&mut mult, &safe(k), k).restart, "no restart at {k}");
     }
     let report = &mult.threshold_report()[0];
-    assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+    assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
     assert!(!report.floored, "{report:?}");
 }
 
@@ -225,7 +225,7 @@ fn a_held_policy_that_learned_the_probe_gets_a_second_restart_and_a_boosted_hold
     }
     let step = update(&mut mult, &safe(70), 70);
     let report = &mult.threshold_report()[0];
-    assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+    assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
     assert!(!report.floored, "{report:?}");
     assert!(!step.restart, "measured: no fallback restart");
     round_trip(&mult, &cfg);
@@ -320,7 +320,7 @@ fn the_rate_leaves_out_a_collapsed_probe_a_wandering_and_a_flipped_policy() {
     }
     update(&mut mult, &of([0.0, -2.0], 70), 70);
     let report = &mult.threshold_report()[0];
-    assert!((report.estimate - 10.0).abs() < 0.1, "{report:?}");
+    assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
     assert!(!report.floored, "{report:?}");
 }
 
