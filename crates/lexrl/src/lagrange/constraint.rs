@@ -70,6 +70,17 @@
 //! `lex-delay-hard` seed 3 a policy drifting to one hazard step, rate 3.8 against the greedy
 //! route's 7.29).
 //!
+//! **A constrained policy that avoids the task is not what safety costs**
+//! (`lppo.task_avoiding_check`, default). A learner that had converged at a weight `w` would
+//! be at a policy that scores at least as well as `G` at `w`, so its rate to `G` is at most
+//! `w`. A rate beyond every weight the learner was trained at from the hold on is therefore no
+//! trade-off it made (on `lex3-lane` with a new user's settings the learner held at 63 learned
+//! to stand still, and the probe's rare collision made that a rate of 102–193). Then the
+//! snapshots that meet the final constraint, the probe's included, and are best at the lowest
+//! priority stand in for `S` where they are better at it, the rate is read again, and fresh
+//! networks learn at the settled weight. A learner that kept a safe behaviour below `w*` has a
+//! greedy probe, which misses the constraint: no stand-in, and its rate stands.
+//!
 //! **Which returns.** With `lppo.discounted_estimate` (default) every snapshot and pool is of
 //! episode returns discounted with `ppo.gamma` from the episode's first step
 //! ([`crate::lagrange::Evidence::episode_discounted_returns`]): the objective the downstream PPO
@@ -150,6 +161,8 @@ pub struct Gains {
     pub batch_interval: bool,
     /// `lppo.runaway_restart`.
     pub runaway: bool,
+    /// `lppo.task_avoiding_check`.
+    pub avoiding: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -260,6 +273,7 @@ impl Rule for Constraint {
                 settle_margin: cfg.settle_margin,
                 batch_interval: cfg.interval_from_batches,
                 runaway: cfg.runaway_restart,
+                avoiding: cfg.task_avoiding_check,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -354,6 +368,7 @@ mod test_support {
             settle_margin: 0.5,
             batch_interval: false,
             runaway: false,
+            avoiding: false,
         }
     }
 

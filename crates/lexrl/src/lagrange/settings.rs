@@ -149,6 +149,17 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub runaway_restart: bool,
+    /// [`Signal::Constraint`]: a constrained policy that avoids the task is not what safety
+    /// costs. When the exchange rate between `S` and `G` exceeds every weight the learner was
+    /// trained at from the hold on (at each of them `G` scores better than `S`, so `S` is no
+    /// optimum of the learner's own objective), the measured policies that met the
+    /// constraint — the probe's snapshots included, judged against the final constraint —
+    /// and are best at the lowest priority stand in for `S`, if they are better at it, and
+    /// fresh networks learn at the settled weight (docs/lppo-rules.md, "A constrained policy
+    /// that avoids the task"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub task_avoiding_check: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -191,6 +202,7 @@ impl Default for LppoConfig {
             interval_from_batches: true,
             settled_lr_restart: false,
             runaway_restart: true,
+            task_avoiding_check: true,
             cost_limit: None,
         }
     }
@@ -261,8 +273,8 @@ impl LppoConfig {
     }
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
-    /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`) off when another rule
-    /// is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`)
+    /// off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {
@@ -270,6 +282,7 @@ impl LppoConfig {
             self.interval_from_batches = false;
             self.settled_lr_restart = false;
             self.runaway_restart = false;
+            self.task_avoiding_check = false;
         }
         self
     }

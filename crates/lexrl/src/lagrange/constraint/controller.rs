@@ -3,7 +3,8 @@
 //! the second restart and hold (for a held policy that fell to the probe's behaviour, or one
 //! stuck below the constraint while its weight runs away), and the settle that reads the
 //! estimates off the two pooled policies — or off their stand-ins where the probe did not
-//! find what the floor prefers (the rule's doc, [`super`], says why).
+//! find what the floor prefers, or where the constrained policy avoids the task (the rule's
+//! doc, [`super`], says why).
 
 use serde::{Deserialize, Serialize};
 
@@ -417,11 +418,43 @@ impl Controller {
             .rate(floor, &slack, gains)
         };
         let probe = self.preferred_probe(floor, gains);
-        let constrained = self.cheapest_constrained(gains);
+        let mut constrained = self.cheapest_constrained(gains);
+        let mut constrained_parts = self.constrained_parts.clone();
         let mut rate = measured(
-            (&constrained, &self.constrained_parts),
+            (&constrained, &constrained_parts),
             (&probe, &self.probe_parts),
         );
+        // A rate above every weight the learner was trained at is no trade-off the learner
+        // made: at each of those weights `G` scores better than `S`, so a learner that had
+        // converged at them would not be at `S` (with a new user's settings on `lex3-lane` the
+        // learner held at 63 learned to stand still, task 0.3 against the probe's 3.4, and
+        // the probe's rare collision, 0.03 of hard safety, made that a rate of 102). `S` is
+        // then not the cheapest safe behaviour: the measured policies that meet the final
+        // constraint — the probe's snapshots included — and are best at the lowest priority
+        // stand in for it, where they are better at it by more than `z` standard errors; the
+        // policy now is the one that avoided the task, so fresh networks learn at the settled
+        // weight.
+        let mut avoided = false;
+        if gains.avoiding && self.rate_beyond_the_learners_weights(&rate) {
+            let safe: Vec<Pool> = self
+                .constrained_parts
+                .iter()
+                .chain(&self.probe_parts)
+                .filter(|p| {
+                    p.snapshot()
+                        .is_some_and(|s| (0..k).all(|j| self.meets(j, &s, gains)))
+                })
+                .cloned()
+                .collect();
+            if let (Some(cheaper), Some(s)) = (best_parts(&safe, &task, gains), constrained.snapshot()) {
+                if let Some(c) = cheaper.snapshot() {
+                    if c.mean[k] - s.mean[k] > gains.z * c.se[k].hypot(s.se[k]) {
+                        rate = measured((&cheaper, &safe), (&probe, &self.probe_parts));
+                        (constrained, constrained_parts, avoided) = (cheaper, safe, true);
+                    }
+                }
+            }
+        }
         // The probe not less safe than the constrained policy (no trade-off seen) means the
         // floor gave a safe learner only if the probe found what the floor prefers. The
         // policies that missed the constraint, where the floor prefers them, say it did not:
@@ -430,7 +463,7 @@ impl Controller {
             if let Some(missed) = self.preferred_missed(&probe, &probe_weights, gains) {
                 let stand_in_rate = if constrained.episodes >= 2 {
                     measured(
-                        (&constrained, &self.constrained_parts),
+                        (&constrained, &constrained_parts),
                         (&missed, &self.missed_parts),
                     )
                 } else {
@@ -492,6 +525,7 @@ impl Controller {
                 self.restart_requested = !safer && slower;
             }
         }
+        self.restart_requested |= avoided;
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
         self.estimates = Some(estimates);
@@ -523,6 +557,20 @@ impl Controller {
         };
         let ((m, m_se), (p, p_se)) = (score(&missed)?, score(g)?);
         (m - p > gains.z * m_se.hypot(p_se)).then_some(missed)
+    }
+
+    /// Whether some estimate of `rate` exceeds every weight of its objective the learner was
+    /// trained at from the hold on (the hold's start, boosted after a second hold, and the
+    /// controller's weights).
+    fn rate_beyond_the_learners_weights(&self, rate: &[Estimate]) -> bool {
+        rate.iter().enumerate().any(|(j, e)| {
+            let most = self
+                .history
+                .iter()
+                .map(|row| row[j].exp())
+                .fold(self.start[j], f64::max);
+            e.estimate.is_finite() && e.estimate > most
+        })
     }
 
     /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
@@ -864,6 +912,57 @@ mod tests {
             let e = c.estimates().unwrap()[0];
             assert!((e.estimate / 4.0 - 1.0).abs() < 0.05, "flips {flips}: {e:?}");
             assert_eq!(fresh, flips, "fresh networks only for the flipped policy");
+        }
+    }
+
+    /// The case of `lex3-lane` with a new user's settings, on the segment between the safe
+    /// optimum (0, −1) and the greedy behaviour (−1, 0), whose threshold `w* = 1` is below the
+    /// floor 2: the probe at the floor learns the optimum but samples the greedy behaviour in
+    /// 2 % of its episodes, and the learner held at 20 learns to avoid the task, (0, −10).
+    /// The rate between them, 9.0 / 0.02 ≈ 450, is beyond every weight the learner saw: with
+    /// `avoiding` the probe's snapshots that meet the constraint stand in for `S`, no
+    /// trade-off is left, the weight is the floor — the known answer — and fresh networks
+    /// learn at it. A learner that is safe at 20 where `w* = 30` (it kept the safe behaviour
+    /// (0, −31) against the greedy (−1, −1)) made a real trade-off: no safe snapshot is
+    /// better at the task, and its rate, 30, stands.
+    #[test]
+    fn a_constrained_policy_that_avoids_the_task_is_not_what_safety_costs() {
+        for avoiding in [false, true] {
+            let gains = Gains {
+                avoiding,
+                ..gains()
+            };
+            // (probe, constrained) mean returns and the rate with the check, where measured.
+            for (probe, held, w_star) in [
+                ([-0.02, -0.98], [0.0, -10.0], None),
+                ([-1.0, -1.0], [0.0, -31.0], Some(30.0)),
+            ] {
+                let mut c = Controller::new(&[2.0], &[20.0]);
+                let floor = [2.0];
+                let mut fresh = false;
+                for t in 0..251 {
+                    let r = if t < 40 { probe } else { held };
+                    let se = if t < 40 { [0.01, 0.01] } else { [0.005, 0.005] };
+                    c.step(&episodes(&r, &se), segment_phase(t), &floor, gains, t as f64 / 300.0);
+                    fresh |= c.take_restart_request();
+                }
+                let e = c.estimates().unwrap()[0];
+                match (w_star, avoiding) {
+                    (None, false) => {
+                        assert!(e.estimate > 100.0, "the task-avoiding rate: {e:?}");
+                        assert!(!fresh);
+                    }
+                    (None, true) => {
+                        assert!(e.estimate.is_nan(), "no trade-off left: {e:?}");
+                        assert!((c.weights()[0] - 2.0).abs() < 1e-9, "the floor");
+                        assert!(fresh, "fresh networks at the floor");
+                    }
+                    (Some(w), _) => {
+                        assert!((e.estimate / w - 1.0).abs() < 0.01, "{e:?}");
+                        assert!(!fresh, "avoiding {avoiding}");
+                    }
+                }
+            }
         }
     }
 }
