@@ -172,6 +172,12 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         None
     }
 
+    /// Whether the networks started afresh when the multipliers were fixed (the constraint
+    /// rule's settle, for a stuck policy); never, by default.
+    fn fresh_at_settle(&self) -> bool {
+        false
+    }
+
     /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
     /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
     fn measures_discounted(&self) -> bool {
@@ -402,6 +408,12 @@ impl Multipliers {
     /// them before the end ([`Rule::settles_at`]).
     pub fn settles_at(&self) -> Option<f64> {
         self.rule.settles_at()
+    }
+
+    /// Whether the networks started afresh when the multipliers were fixed
+    /// ([`Rule::fresh_at_settle`]).
+    pub fn fresh_at_settle(&self) -> bool {
+        self.rule.fresh_at_settle()
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;

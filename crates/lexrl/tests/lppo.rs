@@ -263,3 +263,57 @@ fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exac
     let w = t.weights().unwrap()[0];
     assert!(w > 10.0 && w <= 30.0, "weight {w}");
 }
+
+/// `lex3-lane` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch 256, 300 k
+/// steps), seed 0: the learner held at (63, 22) learns to stand still, and its rate to the
+/// probe (102) is beyond every weight it was trained at. With `task_avoiding_check` the
+/// probe's safe rollouts stand in for it, the weights are the floor (3, 2) — `w*` = (0.99,
+/// 0.50) is below it — and fresh networks learn at the floor; with `fresh_lr_restart` their
+/// learning rate follows the schedule afresh from the settle (without it, it goes on decaying
+/// from 0.3 of its start), and the policy ends at the optimum with mean actions.
+#[test]
+fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reaches_the_optimum() {
+    let toy = "lex3-lane";
+    let known = se_toys::known_answer(toy).unwrap();
+    let mut ppo = toy_ppo();
+    ppo.n_steps = 256;
+    ppo.minibatch_size = 256;
+    ppo.learning_rate = 3e-4;
+    let run = |fresh_lr_restart: bool| {
+        let lppo = LppoConfig {
+            fresh_lr_restart,
+            ..LppoConfig::default()
+        };
+        let cfg = TrainConfig {
+            seed: 0,
+            total_steps: 300_000,
+            ppo: ppo.clone(),
+            lppo: Some(lppo),
+        };
+        let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
+        let mut rates = Vec::new();
+        while !t.is_done() {
+            rates.push(t.update().unwrap().get("learning_rate").unwrap());
+        }
+        (t, rates)
+    };
+    for fresh_lr_restart in [false, true] {
+        let (t, rates) = run(fresh_lr_restart);
+        let report = t.threshold_report().unwrap();
+        assert!(report.iter().all(|(_, r)| r.floored), "{report:?}");
+        let w = t.weights().unwrap();
+        assert!(
+            (w[0] - 3.0).abs() < 1e-6 && (w[1] - 2.0).abs() < 1e-6,
+            "{w:?}"
+        );
+        // The update after the settle (0.7 of 147 updates).
+        let after = rates[104];
+        if fresh_lr_restart {
+            assert!(after > 0.9 * 3e-4, "the schedule afresh: {after}");
+            let returns = eval_returns(&t, toy);
+            assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
+        } else {
+            assert!(after < 0.35 * 3e-4, "the run's schedule: {after}");
+        }
+    }
+}

@@ -308,6 +308,7 @@ mod tests {
         assert!(constraint.contains("interval_from_batches = true"));
         assert!(constraint.contains("runaway_restart = true"));
         assert!(constraint.contains("task_avoiding_check = true"));
+        assert!(constraint.contains("fresh_lr_restart = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -316,9 +317,11 @@ mod tests {
         .unwrap();
         assert!(!frontier.lppo.discounted_estimate && !frontier.lppo.interval_from_batches);
         assert!(!frontier.lppo.runaway_restart && !frontier.lppo.task_avoiding_check);
+        assert!(!frontier.lppo.fresh_lr_restart);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
+        assert!(!text.contains("fresh_lr_restart"));
     }
 
     #[test]

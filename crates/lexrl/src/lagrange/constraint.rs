@@ -81,6 +81,10 @@
 //! networks learn at the settled weight. A learner that kept a safe behaviour below `w*` has a
 //! greedy probe, which misses the constraint: no stand-in, and its rate stands.
 //!
+//! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
+//! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
+//! schedule has 0.3 of its rate left there, too little for a learner starting from scratch.
+//!
 //! **Which returns.** With `lppo.discounted_estimate` (default) every snapshot and pool is of
 //! episode returns discounted with `ppo.gamma` from the episode's first step
 //! ([`crate::lagrange::Evidence::episode_discounted_returns`]): the objective the downstream PPO
@@ -319,6 +323,10 @@ impl Rule for Constraint {
     /// The weights are fixed from `settle_frac` on.
     fn settles_at(&self) -> Option<f64> {
         Some(self.settle_frac)
+    }
+
+    fn fresh_at_settle(&self) -> bool {
+        self.controller.fresh_at_settle()
     }
 
     fn measures_discounted(&self) -> bool {

@@ -160,6 +160,14 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub task_avoiding_check: bool,
+    /// [`Signal::Constraint`]: where the settle gives fresh networks (a stuck policy, or one
+    /// that avoided the task), the final phase follows `ppo.lr_schedule` afresh from
+    /// `ppo.learning_rate`, as a PPO run from scratch at the settled weights would
+    /// (`settled_lr_restart` does so after every settle; a policy that carries on keeps the
+    /// run's schedule without it). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fresh_lr_restart: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -203,6 +211,7 @@ impl Default for LppoConfig {
             settled_lr_restart: false,
             runaway_restart: true,
             task_avoiding_check: true,
+            fresh_lr_restart: true,
             cost_limit: None,
         }
     }
@@ -273,8 +282,8 @@ impl LppoConfig {
     }
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
-    /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`)
-    /// off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
+    /// `fresh_lr_restart`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {
@@ -283,6 +292,7 @@ impl LppoConfig {
             self.settled_lr_restart = false;
             self.runaway_restart = false;
             self.task_avoiding_check = false;
+            self.fresh_lr_restart = false;
         }
         self
     }

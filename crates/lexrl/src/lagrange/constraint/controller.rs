@@ -76,6 +76,9 @@ pub struct Controller {
     /// Whether the settle read the rate off the stand-ins (for the report).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     stood_in: bool,
+    /// Whether the settle asked for fresh networks (for the learning-rate schedule).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    fresh_at_settle: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -120,6 +123,7 @@ impl Controller {
             restart_requested: false,
             missed_parts: Vec::new(),
             stood_in: false,
+            fresh_at_settle: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -163,6 +167,12 @@ impl Controller {
     /// (NaN entries where the two did not differ significantly or one is missing).
     pub fn rate(&self) -> Option<&[Estimate]> {
         self.rate.as_deref()
+    }
+
+    /// Whether the settle asked for fresh networks (a policy stuck on what the floor prefers,
+    /// back on `G`, floored and slow, or one that avoided the task).
+    pub fn fresh_at_settle(&self) -> bool {
+        self.fresh_at_settle
     }
 
     /// Whether the settle read the rate off the stand-ins: the policies that missed the
@@ -526,6 +536,7 @@ impl Controller {
             }
         }
         self.restart_requested |= avoided;
+        self.fresh_at_settle = self.restart_requested;
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
         self.estimates = Some(estimates);
