@@ -221,6 +221,10 @@ def run_job(spec, cwd, ship, inputs, binary, blob, env, stopper):
             shutil.rmtree(scratch, ignore_errors=True)
 
 
+# What `Driver.probe` answers for a node that died before its check ran.
+GONE = object()
+
+
 def sees(path, token):
     try:
         with open(path) as f:
@@ -274,6 +278,8 @@ class Driver:
         }
         nodes = [n for n in ray.nodes() if n["Alive"]]
         seen = self.probe(nodes)
+        # A node that died while it was probed is no longer part of the cluster.
+        nodes = [n for n in nodes if seen.get(n["NodeID"]) is not GONE]
         self.say(
             {
                 "event": "ready",
@@ -291,7 +297,9 @@ class Driver:
         )
 
     def probe(self, nodes):
-        """Whether each node sees the experiment directory: a file only this run writes."""
+        """Whether each node sees the experiment directory: a file only this run writes.
+        A node that dies before its check runs (its raylet gone, so the check pinned to it
+        cannot be scheduled) answers ``GONE``; a node that is alive and silent is an error."""
         if not self.args.probe_dir:
             return {}
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
@@ -309,7 +317,18 @@ class Driver:
                 ).remote(path, token)
                 for n in nodes
             }
-            return {k: self.ray.get(r, timeout=120) for k, r in refs.items()}
+            gone = (
+                self.ray.exceptions.TaskUnschedulableError,
+                self.ray.exceptions.NodeDiedError,
+                self.ray.exceptions.WorkerCrashedError,
+            )
+            seen = {}
+            for k, r in refs.items():
+                try:
+                    seen[k] = self.ray.get(r, timeout=120)
+                except gone:
+                    seen[k] = GONE
+            return seen
         finally:
             os.remove(path)
 
