@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::measure::{
     batch_interval, best_parts, chosen_parts, exchange_rate, log_mean_interval, remember_best,
-    Pool, Snapshot, NO_ESTIMATE,
+    weighted_return, Pool, Snapshot, NO_ESTIMATE,
 };
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -560,13 +560,8 @@ impl Controller {
     /// by more than `z` standard errors of the difference; `None` otherwise.
     fn preferred_missed(&self, g: &Pool, floor_weights: &[f64], gains: Gains) -> Option<Pool> {
         let missed = best_parts(&self.missed_parts, floor_weights, gains)?;
-        let score = |p: &Pool| -> Option<(f64, f64)> {
-            let s = p.snapshot()?;
-            let mean = floor_weights.iter().zip(&s.mean).map(|(w, m)| w * m);
-            let var = floor_weights.iter().zip(&s.se).map(|(w, e)| (w * e).powi(2));
-            Some((mean.sum(), var.sum::<f64>().sqrt()))
-        };
-        let ((m, m_se), (p, p_se)) = (score(&missed)?, score(g)?);
+        let (m, m_se) = weighted_return(&missed, floor_weights)?;
+        let (p, p_se) = weighted_return(g, floor_weights)?;
         (m - p > gains.z * m_se.hypot(p_se)).then_some(missed)
     }
 

@@ -138,6 +138,19 @@ pub(crate) fn remember_best(best: &mut Vec<f64>, returns: &[Vec<f64>]) {
     }
 }
 
+/// A pool's return under `weights`, `Σ_j weights_j J_j`, with its standard error; `None` for
+/// an empty pool.
+pub(crate) fn weighted_return(pool: &Pool, weights: &[f64]) -> Option<(f64, f64)> {
+    let s = pool.snapshot()?;
+    let mean = weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum::<f64>();
+    let var = weights
+        .iter()
+        .zip(&s.se)
+        .map(|(w, e)| (w * e).powi(2))
+        .sum::<f64>();
+    Some((mean, var.sqrt()))
+}
+
 /// The pool of [`chosen_parts`]; `None` without parts.
 pub(crate) fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Option<Pool> {
     let mut pool = Pool::default();
@@ -155,19 +168,9 @@ pub(crate) fn chosen_parts<'a>(
     weights: &[f64],
     gains: Gains,
 ) -> Option<Vec<&'a Pool>> {
-    let scalar = |p: &Pool| -> Option<(f64, f64)> {
-        let s = p.snapshot()?;
-        let mean = weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum::<f64>();
-        let var = weights
-            .iter()
-            .zip(&s.se)
-            .map(|(w, e)| (w * e).powi(2))
-            .sum::<f64>();
-        Some((mean, var.sqrt()))
-    };
     let scored: Vec<(&Pool, f64, f64)> = parts
         .iter()
-        .filter_map(|p| scalar(p).map(|(m, se)| (p, m, se)))
+        .filter_map(|p| weighted_return(p, weights).map(|(m, se)| (p, m, se)))
         .collect();
     if scored.is_empty() {
         return None;
