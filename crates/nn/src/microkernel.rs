@@ -28,8 +28,9 @@
 //! registers. `Avx2` and `Avx512` differ only in the widths and the enabled features; since each
 //! output element is one sequential chain of fused multiply-adds over the summed index whatever
 //! the tile shape, the two give bit-identical results, so the AVX-512 build is the tested AVX2
-//! source. It has NOT been executed on the development machine (an AMD Zen 3 without AVX-512):
-//! its tests skip themselves where the CPU lacks the features. `Portable` rounds the product
+//! source. The tests run every path the CPU supports and skip the others; the AVX-512 build was
+//! first run, and passed them (the finite-difference gradient check and the bit-for-bit
+//! agreement with AVX2 included), on an AMD Zen 5 machine on 2026-12-24. `Portable` rounds the product
 //! before the add, so its results differ from the fused paths in the last bits; each path on its
 //! own is deterministic.
 
@@ -169,6 +170,97 @@ unsafe fn run_avx512<J: Job>(job: J) -> J::Output {
     job.run::<Fused, 32, 16>()
 }
 
+/// Independent multiply-add chains of [`fma_peak_loop`]: more than FMA latency × FMA pipes
+/// (4 × 2 on Zen 3, Zen 5 and Skylake), so the pipes, not the latency, set the rate.
+pub(crate) const PEAK_CHAINS: usize = 12;
+
+/// `steps` rounds of [`PEAK_CHAINS`] independent vector multiply-adds `x = x·factor + 1e-7`,
+/// each chain one vector register of `isa` ([`Isa::lanes`] values), nothing but registers
+/// touched: the core's multiply-add peak in that instruction set, which `bench learner` reports
+/// its rates against. Returns the sum of the chains, so the loop cannot be optimised away.
+///
+/// Written with explicit vector intrinsics rather than as a [`Job`]: compiled from the generic
+/// source for AVX-512, LLVM turned the chains' lanes into gathers and scatters through memory
+/// (3.5 GFLOP/s on a Zen 5 core whose learner ran at 184), so the generic form measured the
+/// compiler, not the core. Panics if the CPU does not support `isa`.
+pub(crate) fn fma_peak_loop(isa: Isa, factor: f32, steps: usize) -> f32 {
+    assert!(
+        isa.is_supported(),
+        "the {} peak loop needs CPU features this machine lacks",
+        isa.name()
+    );
+    match isa {
+        Isa::Portable => peak_portable(factor, steps),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the assert above checked that the CPU has AVX2 and FMA.
+        Isa::Avx2 => unsafe { peak_avx2(factor, steps) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the assert above checked that the CPU has AVX-512F.
+        Isa::Avx512 => unsafe { peak_avx512(factor, steps) },
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => unreachable!("only the portable kernels exist off x86-64"),
+    }
+}
+
+/// The baseline's peak loop: a multiply and an add per lane (no fused instruction there), four
+/// lanes per chain as one SSE register.
+fn peak_portable(factor: f32, steps: usize) -> f32 {
+    let mut chains = [[1.0f32; 4]; PEAK_CHAINS];
+    let factor = std::hint::black_box(factor);
+    for _ in 0..steps {
+        for chain in chains.iter_mut() {
+            for lane in chain.iter_mut() {
+                *lane = *lane * factor + 1e-7;
+            }
+        }
+    }
+    chains.iter().flatten().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn peak_avx2(factor: f32, steps: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let factor = _mm256_set1_ps(std::hint::black_box(factor));
+    let offset = _mm256_set1_ps(1e-7);
+    let mut chains = [_mm256_set1_ps(1.0); PEAK_CHAINS];
+    for _ in 0..steps {
+        for chain in chains.iter_mut() {
+            *chain = _mm256_fmadd_ps(*chain, factor, offset);
+        }
+    }
+    let mut lanes = [0.0f32; 8];
+    let mut sum = 0.0;
+    for chain in chains {
+        // SAFETY: `lanes` holds the 8 values an unaligned 256-bit store writes.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), chain) };
+        sum += lanes.iter().sum::<f32>();
+    }
+    sum
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn peak_avx512(factor: f32, steps: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let factor = _mm512_set1_ps(std::hint::black_box(factor));
+    let offset = _mm512_set1_ps(1e-7);
+    let mut chains = [_mm512_set1_ps(1.0); PEAK_CHAINS];
+    for _ in 0..steps {
+        for chain in chains.iter_mut() {
+            *chain = _mm512_fmadd_ps(*chain, factor, offset);
+        }
+    }
+    let mut lanes = [0.0f32; 16];
+    let mut sum = 0.0;
+    for chain in chains {
+        // SAFETY: `lanes` holds the 16 values an unaligned 512-bit store writes.
+        unsafe { _mm512_storeu_ps(lanes.as_mut_ptr(), chain) };
+        sum += lanes.iter().sum::<f32>();
+    }
+    sum
+}
+
 /// The row starts of a block of rows of one buffer, all checked to hold `width` values: what
 /// [`tile_columns`] reads `A` from without bounds checks.
 pub(crate) struct CheckedRows<'a> {
@@ -297,6 +389,28 @@ fn multiply_add<A: Arith, const R: usize, const NR: usize>(
     for r in 0..R {
         for c in 0..NR {
             acc[r][c] = A::mul_add(a[r], b[c], acc[r][c]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_peak_loop_computes_its_recurrence_on_every_instruction_set() {
+        // Every lane runs x ← x·f + o from 1: after n steps x = fⁿ + o·(1 − fⁿ)/(1 − f).
+        let (factor, steps) = (0.9f32, 40);
+        let f_n = 0.9f64.powi(steps as i32);
+        let lane = f_n + 1e-7 * (1.0 - f_n) / (1.0 - 0.9);
+        for isa in Isa::supported() {
+            let per_lane =
+                fma_peak_loop(isa, factor, steps) as f64 / (PEAK_CHAINS * isa.lanes()) as f64;
+            assert!(
+                (per_lane - lane).abs() < 1e-5 * lane,
+                "{}: {per_lane} against {lane}",
+                isa.name()
+            );
         }
     }
 }

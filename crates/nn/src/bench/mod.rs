@@ -17,7 +17,8 @@
 //! except the first layer's) through `matrixmultiply` on buffers of the same shapes and strides,
 //! and with `fma_peak_gflops`: a register-only loop of independent fused multiply-adds (twelve
 //! vector accumulators, more than the FMA latency × pipes of current cores) in the widest
-//! instruction set the kernels use, i.e. what one core can do at best.
+//! instruction set the kernels use, i.e. what one core can do at best (written with explicit
+//! intrinsics, `microkernel::fma_peak_loop`, so the compiler cannot turn it into memory traffic).
 //!
 //! All four are timed in interleaved rounds and the fastest round of each is reported, which
 //! keeps the figures meaningful on a machine shared with other work. `matrixmultiply` reads
@@ -33,7 +34,7 @@ use serde::Serialize;
 use crate::activation::Activation;
 use crate::dist;
 use crate::gemm::{sgemm, MatRef};
-use crate::microkernel::{self, Arith, Isa, Job};
+use crate::microkernel::{self, Isa};
 use crate::random::standard_normal;
 use crate::{clip_grad_norm, Adam, Mlp, MlpCache, Rows};
 use old_path::OldCache;
@@ -434,39 +435,12 @@ impl<P: NetworkPath> Learner<P> {
     }
 }
 
-/// Independent multiply-add chains of the peak loop: more than FMA latency × FMA pipes
-/// (4 × 2 on Zen 3 and Skylake), so the pipes, not the latency, set the rate.
-const PEAK_CHAINS: usize = 12;
 /// Steps of every chain per call of the peak loop.
 const PEAK_STEPS: usize = 20_000;
 
-/// A register-only loop of [`PEAK_CHAINS`] vector multiply-add chains, `PEAK_STEPS` long.
-struct PeakLoop {
-    /// Kept opaque to the optimiser so the loop cannot be folded.
-    factor: f32,
-}
-
-impl Job for PeakLoop {
-    type Output = f32;
-    #[inline(always)]
-    fn run<A: Arith, const WIDE: usize, const NARROW: usize>(self) -> f32 {
-        // NARROW is one vector register of lanes.
-        let mut chains = [[1.0f32; NARROW]; PEAK_CHAINS];
-        let (factor, offset) = (std::hint::black_box(self.factor), 1e-7);
-        for _ in 0..PEAK_STEPS {
-            for chain in chains.iter_mut() {
-                for lane in chain.iter_mut() {
-                    *lane = A::mul_add(*lane, factor, offset);
-                }
-            }
-        }
-        chains.iter().flatten().sum()
-    }
-}
-
-/// FLOPs of one [`PeakLoop`] call on `isa` (a multiply-add counts two).
+/// FLOPs of one call of the peak loop on `isa` (a multiply-add counts two).
 fn peak_flops(isa: Isa) -> f64 {
-    2.0 * (PEAK_STEPS * PEAK_CHAINS * isa.lanes()) as f64
+    2.0 * (PEAK_STEPS * microkernel::PEAK_CHAINS * isa.lanes()) as f64
 }
 
 fn random_vec(len: usize, rng: &mut impl rand::Rng) -> Vec<f32> {
@@ -568,7 +542,7 @@ pub fn learner_bench(
             }
         };
         let mut peak = || {
-            std::hint::black_box(microkernel::run(isa, PeakLoop { factor: 0.999_999 }));
+            std::hint::black_box(microkernel::fma_peak_loop(isa, 0.999_999, PEAK_STEPS));
         };
         let best = interleaved_best(
             seconds_each,
