@@ -322,6 +322,8 @@ mod tests {
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
         assert!(!text.contains("fresh_lr_restart"));
+        assert!(constraint.contains("settled_pools = true"));
+        assert!(!frontier.lppo.settled_pools && !text.contains("settled_pools"));
     }
 
     #[test]

@@ -194,6 +194,40 @@ pub(crate) fn chosen_parts<'a>(
     )
 }
 
+/// Whether the return under `weights` of a run of `parts` (in their order) is still rising at
+/// its end: of the run's last half, the second half's pooled return exceeds the first half's
+/// by more than `z` standard errors of the difference and by more than `tolerance` times the
+/// spread of the last half's part returns — a learner still moving towards what `weights`
+/// prefer, not one that has settled on it (the run's first half may hold the learning that
+/// led there, and does not count). `false` with fewer than eight parts.
+pub(crate) fn still_rising(parts: &[Pool], weights: &[f64], gains: Gains) -> bool {
+    if parts.len() < 8 {
+        return false;
+    }
+    let recent = &parts[parts.len() / 2..];
+    let half = recent.len() / 2;
+    let pooled = |ps: &[Pool]| {
+        let mut pool = Pool::default();
+        for p in ps {
+            pool.merge(p);
+        }
+        weighted_return(&pool, weights)
+    };
+    let (Some((first, first_se)), Some((second, second_se))) =
+        (pooled(&recent[..half]), pooled(&recent[half..]))
+    else {
+        return false;
+    };
+    let (lo, hi) = recent
+        .iter()
+        .filter_map(|p| weighted_return(p, weights))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (m, _)| {
+            (lo.min(m), hi.max(m))
+        });
+    let slack = gains.tolerance * (hi - lo);
+    second - first > (gains.z * first_se.hypot(second_se)).max(slack)
+}
+
 /// The exchange rate's spread over the pooling windows: `S`'s and `G`'s chosen parts are cut,
 /// each in its order, into `BATCHES` (5) consecutive batches (fewer with fewer parts, at least
 /// two), batch `b` of `S` is rated against batch `b` of `G` ([`exchange_rate`]'s estimate),
@@ -399,6 +433,31 @@ mod tests {
         let (lo, hi) = batch_interval(&same, &g, &[2.0], &[0.005], gains(), 0).unwrap();
         assert!((lo - 10.0).abs() < 1e-6 && (hi - 10.0).abs() < 1e-6);
         assert!(batch_interval(&same[..1], &g, &[2.0], &[0.005], gains(), 0).is_none());
+    }
+
+    #[test]
+    fn a_learner_still_moving_towards_what_the_weights_prefer_is_still_rising() {
+        let part = |r: [f64; 2]| Pool::part(&episodes(&r, &[0.01, 0.01])).unwrap();
+        // Under the weights (2, 1): a learner going from (0, −1) (score −1) to (−0.2, 0)
+        // (score −0.4) over twelve rollouts; one that got there in the first six and stays
+        // (with noise); one that stays throughout.
+        let towards = |i: usize| {
+            let f = (i as f64 / 11.0).min(1.0);
+            part([-0.2 * f, -1.0 + f])
+        };
+        let moving: Vec<Pool> = (0..12).map(towards).collect();
+        assert!(still_rising(&moving, &[2.0, 1.0], gains()));
+        let noisy = |i: usize| part([-0.2, if i % 2 == 0 { 0.005 } else { -0.005 }]);
+        let arrived: Vec<Pool> = (0..12)
+            .map(|i| if i < 6 { towards(2 * i) } else { noisy(i) })
+            .collect();
+        assert!(!still_rising(&arrived, &[2.0, 1.0], gains()), "settled in its last half");
+        let settled: Vec<Pool> = (0..12).map(noisy).collect();
+        assert!(!still_rising(&settled, &[2.0, 1.0], gains()));
+        // Falling (a collapse) is not rising; seven parts are too few to tell.
+        let falling: Vec<Pool> = moving.iter().rev().cloned().collect();
+        assert!(!still_rising(&falling, &[2.0, 1.0], gains()));
+        assert!(!still_rising(&moving[..7], &[2.0, 1.0], gains()));
     }
 
     #[test]
