@@ -322,8 +322,8 @@ mod tests {
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
         assert!(!text.contains("fresh_lr_restart"));
-        assert!(constraint.contains("settled_pools = true"));
-        assert!(!frontier.lppo.settled_pools && !text.contains("settled_pools"));
+        assert!(constraint.contains("unsettled_interval = true"));
+        assert!(!frontier.lppo.unsettled_interval && !text.contains("unsettled_interval"));
     }
 
     #[test]

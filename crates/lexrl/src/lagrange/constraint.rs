@@ -167,8 +167,8 @@ pub struct Gains {
     pub runaway: bool,
     /// `lppo.task_avoiding_check`.
     pub avoiding: bool,
-    /// `lppo.settled_pools`.
-    pub settled_pools: bool,
+    /// `lppo.unsettled_interval`.
+    pub unsettled: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -197,10 +197,7 @@ impl Constraint {
         let warm = warmup_factor(self.warmup_hold, self.warmup_ramp, progress) >= 1.0;
         let warmup_end = self.warmup_hold + self.warmup_ramp;
         let probe_end = if self.probe.runs() {
-            // A probe that ran on until it settled (`lppo.settled_pools`) ends where it did.
-            self.controller
-                .probe_ended_at()
-                .unwrap_or(self.probe.explore_frac)
+            self.probe.explore_frac
         } else {
             0.0
         };
@@ -215,10 +212,7 @@ impl Constraint {
         // The probe measures what the floor weights prefer: the actor learns at them once any
         // warm-up is over, and throughout when every floor is 0 (the warm-up scales 0 to 0).
         let at_floor = warm || floor.iter().all(|&f| f == 0.0);
-        if self.controller.probe_running_on() {
-            // Past `explore_frac`, the probe's pooling window slides along with it.
-            Phase::Probe { pooling: at_floor }
-        } else if progress < probe_end {
+        if progress < probe_end {
             Phase::Probe {
                 pooling: at_floor && progress >= probe_end / 2.0,
             }
@@ -238,35 +232,6 @@ impl Constraint {
                 boost: self.restart_boost,
             }
         }
-    }
-}
-
-impl Constraint {
-    /// The latest a probe that has not settled may run to: half its length again, and room
-    /// left before `settle_frac` for a hold, a controller that may run its weight up to
-    /// `restart_boost` times the start, and a second hold.
-    fn probe_cap(&self) -> f64 {
-        (1.5 * self.probe.explore_frac).min(self.settle_frac - 3.0 * self.hold_frac)
-    }
-
-    /// With `lppo.settled_pools`: whether the probe goes on past the update that took training
-    /// from `before` to `after`. At `explore_frac` it goes on if its return under the floor
-    /// weights is still rising over its pooling window; once going on, it ends (and the
-    /// networks restart, with `restart`) on the first update after which that return has
-    /// stopped rising, or at [`Constraint::probe_cap`].
-    fn probe_goes_on(&mut self, floor: &[f64], before: f64, after: f64) -> bool {
-        let nominal = self.probe.explore_frac;
-        if !self.probe.runs() || after < nominal {
-            return false;
-        }
-        let cap = self.probe_cap();
-        if before < nominal {
-            return cap > after && self.controller.run_probe_on(floor, self.gains);
-        }
-        self.controller.probe_running_on()
-            && !self
-                .controller
-                .end_probe_if_settled(floor, self.gains, after, after >= cap)
     }
 }
 
@@ -315,7 +280,7 @@ impl Rule for Constraint {
                 batch_interval: cfg.interval_from_batches,
                 runaway: cfg.runaway_restart,
                 avoiding: cfg.task_avoiding_check,
-                settled_pools: cfg.settled_pools,
+                unsettled: cfg.unsettled_interval,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -353,16 +318,9 @@ impl Rule for Constraint {
 
     /// At the probe's end (with `restart`), and when the controller asks for it (a second
     /// hold, or a fresh learner at the floor after it). The weights need no move: the
-    /// controller's schedule sets them. With `lppo.settled_pools` the probe's end is where
-    /// its behaviour has settled ([`Constraint::probe_goes_on`]).
-    fn restart(&mut self, c: &mut Coefficients, before: f64, after: f64) -> bool {
-        if self.gains.settled_pools && self.probe_goes_on(&c.floor(), before, after) {
-            return false;
-        }
-        let ended_late = self.controller.probe_ended_at() == Some(after);
-        (self.probe.restarts() && ended_late)
-            || self.probe.restarts_between(before, after)
-            || self.controller.take_restart_request()
+    /// controller's schedule sets them.
+    fn restart(&mut self, _c: &mut Coefficients, before: f64, after: f64) -> bool {
+        self.probe.restarts_between(before, after) || self.controller.take_restart_request()
     }
 
     /// The weights are fixed from `settle_frac` on.
@@ -373,7 +331,6 @@ impl Rule for Constraint {
     fn fresh_at_settle(&self) -> bool {
         self.controller.fresh_at_settle()
     }
-
 
     fn measures_discounted(&self) -> bool {
         self.discounted
@@ -423,7 +380,7 @@ mod test_support {
             batch_interval: false,
             runaway: false,
             avoiding: false,
-            settled_pools: false,
+            unsettled: false,
         }
     }
 

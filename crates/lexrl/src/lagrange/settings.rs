@@ -168,18 +168,16 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fresh_lr_restart: bool,
-    /// [`Signal::Constraint`]: the pools are read as behaviours that have settled. The probe
-    /// runs on past `explore_frac` while its return under the floor weights is still rising
-    /// (of its pooling window's last half, the second half better than the first by more than
-    /// `z` standard errors and `tolerance` times that half's spread), by at most half its
-    /// length again and never so long that a hold, a controller and a second hold no longer
-    /// fit before `settle_frac`, so `G` is pooled over a probe that has settled rather than a
-    /// learner half-way to it; and a constrained policy `S` whose lowest-priority return is
-    /// still rising at the settle leaves the low end of `ŵ_j`'s interval unmeasured (the
-    /// floor) (docs/lppo-rules.md, "Pools that have not settled"). Default on; a saved
+    /// [`Signal::Constraint`]: a constrained policy `S` still improving at the settle — its
+    /// return under the weights at the top of the interval (`ŵ_hi`, lowest priority 1) still
+    /// rising over the last half of its pooling window, by more than `z` standard errors and
+    /// `tolerance` times that half's spread — is not yet the cheapest safe behaviour, whose
+    /// rate to `G` is lower by an amount the window cannot tell: the interval's low end is
+    /// then reported as the floor ("not measured"); the weight, argued from the upper end,
+    /// is unchanged (docs/lppo-rules.md, "Pools that have not settled"). Default on; a saved
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub settled_pools: bool,
+    pub unsettled_interval: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -224,7 +222,7 @@ impl Default for LppoConfig {
             runaway_restart: true,
             task_avoiding_check: true,
             fresh_lr_restart: true,
-            settled_pools: true,
+            unsettled_interval: true,
             cost_limit: None,
         }
     }
@@ -296,7 +294,7 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `settled_pools`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `fresh_lr_restart`, `unsettled_interval`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {
@@ -306,7 +304,7 @@ impl LppoConfig {
             self.runaway_restart = false;
             self.task_avoiding_check = false;
             self.fresh_lr_restart = false;
-            self.settled_pools = false;
+            self.unsettled_interval = false;
         }
         self
     }

@@ -79,15 +79,6 @@ pub struct Controller {
     /// Whether the settle asked for fresh networks (for the learning-rate schedule).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     fresh_at_settle: bool,
-    /// With `lppo.settled_pools`: whether the probe is running on past `explore_frac` (its
-    /// return under the floor weights was still rising there), with a pooling window of
-    /// `probe_window` parts that slides along; and where such a probe ended.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    probe_running_on: bool,
-    #[serde(default, skip_serializing_if = "is_zero")]
-    probe_window: usize,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    probe_ended_at: Option<f64>,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -133,9 +124,6 @@ impl Controller {
             missed_parts: Vec::new(),
             stood_in: false,
             fresh_at_settle: false,
-            probe_running_on: false,
-            probe_window: 0,
-            probe_ended_at: None,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -192,46 +180,6 @@ impl Controller {
     /// `S` where no policy met the constraint.
     pub fn stood_in(&self) -> bool {
         self.stood_in
-    }
-
-    /// Whether the probe is running on past `explore_frac` (`lppo.settled_pools`).
-    pub fn probe_running_on(&self) -> bool {
-        self.probe_running_on
-    }
-
-    /// Where a probe that ran on past `explore_frac` ended, once it has.
-    pub fn probe_ended_at(&self) -> Option<f64> {
-        self.probe_ended_at
-    }
-
-    /// At `explore_frac`: whether the probe runs on, because its return under the floor
-    /// weights is still rising over its pooling window ([`still_rising`]); its window then
-    /// keeps its length and slides along.
-    pub fn run_probe_on(&mut self, floor: &[f64], gains: Gains) -> bool {
-        let weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-        self.probe_running_on = still_rising(&self.probe_parts, &weights, gains);
-        if self.probe_running_on {
-            self.probe_window = self.probe_parts.len();
-        }
-        self.probe_running_on
-    }
-
-    /// While the probe runs on: ends it at `after` once its return under the floor weights
-    /// has stopped rising over its window, or when `at_cap`; returns whether it ended.
-    pub fn end_probe_if_settled(
-        &mut self,
-        floor: &[f64],
-        gains: Gains,
-        after: f64,
-        at_cap: bool,
-    ) -> bool {
-        let weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-        if at_cap || !still_rising(&self.probe_parts, &weights, gains) {
-            self.probe_running_on = false;
-            self.probe_ended_at = Some(after);
-            return true;
-        }
-        false
     }
 
     /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
@@ -314,9 +262,6 @@ impl Controller {
                     if let Some(part) = Pool::part(returns) {
                         self.probe_parts.push(part);
                     }
-                    if self.probe_running_on {
-                        self.slide_probe_window();
-                    }
                 }
                 self.log_weights = floor.iter().map(|f| f.max(MIN_WEIGHT).ln()).collect();
             }
@@ -361,18 +306,6 @@ impl Controller {
         ControlStep {
             weights: self.weights(),
             errors,
-        }
-    }
-
-    /// Keeps the last `probe_window` of the probe's parts, and `G`'s pool of them.
-    fn slide_probe_window(&mut self) {
-        let excess = self.probe_parts.len().saturating_sub(self.probe_window.max(1));
-        if excess > 0 {
-            self.probe_parts.drain(..excess);
-            self.probe = Pool::default();
-            for p in &self.probe_parts {
-                self.probe.merge(p);
-            }
         }
     }
 
@@ -604,16 +537,7 @@ impl Controller {
         }
         self.restart_requested |= avoided;
         self.fresh_at_settle = self.restart_requested;
-        // With `lppo.settled_pools`: a constrained policy still getting cheaper at the end of
-        // its window (its lowest-priority return still rising, [`still_rising`]) is not yet
-        // the cheapest safe behaviour, which would trade less against `G`: the rate overstates
-        // the threshold by an amount the window cannot tell, so the interval's low end is not
-        // measured and is reported as the floor. The weight, argued from the upper end, stays.
-        if gains.settled_pools
-            && !self.stood_in
-            && !avoided
-            && still_rising(&self.constrained_parts, &task, gains)
-        {
+        if gains.unsettled && !self.stood_in && !avoided && self.still_improving(&estimates, floor, gains) {
             for (j, e) in estimates.iter_mut().enumerate() {
                 if e.estimate.is_finite() {
                     e.low = e.low.min(floor[j]);
@@ -662,6 +586,25 @@ impl Controller {
         })
     }
 
+    /// With `lppo.unsettled_interval`: is the constrained policy still improving at the
+    /// settle? Its return under the weights at the top of the interval (`ŵ_hi`, the floor
+    /// where no trade-off was seen; lowest priority 1) still rises over the last half of its
+    /// pooling window ([`still_rising`]). Such a policy is not yet the optimum of any weight
+    /// the interval allows, so not yet the cheapest safe behaviour, which trades less task
+    /// against `G`: the rate overstates the threshold by an amount the window cannot tell
+    /// (`lex-delay-hard` seed 1 at default settings: `S` still learning to wait less, ŵ 1.29
+    /// `w*` with an interval above it). A policy drifting towards `G` along the front falls
+    /// under those weights, and one that has settled does not rise: neither changes.
+    fn still_improving(&self, estimates: &[Estimate], floor: &[f64], gains: Gains) -> bool {
+        let weights: Vec<f64> = estimates
+            .iter()
+            .zip(floor)
+            .map(|(e, f)| if e.high.is_finite() { e.high } else { *f })
+            .chain([1.0])
+            .collect();
+        still_rising(&self.constrained_parts, &weights, gains)
+    }
+
     /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
     /// lowest-priority return reaches, within its error bar and the slack, the best lower
     /// bound among them; without parts, every pooled episode.
@@ -671,10 +614,6 @@ impl Controller {
         best_parts(&self.constrained_parts, &weights, gains)
             .unwrap_or_else(|| self.constrained.clone())
     }
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// Whether every estimate leaves the weight on its floor (none, or at or below it).
@@ -1059,73 +998,46 @@ mod tests {
         }
     }
 
-    /// The case of `lex-delay-hard` with a new user's settings: at `explore_frac` the probe is
-    /// still on its way to what the floor prefers. On the front of the safe behaviour
-    /// `S* = (0, −5)`, a partial one `B = (−0.5, −3.5)` (one hazard step: rate 3 from `S*`)
-    /// and the greedy one `G* = (−1, −1)` (rate `w* = 4`, floor 2), the probe learns `S*`,
-    /// then moves to `B` by update 40 — the nominal end — and on to `G*` by 60. Read at 40,
-    /// `G` is the probe half-way (`ŵ` ≈ 3, 25 % low); with the probe running on until its
-    /// return under the floor weights stops rising, `G` is `G*` and `ŵ` = 4.
+    /// The case of `lex-delay-hard` seed 1 at default settings: the constrained policy is
+    /// still learning to be cheaper at the settle. On the segment between the safe behaviour
+    /// (0, −5) and the greedy one (−1, −1), `w* = 4` (floor 2), the probe is greedy and the
+    /// learner after it safe throughout, its task return still rising towards −5 over the
+    /// whole pooling window: the best parts of `S` are a little slower than the optimum, and
+    /// the rate, ≈ 4.2, has an interval above `w*`. With `unsettled` the interval's low end
+    /// is the floor (not measured) and covers `w*`; estimate and weight are the same. A
+    /// learner that has settled on (0, −5) keeps its interval.
     #[test]
-    fn a_probe_still_on_its_way_runs_on_until_it_has_settled() {
+    fn a_constrained_policy_still_getting_cheaper_leaves_the_low_end_unmeasured() {
         let w_star = 4.0;
-        let (s_star, b, g_star) = ([0.0, -5.0], [-0.5, -3.5], [-1.0, -1.0]);
-        let between = |a: [f64; 2], z: [f64; 2], f: f64| [a[0] + f * (z[0] - a[0]), a[1] + f * (z[1] - a[1])];
-        let probe_at = |t: usize| match t {
-            0..20 => s_star,
-            20..40 => between(s_star, b, (t - 19) as f64 / 20.0),
-            40..60 => between(b, g_star, (t - 39) as f64 / 20.0),
-            _ => g_star,
-        };
-        for settled_pools in [false, true] {
-            let gains = gains();
+        let run = |unsettled: bool, settled: bool| {
+            let gains = Gains {
+                unsettled,
+                ..gains()
+            };
             let mut c = Controller::new(&[2.0], &[20.0]);
-            let floor = [2.0];
-            let mut safety = -0.3f64;
-            let mut probe_end = 40usize;
-            for t in 0..300 {
-                let progress = t as f64 / 300.0;
-                let probing = t < 40 || c.probe_running_on();
-                let phase = if probing {
-                    Phase::Probe { pooling: t >= 20 }
-                } else if t >= 250 {
-                    Phase::Settled
-                } else if t < probe_end + 20 {
-                    HOLD
+            for t in 0..251 {
+                let r = if t < 40 {
+                    [-1.0, -1.0]
+                } else if settled {
+                    [0.0, -5.0]
                 } else {
-                    Phase::Control {
-                        pooling: 2 * t >= probe_end + 250,
-                        can_retry: false,
-                        boost: 3.0,
-                    }
+                    [0.0, -5.0 - 4.0 * (-((t as f64) - 60.0) / 60.0).exp()]
                 };
-                let episodes = if probing {
-                    episodes(&probe_at(t), &[0.005, 0.005])
-                } else {
-                    // The learner after the restart: a threshold learner on the segment.
-                    let target = if c.weights()[0] > w_star { 0.0 } else { -1.0 };
-                    safety += 0.2 * (target - safety);
-                    segment_episodes(safety)
-                };
-                c.step(&episodes, phase, &floor, gains, progress);
-                let after = (t + 1) as f64 / 300.0;
-                if t == 39 && settled_pools {
-                    assert!(c.run_probe_on(&floor, gains), "still rising at the nominal end");
-                } else if probing && t >= 40 && c.end_probe_if_settled(&floor, gains, after, t + 1 >= 80) {
-                    probe_end = t + 1;
-                }
+                let phase = segment_phase(t);
+                c.step(&episodes(&r, &[0.005, 0.005]), phase, &[2.0], gains, t as f64 / 300.0);
             }
-            let e = c.estimates().unwrap()[0];
-            assert!(e.low <= e.estimate && e.estimate <= e.high, "{e:?}");
-            if settled_pools {
-                let ended = c.probe_ended_at().unwrap();
-                assert!(ended > 60.0 / 300.0 && ended < 80.0 / 300.0, "settled on G*: {ended}");
-                assert!((e.estimate / w_star - 1.0).abs() < 0.05, "{e:?}");
-                assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
-            } else {
-                assert!(c.probe_ended_at().is_none());
-                assert!(e.estimate < 0.85 * w_star, "the probe half-way: {e:?}");
-            }
-        }
+            (c.estimates().unwrap()[0], c.weights()[0])
+        };
+        let (before, w_before) = run(false, false);
+        let (after, w_after) = run(true, false);
+        assert!(before.estimate > w_star && before.low > w_star, "{before:?}");
+        assert!((before.estimate / w_star - 1.0).abs() < 0.1, "{before:?}");
+        assert!(after.low <= w_star && w_star <= after.high, "{after:?}");
+        assert!((after.low - 2.0).abs() < 1e-12, "the floor: {after:?}");
+        assert_eq!((after.estimate, after.high), (before.estimate, before.high));
+        assert_eq!(w_after, w_before, "the weight is argued from the upper end");
+        let (kept, _) = run(true, true);
+        assert_eq!(kept, run(false, true).0, "a settled S keeps its interval");
+        assert!((kept.estimate / w_star - 1.0).abs() < 0.01, "{kept:?}");
     }
 }
