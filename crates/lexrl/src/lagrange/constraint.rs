@@ -100,6 +100,16 @@
 //! settled weight `(1 + settle_margin)·ŵ_hi` is thus argued from the interval: its upper end
 //! covers the threshold, and the factor 1.5 gives the learner a gap to find.
 //!
+//! **An `S` that has not settled** (`lppo.unsettled_interval`, default). A constrained policy
+//! whose return under the weights at the top of the interval is still rising over the last
+//! half of its pooling window ([`measure::still_rising`]) is still getting cheaper at the
+//! settle (on `lex-delay-hard` seed 1 at default settings it was still learning to wait less:
+//! `ŵ` 1.29 `w*` with an interval above it). The cheapest safe behaviour trades less against
+//! `G`, by an amount the window cannot tell, so the interval's low end is reported as the
+//! floor ("not measured"); the weight is argued from the upper end, which such an `S`
+//! overstates rather than understates, and does not change. A policy drifting towards `G`
+//! along the front falls under those weights, so it is not taken for one still improving.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that
