@@ -338,6 +338,8 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         floored: false,
                         controller: None,
                         discounted: true,
+                        stood_in: false,
+                        fresh_at_settle: false,
                     };
                     [("safety".to_string(), t)].into()
                 })
@@ -554,6 +556,43 @@ fn a_floored_seed_says_whether_its_policy_passes_the_equivalence_test() {
         md.contains("Of the 2 seeds whose weight was set by the floor, 1 pass"),
         "{md}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A seed whose settle read the rate off stand-ins and gave fresh networks says so in the
+/// thresholds table (a column only when some seed did); `summary.json`'s entry leaves both
+/// keys out when they are false.
+#[test]
+fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
+    let dir = temp_dir("stood-in");
+    let mut report = synthetic_experiment(&dir, false);
+    let t = report.weights.thresholds[1].get_mut("safety").unwrap();
+    (t.stood_in, t.fresh_at_settle) = (true, true);
+    report.weights.thresholds[2]
+        .get_mut("safety")
+        .unwrap()
+        .fresh_at_settle = true;
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        md.contains("| floor |  | settle | π_s ≡ π_r |"),
+        "a settle column: {md}"
+    );
+    assert!(
+        md.contains("| 2.00 | measured | stand-ins, fresh networks | pass |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| 2.00 | measured | fresh networks | fail |"),
+        "{md}"
+    );
+    assert!(md.contains("| 2.00 | measured | — | pass |"), "{md}");
+    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
+    let used = json(&report.weights.thresholds[1]["safety"]);
+    assert_eq!(used["stood_in"], true);
+    assert_eq!(used["fresh_at_settle"], true);
+    let unused = json(&report.weights.thresholds[0]["safety"]);
+    assert!(unused.get("stood_in").is_none() && unused.get("fresh_at_settle").is_none());
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -178,6 +178,12 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// Whether the settle read the threshold off stand-ins for the pooled policies (the
+    /// constraint rule with `lppo.runaway_restart`); never, by default.
+    fn stood_in(&self) -> bool {
+        false
+    }
+
     /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
     /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
     fn measures_discounted(&self) -> bool {
@@ -400,6 +406,8 @@ impl Multipliers {
                 floored: set_by_floor(weights[j], estimates[j].estimate, floor[j]),
                 controller: cross_check.as_ref().map(|e| e[j]),
                 discounted: self.rule.measures_discounted(),
+                stood_in: self.rule.stood_in(),
+                fresh_at_settle: self.rule.fresh_at_settle(),
             })
             .collect()
     }

@@ -226,25 +226,26 @@ fn weights(report: &Report, b: &mut Vec<Block>) {
     }
 }
 
-/// Per seed and higher-priority objective: `ŵ [low, high]`, the weight, the floor and
-/// measured/floored (`None` when no run recorded them).
+/// Per seed and higher-priority objective: `ŵ [low, high]`, the weight, the floor,
+/// measured/floored and, where some seed's settle read its rate off stand-ins or gave fresh
+/// networks (the constraint rule), which (`None` when no run recorded thresholds).
 fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Option<Block> {
     if w.thresholds.iter().all(|t| t.is_empty()) {
         return None;
     }
-    let header = [
-        "seed",
-        "objective",
-        "ŵ",
-        "interval",
-        "weight",
-        "floor",
-        "",
-        "π_s ≡ π_r",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let settle_column = w
+        .thresholds
+        .iter()
+        .flat_map(|per_seed| per_seed.values())
+        .any(|t| t.stood_in || t.fresh_at_settle);
+    let mut header: Vec<String> = ["seed", "objective", "ŵ", "interval", "weight", "floor", ""]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    if settle_column {
+        header.push("settle".into());
+    }
+    header.push("π_s ≡ π_r".into());
     let mut rows = Vec::new();
     for (i, per_seed) in w.thresholds.iter().enumerate() {
         let seed = seeds.get(i).map_or(format!("run {i}"), |s| s.to_string());
@@ -261,7 +262,7 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
             } else {
                 MISSING.into()
             };
-            rows.push(vec![
+            let mut row = vec![
                 seed.clone(),
                 o.clone(),
                 if t.threshold.estimate.is_finite() {
@@ -278,14 +279,32 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
                     "measured"
                 }
                 .into(),
+            ];
+            if settle_column {
+                row.push(settle_note(t));
+            }
+            row.push(
                 seeds
                     .get(i)
                     .and_then(|s| super::equivalence::of_seed(eq, *s))
                     .map_or(MISSING.into(), pass),
-            ]);
+            );
+            rows.push(row);
         }
     }
     Some(Block::Table { header, rows })
+}
+
+/// What the constraint rule's settle did beyond reading the pooled policies: "stand-ins"
+/// (the rate was read off the policies that stood in for them), "fresh networks" (the
+/// policy started afresh at the settled weight), both, or nothing.
+fn settle_note(t: &se_lexrl::lagrange::ThresholdReport) -> String {
+    match (t.stood_in, t.fresh_at_settle) {
+        (true, true) => "stand-ins, fresh networks".into(),
+        (true, false) => "stand-ins".into(),
+        (false, true) => "fresh networks".into(),
+        (false, false) => MISSING.into(),
+    }
 }
 
 /// The frontier rule's final threshold estimates per seed, when the runs recorded them.

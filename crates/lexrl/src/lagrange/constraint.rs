@@ -342,6 +342,10 @@ impl Rule for Constraint {
         self.controller.fresh_at_settle()
     }
 
+    fn stood_in(&self) -> bool {
+        self.controller.stood_in()
+    }
+
     fn measures_discounted(&self) -> bool {
         self.discounted
     }

@@ -29,6 +29,17 @@ pub struct ThresholdReport {
     /// before the key).
     #[serde(default)]
     pub discounted: bool,
+    /// [`super::Signal::Constraint`], once settled: the rate was read off stand-ins — the
+    /// policies that missed the constraint for a probe that had not found what the floor
+    /// prefers, and the probe for a constrained policy that never met the constraint
+    /// (`lppo.runaway_restart`). Left out of `summary.json` when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub stood_in: bool,
+    /// [`super::Signal::Constraint`], once settled: the settle gave the policy fresh networks
+    /// for the rest of training (a stuck policy, or one that avoided the task). Left out of
+    /// `summary.json` when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fresh_at_settle: bool,
 }
 
 impl ThresholdReport {
