@@ -200,7 +200,7 @@ pub(crate) fn chosen_parts<'a>(
 /// spread of the last half's part returns — a learner still moving towards what `weights`
 /// prefer, not one that has settled on it (the run's first half may hold the learning that
 /// led there, and does not count). `false` with fewer than eight parts.
-pub(crate) fn still_rising(parts: &[Pool], weights: &[f64], gains: Gains) -> bool {
+pub fn still_rising(parts: &[Pool], weights: &[f64], gains: Gains) -> bool {
     if parts.len() < 8 {
         return false;
     }
@@ -447,7 +447,7 @@ mod tests {
         };
         let moving: Vec<Pool> = (0..12).map(towards).collect();
         assert!(still_rising(&moving, &[2.0, 1.0], gains()));
-        let noisy = |i: usize| part([-0.2, if i % 2 == 0 { 0.005 } else { -0.005 }]);
+        let noisy = |i: usize| part([-0.2, if i.is_multiple_of(2) { 0.005 } else { -0.005 }]);
         let arrived: Vec<Pool> = (0..12)
             .map(|i| if i < 6 { towards(2 * i) } else { noisy(i) })
             .collect();
