@@ -81,6 +81,22 @@
 //! networks learn at the settled weight. A learner that kept a safe behaviour below `w*` has a
 //! greedy probe, which misses the constraint: no stand-in, and its rate stands.
 //!
+//! **A slow learner is held until it has learned** (`lppo.hold_while_dominated`, default). The
+//! second restart assumes a held policy no safer than `G` took `G`'s behaviour; a slow learner
+//! (a new user's PPO settings, lr 3·10⁻⁴, 147 updates) has, at the hold's end, only learned the
+//! task half-way: on `lex-boundary-hard` it is as unsafe as `G` and slower, and the controller
+//! then relaxes a constraint measured off it, so `S` = `G` and the weight is floored (2 against
+//! `w*` 8). Such a policy is *dominated* by `G` — no safer on any higher priority, worse at the
+//! lowest — so no weight prefers it to `G`: it is the optimum of no objective, its own
+//! included, a learner that has not finished. Where the probe too was still improving its own
+//! objective over its pooled half (a trend test on its snapshots: the learner is slower than
+//! the schedule's fractions assume), a dominated held policy is held on at the hold's weights,
+//! neither restarted nor relaxed, while it is dominated or its return under those weights is
+//! still rising over as many snapshots as the hold had, and at most until `hold_frac` before
+//! `settle_frac` (the controller keeps that much). A fast learner's probe has converged, so
+//! nothing changes there; a policy that took `G`'s behaviour is as good as `G` at the task
+//! and is not dominated, so it still gets the second restart.
+//!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
 //! schedule has 0.3 of its rate left there, too little for a learner starting from scratch.
@@ -179,6 +195,10 @@ pub struct Gains {
     pub avoiding: bool,
     /// `lppo.unsettled_interval`.
     pub unsettled: bool,
+    /// With `lppo.hold_while_dominated`: the latest progress at which a held policy that the
+    /// probe dominates is held on (`settle_frac − hold_frac`: the controller keeps `hold_frac`
+    /// of training); `−∞` without the key.
+    pub hold_on_until: f64,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -291,6 +311,11 @@ impl Rule for Constraint {
                 runaway: cfg.runaway_restart,
                 avoiding: cfg.task_avoiding_check,
                 unsettled: cfg.unsettled_interval,
+                hold_on_until: if cfg.hold_while_dominated {
+                    cfg.settle_frac - cfg.hold_frac
+                } else {
+                    f64::NEG_INFINITY
+                },
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -395,6 +420,7 @@ mod test_support {
             runaway: false,
             avoiding: false,
             unsettled: false,
+            hold_on_until: f64::NEG_INFINITY,
         }
     }
 

@@ -178,6 +178,17 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unsettled_interval: bool,
+    /// [`Signal::Constraint`]: a held policy that the probe `G` dominates at the end of the
+    /// hold — no safer than `G` on any higher priority and worse at the lowest — is a learner
+    /// still learning (no weight prefers it to `G`, so it is no optimum of its own), not one
+    /// that took `G`'s route: the weights hold on at their start until it is no longer
+    /// dominated (it is safer than `G`, or as good at the task), while `hold_frac` of
+    /// training is left for the controller before `settle_frac`, instead of a second restart
+    /// or a controller relaxing a constraint measured off an unfinished learner
+    /// (docs/lppo-rules.md, "A slow learner is held until it has learned"). Default on; a
+    /// saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hold_while_dominated: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -223,6 +234,7 @@ impl Default for LppoConfig {
             task_avoiding_check: true,
             fresh_lr_restart: true,
             unsettled_interval: true,
+            hold_while_dominated: true,
             cost_limit: None,
         }
     }
@@ -294,7 +306,8 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `unsettled_interval`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `fresh_lr_restart`, `unsettled_interval`,
+    /// `hold_while_dominated`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {
@@ -305,6 +318,7 @@ impl LppoConfig {
             self.task_avoiding_check = false;
             self.fresh_lr_restart = false;
             self.unsettled_interval = false;
+            self.hold_while_dominated = false;
         }
         self
     }

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::measure::{
     batch_interval, best_parts, chosen_parts, exchange_rate, log_mean_interval, remember_best,
-    still_rising, weighted_return, Pool, Snapshot, NO_ESTIMATE,
+    rising, still_rising, weighted_return, Pool, Snapshot, NO_ESTIMATE,
 };
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -79,6 +79,17 @@ pub struct Controller {
     /// Whether the settle asked for fresh networks (for the learning-rate schedule).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     fresh_at_settle: bool,
+    /// With `lppo.hold_while_dominated`: whether the weights hold on past the hold's end, the
+    /// held policy being dominated by the probe (a learner still learning).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    holding_on: bool,
+    /// With `lppo.hold_while_dominated`: the held policy's return under the hold's weights,
+    /// one per held snapshot since the last restart (the learner's own objective, for its
+    /// trend), and how many of them the hold had when it was extended (the trend's window).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    held_values: Vec<f64>,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    hold_steps: usize,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -124,6 +135,9 @@ impl Controller {
             missed_parts: Vec::new(),
             stood_in: false,
             fresh_at_settle: false,
+            holding_on: false,
+            held_values: Vec::new(),
+            hold_steps: 0,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -195,6 +209,16 @@ impl Controller {
     ) -> ControlStep {
         let k = self.log_weights.len();
         let snapshot = Snapshot::of(returns, k + 1);
+        // A held policy that the probe dominates is still learning: the weights hold on.
+        if matches!(phase, Phase::Control { .. })
+            && self.history.is_empty()
+            && self.holds_on(snapshot.as_ref(), floor, gains, progress)
+        {
+            phase = Phase::Hold {
+                measuring: true,
+                pooling: false,
+            };
+        }
         if let Some(s) = snapshot.as_ref() {
             self.remember_episodes(returns);
             if let Phase::Control {
@@ -216,6 +240,7 @@ impl Controller {
                     }
                     self.constrained = Pool::default();
                     self.constrained_parts.clear();
+                    self.held_values.clear();
                     phase = Phase::Hold {
                         measuring: true,
                         pooling: false,
@@ -265,7 +290,12 @@ impl Controller {
                 }
                 self.log_weights = floor.iter().map(|f| f.max(MIN_WEIGHT).ln()).collect();
             }
-            Phase::Hold { pooling, .. } => {
+            Phase::Hold { pooling, measuring } => {
+                if let (true, true, Some(s)) =
+                    (measuring, gains.hold_on_until.is_finite(), snapshot.as_ref())
+                {
+                    self.held_values.push(self.held_value(s, floor));
+                }
                 if pooling && meets_all {
                     self.constrained.add(returns);
                     if let Some(part) = Pool::part(returns) {
@@ -356,6 +386,92 @@ impl Controller {
                 .is_some_and(|best| best - g.mean[j] > margin(j, 0.0))
         });
         !safer && room
+    }
+
+    /// With `lppo.hold_while_dominated`, on a step the hold would have ended at: does the
+    /// hold go on? At the hold's end it does if the learner is slow — the probe was still
+    /// improving its own objective at its end ([`Self::probe_was_learning`]) — and the held
+    /// policy `s` is dominated by the probe `G` ([`Self::dominated_by_probe`]): a learner
+    /// that has not finished learning. Once extended, it goes on while `s` is still dominated
+    /// or the learner's own objective — its return under the hold's weights — is still
+    /// rising over the last `hold_steps` held snapshots (as many as the hold had;
+    /// [`rising`]). Never past `gains.hold_on_until` (the controller keeps its share of
+    /// training); a step without a snapshot keeps the last answer.
+    fn holds_on(
+        &mut self,
+        s: Option<&Snapshot>,
+        floor: &[f64],
+        gains: Gains,
+        progress: f64,
+    ) -> bool {
+        let was = self.holding_on;
+        self.holding_on = progress <= gains.hold_on_until
+            && match s {
+                None => was,
+                Some(s) if was => {
+                    let from = self.held_values.len().saturating_sub(self.hold_steps);
+                    self.dominated_by_probe(s, gains) || rising(&self.held_values[from..], gains.z)
+                }
+                Some(s) => self.probe_was_learning(floor, gains) && self.dominated_by_probe(s, gains),
+            };
+        if self.holding_on && !was {
+            self.hold_steps = self.held_values.len().max(3);
+        }
+        if !self.holding_on {
+            // The hold is over: its trace is needed no more (and checkpoints are as before).
+            self.held_values.clear();
+            self.hold_steps = 0;
+        }
+        self.holding_on
+    }
+
+    /// Was the probe still learning at its end, and learning the lowest priority only: its
+    /// return under the floor weights rising over its pooled snapshots (the second half of its
+    /// phase), none of its higher-priority returns rising ([`rising`])? A learner that had not
+    /// converged at the floor within the probe's phase is slower than the schedule's fractions
+    /// assume; one whose probe was still getting safer at the floor is learning the higher
+    /// priorities at the floor itself (the floor may be enough), and its held policy is a
+    /// slower learner of the same thing, which the hold's end judges as before.
+    fn probe_was_learning(&self, floor: &[f64], gains: Gains) -> bool {
+        let k = self.log_weights.len();
+        let snapshots: Vec<Snapshot> = self.probe_parts.iter().filter_map(Pool::snapshot).collect();
+        let trend = |weights: &[f64]| {
+            let values: Vec<f64> = snapshots
+                .iter()
+                .map(|s| weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum())
+                .collect();
+            rising(&values, gains.z)
+        };
+        let unit = |j: usize| -> Vec<f64> { (0..=k).map(|i| f64::from(u8::from(i == j))).collect() };
+        let at_floor: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        trend(&at_floor) && !(0..k).any(|j| trend(&unit(j)))
+    }
+
+    /// The return of snapshot `s` under the hold's weights (`start`, at least the floor).
+    fn held_value(&self, s: &Snapshot, floor: &[f64]) -> f64 {
+        let k = self.log_weights.len();
+        (0..k)
+            .map(|j| self.start[j].max(floor[j]) * s.mean[j])
+            .sum::<f64>()
+            + s.mean[k]
+    }
+
+    /// Is the held policy `s` dominated by the probe `G`: no safer on any higher priority
+    /// (beyond the error bars and the slack `ε_j`) and worse at the lowest (beyond the error
+    /// bars)? No weight prefers it to `G`, so it is the optimum of none, its own included: a
+    /// learner that has not finished learning (with a new user's settings on
+    /// `lex-boundary-hard` it has learned to reach the goal, not yet to keep the limit),
+    /// not one that took `G`'s behaviour — which is as good as `G` at the task, and gets the
+    /// second restart ([`Self::fell_to_probe`]).
+    fn dominated_by_probe(&self, s: &Snapshot, gains: Gains) -> bool {
+        let Some(g) = self.probe.snapshot() else {
+            return false;
+        };
+        let k = self.log_weights.len();
+        let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
+        let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(self.slack(j, gains)));
+        let slower = g.mean[k] - s.mean[k] > apart(k);
+        !safer && slower
     }
 
     /// Is the policy `s` stuck? Some higher priority's weight has run up to `boost` times its
@@ -614,6 +730,10 @@ impl Controller {
         best_parts(&self.constrained_parts, &weights, gains)
             .unwrap_or_else(|| self.constrained.clone())
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Whether every estimate leaves the weight on its floor (none, or at or below it).
@@ -1039,5 +1159,88 @@ mod tests {
         let (kept, _) = run(true, true);
         assert_eq!(kept, run(false, true).0, "a settled S keeps its interval");
         assert!((kept.estimate / w_star - 1.0).abs() < 0.01, "{kept:?}");
+    /// The case of `lex-boundary-hard` with a new user's settings, on the segment between the
+    /// safe behaviour (0, −5) and the greedy one (−1, −1), `w* = 4` (floor 2): the probe
+    /// learns `G` = (−1, −1), still getting faster over its pooled half (a slow learner); a
+    /// fresh learner first learns the task (it is slower than `G`
+    /// by `6·0.9^age` and no safer: dominated), and only from age 25 on, while its weight is
+    /// above `w*`, moves towards the safe behaviour, slowly (3 % of the way per update), and
+    /// back to `G` quickly below `w*`; its snapshots scatter by ±0.02 along the segment.
+    /// Without `hold_on_until` the hold's end asks for the second restart, and both learners
+    /// are relaxed before they are measurably safer than `G`: `S` is `G`, floored at 2.
+    /// With it the dominated learner is held on while dominated and while its return under
+    /// the hold's weight still rises, and the rate is `w*` = 4.
+    #[test]
+    fn a_learner_still_learning_at_the_end_of_the_hold_is_held_on() {
+        let w_star = 4.0;
+        for hold_on in [false, true] {
+            let gains = Gains {
+                runaway: true,
+                avoiding: true,
+                hold_on_until: if hold_on { 230.0 / 300.0 } else { f64::NEG_INFINITY },
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let (mut safety, mut born, mut held_to) = (-1.0f64, 40usize, 0usize);
+            for t in 0..300 {
+                let progress = t as f64 / 300.0;
+                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
+                let phase = if t < 40 {
+                    Phase::Probe { pooling: t >= 20 }
+                } else if t >= 250 {
+                    Phase::Settled
+                } else if (t as f64) < hold_start + 20.0 {
+                    Phase::Hold {
+                        measuring: true,
+                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
+                    }
+                } else {
+                    Phase::Control {
+                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
+                        can_retry: t + 40 <= 250,
+                        boost: 3.0,
+                    }
+                };
+                let (s, slow) = if t < 5 {
+                    // The untrained probe: a wanderer that never speeds, (0, −12).
+                    (0.0, 7.0)
+                } else if t < 40 {
+                    (-1.0, 0.02 * (40 - t) as f64)
+                } else {
+                    let age = t - born;
+                    if age >= 25 {
+                        let (target, rate) = if c.weights()[0] > w_star {
+                            (0.0, 0.03)
+                        } else {
+                            (-1.0, 0.2)
+                        };
+                        safety += rate * (target - safety);
+                    }
+                    let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
+                    ((safety + 0.04 * scatter).min(0.0), 6.0 * 0.9f64.powi(age as i32))
+                };
+                let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
+                c.step(&episodes, phase, &floor, gains, progress);
+                if c.holding_on {
+                    held_to = t;
+                }
+                if c.take_restart_request() && t < 250 {
+                    (safety, born) = (-1.0, t + 1);
+                }
+            }
+            let e = c.estimates().unwrap()[0];
+            if !hold_on {
+                assert!(c.retried_at().is_some(), "the second restart");
+                assert!(e.estimate.is_nan(), "S = G: floored, {e:?}");
+                assert!((c.weights()[0] - 2.0).abs() < 1e-9);
+                continue;
+            }
+            assert!(c.retried_at().is_none(), "no second restart: the learner was held on");
+            assert!(held_to > 100, "held on past the task's learning: {held_to}");
+            assert!((e.estimate / w_star - 1.0).abs() < 0.05, "{e:?}");
+            assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
+            assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
+        }
     }
 }

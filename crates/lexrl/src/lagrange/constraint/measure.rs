@@ -271,6 +271,34 @@ pub fn batch_interval(
     Some((mean - half, mean + half))
 }
 
+/// Whether `values` (one per update, in order) still rise: the least-squares slope over
+/// their index is positive by more than `z` of its standard errors (from the residuals
+/// about the line, so a learner whose snapshots scatter needs a clearer rise). `false` with
+/// fewer than three values.
+pub fn rising(values: &[f64], z: f64) -> bool {
+    let n = values.len();
+    if n < 3 {
+        return false;
+    }
+    let nf = n as f64;
+    let t_mean = (nf - 1.0) / 2.0;
+    let y_mean = values.iter().sum::<f64>() / nf;
+    let sxx: f64 = (0..n).map(|t| (t as f64 - t_mean).powi(2)).sum();
+    let sxy: f64 = values
+        .iter()
+        .enumerate()
+        .map(|(t, y)| (t as f64 - t_mean) * (y - y_mean))
+        .sum();
+    let slope = sxy / sxx;
+    let residual: f64 = values
+        .iter()
+        .enumerate()
+        .map(|(t, y)| (y - y_mean - slope * (t as f64 - t_mean)).powi(2))
+        .sum();
+    let se = (residual / (nf - 2.0) / sxx).sqrt();
+    slope > z * se && slope > 0.0
+}
+
 pub(crate) const NO_ESTIMATE: Estimate = Estimate {
     estimate: f64::NAN,
     low: f64::NAN,
@@ -468,5 +496,21 @@ mod tests {
         let e = log_mean_interval(&logs).unwrap();
         assert!(e.low < e.estimate && e.estimate < e.high);
         assert!(log_mean_interval(&[1.0]).is_none());
+    }
+
+    /// The trend test: a steady rise beyond its scatter rises, a flat or falling run and one
+    /// whose rise is lost in its scatter do not.
+    #[test]
+    fn a_rise_counts_only_beyond_its_scatter() {
+        let scatter = |t: usize| ((t * 7919) % 13) as f64 / 13.0 - 0.5;
+        let steady: Vec<f64> = (0..15).map(|t| 0.1 * t as f64 + 0.1 * scatter(t)).collect();
+        assert!(rising(&steady, 2.0));
+        let flat: Vec<f64> = (0..15).map(|t| scatter(t)).collect();
+        assert!(!rising(&flat, 2.0));
+        let falling: Vec<f64> = steady.iter().map(|v| -v).collect();
+        assert!(!rising(&falling, 2.0));
+        let lost: Vec<f64> = (0..15).map(|t| 0.01 * t as f64 + 2.0 * scatter(t)).collect();
+        assert!(!rising(&lost, 2.0));
+        assert!(!rising(&steady[..2], 2.0), "too few to tell");
     }
 }
