@@ -1164,7 +1164,7 @@ mod tests {
     /// learns `G` = (−1, −1), still getting faster over its pooled half (a slow learner); a
     /// fresh learner first learns the task (it is slower than `G`
     /// by `6·0.9^age` and no safer: dominated), and only from age 25 on, while its weight is
-    /// above `w*`, moves towards the safe behaviour, slowly (3 % of the way per update), and
+    /// above `w*`, moves towards the safe behaviour, slowly (0.2 % of the way per update), and
     /// back to `G` quickly below `w*`; its snapshots scatter by ±0.02 along the segment.
     /// Without `hold_on_until` the hold's end asks for the second restart, and both learners
     /// are relaxed before they are measurably safer than `G`: `S` is `G`, floored at 2.
@@ -1211,14 +1211,14 @@ mod tests {
                     let age = t - born;
                     if age >= 25 {
                         let (target, rate) = if c.weights()[0] > w_star {
-                            (0.0, 0.03)
+                            (0.0, 0.002)
                         } else {
                             (-1.0, 0.2)
                         };
                         safety += rate * (target - safety);
                     }
                     let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
-                    ((safety + 0.04 * scatter).min(0.0), 6.0 * 0.9f64.powi(age as i32))
+                    ((safety + 0.04 * scatter).clamp(-1.0, 0.0), 6.0 * 0.9f64.powi(age as i32))
                 };
                 let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
                 c.step(&episodes, phase, &floor, gains, progress);

@@ -505,7 +505,7 @@ mod tests {
         let scatter = |t: usize| ((t * 7919) % 13) as f64 / 13.0 - 0.5;
         let steady: Vec<f64> = (0..15).map(|t| 0.1 * t as f64 + 0.1 * scatter(t)).collect();
         assert!(rising(&steady, 2.0));
-        let flat: Vec<f64> = (0..15).map(|t| scatter(t)).collect();
+        let flat: Vec<f64> = (0..15).map(scatter).collect();
         assert!(!rising(&flat, 2.0));
         let falling: Vec<f64> = steady.iter().map(|v| -v).collect();
         assert!(!rising(&falling, 2.0));
