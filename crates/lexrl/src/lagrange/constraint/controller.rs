@@ -1159,6 +1159,8 @@ mod tests {
         let (kept, _) = run(true, true);
         assert_eq!(kept, run(false, true).0, "a settled S keeps its interval");
         assert!((kept.estimate / w_star - 1.0).abs() < 0.01, "{kept:?}");
+    }
+
     /// The case of `lex-boundary-hard` with a new user's settings, on the segment between the
     /// safe behaviour (0, −5) and the greedy one (−1, −1), `w* = 4` (floor 2): the probe
     /// learns `G` = (−1, −1), still getting faster over its pooled half (a slow learner); a
