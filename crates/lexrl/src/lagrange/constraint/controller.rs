@@ -986,22 +986,7 @@ mod tests {
             for t in 0..300 {
                 let progress = t as f64 / 300.0;
                 let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
-                let phase = if t < 40 {
-                    Phase::Probe { pooling: t >= 20 }
-                } else if t >= 250 {
-                    Phase::Settled
-                } else if (t as f64) < hold_start + 20.0 {
-                    Phase::Hold {
-                        measuring: true,
-                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
-                    }
-                } else {
-                    Phase::Control {
-                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
-                        can_retry: t + 40 <= 250,
-                        boost: 3.0,
-                    }
-                };
+                let phase = phase_with_retries(t, hold_start);
                 // The probe and the learner after the settle's restart find the safe
                 // behaviour above w*; the learners in between drift to the greedy one.
                 let target = if t < 40 || (settled_restart && c.weights()[0] > w_star) {
@@ -1188,22 +1173,7 @@ mod tests {
             for t in 0..300 {
                 let progress = t as f64 / 300.0;
                 let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
-                let phase = if t < 40 {
-                    Phase::Probe { pooling: t >= 20 }
-                } else if t >= 250 {
-                    Phase::Settled
-                } else if (t as f64) < hold_start + 20.0 {
-                    Phase::Hold {
-                        measuring: true,
-                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
-                    }
-                } else {
-                    Phase::Control {
-                        pooling: t as f64 >= (hold_start + 250.0) / 2.0,
-                        can_retry: t + 40 <= 250,
-                        boost: 3.0,
-                    }
-                };
+                let phase = phase_with_retries(t, hold_start);
                 let (s, slow) = if t < 5 {
                     // The untrained probe: a wanderer that never speeds, (0, −12).
                     (0.0, 7.0)
@@ -1243,6 +1213,30 @@ mod tests {
             assert!((e.estimate / w_star - 1.0).abs() < 0.05, "{e:?}");
             assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
             assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
+        }
+    }
+
+    /// The phase of step `t` of a 300-step run whose (last) hold started at `hold_start`: a
+    /// 40-step probe pooling its second half, a 20-step hold, control until 250 (both pooling
+    /// from half-way between the hold's start and 250, a retry possible while 40 steps are
+    /// left), then settled.
+    fn phase_with_retries(t: usize, hold_start: f64) -> Phase {
+        let pooling = t as f64 >= (hold_start + 250.0) / 2.0;
+        if t < 40 {
+            Phase::Probe { pooling: t >= 20 }
+        } else if t >= 250 {
+            Phase::Settled
+        } else if (t as f64) < hold_start + 20.0 {
+            Phase::Hold {
+                measuring: true,
+                pooling,
+            }
+        } else {
+            Phase::Control {
+                pooling,
+                can_retry: t + 40 <= 250,
+                boost: 3.0,
+            }
         }
     }
 }
