@@ -310,6 +310,7 @@ mod tests {
         assert!(constraint.contains("task_avoiding_check = true"));
         assert!(constraint.contains("fresh_lr_restart = true"));
         assert!(constraint.contains("hold_while_dominated = true"));
+        assert!(constraint.contains("unsettled_interval = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -319,12 +320,12 @@ mod tests {
         assert!(!frontier.lppo.discounted_estimate && !frontier.lppo.interval_from_batches);
         assert!(!frontier.lppo.runaway_restart && !frontier.lppo.task_avoiding_check);
         assert!(!frontier.lppo.fresh_lr_restart && !frontier.lppo.hold_while_dominated);
+        assert!(!frontier.lppo.unsettled_interval);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
         assert!(!text.contains("fresh_lr_restart") && !text.contains("hold_while_dominated"));
-        assert!(constraint.contains("unsettled_interval = true"));
-        assert!(!frontier.lppo.unsettled_interval && !text.contains("unsettled_interval"));
+        assert!(!text.contains("unsettled_interval"));
     }
 
     #[test]

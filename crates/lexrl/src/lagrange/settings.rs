@@ -306,8 +306,8 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `unsettled_interval`,
-    /// `hold_while_dominated`) off when another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`) off when another rule
+    /// is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {

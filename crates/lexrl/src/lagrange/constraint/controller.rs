@@ -410,9 +410,10 @@ impl Controller {
                 None => was,
                 Some(s) if was => {
                     let from = self.held_values.len().saturating_sub(self.hold_steps);
-                    self.dominated_by_probe(s, gains) || rising(&self.held_values[from..], gains.z)
+                    self.dominated_by_probe(s, gains) == Some(true) || rising(&self.held_values[from..], gains.z)
                 }
-                Some(s) => self.probe_was_learning(floor, gains) && self.dominated_by_probe(s, gains),
+                Some(s) => self.probe_was_learning(floor, gains)
+                        && self.dominated_by_probe(s, gains) == Some(true),
             };
         if self.holding_on && !was {
             self.hold_steps = self.held_values.len().max(3);
@@ -462,16 +463,15 @@ impl Controller {
     /// learner that has not finished learning (with a new user's settings on
     /// `lex-boundary-hard` it has learned to reach the goal, not yet to keep the limit),
     /// not one that took `G`'s behaviour — which is as good as `G` at the task, and gets the
-    /// second restart ([`Self::fell_to_probe`]).
-    fn dominated_by_probe(&self, s: &Snapshot, gains: Gains) -> bool {
-        let Some(g) = self.probe.snapshot() else {
-            return false;
-        };
+    /// second restart ([`Self::fell_to_probe`]). The settle asks the same of a floored policy
+    /// (one that avoided the task). `None` before the probe has a snapshot.
+    fn dominated_by_probe(&self, s: &Snapshot, gains: Gains) -> Option<bool> {
+        let g = self.probe.snapshot()?;
         let k = self.log_weights.len();
         let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
         let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(self.slack(j, gains)));
         let slower = g.mean[k] - s.mean[k] > apart(k);
-        !safer && slower
+        Some(!safer && slower)
     }
 
     /// Is the policy `s` stuck? Some higher priority's weight has run up to `boost` times its
@@ -644,11 +644,8 @@ impl Controller {
         // settings: standing still from the hold to the end) is stuck, and a fresh learner at
         // the floor learns what the probe learned in less time than is left.
         if (self.retried_at.is_some() || gains.runaway) && on_floor(&estimates, floor) {
-            if let (Some(s), Some(g)) = (now, self.probe.snapshot()) {
-                let apart = |j: usize| gains.z * s.se[j].hypot(g.se[j]);
-                let safer = (0..k).any(|j| s.mean[j] - g.mean[j] > apart(j).max(slack[j]));
-                let slower = g.mean[k] - s.mean[k] > apart(k);
-                self.restart_requested = !safer && slower;
+            if let Some(dominated) = now.and_then(|s| self.dominated_by_probe(s, gains)) {
+                self.restart_requested = dominated;
             }
         }
         self.restart_requested |= avoided;
