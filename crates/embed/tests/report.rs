@@ -340,6 +340,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         discounted: true,
                         stood_in: false,
                         fresh_at_settle: false,
+                        unconverged: false,
                     };
                     [("safety".to_string(), t)].into()
                 })
@@ -593,6 +594,30 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     assert_eq!(used["fresh_at_settle"], true);
     let unused = json(&report.weights.thresholds[0]["safety"]);
     assert!(unused.get("stood_in").is_none() && unused.get("fresh_at_settle").is_none());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A seed whose measured estimate is of a learner that had not converged says so beside
+/// "measured"; `summary.json`'s entry leaves the key out when it is false.
+#[test]
+fn an_unconverged_estimate_is_shown_per_seed() {
+    let dir = temp_dir("unconverged");
+    let mut report = synthetic_experiment(&dir, false);
+    report.weights.thresholds[1]
+        .get_mut("safety")
+        .unwrap()
+        .unconverged = true;
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert_eq!(md.matches("| measured, not converged |").count(), 1, "{md}");
+    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
+    assert_eq!(
+        json(&report.weights.thresholds[1]["safety"])["unconverged"],
+        true
+    );
+    assert!(json(&report.weights.thresholds[0]["safety"])
+        .get("unconverged")
+        .is_none());
     std::fs::remove_dir_all(&dir).ok();
 }
 

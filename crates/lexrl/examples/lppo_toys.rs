@@ -433,7 +433,11 @@ fn main() {
                                     e.threshold.low,
                                     e.threshold.high,
                                     e.weight,
-                                    if e.floored { "floored" } else { "measured" }
+                                    match (e.floored, e.unconverged) {
+                                        (true, _) => "floored",
+                                        (false, true) => "measured, not converged",
+                                        (false, false) => "measured",
+                                    }
                                 )
                             })
                             .collect();
@@ -499,6 +503,11 @@ fn main() {
                     )
                 })
                 .collect();
+            let unconverged = results
+                .iter()
+                .flat_map(|r| r.reports.iter())
+                .filter(|e| !e.floored && e.unconverged)
+                .count();
             let (ratio, covers) = if measured.is_empty() {
                 ("–".to_string(), "–".to_string())
             } else {
@@ -508,8 +517,13 @@ fn main() {
                     .map(|m| m.0)
                     .fold(f64::NEG_INFINITY, f64::max);
                 let k = measured.iter().filter(|m| m.1).count();
+                let note = if unconverged > 0 {
+                    format!(" ({unconverged} not converged)")
+                } else {
+                    String::new()
+                };
                 (
-                    format!("{lo:.3}–{hi:.3}"),
+                    format!("{lo:.3}–{hi:.3}{note}"),
                     format!("{k}/{}", measured.len()),
                 )
             };

@@ -184,6 +184,12 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// Whether the settle's measured estimate is of a learner that had not converged (the
+    /// constraint rule with `lppo.report_unconverged`); never, by default.
+    fn unconverged(&self) -> bool {
+        false
+    }
+
     /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
     /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
     fn measures_discounted(&self) -> bool {
@@ -408,6 +414,7 @@ impl Multipliers {
                 discounted: self.rule.measures_discounted(),
                 stood_in: self.rule.stood_in(),
                 fresh_at_settle: self.rule.fresh_at_settle(),
+                unconverged: self.rule.unconverged(),
             })
             .collect()
     }
@@ -422,6 +429,12 @@ impl Multipliers {
     /// ([`Rule::fresh_at_settle`]).
     pub fn fresh_at_settle(&self) -> bool {
         self.rule.fresh_at_settle()
+    }
+
+    /// Whether the settle's measured estimate is of a learner that had not converged
+    /// ([`Rule::unconverged`]).
+    pub fn unconverged(&self) -> bool {
+        self.rule.unconverged()
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;

@@ -250,8 +250,9 @@ impl Trainer {
     /// Where in `ppo.lr_schedule` the learning rate is at `progress`: `progress` itself, but
     /// in an LPPO run whose rule fixes the multipliers at some point `s` and with
     /// `lppo.settled_lr_restart` (or `lppo.fresh_lr_restart` where the networks started
-    /// afresh there), the final phase follows the schedule afresh: `(progress − s) / (1 − s)`
-    /// from `s` on.
+    /// afresh there, or `lppo.unconverged_lr_restart` where the settle reported a learner that
+    /// had not converged), the final phase follows the schedule afresh: `(progress − s) /
+    /// (1 − s)` from `s` on.
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;
@@ -259,7 +260,8 @@ impl Trainer {
         match multipliers.settles_at() {
             Some(s)
                 if (lex.cfg.settled_lr_restart
-                    || (lex.cfg.fresh_lr_restart && multipliers.fresh_at_settle()))
+                    || (lex.cfg.fresh_lr_restart && multipliers.fresh_at_settle())
+                    || (lex.cfg.unconverged_lr_restart && multipliers.unconverged()))
                     && progress >= s
                     && s < 1.0 =>
             {

@@ -311,6 +311,9 @@ mod tests {
         assert!(constraint.contains("fresh_lr_restart = true"));
         assert!(constraint.contains("hold_while_dominated = true"));
         assert!(constraint.contains("unsettled_interval = true"));
+        assert!(constraint.contains("no_restart_when_dominated = true"));
+        assert!(constraint.contains("report_unconverged = true"));
+        assert!(constraint.contains("unconverged_lr_restart = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -321,11 +324,17 @@ mod tests {
         assert!(!frontier.lppo.runaway_restart && !frontier.lppo.task_avoiding_check);
         assert!(!frontier.lppo.fresh_lr_restart && !frontier.lppo.hold_while_dominated);
         assert!(!frontier.lppo.unsettled_interval);
+        assert!(!frontier.lppo.no_restart_when_dominated && !frontier.lppo.report_unconverged);
+        assert!(!frontier.lppo.unconverged_lr_restart);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
         assert!(!text.contains("fresh_lr_restart") && !text.contains("hold_while_dominated"));
         assert!(!text.contains("unsettled_interval"));
+        assert!(
+            !text.contains("no_restart_when_dominated") && !text.contains("report_unconverged")
+        );
+        assert!(!text.contains("unconverged_lr_restart"));
     }
 
     #[test]

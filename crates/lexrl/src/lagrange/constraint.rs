@@ -97,6 +97,20 @@
 //! nothing changes there; a policy that took `G`'s behaviour is as good as `G` at the task
 //! and is not dominated, so it still gets the second restart.
 //!
+//! **A dominated learner is not restarted, and an unfinished one says so**
+//! (`lppo.no_restart_when_dominated`, `lppo.report_unconverged`, default). Where the probe
+//! was still getting safer at the floor the hold is not extended, and a dominated held policy
+//! used to get the second restart at 66 — a restart meant for a policy that took `G`'s
+//! behaviour, which is as good as `G` at the task, not worse; on `lex-boundary` with a new
+//! user's settings the boosted learner then over-insured until the settle and the rate off
+//! it was 4.5–4.9 `w*`, the weight above `3·floor`. A dominated held policy now gets no second
+//! restart: the controller starts. And where the extended hold reached its limit with the
+//! learner still learning (still dominated, or its own objective still rising), the
+//! controller had only `hold_frac` to bring an unfinished learner to the cheapest safe
+//! behaviour: the settle reports a measured estimate as not converged, its interval's low end
+//! at the floor, the estimate and the weight as they are (`lex-boundary-hard`, new user:
+//! ŵ 1.3 `w*` off a policy still far inside the front).
+//!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
 //! schedule has 0.3 of its rate left there, too little for a learner starting from scratch.
@@ -199,6 +213,10 @@ pub struct Gains {
     /// probe dominates is held on (`settle_frac − hold_frac`: the controller keeps `hold_frac`
     /// of training); `−∞` without the key.
     pub hold_on_until: f64,
+    /// `lppo.no_restart_when_dominated`.
+    pub no_restart_dominated: bool,
+    /// `lppo.report_unconverged`.
+    pub report_unconverged: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -316,6 +334,8 @@ impl Rule for Constraint {
                 } else {
                     f64::NEG_INFINITY
                 },
+                no_restart_dominated: cfg.no_restart_when_dominated,
+                report_unconverged: cfg.report_unconverged,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -371,6 +391,10 @@ impl Rule for Constraint {
         self.controller.stood_in()
     }
 
+    fn unconverged(&self) -> bool {
+        self.controller.unconverged()
+    }
+
     fn measures_discounted(&self) -> bool {
         self.discounted
     }
@@ -421,6 +445,8 @@ mod test_support {
             avoiding: false,
             unsettled: false,
             hold_on_until: f64::NEG_INFINITY,
+            no_restart_dominated: false,
+            report_unconverged: false,
         }
     }
 

@@ -40,6 +40,12 @@ pub struct ThresholdReport {
     /// `summary.json` when `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fresh_at_settle: bool,
+    /// [`super::Signal::Constraint`], once settled: the estimate is of a learner that had not
+    /// converged — the hold extended for a slow learner ran out while it was still learning —
+    /// so its interval reaches down to the floor (`lppo.report_unconverged`). Left out of
+    /// `summary.json` when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unconverged: bool,
 }
 
 impl ThresholdReport {

@@ -189,6 +189,34 @@ pub struct LppoConfig {
     /// saved `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_while_dominated: bool,
+    /// [`Signal::Constraint`]: a held policy that the probe `G` dominates at the end of the
+    /// hold (no safer on any higher priority, worse at the lowest) has not taken `G`'s
+    /// behaviour — one that did is as good as `G` at the task — so it gets no second restart
+    /// and hold at `restart_boost` times the start; where `hold_while_dominated` does not hold
+    /// it on (its probe was still getting safer at the floor), the controller starts as for
+    /// any held policy (docs/lppo-rules.md, "A dominated learner is not restarted, and an
+    /// unfinished one says so"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub no_restart_when_dominated: bool,
+    /// [`Signal::Constraint`]: where the hold that `hold_while_dominated` extended reached its
+    /// limit with the learner still learning (still dominated by `G`, or its return under the
+    /// hold's weights still rising), the constrained policy `S` measured after it is a
+    /// learner that had not converged: a measured estimate is reported as not converged
+    /// (`summary.json`'s `thresholds`: `"unconverged": true`) and its interval's low end as
+    /// the floor ("not measured"); the estimate, the upper end and the weight are unchanged
+    /// (same section). Default on; a saved `config.toml` without the key means `false`, and
+    /// `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub report_unconverged: bool,
+    /// [`Signal::Constraint`], with `report_unconverged`: where the settle reports a learner
+    /// that had not converged, the final phase at the settled weights follows
+    /// `ppo.lr_schedule` afresh from `ppo.learning_rate`, as `fresh_lr_restart` does for fresh
+    /// networks: the schedule's last 0.3 is for fine-tuning a converged policy, and this one
+    /// is still learning (same section). Default on; a saved `config.toml` without the key
+    /// means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unconverged_lr_restart: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -235,6 +263,9 @@ impl Default for LppoConfig {
             fresh_lr_restart: true,
             unsettled_interval: true,
             hold_while_dominated: true,
+            no_restart_when_dominated: true,
+            report_unconverged: true,
+            unconverged_lr_restart: true,
             cost_limit: None,
         }
     }
@@ -306,8 +337,9 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`) off when another rule
-    /// is chosen: they change nothing there, and off they are left out of `config.toml`, so a
+    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`,
+    /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`) off when
+    /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
         if self.signal != Signal::Constraint {
@@ -319,6 +351,9 @@ impl LppoConfig {
             self.fresh_lr_restart = false;
             self.unsettled_interval = false;
             self.hold_while_dominated = false;
+            self.no_restart_when_dominated = false;
+            self.report_unconverged = false;
+            self.unconverged_lr_restart = false;
         }
         self
     }

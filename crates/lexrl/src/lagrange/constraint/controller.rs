@@ -3,8 +3,8 @@
 //! the second restart and hold (for a held policy that fell to the probe's behaviour, or one
 //! stuck below the constraint while its weight runs away), and the settle that reads the
 //! estimates off the two pooled policies — or off their stand-ins where the probe did not
-//! find what the floor prefers, or where the constrained policy avoids the task (the rule's
-//! doc, [`super`], says why).
+//! find what the floor prefers, or where the constrained policy avoids the task — and says
+//! when the learner it measured had not converged (the rule's doc, [`super`], says why).
 
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +90,17 @@ pub struct Controller {
     held_values: Vec<f64>,
     #[serde(default, skip_serializing_if = "is_zero")]
     hold_steps: usize,
+    /// With `lppo.report_unconverged`: the extended hold reached `hold_on_until` with the
+    /// learner still learning, and (once settled) the measured estimate is reported as not
+    /// converged.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    hold_ran_out: bool,
+    /// With `lppo.no_restart_when_dominated`: the spread of the lowest priority's snapshot
+    /// means up to the end of the hold, as `spread` is for the higher priorities.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lowest_spread: Option<(f64, f64)>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    unconverged: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -138,6 +149,9 @@ impl Controller {
             holding_on: false,
             held_values: Vec::new(),
             hold_steps: 0,
+            hold_ran_out: false,
+            lowest_spread: None,
+            unconverged: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -196,6 +210,12 @@ impl Controller {
         self.stood_in
     }
 
+    /// Whether the settle's measured estimate is of a learner that had not converged: the
+    /// extended hold ran out while it was still learning (`lppo.report_unconverged`).
+    pub fn unconverged(&self) -> bool {
+        self.unconverged
+    }
+
     /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
     /// objectives) are the episodes that finished in this rollout; `floor` the weight
     /// floors; the gains as in [`crate::LppoConfig`].
@@ -227,7 +247,9 @@ impl Controller {
                 ..
             } = phase
             {
-                let fell = self.history.is_empty() && self.fell_to_probe(s, gains);
+                let fell = self.history.is_empty()
+                    && self.fell_to_probe(s, gains)
+                    && !(gains.no_restart_dominated && self.unfinished_not_fallen(s, gains));
                 let stuck = gains.runaway && self.ran_away(s, gains, boost);
                 if self.retried_at.is_none() && (fell || stuck) {
                     // The safety-first policy learned what the floor prefers, or it is stuck
@@ -264,7 +286,12 @@ impl Controller {
                 Phase::Probe { .. }
                 | Phase::Hold {
                     measuring: true, ..
-                } => self.widen(s),
+                } => {
+                    self.widen(s);
+                    if gains.no_restart_dominated {
+                        self.widen_lowest(s);
+                    }
+                }
                 _ => {}
             }
             if measuring {
@@ -348,6 +375,14 @@ impl Controller {
         }
     }
 
+    /// Widens the spread of the lowest priority's snapshot means by `s` (for
+    /// [`Self::unfinished_not_fallen`]'s slack).
+    fn widen_lowest(&mut self, s: &Snapshot) {
+        let mean = s.mean[self.log_weights.len()];
+        let (lo, hi) = self.lowest_spread.unwrap_or((mean, mean));
+        self.lowest_spread = Some((lo.min(mean), hi.max(mean)));
+    }
+
     /// Updates `best_j`.
     fn measure(&mut self, s: &Snapshot, gains: Gains) {
         let k = self.log_weights.len();
@@ -388,6 +423,56 @@ impl Controller {
         !safer && room
     }
 
+    /// With `lppo.no_restart_when_dominated`: is the held policy `s`, which
+    /// [`Self::fell_to_probe`] would restart, dominated by the probe
+    /// ([`Self::dominated_by_probe`]) and slower than it by more than the lowest priority's
+    /// slack too (`tolerance` times the spread of its snapshot means so far, as `ε_j` is for
+    /// the higher priorities: a policy on `G`'s route a hair slower is on `G`'s route)? Then
+    /// it has not taken `G`'s behaviour — a policy that did is as good as `G` at the lowest
+    /// priority — it has not finished learning (on `lex-boundary` with a new user's settings
+    /// the probe was still getting safer at the floor, so the hold was not extended, and the
+    /// restart at 66 gave a learner that over-insured until the settle). Fresh networks at a
+    /// boosted weight would start it over, slower still; the controller starts instead.
+    fn unfinished_not_fallen(&self, s: &Snapshot, gains: Gains) -> bool {
+        let (Some(g), Some((lo, hi))) = (self.probe.snapshot(), self.lowest_spread) else {
+            return false;
+        };
+        let k = self.log_weights.len();
+        self.dominated_by_probe(s, gains) == Some(true)
+            && g.mean[k] - s.mean[k] > gains.tolerance * (hi - lo)
+    }
+
+    /// With `lppo.report_unconverged`, on the step at which the extended hold reaches
+    /// `hold_on_until`: would it have gone on — the held policy `s` still dominated by the
+    /// probe, or the learner's own objective still rising over the hold's window
+    /// ([`Self::holds_on`]'s test)? A step without a snapshot counts as still learning (the
+    /// hold was on).
+    fn still_learning_when_cut(&self, s: Option<&Snapshot>, gains: Gains) -> bool {
+        let from = self.held_values.len().saturating_sub(self.hold_steps);
+        s.is_none_or(|s| {
+            self.dominated_by_probe(s, gains) == Some(true)
+                || rising(&self.held_values[from..], gains.z)
+        })
+    }
+
+    /// With `lppo.report_unconverged`, at the settle: where the extended hold ran out with the
+    /// learner still learning ([`Self::still_learning_when_cut`]), a measured `S` is a learner
+    /// that had not converged — the controller had only `hold_frac` of training after the hold
+    /// to bring it to the cheapest safe behaviour — so the rate off it is no threshold yet:
+    /// each measured estimate's interval reaches down to the floor ("not measured") and the run
+    /// says "not converged". The estimate, the upper end and the weight stay as they are.
+    fn mark_unconverged(&mut self, estimates: &mut [Estimate], floor: &[f64]) {
+        if !self.hold_ran_out || on_floor(estimates, floor) {
+            return;
+        }
+        self.unconverged = true;
+        for (j, e) in estimates.iter_mut().enumerate() {
+            if e.estimate.is_finite() && e.estimate > floor[j] {
+                e.low = e.low.min(floor[j]);
+            }
+        }
+    }
+
     /// With `lppo.hold_while_dominated`, on a step the hold would have ended at: does the
     /// hold go on? At the hold's end it does if the learner is slow — the probe was still
     /// improving its own objective at its end ([`Self::probe_was_learning`]) — and the held
@@ -405,6 +490,9 @@ impl Controller {
         progress: f64,
     ) -> bool {
         let was = self.holding_on;
+        if gains.report_unconverged && was && progress > gains.hold_on_until {
+            self.hold_ran_out = self.still_learning_when_cut(s, gains);
+        }
         self.holding_on = progress <= gains.hold_on_until
             && match s {
                 None => was,
@@ -656,6 +744,9 @@ impl Controller {
                     e.low = e.low.min(floor[j]);
                 }
             }
+        }
+        if gains.report_unconverged {
+            self.mark_unconverged(&mut estimates, floor);
         }
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
@@ -1211,6 +1302,129 @@ mod tests {
             assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
             assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
         }
+    }
+
+    /// A dominated held policy is not taken for one that took the probe's behaviour. On the
+    /// segment between the safe behaviour (0, −5) and the greedy one (−1, −1): a probe at the
+    /// floor still getting safer *and* faster over its pooled half (so `hold_while_dominated`
+    /// does not hold on: the floor may be enough), and a held learner that at the hold's end
+    /// is as unsafe as the probe's start and slower than `G`, after an untrained episode that
+    /// was safe (room for a safer behaviour). Without `no_restart_when_dominated` the hold's
+    /// end asks for the second restart at 3 × 20; with it the controller starts at 20 and
+    /// moves. A held policy as fast as `G` and as unsafe (it took `G`'s behaviour) still gets
+    /// the restart with the key.
+    #[test]
+    fn a_dominated_held_policy_is_not_restarted() {
+        for (no_restart, slower) in [(false, 2.0), (true, 2.0), (true, 0.0)] {
+            let gains = Gains {
+                runaway: true,
+                hold_on_until: 230.0 / 300.0,
+                no_restart_dominated: no_restart,
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let mut restarted_at = None;
+            for t in 0..62 {
+                let (s, slow) = if t < 5 {
+                    (0.0, 7.0)
+                } else if t < 40 {
+                    // Getting safer and faster along the segment at the floor.
+                    let p = (t as f64 - 5.0) / 35.0;
+                    (-1.0 + 0.3 * p, 2.0 * (1.0 - p))
+                } else {
+                    // Dominated: as unsafe as the probe's start, slower than `G`; or on `G`'s
+                    // route, a little greedier.
+                    if slower > 0.0 {
+                        (-1.0, slower)
+                    } else {
+                        (-0.75, 0.0)
+                    }
+                };
+                let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
+                let s = s + 0.01 * scatter;
+                let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
+                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
+                let phase = phase_with_retries(t, hold_start);
+                c.step(&episodes, phase, &floor, gains, t as f64 / 300.0);
+                if c.take_restart_request() && restarted_at.is_none() {
+                    restarted_at = Some(t);
+                }
+            }
+            assert!(!c.holding_on, "the probe was getting safer: not held on");
+            if no_restart && slower > 0.0 {
+                assert_eq!(restarted_at, None, "dominated: no second restart");
+                assert!(c.retried_at().is_none());
+                assert!(!c.history.is_empty(), "the controller started");
+                assert!(c.weights()[0] < 20.0, "and moves: {:?}", c.weights());
+            } else {
+                assert_eq!(restarted_at, Some(60), "no_restart {no_restart}, slower {slower}");
+                assert!((c.weights()[0] - 60.0).abs() < 1e-9, "held at 3 × 20");
+            }
+        }
+    }
+
+    /// An extended hold that runs out while the learner is still learning leaves an estimate
+    /// that says so. The learner of
+    /// [`a_learner_still_learning_at_the_end_of_the_hold_is_held_on`] (segment (0, −5) to
+    /// (−1, −1), `w*` = 4, floor 2), held on only until 0.3 of training, while it is still
+    /// moving towards the safe behaviour: with `report_unconverged` the settle reports the
+    /// estimate as not converged and its interval reaches down to the floor; the estimate, its
+    /// upper end and the weight are those of the run without the key, which reports it
+    /// converged.
+    #[test]
+    fn a_hold_that_runs_out_on_a_learner_still_learning_leaves_an_unconverged_estimate() {
+        let w_star = 4.0;
+        let mut settled = Vec::new();
+        for report in [false, true] {
+            let gains = Gains {
+                runaway: true,
+                avoiding: true,
+                hold_on_until: 0.3,
+                report_unconverged: report,
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            let floor = [2.0];
+            let (mut safety, mut born) = (-1.0f64, 40usize);
+            for t in 0..300 {
+                let progress = t as f64 / 300.0;
+                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
+                let phase = phase_with_retries(t, hold_start);
+                let (s, slow) = if t < 5 {
+                    (0.0, 7.0)
+                } else if t < 40 {
+                    (-1.0, 0.02 * (40 - t) as f64)
+                } else {
+                    let age = t - born;
+                    if age >= 25 {
+                        let (target, rate) = if c.weights()[0] > w_star {
+                            (0.0, 0.01)
+                        } else {
+                            (-1.0, 0.2)
+                        };
+                        safety += rate * (target - safety);
+                    }
+                    let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
+                    ((safety + 0.04 * scatter).clamp(-1.0, 0.0), 6.0 * 0.9f64.powi(age as i32))
+                };
+                let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
+                c.step(&episodes, phase, &floor, gains, progress);
+                if c.take_restart_request() && t < 250 {
+                    (safety, born) = (-1.0, t + 1);
+                }
+            }
+            assert!(c.retried_at().is_none(), "held on, not restarted");
+            let e = c.estimates().unwrap()[0];
+            assert!(e.estimate.is_finite() && e.estimate > 2.0, "measured: {e:?}");
+            assert_eq!(c.unconverged(), report, "{e:?}");
+            if report {
+                assert_eq!(e.low, 2.0, "the low end is not measured: {e:?}");
+                assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
+            }
+            settled.push((e.estimate, e.high, c.weights()[0]));
+        }
+        assert_eq!(settled[0], settled[1], "the estimate, upper end and weight unchanged");
     }
 
     /// The phase of step `t` of a 300-step run whose (last) hold started at `hold_start`: a
