@@ -190,6 +190,13 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// Whether the learner was unfinished when the rule's controller took it over (the
+    /// constraint rule: an extended hold that ran out on a learner still learning, or a
+    /// dominated held policy not restarted), once settled; never, by default.
+    fn unfinished_at_settle(&self) -> bool {
+        false
+    }
+
     /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
     /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
     fn measures_discounted(&self) -> bool {
@@ -431,10 +438,10 @@ impl Multipliers {
         self.rule.fresh_at_settle()
     }
 
-    /// Whether the settle's measured estimate is of a learner that had not converged
-    /// ([`Rule::unconverged`]).
-    pub fn unconverged(&self) -> bool {
-        self.rule.unconverged()
+    /// Whether the learner was unfinished when the rule's controller took it over
+    /// ([`Rule::unfinished_at_settle`]).
+    pub fn unfinished_at_settle(&self) -> bool {
+        self.rule.unfinished_at_settle()
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;

@@ -250,8 +250,8 @@ impl Trainer {
     /// Where in `ppo.lr_schedule` the learning rate is at `progress`: `progress` itself, but
     /// in an LPPO run whose rule fixes the multipliers at some point `s` and with
     /// `lppo.settled_lr_restart` (or `lppo.fresh_lr_restart` where the networks started
-    /// afresh there, or `lppo.unconverged_lr_restart` where the settle reported a learner that
-    /// had not converged), the final phase follows the schedule afresh: `(progress − s) /
+    /// afresh there, or `lppo.unconverged_lr_restart` where the learner was unfinished when the
+    /// controller took it over), the final phase follows the schedule afresh: `(progress − s) /
     /// (1 − s)` from `s` on.
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
@@ -261,7 +261,7 @@ impl Trainer {
             Some(s)
                 if (lex.cfg.settled_lr_restart
                     || (lex.cfg.fresh_lr_restart && multipliers.fresh_at_settle())
-                    || (lex.cfg.unconverged_lr_restart && multipliers.unconverged()))
+                    || (lex.cfg.unconverged_lr_restart && multipliers.unfinished_at_settle()))
                     && progress >= s
                     && s < 1.0 =>
             {

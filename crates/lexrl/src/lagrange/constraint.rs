@@ -395,6 +395,10 @@ impl Rule for Constraint {
         self.controller.unconverged()
     }
 
+    fn unfinished_at_settle(&self) -> bool {
+        self.controller.unfinished_at_settle()
+    }
+
     fn measures_discounted(&self) -> bool {
         self.discounted
     }

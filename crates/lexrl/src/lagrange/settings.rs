@@ -209,11 +209,13 @@ pub struct LppoConfig {
     /// `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub report_unconverged: bool,
-    /// [`Signal::Constraint`], with `report_unconverged`: where the settle reports a learner
-    /// that had not converged, the final phase at the settled weights follows
+    /// [`Signal::Constraint`]: where the learner was unfinished when the controller took it
+    /// over — the extended hold ran out while it was still learning (`report_unconverged`), or
+    /// the controller started on a dominated held policy instead of the second restart
+    /// (`no_restart_when_dominated`) — the final phase at the settled weights follows
     /// `ppo.lr_schedule` afresh from `ppo.learning_rate`, as `fresh_lr_restart` does for fresh
     /// networks: the schedule's last 0.3 is for fine-tuning a converged policy, and this one
-    /// is still learning (same section). Default on; a saved `config.toml` without the key
+    /// has not converged (same section). Default on; a saved `config.toml` without the key
     /// means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unconverged_lr_restart: bool,

@@ -101,6 +101,11 @@ pub struct Controller {
     lowest_spread: Option<(f64, f64)>,
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     unconverged: bool,
+    /// With `lppo.no_restart_when_dominated`: the controller started on a held policy that
+    /// the probe dominated, instead of the second restart (a learner unfinished at the hold's
+    /// end).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    started_unfinished: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -152,6 +157,7 @@ impl Controller {
             hold_ran_out: false,
             lowest_spread: None,
             unconverged: false,
+            started_unfinished: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -216,6 +222,15 @@ impl Controller {
         self.unconverged
     }
 
+    /// Whether the learner was unfinished when the controller took it over, once settled: the
+    /// extended hold ran out while it was still learning (`lppo.report_unconverged`), or the
+    /// controller started on a held policy the probe dominated instead of the second restart
+    /// (`lppo.no_restart_when_dominated`). Its final phase needs the learning rate a run from
+    /// the start at the settled weights has (`lppo.unconverged_lr_restart`).
+    pub fn unfinished_at_settle(&self) -> bool {
+        self.estimates.is_some() && (self.hold_ran_out || self.started_unfinished)
+    }
+
     /// One step at `progress` ∈ [0, 1] of training. `returns` (priority order, all `m`
     /// objectives) are the episodes that finished in this rollout; `floor` the weight
     /// floors; the gains as in [`crate::LppoConfig`].
@@ -247,10 +262,14 @@ impl Controller {
                 ..
             } = phase
             {
-                let fell = self.history.is_empty()
-                    && self.fell_to_probe(s, gains)
-                    && !(gains.no_restart_dominated && self.unfinished_not_fallen(s, gains));
+                let fell = self.history.is_empty() && self.fell_to_probe(s, gains);
+                let unfinished =
+                    fell && gains.no_restart_dominated && self.unfinished_not_fallen(s, gains);
+                let fell = fell && !unfinished;
                 let stuck = gains.runaway && self.ran_away(s, gains, boost);
+                if unfinished && !stuck && self.retried_at.is_none() {
+                    self.started_unfinished = true;
+                }
                 if self.retried_at.is_none() && (fell || stuck) {
                     // The safety-first policy learned what the floor prefers, or it is stuck
                     // below the constraint at a weight `boost` times its start: fresh
@@ -1357,9 +1376,11 @@ mod tests {
                 assert!(c.retried_at().is_none());
                 assert!(!c.history.is_empty(), "the controller started");
                 assert!(c.weights()[0] < 20.0, "and moves: {:?}", c.weights());
+                assert!(c.started_unfinished, "on an unfinished learner");
             } else {
                 assert_eq!(restarted_at, Some(60), "no_restart {no_restart}, slower {slower}");
                 assert!((c.weights()[0] - 60.0).abs() < 1e-9, "held at 3 × 20");
+                assert!(!c.started_unfinished);
             }
         }
     }
@@ -1418,6 +1439,7 @@ mod tests {
             let e = c.estimates().unwrap()[0];
             assert!(e.estimate.is_finite() && e.estimate > 2.0, "measured: {e:?}");
             assert_eq!(c.unconverged(), report, "{e:?}");
+            assert_eq!(c.unfinished_at_settle(), report, "its final phase relearns");
             if report {
                 assert_eq!(e.low, 2.0, "the low end is not measured: {e:?}");
                 assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
