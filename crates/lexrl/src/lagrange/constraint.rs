@@ -109,7 +109,10 @@
 //! controller had only `hold_frac` to bring an unfinished learner to the cheapest safe
 //! behaviour: the settle reports a measured estimate as not converged, its interval's low end
 //! at the floor, the estimate and the weight as they are (`lex-boundary-hard`, new user:
-//! ŵ 1.3 `w*` off a policy still far inside the front).
+//! ŵ 1.3 `w*` off a policy still far inside the front). A learner unfinished in either way
+//! gets, with `lppo.unconverged_lr_restart`, the learning-rate schedule afresh for its final
+//! phase ([`Rule::unfinished_at_settle`]): the schedule's tail is for fine-tuning a policy
+//! that has converged.
 //!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
