@@ -559,6 +559,46 @@ fn a_floored_seed_says_whether_its_policy_passes_the_equivalence_test() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The equivalence table gives each seed's crash-free difference with its standard error and
+/// says which verdicts the evaluation's episodes resolve: with 300 episodes a 3-point shortfall
+/// against a 2-point tolerance is within noise, a 10-point one is not, and a pass by 2 points
+/// at 99 % against 99 % is.
+#[test]
+fn the_equivalence_table_says_which_crash_free_verdicts_the_episodes_resolve() {
+    let dir = temp_dir("resolution");
+    let mut report = synthetic_experiment(&dir, false);
+    let rates = [(0.99, 0.99), (0.96, 0.99), (0.89, 0.99)];
+    for (s, (pi_s, pi_r)) in rates.iter().enumerate() {
+        for (policy, rate) in [
+            (&mut report.policies.scalarised, *pi_s),
+            (&mut report.policies.reference, *pi_r),
+        ] {
+            let e = &mut policy.per_seed[s];
+            e.metrics.insert("crash_free".into(), Some(rate));
+            e.metric_counts.insert("crash_free".into(), 300);
+        }
+    }
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        md.contains(
+            "| Seed | Result | Crash-free difference (points ± 1 SE) | Resolved | Detail |"
+        ),
+        "{md}"
+    );
+    // Seed 0: difference 0, SE √(2·q(1−q)/300) with q = 298/302: 0.0 ± 0.9, 2.1 SE from −2.
+    assert!(md.contains("| 0 | pass | +0.0 ± 0.9 | yes |"), "{md}");
+    // Seed 1: −3 points, SE ≈ 1.3: 0.8 SE beyond the tolerance.
+    assert!(md.contains("| 1 | pass | -3.0 ± 1.3 | no |"), "{md}");
+    // Seed 2: −10 points, SE ≈ 1.9: 4 SE beyond it.
+    assert!(md.contains("| 2 | fail | -10.0 ± 1.9 | yes |"), "{md}");
+    assert!(
+        md.contains("1 of 3 is not: they depend on which episodes were drawn"),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A seed whose settle read the rate off stand-ins and gave fresh networks says so in the
 /// thresholds table (a column only when some seed did); `summary.json`'s entry leaves both
 /// keys out when they are false.

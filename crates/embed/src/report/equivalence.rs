@@ -1,9 +1,51 @@
 //! The report's section on the equivalence of π_s to π_r, per seed, and what it says of the
-//! seeds whose weight was set by the floor (was the floor enough?).
+//! seeds whose weight was set by the floor (was the floor enough?) and of verdicts that the
+//! evaluation's episode count cannot resolve (how far each crash-free difference is from the
+//! tolerance, in standard errors).
 
 use super::content::{number, pass};
 use super::document::Block;
-use crate::model::{Equivalence, Report};
+use crate::model::{Equivalence, Report, SeedEval};
+
+/// One standard error of the difference of two crash-free rates, each the mean of a binomial
+/// outcome over its own evaluation episodes. Each rate is Laplace-smoothed (`(k + 1)/(n + 2)`),
+/// so a rate of 0 or 1 still carries the spread its episode count allows. `None` when either
+/// has no crash-free rate (an env without crashes).
+fn crash_free_difference_se(candidate: &SeedEval, reference: &SeedEval) -> Option<f64> {
+    let variance = |s: &SeedEval| {
+        let p = s.metrics.get("crash_free").copied().flatten()?;
+        let n = s
+            .metric_counts
+            .get("crash_free")
+            .copied()
+            .unwrap_or(s.episodes) as f64;
+        let q = (p * n + 1.0) / (n + 2.0);
+        (n > 0.0).then(|| q * (1.0 - q) / n)
+    };
+    Some((variance(candidate)? + variance(reference)?).sqrt())
+}
+
+/// The evaluation of `seed` among a policy's seeds.
+fn of_seed_eval(per_seed: &[SeedEval], seed: u64) -> Option<&SeedEval> {
+    per_seed.iter().find(|s| s.seed == seed)
+}
+
+/// Per seed: π_s's crash-free rate minus π_r's, with one standard error, and whether the
+/// verdict on it is resolved (the difference at least two standard errors from `-tolerance`).
+/// `None` unless every tested seed has both policies' crash-free rates.
+fn crash_free_resolution(report: &Report) -> Option<Vec<(f64, f64, bool)>> {
+    let eq = &report.equivalence;
+    eq.per_seed
+        .iter()
+        .map(|e| {
+            let s = of_seed_eval(&report.policies.scalarised.per_seed, e.seed)?;
+            let r = of_seed_eval(&report.policies.reference.per_seed, e.seed)?;
+            let rate = |p: &SeedEval| p.metrics.get("crash_free").copied().flatten();
+            let (diff, se) = (rate(s)? - rate(r)?, crash_free_difference_se(s, r)?);
+            Some((diff, se, (diff + eq.crash_tolerance).abs() >= 2.0 * se))
+        })
+        .collect()
+}
 
 /// Whether π_s passed the equivalence test on `seed` (`None` when it was not tested).
 pub(super) fn of_seed(eq: &Equivalence, seed: u64) -> Option<bool> {
@@ -59,13 +101,39 @@ pub(super) fn section(report: &Report, b: &mut Vec<Block>) {
             }
         )));
     }
+    let resolution = crash_free_resolution(report);
+    if let Some(res) = &resolution {
+        let unresolved = res.iter().filter(|(_, _, resolved)| !resolved).count();
+        b.push(Block::Paragraph(format!(
+            "Each crash-free rate is a mean over its evaluation episodes, so the test compares two estimates: the table gives π_s's rate minus π_r's in points with one standard error (binomial, per seed), and whether the crash-free verdict is resolved, i.e. the difference lies at least two standard errors from the tolerance. {}",
+            if unresolved == 0 {
+                "Every seed's crash-free verdict is.".to_string()
+            } else {
+                let verb = if unresolved == 1 { "is" } else { "are" };
+                format!("{unresolved} of {} {verb} not: they depend on which episodes were drawn, and more evaluation episodes (`[eval] episodes`) would decide them.", res.len())
+            }
+        )));
+    }
     let rows = e
         .per_seed
         .iter()
-        .map(|s| vec![s.seed.to_string(), pass(s.passed), s.detail.clone()])
+        .enumerate()
+        .map(|(i, s)| {
+            let mut row = vec![s.seed.to_string(), pass(s.passed)];
+            if let Some(res) = &resolution {
+                let (diff, se, resolved) = res[i];
+                row.push(format!("{:+.1} ± {:.1}", 100.0 * diff, 100.0 * se));
+                row.push(if resolved { "yes" } else { "no" }.into());
+            }
+            row.push(s.detail.clone());
+            row
+        })
         .collect();
-    b.push(Block::Table {
-        header: vec!["Seed".into(), "Result".into(), "Detail".into()],
-        rows,
-    });
+    let mut header = vec!["Seed".into(), "Result".into()];
+    if resolution.is_some() {
+        header.push("Crash-free difference (points ± 1 SE)".into());
+        header.push("Resolved".into());
+    }
+    header.push("Detail".into());
+    b.push(Block::Table { header, rows });
 }
