@@ -520,6 +520,26 @@ mod tests {
         );
     }
 
+    /// `configs/sweep-paper-weights.toml` brackets the `paper` preset's PPO stage: each of its
+    /// runs is the config `embed --config paper` trains π_s with, at the run's weight.
+    #[test]
+    fn the_paper_weights_sweep_trains_the_paper_presets_ppo_stage() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweep-paper-weights.toml");
+        let sweep = Sweep::load(&path).unwrap();
+        assert_eq!((sweep.points.len(), sweep.runs.len()), (4, 24));
+        let (paper, _) = crate::experiment::ExperimentConfig::load("paper").unwrap();
+        for run in &sweep.runs {
+            let RunSpec::Train(cfg) = &run.spec else {
+                panic!("a train sweep")
+            };
+            let stage = paper
+                .ppo_run(&paper.source, cfg.seed, &cfg.weights)
+                .unwrap();
+            assert_eq!(**cfg, stage, "{}", run.dir.display());
+        }
+    }
+
     #[test]
     fn an_embed_sweep_runs_the_experiment_once_per_seed_on_each_source() {
         let sweep = load(
