@@ -225,6 +225,39 @@ mod tests {
         std::fs::remove_dir_all(&root).ok();
     }
 
+    /// PPO does not read `[lppo]`: a finished PPO stage whose config differs from the new one
+    /// only there (a key added to LPPO since) is evaluated again, not trained again; an LPPO
+    /// stage with the same change is recomputed.
+    #[test]
+    fn a_ppo_stage_is_not_trained_again_for_a_change_in_lppo_keys() {
+        let (root, mut cfg) = toy_stage("ppo-lppo-keys");
+        let opts = TrainOptions {
+            quiet: true,
+            ..TrainOptions::default()
+        };
+        cfg.algo = se_run::Algo::Ppo;
+        cfg.weights = se_run::Weights::parse("safety=2,task=1").unwrap();
+        let dir = root.join("scalarised").join("seed-0");
+        let first = run_stage(&dir, &cfg, "toy", &opts).unwrap();
+        let progress = std::fs::read(dir.join("progress.csv")).unwrap();
+        let mut changed = cfg.clone();
+        changed.lppo.hold_frac += 0.05;
+        let re = run_stage(&dir, &changed, "toy", &opts).unwrap();
+        assert!(re.reused && re.reevaluated);
+        assert_eq!(re.summary.eval, first.summary.eval);
+        assert_eq!(std::fs::read(dir.join("progress.csv")).unwrap(), progress);
+        assert!(!dir.with_file_name("seed-0.stale-1").exists());
+
+        let (mut lppo, dir) = (cfg.clone(), root.join("lppo").join("seed-0"));
+        lppo.algo = se_run::Algo::Lppo;
+        lppo.weights = se_run::Weights::default();
+        run_stage(&dir, &lppo, "toy", &opts).unwrap();
+        lppo.lppo.hold_frac += 0.05;
+        assert!(!run_stage(&dir, &lppo, "toy", &opts).unwrap().reused);
+        assert!(dir.with_file_name("seed-0.stale-1").exists());
+        std::fs::remove_dir_all(&root).ok();
+    }
+
     #[test]
     fn a_stage_written_with_the_old_spellings_is_reused_as_it_is() {
         let (root, mut cfg) = toy_stage("legacy");

@@ -395,10 +395,16 @@ fn final_evaluation(cfg: &RunConfig, policy: &Policy) -> Result<(EvalSummary, Ve
     Ok((summary, env.spec().objectives.clone()))
 }
 
-/// Do `a` and `b` describe the same training, whatever their `[eval]` sections say?
+/// Do `a` and `b` describe the same training, whatever their `[eval]` sections say and, for
+/// PPO, whatever their `[lppo]` sections say (PPO does not read them, see [`train_config`]: a
+/// key added to LPPO must not make every finished PPO run train again)?
 pub fn same_training(a: &RunConfig, b: &RunConfig) -> bool {
     let strip = |c: &RunConfig| RunConfig {
         eval: Default::default(),
+        lppo: match c.algo {
+            Algo::Ppo => Default::default(),
+            Algo::Lppo => c.lppo.clone(),
+        },
         ..c.clone()
     };
     config_hash(&strip(a)) == config_hash(&strip(b))
