@@ -311,6 +311,7 @@ mod tests {
         assert!(constraint.contains("fresh_lr_restart = true"));
         assert!(constraint.contains("hold_while_dominated = true"));
         assert!(constraint.contains("unsettled_interval = true"));
+        assert!(constraint.contains("outcome_rate = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -320,12 +321,12 @@ mod tests {
         assert!(!frontier.lppo.discounted_estimate && !frontier.lppo.interval_from_batches);
         assert!(!frontier.lppo.runaway_restart && !frontier.lppo.task_avoiding_check);
         assert!(!frontier.lppo.fresh_lr_restart && !frontier.lppo.hold_while_dominated);
-        assert!(!frontier.lppo.unsettled_interval);
+        assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
         assert!(!text.contains("fresh_lr_restart") && !text.contains("hold_while_dominated"));
-        assert!(!text.contains("unsettled_interval"));
+        assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
     }
 
     #[test]

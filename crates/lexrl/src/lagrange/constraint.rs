@@ -199,6 +199,8 @@ pub struct Gains {
     /// probe dominates is held on (`settle_frac − hold_frac`: the controller keeps `hold_frac`
     /// of training); `−∞` without the key.
     pub hold_on_until: f64,
+    /// `lppo.outcome_rate`.
+    pub outcomes: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -316,6 +318,7 @@ impl Rule for Constraint {
                 } else {
                     f64::NEG_INFINITY
                 },
+                outcomes: cfg.outcome_rate,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -421,6 +424,7 @@ mod test_support {
             avoiding: false,
             unsettled: false,
             hold_on_until: f64::NEG_INFINITY,
+            outcomes: false,
         }
     }
 

@@ -189,6 +189,16 @@ pub struct LppoConfig {
     /// saved `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_while_dominated: bool,
+    /// [`Signal::Constraint`]: where more than half of the probe's or the constrained
+    /// policy's pooled episodes repeat one return vector exactly (the environment does not
+    /// draw the outcomes, so a return vector is a behaviour), the estimate is the steepest
+    /// exchange rate from the constrained policy's best safe outcome to an outcome the probe
+    /// repeated, rather than the rate between the two pools — mixtures of those behaviours —
+    /// and the interval is widened to hold it (docs/lppo-rules.md, "The steepest trade-off
+    /// between behaviours seen"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub outcome_rate: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -235,6 +245,7 @@ impl Default for LppoConfig {
             fresh_lr_restart: true,
             unsettled_interval: true,
             hold_while_dominated: true,
+            outcome_rate: true,
             cost_limit: None,
         }
     }
@@ -306,7 +317,7 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`) off when another rule
+    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`) off when another rule
     /// is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -319,6 +330,7 @@ impl LppoConfig {
             self.fresh_lr_restart = false;
             self.unsettled_interval = false;
             self.hold_while_dominated = false;
+            self.outcome_rate = false;
         }
         self
     }

@@ -3,14 +3,15 @@
 //! the second restart and hold (for a held policy that fell to the probe's behaviour, or one
 //! stuck below the constraint while its weight runs away), and the settle that reads the
 //! estimates off the two pooled policies — or off their stand-ins where the probe did not
-//! find what the floor prefers, or where the constrained policy avoids the task (the rule's
-//! doc, [`super`], says why).
+//! find what the floor prefers, or where the constrained policy avoids the task, and, where
+//! the windows' episodes repeat a few return vectors exactly, off the steepest trade-off
+//! between those (the rule's doc, [`super`], says why).
 
 use serde::{Deserialize, Serialize};
 
 use super::measure::{
     batch_interval, best_parts, chosen_parts, exchange_rate, log_mean_interval, remember_best,
-    rising, still_rising, weighted_return, Pool, Snapshot, NO_ESTIMATE,
+    rising, still_rising, weighted_return, Outcomes, Pool, Snapshot, NO_ESTIMATE,
 };
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -90,6 +91,13 @@ pub struct Controller {
     held_values: Vec<f64>,
     #[serde(default, skip_serializing_if = "is_zero")]
     hold_steps: usize,
+    /// With `lppo.outcome_rate`: the distinct episode return vectors of the probe's pooled
+    /// window and of the constrained policy's (its constraint-meeting snapshots), for the
+    /// steepest trade-off between behaviours seen ([`Self::steepest_outcome_rate`]).
+    #[serde(default, skip_serializing_if = "Outcomes::is_empty")]
+    probe_outcomes: Outcomes,
+    #[serde(default, skip_serializing_if = "Outcomes::is_empty")]
+    constrained_outcomes: Outcomes,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -138,6 +146,8 @@ impl Controller {
             holding_on: false,
             held_values: Vec::new(),
             hold_steps: 0,
+            probe_outcomes: Outcomes::default(),
+            constrained_outcomes: Outcomes::default(),
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -240,6 +250,7 @@ impl Controller {
                     }
                     self.constrained = Pool::default();
                     self.constrained_parts.clear();
+                    self.constrained_outcomes = Outcomes::default();
                     self.held_values.clear();
                     phase = Phase::Hold {
                         measuring: true,
@@ -284,6 +295,9 @@ impl Controller {
             Phase::Probe { pooling } => {
                 if pooling {
                     self.probe.add(returns);
+                    if gains.outcomes {
+                        self.probe_outcomes.add(returns);
+                    }
                     if let Some(part) = Pool::part(returns) {
                         self.probe_parts.push(part);
                     }
@@ -298,6 +312,9 @@ impl Controller {
                 }
                 if pooling && meets_all {
                     self.constrained.add(returns);
+                    if gains.outcomes {
+                        self.constrained_outcomes.add(returns);
+                    }
                     if let Some(part) = Pool::part(returns) {
                         self.constrained_parts.push(part);
                     }
@@ -310,6 +327,9 @@ impl Controller {
             Phase::Control { pooling, .. } => {
                 if pooling && meets_all {
                     self.constrained.add(returns);
+                    if gains.outcomes {
+                        self.constrained_outcomes.add(returns);
+                    }
                     if let Some(part) = Pool::part(returns) {
                         self.constrained_parts.push(part);
                     }
@@ -604,6 +624,24 @@ impl Controller {
                 }
             }
         }
+        // Where the windows' episodes repeat a few return vectors exactly, the steepest
+        // trade-off between those behaviours is the estimate: a pool is a mixture of them, and
+        // a rate between mixtures understates the steepest trade-off one of them makes (a `G`
+        // still moving between waiting and the greedy route) or overstates it (an `S` still
+        // mixing in slower safe routes). The interval is widened to hold it.
+        if gains.outcomes && !self.stood_in && !avoided {
+            if let Some(steepest) = self.steepest_outcome_rate(floor, &slack, gains) {
+                for (j, (e, o)) in rate.iter_mut().zip(&steepest).enumerate() {
+                    if e.estimate.is_finite() && e.estimate > floor[j] && o.estimate.is_finite() {
+                        *e = Estimate {
+                            estimate: o.estimate,
+                            low: e.low.min(o.estimate),
+                            high: e.high.max(o.estimate),
+                        };
+                    }
+                }
+            }
+        }
         // The exchange rate between the two measured policies is the estimate; where the
         // probe was not significantly less safe than the constrained policy (NaN: no
         // trade-off seen), the floor weight already gave a safe learner and the floor stands.
@@ -716,6 +754,56 @@ impl Controller {
             .chain([1.0])
             .collect();
         still_rising(&self.constrained_parts, &weights, gains)
+    }
+
+    /// With `lppo.outcome_rate`: the steepest trade-off between the behaviours the windows
+    /// show, where their outcomes are behaviours. That needs an environment that does not draw
+    /// the outcomes, which the rule sees as a window — the probe's or the constrained
+    /// policy's — more than half of whose episodes repeat one return vector (a policy settled
+    /// on a behaviour; with random transitions or rewards no outcome is that frequent, and the
+    /// answer is `None`). Then every repeated return vector is a behaviour some policy can
+    /// follow, and the threshold is at least the exchange rate from the safe optimum to any
+    /// of them: `S` is the repeated constrained outcome that meets every constraint and is
+    /// best at the lowest priority, and each estimate is the largest rate from it to a
+    /// repeated outcome of the probe ([`exchange_rate`]; NaN where none is less safe by more
+    /// than the slack). Exact where the probe's window holds the greedy behaviour at all, a
+    /// lower bound where it does not.
+    fn steepest_outcome_rate(
+        &self,
+        floor: &[f64],
+        slack: &[f64],
+        gains: Gains,
+    ) -> Option<Vec<Estimate>> {
+        let k = self.log_weights.len();
+        let settled = self.probe_outcomes.dominant_share() > 0.5
+            || self.constrained_outcomes.dominant_share() > 0.5;
+        if !settled {
+            return None;
+        }
+        let s = self
+            .constrained_outcomes
+            .repeated()
+            .into_iter()
+            .filter(|s| (0..k).all(|j| self.meets(j, s, gains)))
+            .max_by(|a, b| a.mean[k].total_cmp(&b.mean[k]))?;
+        let rates: Vec<Vec<Estimate>> = self
+            .probe_outcomes
+            .repeated()
+            .iter()
+            .map(|g| exchange_rate(&s, g, floor, slack, gains))
+            .collect();
+        Some(
+            (0..k)
+                .map(|j| {
+                    rates
+                        .iter()
+                        .filter_map(|r| r.get(j).copied())
+                        .filter(|e| e.estimate.is_finite())
+                        .max_by(|a, b| a.estimate.total_cmp(&b.estimate))
+                        .unwrap_or(NO_ESTIMATE)
+                })
+                .collect(),
+        )
     }
 
     /// `S`: the constrained policy's pooled snapshots (all met the constraints) whose
@@ -1211,6 +1299,50 @@ mod tests {
             assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
             assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
         }
+    }
+
+    /// The case of `lex-delay-hard` where the pools are mixtures of behaviours that each repeat
+    /// one return vector exactly: with the safe optimum `O` = (0, −5) and the greedy `G` =
+    /// (−1, −1), `w* = 4` (floor 2), the probe's rollouts mix `G` (3 of 10 episodes) with a
+    /// behaviour part of the way, (−0.5, −4) (rate 2 from `O`), and the constrained policy's mix
+    /// `O` (6 of 10) with a slower safe route, (0, −6). The pools' rate is a chord between two
+    /// mixtures, (−3.1 + 5.4) / 0.65 ≈ 3.54; with `outcomes` the estimate is the steepest rate
+    /// between the behaviours, `O` to `G`: 4, inside its interval, and the weight is argued from
+    /// the interval as before. Where no return vector repeats (every episode drawn apart, as
+    /// random rewards do), the key changes nothing.
+    #[test]
+    fn pools_that_mix_repeated_behaviours_measure_the_steepest_of_them() {
+        let w_star = 4.0;
+        let run = |outcomes: bool, jitter: f64| {
+            let gains = Gains {
+                outcomes,
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            for t in 0..251 {
+                let (a, b, of_a) = if t < 40 {
+                    ([-1.0, -1.0], [-0.5, -4.0], 3)
+                } else {
+                    ([0.0, -5.0], [0.0, -6.0], 6)
+                };
+                let episodes: Vec<Vec<f64>> = (0..10)
+                    .map(|i| {
+                        let r = if i < of_a { a } else { b };
+                        let d = jitter * (((t * 10 + i) as f64 * 0.618_034).fract() - 0.5);
+                        vec![r[0] + d.abs() * f64::from(u8::from(r[0] < 0.0)), r[1] + d]
+                    })
+                    .collect();
+                c.step(&episodes, segment_phase(t), &[2.0], gains, t as f64 / 300.0);
+            }
+            (c.estimates().unwrap()[0], c.weights()[0])
+        };
+        let (pooled, _) = run(false, 0.0);
+        assert!((pooled.estimate - 2.3 / 0.65).abs() < 1e-6, "{pooled:?}");
+        let (steepest, weight) = run(true, 0.0);
+        assert!((steepest.estimate - w_star).abs() < 1e-9, "{steepest:?}");
+        assert!(steepest.low <= w_star && w_star <= steepest.high, "{steepest:?}");
+        assert!((weight - 1.5 * steepest.high).abs() < 1e-9);
+        assert_eq!(run(true, 1e-3), run(false, 1e-3), "no outcome repeats: unchanged");
     }
 
     /// The phase of step `t` of a 300-step run whose (last) hold started at `hold_start`: a

@@ -1,5 +1,6 @@
 //! The constraint rule's statistics: a policy's measured returns ([`Snapshot`]), pools of
-//! them ([`Pool`]) and the choice of the parts that measure one behaviour, the exchange rate
+//! them ([`Pool`]) and the choice of the parts that measure one behaviour, the tally of the
+//! distinct return vectors a window's episodes had ([`Outcomes`]), the exchange rate
 //! between two measured policies with its interval ([`exchange_rate`]), and the geometric mean
 //! of a run of weights with a t-interval ([`log_mean_interval`]).
 
@@ -123,6 +124,68 @@ impl Pool {
             mean,
             se,
         })
+    }
+}
+
+/// The most distinct return vectors an [`Outcomes`] tally keeps (episodes with a new one
+/// beyond it are counted but not kept: on continuous returns every episode is new).
+const MAX_OUTCOMES: usize = 512;
+
+/// The distinct episode return vectors of a window, each with the number of episodes that had
+/// it (two vectors are the same when every entry agrees to within `1e-9` of its size). Where
+/// the environment does not draw the outcomes, a return vector is one behaviour's — a policy
+/// that samples its actions shows the behaviours it mixes, each exactly — and the share of
+/// the most frequent one says how settled the window's policy was.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Outcomes {
+    episodes: usize,
+    seen: Vec<(Vec<f64>, usize)>,
+}
+
+impl Outcomes {
+    pub fn add(&mut self, returns: &[Vec<f64>]) {
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0))
+        };
+        for r in returns {
+            if r.iter().any(|x| !x.is_finite()) {
+                continue;
+            }
+            self.episodes += 1;
+            if let Some(o) = self.seen.iter_mut().find(|(v, _)| same(v, r)) {
+                o.1 += 1;
+            } else if self.seen.len() < MAX_OUTCOMES {
+                self.seen.push((r.clone(), 1));
+            }
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.episodes == 0
+    }
+
+    /// The share of the window's episodes that had its most frequent return vector (0 for an
+    /// empty window).
+    pub fn dominant_share(&self) -> f64 {
+        let most = self.seen.iter().map(|(_, n)| *n).max().unwrap_or(0);
+        most as f64 / self.episodes.max(1) as f64
+    }
+
+    /// The return vectors seen in at least two episodes, each as a snapshot of those episodes
+    /// (its mean the vector, no error).
+    pub fn repeated(&self) -> Vec<Snapshot> {
+        self.seen
+            .iter()
+            .filter(|(_, n)| *n >= 2)
+            .map(|(v, n)| Snapshot {
+                episodes: *n,
+                mean: v.clone(),
+                se: vec![0.0; v.len()],
+            })
+            .collect()
     }
 }
 
