@@ -126,6 +126,23 @@
 //! overstates rather than understates, and does not change. A policy drifting towards `G`
 //! along the front falls under those weights, so it is not taken for one still improving.
 //!
+//! **The steepest trade-off between behaviours seen** (`lppo.outcome_rate`, default). A pool
+//! is a mixture of the behaviours its rollouts sampled, and the rate between two mixtures is
+//! not the steepest trade-off one of them makes: on `lex-delay-hard` a probe still moving
+//! between waiting and the greedy route gives a `G` whose rate understates the greedy route's,
+//! and an `S` that still mixes in slower safe routes one that overstates it (0.66 and 1.29
+//! `w*`). Where the environment does not draw the outcomes, every episode's return vector is a
+//! behaviour a policy can follow, and the episodes of a policy settled on one repeat it
+//! exactly; the rule takes a window — the probe's or `S`'s — more than half of whose episodes
+//! repeat one return vector as that sign (with random transitions or rewards no outcome is so
+//! frequent: `lex-slip-hard`, `lex-grid-noisy-hard`, the continuous speed limits). The
+//! threshold is the steepest exchange rate from the safe optimum to any behaviour, so the
+//! rate from `S`'s best safe repeated outcome to each outcome the probe repeated is a lower
+//! bound on it, exact for the greedy behaviour: the largest is the estimate, the interval is
+//! widened to hold it, and the weight is argued from the interval as before. It is a lower
+//! bound where the probe never showed the greedy behaviour (`lex-delay-hard` seed 0: the rate
+//! of one hazard step, 3.70 against 7.29); the interval's upper end is then the pools'.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that

@@ -635,8 +635,8 @@ impl Controller {
                     if e.estimate.is_finite() && e.estimate > floor[j] && o.estimate.is_finite() {
                         *e = Estimate {
                             estimate: o.estimate,
-                            low: e.low.min(o.estimate),
-                            high: e.high.max(o.estimate),
+                            low: e.low.min(o.low),
+                            high: e.high.max(o.high),
                         };
                     }
                 }
@@ -1341,6 +1341,7 @@ mod tests {
         let (steepest, weight) = run(true, 0.0);
         assert!((steepest.estimate - w_star).abs() < 1e-9, "{steepest:?}");
         assert!(steepest.low <= w_star && w_star <= steepest.high, "{steepest:?}");
+        assert!(steepest.high > steepest.estimate, "the outcomes' resolution: {steepest:?}");
         assert!((weight - 1.5 * steepest.high).abs() < 1e-9);
         assert_eq!(run(true, 1e-3), run(false, 1e-3), "no outcome repeats: unchanged");
     }

@@ -131,8 +131,13 @@ impl Pool {
 /// beyond it are counted but not kept: on continuous returns every episode is new).
 const MAX_OUTCOMES: usize = 512;
 
+/// Two return vectors are the same outcome when every entry agrees to within this fraction of
+/// its size (at least 1): the rounding of the sums that made them, not a difference of
+/// behaviour.
+const SAME_OUTCOME: f64 = 1e-9;
+
 /// The distinct episode return vectors of a window, each with the number of episodes that had
-/// it (two vectors are the same when every entry agrees to within `1e-9` of its size). Where
+/// it (two vectors are the same when every entry agrees to within [`SAME_OUTCOME`]). Where
 /// the environment does not draw the outcomes, a return vector is one behaviour's — a policy
 /// that samples its actions shows the behaviours it mixes, each exactly — and the share of
 /// the most frequent one says how settled the window's policy was.
@@ -148,7 +153,7 @@ impl Outcomes {
             a.len() == b.len()
                 && a.iter()
                     .zip(b)
-                    .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0))
+                    .all(|(x, y)| (x - y).abs() <= SAME_OUTCOME * x.abs().max(y.abs()).max(1.0))
         };
         for r in returns {
             if r.iter().any(|x| !x.is_finite()) {
@@ -174,8 +179,10 @@ impl Outcomes {
         most as f64 / self.episodes.max(1) as f64
     }
 
-    /// The return vectors seen in at least two episodes, each as a snapshot of those episodes
-    /// (its mean the vector, no error).
+    /// The return vectors seen in at least two episodes, each as a snapshot of those episodes:
+    /// its mean the vector, its standard error the resolution at which outcomes are the same
+    /// ([`SAME_OUTCOME`] of each entry's size), so a rate between two of them has an interval
+    /// as wide as their rounding.
     pub fn repeated(&self) -> Vec<Snapshot> {
         self.seen
             .iter()
@@ -183,7 +190,7 @@ impl Outcomes {
             .map(|(v, n)| Snapshot {
                 episodes: *n,
                 mean: v.clone(),
-                se: vec![0.0; v.len()],
+                se: v.iter().map(|x| SAME_OUTCOME * x.abs().max(1.0)).collect(),
             })
             .collect()
     }
