@@ -314,6 +314,7 @@ mod tests {
         assert!(constraint.contains("no_restart_when_dominated = true"));
         assert!(constraint.contains("report_unconverged = true"));
         assert!(constraint.contains("unconverged_lr_restart = true"));
+        assert!(constraint.contains("outcome_rate = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -326,6 +327,7 @@ mod tests {
         assert!(!frontier.lppo.unsettled_interval);
         assert!(!frontier.lppo.no_restart_when_dominated && !frontier.lppo.report_unconverged);
         assert!(!frontier.lppo.unconverged_lr_restart);
+        assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -335,6 +337,7 @@ mod tests {
             !text.contains("no_restart_when_dominated") && !text.contains("report_unconverged")
         );
         assert!(!text.contains("unconverged_lr_restart"));
+        assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
     }
 
     #[test]

@@ -219,6 +219,16 @@ pub struct LppoConfig {
     /// means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unconverged_lr_restart: bool,
+    /// [`Signal::Constraint`]: where more than half of the probe's or the constrained
+    /// policy's pooled episodes repeat one return vector exactly (the environment does not
+    /// draw the outcomes, so a return vector is a behaviour), the estimate is the steepest
+    /// exchange rate from the constrained policy's best safe outcome to an outcome the probe
+    /// repeated, rather than the rate between the two pools — mixtures of those behaviours —
+    /// and the interval is widened to hold it (docs/lppo-rules.md, "The steepest trade-off
+    /// between behaviours seen"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub outcome_rate: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -268,6 +278,7 @@ impl Default for LppoConfig {
             no_restart_when_dominated: true,
             report_unconverged: true,
             unconverged_lr_restart: true,
+            outcome_rate: true,
             cost_limit: None,
         }
     }
@@ -339,7 +350,7 @@ impl LppoConfig {
 
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
-    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`,
+    /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
@@ -356,6 +367,7 @@ impl LppoConfig {
             self.no_restart_when_dominated = false;
             self.report_unconverged = false;
             self.unconverged_lr_restart = false;
+            self.outcome_rate = false;
         }
         self
     }
