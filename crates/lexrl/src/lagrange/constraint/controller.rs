@@ -486,28 +486,6 @@ impl Controller {
         self.holding_on
     }
 
-    /// Was the probe still learning at its end, and learning the lowest priority only: its
-    /// return under the floor weights rising over its pooled snapshots (the second half of its
-    /// phase), none of its higher-priority returns rising ([`rising`])? A learner that had not
-    /// converged at the floor within the probe's phase is slower than the schedule's fractions
-    /// assume; one whose probe was still getting safer at the floor is learning the higher
-    /// priorities at the floor itself (the floor may be enough), and its held policy is a
-    /// slower learner of the same thing, which the hold's end judges as before.
-    fn probe_was_learning(&self, floor: &[f64], gains: Gains) -> bool {
-        let k = self.log_weights.len();
-        let snapshots: Vec<Snapshot> = self.probe_parts.iter().filter_map(Pool::snapshot).collect();
-        let trend = |weights: &[f64]| {
-            let values: Vec<f64> = snapshots
-                .iter()
-                .map(|s| weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum())
-                .collect();
-            rising(&values, gains.z)
-        };
-        let unit = |j: usize| -> Vec<f64> { (0..=k).map(|i| f64::from(u8::from(i == j))).collect() };
-        let at_floor: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-        trend(&at_floor) && !(0..k).any(|j| trend(&unit(j)))
-    }
-
     /// The return of snapshot `s` under the hold's weights (`start`, at least the floor).
     fn held_value(&self, s: &Snapshot, floor: &[f64]) -> f64 {
         let k = self.log_weights.len();

@@ -2,15 +2,38 @@
 //! probe dominates is not restarted (`lppo.no_restart_when_dominated`), an extended hold that runs
 //! out on a learner still learning leaves an estimate reported as not converged
 //! (`lppo.report_unconverged`), and either asks for the learning-rate schedule afresh in the final
-//! phase (`lppo.unconverged_lr_restart`, read by the trainer). The rule's doc,
-//! [`super::super`], says why.
+//! phase (`lppo.unconverged_lr_restart`, read by the trainer); and whether the probe says the
+//! learner is slower than the schedule assumes (`lppo.hold_while_dominated`'s first test). The
+//! rule's doc, [`super::super`], says why.
 
-use super::super::measure::{rising, Snapshot};
+use super::super::measure::{rising, Pool, Snapshot};
 use super::super::Gains;
 use super::{on_floor, Controller};
 use crate::lagrange::Estimate;
 
 impl Controller {
+    /// Was the probe still learning at its end, and learning the lowest priority only: its
+    /// return under the floor weights rising over its pooled snapshots (the second half of its
+    /// phase), none of its higher-priority returns rising ([`rising`])? A learner that had not
+    /// converged at the floor within the probe's phase is slower than the schedule's fractions
+    /// assume; one whose probe was still getting safer at the floor is learning the higher
+    /// priorities at the floor itself (the floor may be enough), and its held policy is a
+    /// slower learner of the same thing, which the hold's end judges as before.
+    pub(super) fn probe_was_learning(&self, floor: &[f64], gains: Gains) -> bool {
+        let k = self.log_weights.len();
+        let snapshots: Vec<Snapshot> = self.probe_parts.iter().filter_map(Pool::snapshot).collect();
+        let trend = |weights: &[f64]| {
+            let values: Vec<f64> = snapshots
+                .iter()
+                .map(|s| weights.iter().zip(&s.mean).map(|(w, m)| w * m).sum())
+                .collect();
+            rising(&values, gains.z)
+        };
+        let unit = |j: usize| -> Vec<f64> { (0..=k).map(|i| f64::from(u8::from(i == j))).collect() };
+        let at_floor: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        trend(&at_floor) && !(0..k).any(|j| trend(&unit(j)))
+    }
+
     /// Whether the settle's measured estimate is of a learner that had not converged: the
     /// extended hold ran out while it was still learning (`lppo.report_unconverged`).
     pub fn unconverged(&self) -> bool {
