@@ -1273,40 +1273,7 @@ mod tests {
                 hold_on_until: if hold_on { 230.0 / 300.0 } else { f64::NEG_INFINITY },
                 ..gains()
             };
-            let mut c = Controller::new(&[2.0], &[20.0]);
-            let floor = [2.0];
-            let (mut safety, mut born, mut held_to) = (-1.0f64, 40usize, 0usize);
-            for t in 0..300 {
-                let progress = t as f64 / 300.0;
-                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
-                let phase = phase_with_retries(t, hold_start);
-                let (s, slow) = if t < 5 {
-                    // The untrained probe: a wanderer that never speeds, (0, −12).
-                    (0.0, 7.0)
-                } else if t < 40 {
-                    (-1.0, 0.02 * (40 - t) as f64)
-                } else {
-                    let age = t - born;
-                    if age >= 25 {
-                        let (target, rate) = if c.weights()[0] > w_star {
-                            (0.0, 0.002)
-                        } else {
-                            (-1.0, 0.2)
-                        };
-                        safety += rate * (target - safety);
-                    }
-                    let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
-                    ((safety + 0.04 * scatter).clamp(-1.0, 0.0), 6.0 * 0.9f64.powi(age as i32))
-                };
-                let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
-                c.step(&episodes, phase, &floor, gains, progress);
-                if c.holding_on {
-                    held_to = t;
-                }
-                if c.take_restart_request() && t < 250 {
-                    (safety, born) = (-1.0, t + 1);
-                }
-            }
+            let (c, held_to) = slow_learner_run(gains, 0.002);
             let e = c.estimates().unwrap()[0];
             if !hold_on {
                 assert!(c.retried_at().is_some(), "the second restart");
@@ -1320,6 +1287,50 @@ mod tests {
             assert!(e.low <= w_star && w_star <= e.high, "{e:?}");
             assert!((c.weights()[0] - 1.5 * e.high).abs() < 1e-9);
         }
+    }
+
+    /// The slow learner of `a_learner_still_learning_at_the_end_of_the_hold_is_held_on`, run for
+    /// 300 steps of [`phase_with_retries`] with `gains` (floor 2, hold weight 20, `w*` = 4): a
+    /// fresh learner moves towards the safe behaviour by `approach` of the way per update from
+    /// age 25 on while its weight is above `w*`. Returns the controller and the last step on
+    /// which it was held on.
+    pub(super) fn slow_learner_run(gains: Gains, approach: f64) -> (Controller, usize) {
+        let w_star = 4.0;
+        let mut c = Controller::new(&[2.0], &[20.0]);
+        let floor = [2.0];
+        let (mut safety, mut born, mut held_to) = (-1.0f64, 40usize, 0usize);
+        for t in 0..300 {
+            let progress = t as f64 / 300.0;
+            let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
+            let phase = phase_with_retries(t, hold_start);
+            let (s, slow) = if t < 5 {
+                // The untrained probe: a wanderer that never speeds, (0, −12).
+                (0.0, 7.0)
+            } else if t < 40 {
+                (-1.0, 0.02 * (40 - t) as f64)
+            } else {
+                let age = t - born;
+                if age >= 25 {
+                    let (target, rate) = if c.weights()[0] > w_star {
+                        (0.0, approach)
+                    } else {
+                        (-1.0, 0.2)
+                    };
+                    safety += rate * (target - safety);
+                }
+                let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
+                ((safety + 0.04 * scatter).clamp(-1.0, 0.0), 6.0 * 0.9f64.powi(age as i32))
+            };
+            let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
+            c.step(&episodes, phase, &floor, gains, progress);
+            if c.holding_on {
+                held_to = t;
+            }
+            if c.take_restart_request() && t < 250 {
+                (safety, born) = (-1.0, t + 1);
+            }
+        }
+        (c, held_to)
     }
 
     /// The case of `lex-delay-hard` where the pools are mixtures of behaviours that each repeat

@@ -112,7 +112,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::{episodes, gains};
-    use super::super::tests::phase_with_retries;
+    use super::super::tests::{phase_with_retries, slow_learner_run};
     use super::super::Controller;
     use super::super::super::Gains;
 
@@ -198,36 +198,7 @@ mod tests {
                 report_unconverged: report,
                 ..gains()
             };
-            let mut c = Controller::new(&[2.0], &[20.0]);
-            let floor = [2.0];
-            let (mut safety, mut born) = (-1.0f64, 40usize);
-            for t in 0..300 {
-                let progress = t as f64 / 300.0;
-                let hold_start = c.retried_at().map_or(40.0, |p| (p * 300.0).round());
-                let phase = phase_with_retries(t, hold_start);
-                let (s, slow) = if t < 5 {
-                    (0.0, 7.0)
-                } else if t < 40 {
-                    (-1.0, 0.02 * (40 - t) as f64)
-                } else {
-                    let age = t - born;
-                    if age >= 25 {
-                        let (target, rate) = if c.weights()[0] > w_star {
-                            (0.0, 0.01)
-                        } else {
-                            (-1.0, 0.2)
-                        };
-                        safety += rate * (target - safety);
-                    }
-                    let scatter = ((t * 7919) % 13) as f64 / 13.0 - 0.5;
-                    ((safety + 0.04 * scatter).clamp(-1.0, 0.0), 6.0 * 0.9f64.powi(age as i32))
-                };
-                let episodes = episodes(&[s, -5.0 - 4.0 * s - slow], &[0.005, 0.005]);
-                c.step(&episodes, phase, &floor, gains, progress);
-                if c.take_restart_request() && t < 250 {
-                    (safety, born) = (-1.0, t + 1);
-                }
-            }
+            let (c, _) = slow_learner_run(gains, 0.01);
             assert!(c.retried_at().is_none(), "held on, not restarted");
             let e = c.estimates().unwrap()[0];
             assert!(e.estimate.is_finite() && e.estimate > 2.0, "measured: {e:?}");
