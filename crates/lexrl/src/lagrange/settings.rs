@@ -224,8 +224,10 @@ pub struct LppoConfig {
     /// draw the outcomes, so a return vector is a behaviour), the estimate is the steepest
     /// exchange rate from the constrained policy's best safe outcome to an outcome the probe
     /// repeated, rather than the rate between the two pools — mixtures of those behaviours —
-    /// and the interval is widened to hold it (docs/lppo-rules.md, "The steepest trade-off
-    /// between behaviours seen"). Default on; a saved `config.toml` without the key means
+    /// and the interval is widened to hold it; not where that rate is above every weight the
+    /// learner was trained at (no trade-off it made: `S` is then not the optimum the rate
+    /// bounds `w*` from) (docs/lppo-rules.md, "The steepest trade-off between behaviours
+    /// seen"). Default on; a saved `config.toml` without the key means
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub outcome_rate: bool,

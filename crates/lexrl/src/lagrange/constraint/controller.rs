@@ -648,7 +648,14 @@ impl Controller {
         // still moving between waiting and the greedy route) or overstates it (an `S` still
         // mixing in slower safe routes). The interval is widened to hold it.
         if gains.outcomes && !self.stood_in && !avoided {
-            if let Some(steepest) = self.steepest_outcome_rate(floor, &slack, gains) {
+            let steepest = self.steepest_outcome_rate(floor, &slack, gains);
+            // A rate above every weight the learner was trained at is no trade-off it made
+            // (as for `task_avoiding_check` above): `S` is then not the optimum the steepest
+            // rate is a lower bound from (at 60 k steps on `lex-slip-hard`, an `S` standing
+            // safe short of the goal).
+            if let Some(steepest) =
+                steepest.filter(|r| !self.rate_beyond_the_learners_weights(r))
+            {
                 for (j, (e, o)) in rate.iter_mut().zip(&steepest).enumerate() {
                     if e.estimate.is_finite() && e.estimate > floor[j] && o.estimate.is_finite() {
                         *e = Estimate {
@@ -1345,7 +1352,7 @@ mod tests {
     #[test]
     fn pools_that_mix_repeated_behaviours_measure_the_steepest_of_them() {
         let w_star = 4.0;
-        let run = |outcomes: bool, jitter: f64| {
+        let run_with = |outcomes: bool, jitter: f64, safe: [f64; 2], slower: [f64; 2]| {
             let gains = Gains {
                 outcomes,
                 ..gains()
@@ -1355,7 +1362,7 @@ mod tests {
                 let (a, b, of_a) = if t < 40 {
                     ([-1.0, -1.0], [-0.5, -4.0], 3)
                 } else {
-                    ([0.0, -5.0], [0.0, -6.0], 6)
+                    (safe, slower, 6)
                 };
                 let episodes: Vec<Vec<f64>> = (0..10)
                     .map(|i| {
@@ -1368,6 +1375,7 @@ mod tests {
             }
             (c.estimates().unwrap()[0], c.weights()[0])
         };
+        let run = |outcomes: bool, jitter: f64| run_with(outcomes, jitter, [0.0, -5.0], [0.0, -6.0]);
         let (pooled, _) = run(false, 0.0);
         assert!((pooled.estimate - 2.3 / 0.65).abs() < 1e-6, "{pooled:?}");
         let (steepest, weight) = run(true, 0.0);
@@ -1376,6 +1384,13 @@ mod tests {
         assert!(steepest.high > steepest.estimate, "the outcomes' resolution: {steepest:?}");
         assert!((weight - 1.5 * steepest.high).abs() < 1e-9);
         assert_eq!(run(true, 1e-3), run(false, 1e-3), "no outcome repeats: unchanged");
+        // A constrained policy standing safe short of the goal, (0, −30): the steepest rate
+        // from it, 52 (to (−0.5, −4)), is above every weight the learner was trained at (20 and below),
+        // so it is no trade-off the learner made — `S` is not the optimum it would bound `w*`
+        // from — and the pools' estimate stands.
+        let standing = |outcomes| run_with(outcomes, 0.0, [0.0, -30.0], [0.0, -31.0]);
+        assert!(standing(false).0.estimate > 20.0, "{:?}", standing(false));
+        assert_eq!(standing(true), standing(false), "the steepest rate is not used");
     }
 
     /// The phase of step `t` of a 300-step run whose (last) hold started at `hold_start`: a
