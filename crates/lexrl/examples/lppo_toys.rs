@@ -433,11 +433,7 @@ fn main() {
                                     e.threshold.low,
                                     e.threshold.high,
                                     e.weight,
-                                    match (e.floored, e.unconverged) {
-                                        (true, _) => "floored",
-                                        (false, true) => "measured, not converged",
-                                        (false, false) => "measured",
-                                    }
+                                    e.measured_note()
                                 )
                             })
                             .collect();

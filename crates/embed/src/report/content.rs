@@ -273,7 +273,7 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
                 interval,
                 number(t.weight, 3),
                 number(t.floor, 3),
-                measured_note(t).into(),
+                t.measured_note().into(),
             ];
             if settle_column {
                 row.push(settle_note(t));
@@ -288,16 +288,6 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
         }
     }
     Some(Block::Table { header, rows })
-}
-
-/// "floored", "measured", or "measured, not converged" (the constraint rule's estimate of a
-/// learner still learning when its extended hold ran out).
-fn measured_note(t: &se_lexrl::lagrange::ThresholdReport) -> &'static str {
-    match (t.set_by_floor(), t.unconverged) {
-        (true, _) => "floored",
-        (false, true) => "measured, not converged",
-        (false, false) => "measured",
-    }
 }
 
 /// What the constraint rule's settle did beyond reading the pooled policies: "stand-ins"

@@ -54,6 +54,17 @@ impl ThresholdReport {
     pub fn set_by_floor(&self) -> bool {
         set_by_floor(self.weight, self.threshold.estimate, self.floor)
     }
+
+    /// How the weight came about, in words: "floored", "measured", or "measured, not
+    /// converged" (the constraint rule's estimate of a learner still learning when its
+    /// extended hold ran out).
+    pub fn measured_note(&self) -> &'static str {
+        match (self.set_by_floor(), self.unconverged) {
+            (true, _) => "floored",
+            (false, true) => "measured, not converged",
+            (false, false) => "measured",
+        }
+    }
 }
 
 /// The smallest weight a multiplier rule uses: a floor of 0 (`lppo.floor = [0.0]`) means this.
