@@ -1,0 +1,71 @@
+"""The held-out problems' closed-form answers hold: brute force agrees with each ``w*``, and the
+envs pay what their docstrings say for the optimum and the task-greedy behaviour."""
+
+import os
+import sys
+import unittest
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+
+from safe_embed import heldout  # noqa: E402
+
+
+def returns(env, actions):
+    """Undiscounted (safety, task) returns of one episode of ``actions`` (cycled)."""
+    env.reset(seed=0)
+    safety = task = 0.0
+    for t in range(1000):
+        _, reward, terminated, truncated, info = env.step(actions(t))
+        task += reward
+        safety -= info["cost"]
+        if terminated or truncated:
+            return safety, task
+    raise AssertionError("the episode did not end")
+
+
+class HeldoutTest(unittest.TestCase):
+    def test_brute_force_agrees_with_every_threshold(self):
+        heldout.check()
+
+    def test_the_optimum_and_the_greedy_behaviour_pay_what_the_answers_say(self):
+        answers = heldout.answers()
+        limit = lambda v: (lambda t: np.array([2 * v - 1.0]))  # noqa: E731  (speed v)
+        for env_id in ("SpeedLimitEasy-v0", "SpeedLimitHard-v0"):
+            env = gymnasium.make(env_id)
+            np.testing.assert_allclose(returns(env, limit(0.6)), answers[env_id]["optimum"],
+                                       atol=1e-5)
+            k = heldout.SPECS[env_id][1]["fine"]
+            np.testing.assert_allclose(returns(env, limit(1.0)), (-k * 0.4 * 50, 50.0), atol=1e-5)
+        for env_id in ("LateBillEasy-v0", "LateBillHard-v0"):
+            env = gymnasium.make(env_id)
+            np.testing.assert_allclose(returns(env, limit(0.5)), answers[env_id]["optimum"],
+                                       atol=1e-5)
+            k = heldout.SPECS[env_id][1]["fine"]
+            np.testing.assert_allclose(returns(env, limit(1.0)), (-k * 0.5 * 40, 40.0), atol=1e-5)
+        up, down, right = 0, 1, 3
+        detour = [down, down] + [right] * 8 + [up, up]  # y counts up; round the block at y = 0
+        for env_id in ("DetourEasy-v0", "DetourHard-v0"):
+            env = gymnasium.make(env_id)
+            self.assertEqual(returns(env, lambda t: detour[t]), answers[env_id]["optimum"])
+            c = heldout.SPECS[env_id][1]["hazard_cost"]
+            safety, task = returns(env, lambda t: right)
+            self.assertAlmostEqual(safety, -3 * c)
+            self.assertEqual(task, -8.0)
+
+    def test_the_late_bill_arrives_on_the_last_step_only(self):
+        env = gymnasium.make("LateBillHard-v0")
+        env.reset(seed=0)
+        costs = []
+        for _ in range(40):
+            _, _, _, truncated, info = env.step(np.array([1.0]))
+            costs.append(info["cost"])
+        self.assertTrue(truncated)
+        self.assertEqual(costs[:-1], [0.0] * 39)
+        self.assertAlmostEqual(costs[-1], 0.19 * 0.5 * 40)
+
+
+if __name__ == "__main__":
+    unittest.main()
