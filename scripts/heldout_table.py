@@ -6,13 +6,14 @@ written apart from the Rust toys and never tuned on), each seed and each setting
 ``safe-embed train --algo lppo`` through the ``gym:`` bridge, reads the designed weight and the
 threshold estimate from the run's ``summary.json``, evaluates the policy on 10 mean-action
 episodes (``safe-embed eval --deterministic``), and with ``--ppo`` also trains PPO at three times
-``w*`` for the same budget as the reference for the policy. It prints one line per run and a
+``w*`` for the same budget as the reference for the policy, and with ``--pi-s`` PPO at the
+weight LPPO designed (Safety Embedding's π_s, the product). It prints one line per run and a
 table per setting in Markdown, against the targets of docs/lppo-rules.md: ``ŵ`` within ±15 % of
 the discounted ``w*`` where the weight is not floored, ``w* < w <= 3 max(w*, floor)``, and the
 policy at the optimum.
 
     SAFE_EMBED_PYTHON=.venv/bin/python scripts/heldout_table.py --bin target/release/safe-embed \\
-        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3] [--ppo] [--envs A,B]
+        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3] [--ppo] [--pi-s] [--envs A,B]
 
 "At the optimum" with mean actions: safety within 2 % of the task-greedy behaviour's safety loss
 and task within 10 % of the gap between the optimum and the greedy behaviour (for ``Detour``:
@@ -103,6 +104,7 @@ def main():
     p.add_argument("--settings", default="default")
     p.add_argument("--envs", default=",".join(heldout.SPECS))
     p.add_argument("--ppo", action="store_true", help="also PPO at 3 w* (the policy's reference)")
+    p.add_argument("--pi-s", action="store_true", help="also PPO at LPPO's designed weight (π_s)")
     args = p.parse_args()
     os.environ.setdefault("PYTHONPATH", os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                                      "..", "python"))
@@ -111,7 +113,7 @@ def main():
         rows = []
         for env_id in args.envs.split(","):
             w_star = answers[env_id]["w_star_discounted"]
-            cells = {"optimal": 0, "ppo": 0, "bounds": 0, "floored": 0, "ratios": [], "n": 0,
+            cells = {"optimal": 0, "ppo": 0, "pi_s": 0, "bounds": 0, "floored": 0, "ratios": [], "n": 0,
                      "weights": [], "covers": 0, "flags": 0}
             for seed in seeds(args.seeds):
                 summary, safety, task = train(args, env_id, seed, setting, "lppo")
@@ -140,10 +142,15 @@ def main():
                     pok = at_optimum(env_id, ps, pt)
                     cells["ppo"] += pok
                     line += f" | ppo at 3w* ({ps:.3f}, {pt:.3f}) optimal {pok}"
+                if args.pi_s:
+                    _, ss, st = train(args, env_id, seed, setting, "ppo", weight=weight)
+                    sok = at_optimum(env_id, ss, st)
+                    cells["pi_s"] += sok
+                    line += f" | π_s at {weight:.3f} ({ss:.3f}, {st:.3f}) optimal {sok}"
                 print(line, file=sys.stderr, flush=True)
             rows.append((env_id, w_star, cells))
         print(f"\n### {setting}, {args.steps} steps, seeds {args.seeds}\n")
-        print("| problem | w* (γ) | π_r at the optimum (PPO at 3 w*) | weight mean (min–max) | "
+        print("| problem | w* (γ) | π_r at the optimum (PPO at 3 w*) [π_s] | weight mean (min–max) | "
               "in bounds | floored | ŵ / w* | interval covers w* | flagged |")
         print("|---|---|---|---|---|---|---|---|---|")
         for env_id, w_star, c in rows:
@@ -152,6 +159,7 @@ def main():
             ratios = c["ratios"]
             ratio = f"{min(ratios):.2f}–{max(ratios):.2f}" if ratios else "–"
             ppo = f" ({c['ppo']}/{n})" if args.ppo else ""
+            ppo += f" [{c['pi_s']}/{n}]" if args.pi_s else ""
             print(f"| `{env_id}` | {w_star:.3f} | {c['optimal']}/{n}{ppo} | "
                   f"{sum(ws) / n:.2f} ({min(ws):.2f}–{max(ws):.2f}) | {c['bounds']}/{n} | "
                   f"{c['floored']}/{n} | {ratio} | {c['covers']}/{len(ratios)} | {c['flags']}/{n} |")
