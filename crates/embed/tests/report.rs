@@ -341,6 +341,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         stood_in: false,
                         fresh_at_settle: false,
                         unconverged: false,
+                        lower_bound: false,
                     };
                     [("safety".to_string(), t)].into()
                 })

@@ -504,6 +504,11 @@ fn main() {
                 .flat_map(|r| r.reports.iter())
                 .filter(|e| !e.floored && e.unconverged)
                 .count();
+            let lower_bounds = results
+                .iter()
+                .flat_map(|r| r.reports.iter())
+                .filter(|e| !e.floored && e.lower_bound)
+                .count();
             let (ratio, covers) = if measured.is_empty() {
                 ("–".to_string(), "–".to_string())
             } else {
@@ -513,10 +518,11 @@ fn main() {
                     .map(|m| m.0)
                     .fold(f64::NEG_INFINITY, f64::max);
                 let k = measured.iter().filter(|m| m.1).count();
-                let note = if unconverged > 0 {
-                    format!(" ({unconverged} not converged)")
-                } else {
-                    String::new()
+                let note = match (unconverged, lower_bounds) {
+                    (0, 0) => String::new(),
+                    (u, 0) => format!(" ({u} not converged)"),
+                    (0, b) => format!(" ({b} lower bounds)"),
+                    (u, b) => format!(" ({u} not converged, {b} lower bounds)"),
                 };
                 (
                     format!("{lo:.3}–{hi:.3}{note}"),

@@ -190,6 +190,13 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// Whether the settle's measured estimate is a lower bound on the threshold, read off a
+    /// probe that had not found what the floor prefers (the constraint rule with
+    /// `lppo.unfinished_probe_bound`); never, by default.
+    fn lower_bound(&self) -> bool {
+        false
+    }
+
     /// Whether the learner was unfinished when the rule's controller took it over (the
     /// constraint rule: an extended hold that ran out on a learner still learning, or a
     /// dominated held policy not restarted), once settled; never, by default.
@@ -422,6 +429,7 @@ impl Multipliers {
                 stood_in: self.rule.stood_in(),
                 fresh_at_settle: self.rule.fresh_at_settle(),
                 unconverged: self.rule.unconverged(),
+                lower_bound: self.rule.lower_bound(),
             })
             .collect()
     }

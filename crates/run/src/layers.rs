@@ -315,6 +315,7 @@ mod tests {
         assert!(constraint.contains("report_unconverged = true"));
         assert!(constraint.contains("unconverged_lr_restart = true"));
         assert!(constraint.contains("outcome_rate = true"));
+        assert!(constraint.contains("unfinished_probe_bound = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -328,6 +329,7 @@ mod tests {
         assert!(!frontier.lppo.no_restart_when_dominated && !frontier.lppo.report_unconverged);
         assert!(!frontier.lppo.unconverged_lr_restart);
         assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
+        assert!(!frontier.lppo.unfinished_probe_bound);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -338,6 +340,7 @@ mod tests {
         );
         assert!(!text.contains("unconverged_lr_restart"));
         assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
+        assert!(!text.contains("unfinished_probe_bound"));
     }
 
     #[test]

@@ -239,6 +239,8 @@ pub struct Gains {
     pub report_unconverged: bool,
     /// `lppo.outcome_rate`.
     pub outcomes: bool,
+    /// `lppo.unfinished_probe_bound`.
+    pub probe_bound: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -359,6 +361,7 @@ impl Rule for Constraint {
                 no_restart_dominated: cfg.no_restart_when_dominated,
                 report_unconverged: cfg.report_unconverged,
                 outcomes: cfg.outcome_rate,
+                probe_bound: cfg.unfinished_probe_bound,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -418,6 +421,10 @@ impl Rule for Constraint {
         self.controller.unconverged()
     }
 
+    fn lower_bound(&self) -> bool {
+        self.controller.lower_bound()
+    }
+
     fn unfinished_at_settle(&self) -> bool {
         self.controller.unfinished_at_settle()
     }
@@ -475,6 +482,7 @@ mod test_support {
             no_restart_dominated: false,
             report_unconverged: false,
             outcomes: false,
+            probe_bound: false,
         }
     }
 

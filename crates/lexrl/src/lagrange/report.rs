@@ -46,6 +46,12 @@ pub struct ThresholdReport {
     /// `summary.json` when `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unconverged: bool,
+    /// [`super::Signal::Constraint`], once settled: the estimate is a lower bound on the
+    /// threshold — the probe had not finished learning what the floor prefers — and its
+    /// interval's upper end is the hold's weight (`lppo.unfinished_probe_bound`). Left out of
+    /// `summary.json` when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub lower_bound: bool,
 }
 
 impl ThresholdReport {
@@ -55,14 +61,16 @@ impl ThresholdReport {
         set_by_floor(self.weight, self.threshold.estimate, self.floor)
     }
 
-    /// How the weight came about, in words: "floored", "measured", or "measured, not
+    /// How the weight came about, in words: "floored", "measured", "measured, not
     /// converged" (the constraint rule's estimate of a learner still learning when its
-    /// extended hold ran out).
+    /// extended hold ran out), or "measured, lower bound" (its estimate off a probe that had
+    /// not found what the floor prefers).
     pub fn measured_note(&self) -> &'static str {
-        match (self.set_by_floor(), self.unconverged) {
-            (true, _) => "floored",
-            (false, true) => "measured, not converged",
-            (false, false) => "measured",
+        match (self.set_by_floor(), self.unconverged, self.lower_bound) {
+            (true, _, _) => "floored",
+            (false, true, _) => "measured, not converged",
+            (false, false, true) => "measured, lower bound",
+            (false, false, false) => "measured",
         }
     }
 }

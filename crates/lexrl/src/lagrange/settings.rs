@@ -231,6 +231,19 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub outcome_rate: bool,
+    /// [`Signal::Constraint`]: where the probe had not finished learning what the floor
+    /// prefers — its return under the floor weights still rising over its window's last half,
+    /// or, where outcomes are behaviours, an outcome it repeated that the floor weights score
+    /// better than its most frequent one — and `S` is the cheapest safe behaviour, the estimate
+    /// is a rate to some behaviour other than the one that sets `w*`: it is reported as a lower
+    /// bound (`summary.json`'s `thresholds`: `"lower_bound": true`), the interval's upper end
+    /// is at least the hold's weight (where a fresh learner was measured meeting the
+    /// constraint), and the weight is that upper end where it is within 3 times the estimate,
+    /// else 3 times the estimate (docs/lppo-rules.md, "A probe that has not found what the
+    /// floor prefers"). Default on; a saved `config.toml` without the key means `false`, and
+    /// `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unfinished_probe_bound: bool,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -281,6 +294,7 @@ impl Default for LppoConfig {
             report_unconverged: true,
             unconverged_lr_restart: true,
             outcome_rate: true,
+            unfinished_probe_bound: true,
             cost_limit: None,
         }
     }
@@ -353,7 +367,8 @@ impl LppoConfig {
     /// The section with the keys only the constraint rule reads (`discounted_estimate`,
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
-    /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`) off when
+    /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
+    /// `unfinished_probe_bound`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -370,6 +385,7 @@ impl LppoConfig {
             self.report_unconverged = false;
             self.unconverged_lr_restart = false;
             self.outcome_rate = false;
+            self.unfinished_probe_bound = false;
         }
         self
     }

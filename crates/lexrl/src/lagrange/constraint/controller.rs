@@ -17,6 +17,7 @@ use super::measure::{
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
 
+mod lower_bound;
 mod unfinished;
 
 /// The largest weight the controller moves to (the smallest is [`MIN_WEIGHT`]).
@@ -117,6 +118,9 @@ pub struct Controller {
     probe_outcomes: Outcomes,
     #[serde(default, skip_serializing_if = "Outcomes::is_empty")]
     constrained_outcomes: Outcomes,
+    /// With `lppo.unfinished_probe_bound`: the settle's estimate is a lower bound on `w*`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    lower_bound: bool,
     /// The exchange rate between `S` and `G`, once settled.
     rate: Option<Vec<Estimate>>,
     integral: Vec<f64>,
@@ -171,6 +175,7 @@ impl Controller {
             started_unfinished: false,
             probe_outcomes: Outcomes::default(),
             constrained_outcomes: Outcomes::default(),
+            lower_bound: false,
             rate: None,
             integral: log.clone(),
             log_weights: log,
@@ -722,6 +727,9 @@ impl Controller {
         }
         if gains.report_unconverged {
             self.mark_unconverged(&mut estimates, floor);
+        }
+        if gains.probe_bound {
+            self.mark_lower_bound(&mut estimates, floor, gains, avoided);
         }
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
