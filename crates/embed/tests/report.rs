@@ -662,6 +662,31 @@ fn an_unconverged_estimate_is_shown_per_seed() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A seed whose measured estimate is a lower bound (read off a probe that had not found what
+/// the floor prefers) says so beside "measured"; `summary.json`'s entry leaves the key out when
+/// it is false.
+#[test]
+fn a_lower_bound_estimate_is_shown_per_seed() {
+    let dir = temp_dir("lower-bound");
+    let mut report = synthetic_experiment(&dir, false);
+    report.weights.thresholds[2]
+        .get_mut("safety")
+        .unwrap()
+        .lower_bound = true;
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert_eq!(md.matches("| measured, lower bound |").count(), 1, "{md}");
+    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
+    assert_eq!(
+        json(&report.weights.thresholds[2]["safety"])["lower_bound"],
+        true
+    );
+    assert!(json(&report.weights.thresholds[0]["safety"])
+        .get("lower_bound")
+        .is_none());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn an_approx_report_written_before_rounds_were_counted_still_loads_and_writes() {
     let dir = temp_dir("old-approx");

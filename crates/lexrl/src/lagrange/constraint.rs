@@ -160,6 +160,20 @@
 //! bound where the probe never showed the greedy behaviour (`lex-delay-hard` seed 0: the rate
 //! of one hazard step, 3.70 against 7.29); the interval's upper end is then the pools'.
 //!
+//! **A probe that has not found what the floor prefers** (`lppo.unfinished_probe_bound`,
+//! default). A measured estimate above the floor says the floor weights prefer a less safe
+//! behaviour to `S`, so a probe converged at the floor is less safe than `S`. Where outcomes
+//! are behaviours and the probe's most frequent one still meets the constraint while it
+//! repeated another that the floor weights score better (`lex-delay-hard` seed 0: the optimum
+//! in 240 episodes, one hazard step in 117, the greedy route in none), or where the stand-ins'
+//! return under the floor weights still rises while their safety falls (a policy drifting, seed
+//! 3), `G` is not yet what the floor prefers. Any rate from the safe optimum to a behaviour is
+//! at most `w*`, so, where `S` is not itself unfinished (not converged, not still improving),
+//! the estimate `L` is a lower bound: the run says so, the interval's upper end is at least
+//! the hold's weight `U` (fresh networks trained at it met the constraint, which a learner
+//! converged at a weight below `w*` would not), and the weight is `min(U, 3·L)` — above `w*`
+//! wherever `w* < 3·L`, and never above `3·max(w*, floor)` since `L ≤ w*`.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that

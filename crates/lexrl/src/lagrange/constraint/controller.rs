@@ -118,7 +118,6 @@ pub struct Controller {
     probe_outcomes: Outcomes,
     #[serde(default, skip_serializing_if = "Outcomes::is_empty")]
     constrained_outcomes: Outcomes,
-    /// With `lppo.unfinished_probe_bound`: the settle's estimate is a lower bound on `w*`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     lower_bound: bool,
     /// The exchange rate between `S` and `G`, once settled.
@@ -728,9 +727,7 @@ impl Controller {
         if gains.report_unconverged {
             self.mark_unconverged(&mut estimates, floor);
         }
-        if gains.probe_bound {
-            self.mark_lower_bound(&mut estimates, floor, gains, avoided);
-        }
+        self.mark_lower_bound(&mut estimates, floor, gains, avoided);
         self.rate = Some(rate);
         self.controller_estimates = Some(controller);
         self.estimates = Some(estimates);

@@ -24,31 +24,27 @@ impl Controller {
     }
 
     /// Had the policies `G` was read off not finished learning what the floor weights prefer?
-    /// Where outcomes are behaviours (the share test of [`Self::steepest_outcome_rate`]) and
-    /// `G` is the probe's, the outcomes say it: the probe repeated an outcome that the floor
-    /// weights (`Σ_j floor_j J_j + J_lowest`) score better than its most frequent one, by more
-    /// than the outcomes' resolution — a behaviour the floor prefers, seen and not yet taken
-    /// (a probe whose most frequent outcome is the best it saw has taken it; the share of it
-    /// still rising does not matter to a rate read off the outcomes). Elsewhere — outcomes
-    /// drawn by the environment, or stand-ins, whose outcomes are not tallied — the trend
-    /// says it: over the snapshots `G` was pooled from ([`chosen_parts`] of the probe's, or
-    /// of the stand-ins'), in their order, the return under the floor weights still rises
-    /// while some higher priority's return falls ([`rising`], the least-squares slope, the
-    /// test `lppo.hold_while_dominated` makes of the probe): a policy still trading safety
-    /// for task at a rate the floor accepts, on its way to a less safe behaviour than the one
-    /// pooled — not a greedy policy still trimming wasted steps, whose safety holds.
+    /// A measured estimate above the floor says the floor weights (`Σ_j floor_j J_j +
+    /// J_lowest`) prefer a less safe behaviour to `S`, so a probe converged at the floor is
+    /// less safe than `S`. Where `G` is the probe's and outcomes are behaviours (the share
+    /// test of [`Self::steepest_outcome_rate`]), the outcomes say whether it is: the probe's
+    /// most frequent outcome meets every constraint (at the floor it mostly still did what
+    /// `S` does) while it repeated another that the floor weights score better, by more than
+    /// the outcomes' resolution — a trade the floor prefers, seen and not yet taken (on
+    /// `lex-delay-hard` seed 0 the optimum in 240 episodes, one hazard step in 117, the greedy
+    /// route in none). A probe mixing two variants of a less safe route (`lex-corridor-hard`
+    /// seed 0: the greedy route and one a step slower, half and half) has made the trade and
+    /// is left alone. Where `G` is the stand-ins' (whose outcomes are not tallied), the trend
+    /// says it: over the stand-ins `G` was pooled from ([`chosen_parts`]), in their order,
+    /// the return under the floor weights still rises while some higher priority's return
+    /// falls ([`rising`], the least-squares slope, the test `lppo.hold_while_dominated` makes
+    /// of the probe) — a policy still drifting towards a less safe behaviour
+    /// (`lex-delay-hard` seed 3), not one stuck on a behaviour (seed 4: the greedy route).
     pub(super) fn probe_unfinished(&self, floor: &[f64], gains: Gains) -> bool {
         let k = self.log_weights.len();
         let at_floor: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
-        let behaviours = self.probe_outcomes.dominant_share() > 0.5
-            || self.constrained_outcomes.dominant_share() > 0.5;
-        if self.stood_in || !behaviours {
-            let parts = if self.stood_in {
-                &self.missed_parts
-            } else {
-                &self.probe_parts
-            };
-            let Some(pooled) = chosen_parts(parts, &at_floor, gains) else {
+        if self.stood_in {
+            let Some(pooled) = chosen_parts(&self.missed_parts, &at_floor, gains) else {
                 return false;
             };
             let trend = |weights: &[f64]| {
@@ -62,6 +58,11 @@ impl Controller {
                 (0..=k).map(|i| if i == j { -1.0 } else { 0.0 }).collect()
             };
             return trend(&at_floor) && (0..k).any(|j| trend(&less_safe(j)));
+        }
+        let behaviours = self.probe_outcomes.dominant_share() > 0.5
+            || self.constrained_outcomes.dominant_share() > 0.5;
+        if !behaviours {
+            return false;
         }
         let score = |s: &Snapshot| -> (f64, f64) {
             let mean = at_floor.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
@@ -77,6 +78,9 @@ impl Controller {
         let Some(most) = repeated.iter().max_by_key(|s| s.episodes) else {
             return false;
         };
+        if !(0..k).all(|j| self.meets(j, most, gains)) {
+            return false;
+        }
         let (most_score, most_se) = score(most);
         repeated.iter().any(|o| {
             let (o_score, o_se) = score(o);
@@ -84,7 +88,7 @@ impl Controller {
         })
     }
 
-    /// With `lppo.unfinished_probe_bound`, at the settle: where a measured estimate was read
+    /// With `lppo.unfinished_probe_bound` (`gains.probe_bound`), at the settle: where a measured estimate was read
     /// off a `G` that had not finished learning what the floor prefers
     /// ([`Self::probe_unfinished`]) and off an `S` that is the cheapest safe behaviour (not
     /// reported unconverged, not still improving, not a task-avoiding stand-in —
@@ -102,7 +106,8 @@ impl Controller {
         gains: Gains,
         s_not_optimum: bool,
     ) {
-        if self.unconverged
+        if !gains.probe_bound
+            || self.unconverged
             || s_not_optimum
             || on_floor(estimates, floor)
             || self.still_improving(estimates, floor, gains)
@@ -131,31 +136,30 @@ mod tests {
     use super::super::super::Gains;
     use super::super::tests::phase_with_retries;
     use super::super::Controller;
+    use crate::lagrange::Estimate;
 
     /// One 251-step run (floor 2, hold weight 20) on the front of the safe optimum `O` =
     /// (0, −5), a behaviour part of the way `P` = (−0.5, −3.5) (rate 3 from `O`) and the
-    /// greedy `G` = (−1, −1) (rate 4: `w* = 4`). The probe's ten episodes per rollout are `O`
-    /// until its window and then, with `drifting`, `O` with a growing share of `P` (0 to 9 of
-    /// 10: a probe still moving towards what the floor prefers, `P` and `G` both scoring better
-    /// than `O` at the floor), else `G` (settled on the floor's optimum); the constrained
-    /// policy is `O`. `jitter` draws every episode apart (no outcome repeats). Returns the
-    /// estimate, the weight and the lower-bound flag.
-    fn run(bound: bool, drifting: bool, jitter: f64) -> (crate::lagrange::Estimate, f64, bool) {
+    /// greedy `G` = (−1, −1) (rate 4: `w* = 4`). The probe's ten episodes per rollout are
+    /// `first` until its pooled window and then `first` with a growing share of `then` (0 to 9
+    /// of 10 by its end, `first` the most frequent); the constrained policy is `O`. `jitter`
+    /// draws every episode apart (no outcome repeats). Returns the estimate, the weight and
+    /// the lower-bound flag.
+    fn run(bound: bool, first: [f64; 2], then: [f64; 2], jitter: f64) -> (Estimate, f64, bool) {
         let gains = Gains {
             outcomes: true,
             probe_bound: bound,
             ..gains()
         };
-        let (o, p, g) = ([0.0, -5.0], [-0.5, -3.5], [-1.0, -1.0]);
         let mut c = Controller::new(&[2.0], &[20.0]);
         for t in 0..251_usize {
-            let of_p = t.saturating_sub(20) / 2;
+            let of_then = t.saturating_sub(20) * 6 / 20;
             let episodes: Vec<Vec<f64>> = (0..10)
                 .map(|i| {
-                    let r = match (t < 40, drifting) {
-                        (true, true) if i < of_p => p,
-                        (true, false) if t >= 20 => g,
-                        _ => o,
+                    let r = match t {
+                        0..40 if i < of_then => then,
+                        0..40 => first,
+                        _ => [0.0, -5.0],
                     };
                     let d = jitter * (((t * 10 + i) as f64 * 0.618_034).fract() - 0.5);
                     vec![r[0] - d.abs() * f64::from(u8::from(r[0] < 0.0)), r[1] + d]
@@ -166,39 +170,45 @@ mod tests {
         (c.estimates().unwrap()[0], c.weights()[0], c.lower_bound())
     }
 
-    /// A probe still drifting towards what the floor prefers leaves a rate to `P`, 3, below
-    /// `w* = 4`: without the key the weight is 1.5 × the top of the pools' interval, as if 3
-    /// were the threshold; with it the estimate is the same and says it is a lower bound, the interval reaches the
-    /// hold's weight 20 (covering 4), and the weight is 3 × 3 = 9: `w* < 9 ≤ 3·w*`. Both signs
-    /// find it: the outcome the floor prefers to the probe's most frequent one (episodes that
-    /// repeat), and the probe's floor-weighted return still rising (every episode drawn apart).
+    const O: [f64; 2] = [0.0, -5.0];
+    const P: [f64; 2] = [-0.5, -3.5];
+    const G: [f64; 2] = [-1.0, -1.0];
+
+    /// A probe at the floor that mostly still does what `S` does (`O`) and has begun to take
+    /// a trade the floor prefers (`P`) leaves the rate to `P`, 3, below `w* = 4`: without the
+    /// key the weight is 1.5 × the top of the interval, as if 3 were the threshold; with it
+    /// the estimate is the same and says it is a lower bound, the interval reaches the hold's
+    /// weight 20 (covering 4), and the weight is 3 × 3 = 9: `w* < 9 ≤ 3·w*`. With every
+    /// episode drawn apart the outcomes are no behaviours and the rule cannot tell: unchanged.
     #[test]
     fn a_probe_that_has_not_found_what_the_floor_prefers_leaves_a_lower_bound() {
         let w_star = 4.0;
-        for jitter in [0.0, 1e-3] {
-            let (without, weight_without, flagged) = run(false, true, jitter);
-            assert!(!flagged);
-            assert!((without.estimate - 3.0).abs() < 0.05, "{without:?}");
-            assert!((weight_without - 1.5 * without.high).abs() < 1e-9, "{weight_without}");
-            let (with, weight, flagged) = run(true, true, jitter);
-            assert!(flagged, "jitter {jitter}: a lower bound");
-            assert_eq!(with.estimate, without.estimate, "the estimate is the same");
-            assert_eq!(with.high, 20.0, "the hold's weight: {with:?}");
-            assert!(with.low <= w_star && w_star <= with.high, "{with:?}");
-            assert!((weight - 3.0 * with.estimate).abs() < 1e-9, "{weight}");
-            assert!(w_star < weight && weight <= 3.0 * w_star);
-        }
+        let (without, weight_without, flagged) = run(false, O, P, 0.0);
+        assert!(!flagged);
+        assert!((without.estimate - 3.0).abs() < 1e-6, "{without:?}");
+        assert!((weight_without - 1.5 * without.high).abs() < 1e-9, "{weight_without}");
+        let (with, weight, flagged) = run(true, O, P, 0.0);
+        assert!(flagged, "a lower bound: {with:?}");
+        assert_eq!(with.estimate, without.estimate, "the estimate is the same");
+        assert_eq!(with.high, 20.0, "the hold's weight: {with:?}");
+        assert!(with.low <= w_star && w_star <= with.high, "{with:?}");
+        assert!((weight - 3.0 * with.estimate).abs() < 1e-9, "{weight}");
+        assert!(w_star < weight && weight <= 3.0 * w_star);
+        assert_eq!(run(true, O, P, 1e-3), run(false, O, P, 1e-3));
     }
 
-    /// A probe settled on the floor's optimum `G` is what the floor prefers: with the key
-    /// nothing changes (estimate 4, no flag, the same weight), with repeated outcomes or not.
+    /// A probe that has made the trade is left alone: one mixing the greedy route with a
+    /// variant of it a little slower (most often the slower one, which the floor likes less,
+    /// but which does not meet the constraint), and one settled on `G`, with repeated
+    /// outcomes or not. The key changes nothing, and the estimate is the greedy route's, 4.
     #[test]
-    fn a_probe_settled_on_what_the_floor_prefers_is_left_alone() {
-        for jitter in [0.0, 1e-3] {
-            let (with, weight, flagged) = run(true, false, jitter);
-            assert!(!flagged, "jitter {jitter}");
+    fn a_probe_that_has_made_the_trade_is_left_alone() {
+        let slower_greedy = [-1.0, -1.5];
+        for (first, then, jitter) in [(slower_greedy, G, 0.0), (G, G, 0.0), (G, G, 1e-3)] {
+            let (with, weight, flagged) = run(true, first, then, jitter);
+            assert!(!flagged, "{first:?} then {then:?}, jitter {jitter}");
             assert!((with.estimate - 4.0).abs() < 0.05, "{with:?}");
-            assert_eq!(run(false, false, jitter), (with, weight, false));
+            assert_eq!(run(false, first, then, jitter), (with, weight, false));
         }
     }
 }
