@@ -211,4 +211,52 @@ mod tests {
             assert_eq!(run(false, first, then, jitter), (with, weight, false));
         }
     }
+
+    /// Stand-ins still drifting leave a lower bound; a stuck one does not. The probe and the
+    /// held learner are at `O` (the probe never took the trade the floor prefers), and the
+    /// controlled policy, from 0.5 of training, mixes in a growing share of `P` (`drifting`,
+    /// 1 to 9 of 10 by the settle) or is at once and for good at `P` x 6 of 10 (a policy stuck
+    /// on a behaviour). Its snapshots miss the constraint and the floor prefers them to the
+    /// probe, so they stand in for `G` and the rate is 3 either way (every mixture of `O` and
+    /// `P` is at rate 3 from `O`, `w* = 4`). Only the drifting ones still rise under the floor
+    /// weights while their safety falls: flagged, the interval reaching the hold's weight and
+    /// the weight 3 × 3 = 9; the stuck ones are left as they were.
+    #[test]
+    fn stand_ins_still_drifting_leave_a_lower_bound() {
+        let run = |bound: bool, drifting: bool| {
+            let gains = Gains {
+                runaway: true,
+                outcomes: true,
+                probe_bound: bound,
+                ..gains()
+            };
+            let mut c = Controller::new(&[2.0], &[20.0]);
+            for t in 0..251_usize {
+                let of_p = match (t, drifting) {
+                    (0..150, _) => 0,
+                    (_, true) => 1 + (t - 150) * 9 / 100,
+                    (_, false) => 6,
+                };
+                let episodes: Vec<Vec<f64>> = (0..10)
+                    .map(|i| if i < of_p { P.to_vec() } else { O.to_vec() })
+                    .collect();
+                c.step(&episodes, phase_with_retries(t, 40.0), &[2.0], gains, t as f64 / 300.0);
+            }
+            (c.estimates().unwrap()[0], c.weights()[0], c.lower_bound(), c.stood_in())
+        };
+        for drifting in [true, false] {
+            let (without, weight_without, flagged, stood_in) = run(false, drifting);
+            assert!(stood_in && !flagged, "drifting {drifting}");
+            assert!((without.estimate - 3.0).abs() < 1e-6, "{without:?}");
+            let (with, weight, flagged, _) = run(true, drifting);
+            assert_eq!(flagged, drifting, "{with:?}");
+            if drifting {
+                assert_eq!(with.estimate, without.estimate);
+                assert_eq!(with.high, 20.0, "{with:?}");
+                assert!((weight - 9.0).abs() < 1e-9, "{weight}");
+            } else {
+                assert_eq!((with, weight), (without, weight_without));
+            }
+        }
+    }
 }
