@@ -93,7 +93,7 @@ pub struct Controller {
     /// trend), and how many of them the hold had when it was extended (the trend's window).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     held_values: Vec<f64>,
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "unfinished::is_zero")]
     hold_steps: usize,
     /// With `lppo.report_unconverged`: the extended hold reached `hold_on_until` with the
     /// learner still learning, and (once settled) the measured estimate is reported as not
@@ -118,6 +118,7 @@ pub struct Controller {
     probe_outcomes: Outcomes,
     #[serde(default, skip_serializing_if = "Outcomes::is_empty")]
     constrained_outcomes: Outcomes,
+    /// With `lppo.unfinished_probe_bound`: the settle's estimate is a lower bound on `w*`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     lower_bound: bool,
     /// The exchange rate between `S` and `G`, once settled.
@@ -848,10 +849,6 @@ impl Controller {
         best_parts(&self.constrained_parts, &weights, gains)
             .unwrap_or_else(|| self.constrained.clone())
     }
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// Whether every estimate leaves the weight on its floor (none, or at or below it).
