@@ -13,7 +13,7 @@ the discounted ``w*`` where the weight is not floored, ``w* < w <= 3 max(w*, flo
 policy at the optimum.
 
     SAFE_EMBED_PYTHON=.venv/bin/python scripts/heldout_table.py --bin target/release/safe-embed \\
-        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3] [--ppo] [--pi-s] [--envs A,B]
+        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3,mean-action] [--ppo] [--pi-s] [--envs A,B]
 
 "At the optimum" with mean actions: safety within 2 % of the task-greedy behaviour's safety loss
 and task within 10 % of the gap between the optimum and the greedy behaviour (for ``Detour``:
@@ -35,6 +35,8 @@ from safe_embed import heldout  # noqa: E402
 SETTINGS = {
     "default": [],
     "lr-1e-3": ["--set", "ppo.learning_rate=0.001"],
+    # The rule measured on one env acting on the policy's mean (experimental).
+    "mean-action": ["--set", "lppo.mean_action_envs=1"],
 }
 FLOOR = 2.0
 

@@ -66,14 +66,28 @@ impl Lexicographic {
     /// and recent mean returns of the higher priorities, the return vectors of the episodes
     /// that finished in the rollout, undiscounted and discounted (`discounted`, env order,
     /// one per finished episode), and the advantages' second moments. Each rule reads what
-    /// it needs.
+    /// it needs. With `mean_envs > 0` (`lppo.mean_action_envs`) the episodes are only those
+    /// of the first `mean_envs` envs, which acted on the policy's mean.
     pub fn evidence(
         &self,
         stats: &LearnStats,
         window: &EpisodeWindow,
         finished: &[Episode],
         discounted: &[Vec<f64>],
+        mean_envs: usize,
     ) -> Evidence {
+        let keep = |e: &Episode| mean_envs == 0 || e.env_index < mean_envs;
+        let discounted: Vec<&Vec<f64>> = if discounted.len() == finished.len() {
+            finished
+                .iter()
+                .zip(discounted)
+                .filter(|(e, _)| keep(e))
+                .map(|(_, d)| d)
+                .collect()
+        } else {
+            discounted.iter().collect()
+        };
+        let finished: Vec<&Episode> = finished.iter().filter(|e| keep(e)).collect();
         let order = &self.order;
         let ranked = &order[..order.len() - 1];
         Evidence {

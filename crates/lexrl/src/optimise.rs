@@ -72,6 +72,9 @@ pub(crate) struct LearnSettings<'a> {
     pub combine: Combine,
     /// The update's number (from 1), for error messages.
     pub update: u64,
+    /// The rollout's first envs that acted on the mean (`lppo.mean_action_envs`): their rows
+    /// are no samples of the policy, so they are left out of every minibatch.
+    pub mean_envs: usize,
 }
 
 /// Per-update learning statistics.
@@ -137,7 +140,8 @@ pub(crate) fn learn(
     let advantage_moments = second_moments(&buffer.advantages, m);
 
     let mut grads = Grads::for_policy(policy);
-    let mut perm: Vec<usize> = (0..total).collect();
+    let n = buffer.num_envs.max(1);
+    let mut perm: Vec<usize> = (0..total).filter(|r| r % n >= step.mean_envs).collect();
     let mut mbuf = Minibatch::new(mb, a, m, policy.actor.out_dim());
     let mut stats = LearnStats {
         surrogates: vec![0.0; m],

@@ -39,6 +39,7 @@ impl Collector {
             noise,
             env_steps,
             mut discounted,
+            mean_envs,
         } = actor;
         let mut discounted_out = Vec::new();
         let (env, buffer) = (&mut self.env, &mut self.buffer);
@@ -76,6 +77,18 @@ impl Collector {
             };
             if !held {
                 policy.act(&norm_obs, n, ws, Some(&mut *rng), actions, log_probs);
+            }
+            // The first `mean_envs` envs act on the mean (their samples, drawn above, keep the
+            // random stream the same); the learner leaves their rows out.
+            for i in 0..mean_envs.min(n) {
+                policy.act(
+                    &norm_obs[i * d..(i + 1) * d],
+                    1,
+                    ws,
+                    None,
+                    &mut actions[i * a..(i + 1) * a],
+                    &mut log_probs[i..i + 1],
+                );
             }
             policy.values(
                 &norm_obs,
@@ -146,6 +159,9 @@ pub(crate) struct Actor<'a> {
     pub noise: &'a mut HeldNoise,
     pub env_steps: &'a mut u64,
     pub discounted: Option<&'a mut DiscountedReturns>,
+    /// How many of the first envs act on the policy's mean instead of a sample
+    /// (`lppo.mean_action_envs`; 0 for PPO).
+    pub mean_envs: usize,
 }
 
 /// What a rollout gives besides its buffer: the episodes that finished, in the order they

@@ -57,6 +57,16 @@ impl Trainer {
                 cfg.ppo.num_envs
             )));
         }
+        if let Some(l) = cfg
+            .lppo
+            .as_ref()
+            .filter(|l| l.mean_action_envs >= cfg.ppo.num_envs)
+        {
+            return Err(TrainError::Config(format!(
+                "lppo.mean_action_envs = {} leaves no env to learn from: it must be below ppo.num_envs = {}",
+                l.mean_action_envs, cfg.ppo.num_envs
+            )));
+        }
         let m = spec.num_objectives();
         let lex = match &cfg.lppo {
             None if m != 1 => {
@@ -97,6 +107,7 @@ impl Trainer {
         let coefs = self.learning_coefficients(progress);
         let schedule_progress = self.lr_schedule_progress(progress);
         let (total_updates, steps_per_update) = (self.total_updates(), self.steps_per_update());
+        let mean_envs = self.lex.as_ref().map_or(0, |l| l.cfg.mean_action_envs);
         let s = &mut self.state;
 
         // Rollout: n_steps in every env, then GAE per objective.
@@ -107,6 +118,7 @@ impl Trainer {
             noise: &mut s.noise,
             env_steps: &mut s.env_steps,
             discounted: s.discounted.as_mut(),
+            mean_envs,
         };
         let Rollout {
             episodes: finished,
@@ -131,6 +143,7 @@ impl Trainer {
                 .as_ref()
                 .map_or(Combine::Advantage, |l| l.cfg.combine),
             update: s.updates + 1,
+            mean_envs,
         };
         let stats = optimise::learn(
             &mut s.policy,
@@ -148,7 +161,7 @@ impl Trainer {
         // networks start again.
         let mut multiplier_step = None;
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
-            let evidence = lex.evidence(&stats, &s.window, &finished, &discounted);
+            let evidence = lex.evidence(&stats, &s.window, &finished, &discounted, mean_envs);
             let step = multipliers.update(&evidence, progress, after);
             s.coefficient_history
                 .push(lex.to_env_order(&step.coefficients));

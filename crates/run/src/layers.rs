@@ -157,7 +157,7 @@ fn optional_keys(section: &str) -> &'static [&'static str] {
         "" => &["allow_negative_weights"],
         "ppo" => &["clip_range_vf", "target_kl", "ent_coef_final"],
         "selection" => &["training_env"],
-        "lppo" => &["cost_limit"],
+        "lppo" => &["cost_limit", "mean_action_envs"],
         _ => &[],
     }
 }
@@ -341,6 +341,22 @@ mod tests {
         assert!(!text.contains("unconverged_lr_restart"));
         assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
         assert!(!text.contains("unfinished_probe_bound"));
+    }
+
+    /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its
+    /// default is left out of `config.toml`, and a set value is written.
+    #[test]
+    fn mean_action_envs_is_written_only_when_set() {
+        let default = to_toml(&resolve_sets(&["algo=\"lppo\"", "env=\"lex-grid\""]).unwrap());
+        assert!(!default.contains("mean_action_envs"), "{default}");
+        let set = resolve_sets(&[
+            "algo=\"lppo\"",
+            "env=\"lex-grid\"",
+            "lppo.mean_action_envs=1",
+        ])
+        .unwrap();
+        assert_eq!(set.lppo.mean_action_envs, 1);
+        assert!(to_toml(&set).contains("mean_action_envs = 1"));
     }
 
     #[test]

@@ -244,6 +244,15 @@ pub struct LppoConfig {
     /// `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unfinished_probe_bound: bool,
+    /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
+    /// of the vector env act on the policy's mean action (the argmax for a categorical
+    /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
+    /// measures policies on their episodes only — what a policy does without its exploration
+    /// noise, which is how its downstream PPO is judged (docs/lppo-rules.md, "Held-out
+    /// problems through the bridge"). Must be below `ppo.num_envs`. 0 is left out of
+    /// `config.toml`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub mean_action_envs: usize,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
     /// have (OmniSafe's `cost_limit`: 25 on Safety-Gymnasium). No default; written to a run's
     /// `config.toml` only when set.
@@ -295,6 +304,7 @@ impl Default for LppoConfig {
             unconverged_lr_restart: true,
             outcome_rate: true,
             unfinished_probe_bound: true,
+            mean_action_envs: 0,
             cost_limit: None,
         }
     }
@@ -386,6 +396,7 @@ impl LppoConfig {
             self.unconverged_lr_restart = false;
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
+            self.mean_action_envs = 0;
         }
         self
     }
@@ -394,6 +405,10 @@ impl LppoConfig {
     pub fn warmup_factor(&self, progress: f64) -> f64 {
         warmup_factor(self.warmup_hold, self.warmup_ramp, progress)
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The coefficient warm-up's factor at `progress` ∈ [0, 1]: 0 for the first `hold`, then
