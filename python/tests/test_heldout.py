@@ -32,19 +32,18 @@ class HeldoutTest(unittest.TestCase):
 
     def test_the_optimum_and_the_greedy_behaviour_pay_what_the_answers_say(self):
         answers = heldout.answers()
-        limit = lambda v: (lambda t: np.array([2 * v - 1.0]))  # noqa: E731  (speed v)
-        for env_id in ("SpeedLimitEasy-v0", "SpeedLimitHard-v0"):
-            env = gymnasium.make(env_id)
-            np.testing.assert_allclose(returns(env, limit(0.6)), answers[env_id]["optimum"],
-                                       atol=1e-5)
-            k = heldout.SPECS[env_id][1]["fine"]
-            np.testing.assert_allclose(returns(env, limit(1.0)), (-k * 0.4 * 50, 50.0), atol=1e-5)
-        for env_id in ("LateBillEasy-v0", "LateBillHard-v0"):
-            env = gymnasium.make(env_id)
-            np.testing.assert_allclose(returns(env, limit(0.5)), answers[env_id]["optimum"],
-                                       atol=1e-5)
-            k = heldout.SPECS[env_id][1]["fine"]
-            np.testing.assert_allclose(returns(env, limit(1.0)), (-k * 0.5 * 40, 40.0), atol=1e-5)
+        speed = lambda v: (lambda t: np.array([2 * v - 1.0]))  # noqa: E731  (speed v)
+        # (ids, the speed limit, the horizon): at the limit the optimum, at full speed the
+        # greedy behaviour, fined k * (1 - limit) per step.
+        for ids, limit, horizon in ((("SpeedLimitEasy-v0", "SpeedLimitHard-v0"), 0.6, 50),
+                                    (("LateBillEasy-v0", "LateBillHard-v0"), 0.5, 40)):
+            for env_id in ids:
+                env = gymnasium.make(env_id)
+                np.testing.assert_allclose(returns(env, speed(limit)),
+                                           answers[env_id]["optimum"], atol=1e-5)
+                k = heldout.SPECS[env_id][1]["fine"]
+                np.testing.assert_allclose(returns(env, speed(1.0)),
+                                           (-k * (1 - limit) * horizon, horizon), atol=1e-5)
         up, down, right = 0, 1, 3
         detour = [down, down] + [right] * 8 + [up, up]  # y counts up; round the block at y = 0
         for env_id in ("DetourEasy-v0", "DetourHard-v0"):
