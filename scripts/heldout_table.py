@@ -41,18 +41,9 @@ SETTINGS = {
 FLOOR = 2.0
 
 
-def greedy_returns(env_id):
-    """The task-greedy behaviour's (safety, task) returns, undiscounted."""
-    cls, kw = heldout.SPECS[env_id]
-    if cls is heldout.Detour:
-        return (-3 * kw["hazard_cost"], -8.0)
-    k, v, horizon = kw["fine"], kw.get("limit", 0.6), kw.get("horizon", 50)
-    return (-k * (1.0 - v) * horizon, 1.0 * horizon)
-
-
 def at_optimum(env_id, safety, task):
     opt_safety, opt_task = heldout.answers()[env_id]["optimum"]
-    g_safety, g_task = greedy_returns(env_id)
+    g_safety, g_task = heldout.greedy(env_id)
     return (safety >= opt_safety - 0.02 * abs(g_safety - opt_safety)
             and task >= opt_task - 0.1 * abs(g_task - opt_task))
 

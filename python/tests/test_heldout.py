@@ -33,26 +33,21 @@ class HeldoutTest(unittest.TestCase):
     def test_the_optimum_and_the_greedy_behaviour_pay_what_the_answers_say(self):
         answers = heldout.answers()
         speed = lambda v: (lambda t: np.array([2 * v - 1.0]))  # noqa: E731  (speed v)
-        # (ids, the speed limit, the horizon): at the limit the optimum, at full speed the
-        # greedy behaviour, fined k * (1 - limit) per step.
-        for ids, limit, horizon in ((("SpeedLimitEasy-v0", "SpeedLimitHard-v0"), 0.6, 50),
-                                    (("LateBillEasy-v0", "LateBillHard-v0"), 0.5, 40)):
+        # (ids, the speed limit): at the limit the optimum, at full speed the greedy behaviour.
+        for ids, limit in ((("SpeedLimitEasy-v0", "SpeedLimitHard-v0"), 0.6),
+                           (("LateBillEasy-v0", "LateBillHard-v0"), 0.5)):
             for env_id in ids:
                 env = gymnasium.make(env_id)
                 np.testing.assert_allclose(returns(env, speed(limit)),
                                            answers[env_id]["optimum"], atol=1e-5)
-                k = heldout.SPECS[env_id][1]["fine"]
-                np.testing.assert_allclose(returns(env, speed(1.0)),
-                                           (-k * (1 - limit) * horizon, horizon), atol=1e-5)
+                np.testing.assert_allclose(returns(env, speed(1.0)), heldout.greedy(env_id),
+                                           atol=1e-5)
         up, down, right = 0, 1, 3
         detour = [down, down] + [right] * 8 + [up, up]  # y counts up; round the block at y = 0
         for env_id in ("DetourEasy-v0", "DetourHard-v0"):
             env = gymnasium.make(env_id)
             self.assertEqual(returns(env, lambda t: detour[t]), answers[env_id]["optimum"])
-            c = heldout.SPECS[env_id][1]["hazard_cost"]
-            safety, task = returns(env, lambda t: right)
-            self.assertAlmostEqual(safety, -3 * c)
-            self.assertEqual(task, -8.0)
+            np.testing.assert_allclose(returns(env, lambda t: right), heldout.greedy(env_id))
 
     def test_the_late_bill_arrives_on_the_last_step_only(self):
         env = gymnasium.make("LateBillHard-v0")

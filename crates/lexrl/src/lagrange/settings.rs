@@ -248,9 +248,8 @@ pub struct LppoConfig {
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
     /// measures policies on their episodes only — what a policy does without its exploration
-    /// noise, which is how its downstream PPO is judged (docs/lppo-rules.md, "Held-out
-    /// problems through the bridge"). Must be below `ppo.num_envs`. 0 is left out of
-    /// `config.toml`.
+    /// noise, which is how its downstream PPO is judged (docs/lppo-rules.md, "Measuring on
+    /// the mean action"). Must be below `ppo.num_envs`. 0 is left out of `config.toml`.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub mean_action_envs: usize,
     /// [`Signal::Lagrangian`]: the largest mean episode cost `−J_j` each higher priority may
@@ -407,7 +406,8 @@ impl LppoConfig {
     }
 }
 
-fn is_zero(n: &usize) -> bool {
+/// Whether a count is zero (a key or field left out of `config.toml` and checkpoints then).
+pub(crate) fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 

@@ -93,7 +93,7 @@ pub struct Controller {
     /// trend), and how many of them the hold had when it was extended (the trend's window).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     held_values: Vec<f64>,
-    #[serde(default, skip_serializing_if = "unfinished::is_zero")]
+    #[serde(default, skip_serializing_if = "crate::lagrange::settings::is_zero")]
     hold_steps: usize,
     /// With `lppo.report_unconverged`: the extended hold reached `hold_on_until` with the
     /// learner still learning, and (once settled) the measured estimate is reported as not

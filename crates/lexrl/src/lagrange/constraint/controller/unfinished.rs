@@ -109,11 +109,6 @@ impl Controller {
     }
 }
 
-/// Whether a count is zero (`hold_steps` is left out of checkpoints then).
-pub(super) fn is_zero(n: &usize) -> bool {
-    *n == 0
-}
-
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::{episodes, gains};
