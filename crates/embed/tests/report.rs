@@ -638,28 +638,41 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Seed `seed`'s measured estimate flagged by `flag` says `label` beside "measured" in
+/// `report.md` (once), and `summary.json`'s entry has `key = true` there and leaves `key` out
+/// where it is false (seed 0).
+fn a_flagged_estimate_is_shown_per_seed(
+    name: &str,
+    seed: usize,
+    flag: fn(&mut se_lexrl::lagrange::ThresholdReport),
+    label: &str,
+    key: &str,
+) {
+    let dir = temp_dir(name);
+    let mut report = synthetic_experiment(&dir, false);
+    flag(report.weights.thresholds[seed].get_mut("safety").unwrap());
+    write_report(&report, &dir).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert_eq!(md.matches(&format!("| {label} |")).count(), 1, "{md}");
+    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
+    assert_eq!(json(&report.weights.thresholds[seed]["safety"])[key], true);
+    assert!(json(&report.weights.thresholds[0]["safety"])
+        .get(key)
+        .is_none());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A seed whose measured estimate is of a learner that had not converged says so beside
 /// "measured"; `summary.json`'s entry leaves the key out when it is false.
 #[test]
 fn an_unconverged_estimate_is_shown_per_seed() {
-    let dir = temp_dir("unconverged");
-    let mut report = synthetic_experiment(&dir, false);
-    report.weights.thresholds[1]
-        .get_mut("safety")
-        .unwrap()
-        .unconverged = true;
-    write_report(&report, &dir).unwrap();
-    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert_eq!(md.matches("| measured, not converged |").count(), 1, "{md}");
-    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
-    assert_eq!(
-        json(&report.weights.thresholds[1]["safety"])["unconverged"],
-        true
+    a_flagged_estimate_is_shown_per_seed(
+        "unconverged",
+        1,
+        |t| t.unconverged = true,
+        "measured, not converged",
+        "unconverged",
     );
-    assert!(json(&report.weights.thresholds[0]["safety"])
-        .get("unconverged")
-        .is_none());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// A seed whose measured estimate is a lower bound (read off a probe that had not found what
@@ -667,24 +680,13 @@ fn an_unconverged_estimate_is_shown_per_seed() {
 /// it is false.
 #[test]
 fn a_lower_bound_estimate_is_shown_per_seed() {
-    let dir = temp_dir("lower-bound");
-    let mut report = synthetic_experiment(&dir, false);
-    report.weights.thresholds[2]
-        .get_mut("safety")
-        .unwrap()
-        .lower_bound = true;
-    write_report(&report, &dir).unwrap();
-    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert_eq!(md.matches("| measured, lower bound |").count(), 1, "{md}");
-    let json = |t: &se_lexrl::lagrange::ThresholdReport| serde_json::to_value(t).unwrap();
-    assert_eq!(
-        json(&report.weights.thresholds[2]["safety"])["lower_bound"],
-        true
+    a_flagged_estimate_is_shown_per_seed(
+        "lower-bound",
+        2,
+        |t| t.lower_bound = true,
+        "measured, lower bound",
+        "lower_bound",
     );
-    assert!(json(&report.weights.thresholds[0]["safety"])
-        .get("lower_bound")
-        .is_none());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

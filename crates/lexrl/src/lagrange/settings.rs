@@ -232,9 +232,10 @@ pub struct LppoConfig {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub outcome_rate: bool,
     /// [`Signal::Constraint`]: where the probe had not finished learning what the floor
-    /// prefers — its return under the floor weights still rising over its window's last half,
-    /// or, where outcomes are behaviours, an outcome it repeated that the floor weights score
-    /// better than its most frequent one — and `S` is the cheapest safe behaviour, the estimate
+    /// prefers — where outcomes are behaviours, its most frequent outcome still meets the
+    /// constraint while it repeated one that the floor weights score better; for stand-ins,
+    /// their return under the floor weights still rising while their safety falls — and `S` is
+    /// the cheapest safe behaviour, the estimate
     /// is a rate to some behaviour other than the one that sets `w*`: it is reported as a lower
     /// bound (`summary.json`'s `thresholds`: `"lower_bound": true`), the interval's upper end
     /// is at least the hold's weight (where a fresh learner was measured meeting the
