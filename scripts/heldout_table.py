@@ -37,6 +37,8 @@ SETTINGS = {
     "lr-1e-3": ["--set", "ppo.learning_rate=0.001"],
     # The rule measured on one env acting on the policy's mean (experimental).
     "mean-action": ["--set", "lppo.mean_action_envs=1"],
+    # The weight twice the interval's upper end instead of 1.5 times it.
+    "margin-1": ["--set", "lppo.settle_margin=1.0"],
 }
 FLOOR = 2.0
 

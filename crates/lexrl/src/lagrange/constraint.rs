@@ -27,7 +27,8 @@
 //!    snapshots of its second half that meet every constraint are pooled as the constrained
 //!    policy `S`.
 //! 4. **settle**: `ŵ_j` is the exchange rate between `S` and `G` with its interval
-//!    ([`measure::exchange_rate`]); the weights stay at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for
+//!    ([`measure::exchange_rate`]); the weights stay at `max(floor_j, (1 + settle_margin)·ŵ_hi)`
+//!    (with `lppo.noise_margin`, at least `2·ŵ_j`: `controller::settled_weight`) for
 //!    the rest of training, or at the floor where `G` was not less safe than `S` by more
 //!    than the error bars and the slack `ε_j` (the floor already gave a safe learner). The
 //!    policy carries on from the controlled one, which is already close to the optimum —
@@ -132,6 +133,14 @@
 //! an `S` that sometimes waits a step too long) moves the rate more than its errors say. The
 //! settled weight `(1 + settle_margin)·ŵ_hi` is thus argued from the interval: its upper end
 //! covers the threshold, and the factor 1.5 gives the learner a gap to find.
+//!
+//! **The margin a noisy learner needs** (`lppo.noise_margin`, default). The embedding's
+//! policy is judged on its mean action, and a learner that explores with symmetric noise
+//! ends, on a penalty linear past a limit, with its mean past the limit at every weight below
+//! `2·w*` whatever its spread (the law, computed, in `controller::settled_weight`'s tests):
+//! 1.5 times an upper end close to `w*` is not enough for it (held-out `SpeedLimitHard`: π_s
+//! at the optimum in 2/5 seeds at 1.8 `w*`). A measured weight is therefore at least twice
+//! the estimate.
 //!
 //! **An `S` that has not settled** (`lppo.unsettled_interval`, default). A constrained policy
 //! whose return under the weights at the top of the interval is still rising over the last
@@ -255,6 +264,8 @@ pub struct Gains {
     pub outcomes: bool,
     /// `lppo.unfinished_probe_bound`.
     pub probe_bound: bool,
+    /// `lppo.noise_margin`.
+    pub noise_margin: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -376,6 +387,7 @@ impl Rule for Constraint {
                 report_unconverged: cfg.report_unconverged,
                 outcomes: cfg.outcome_rate,
                 probe_bound: cfg.unfinished_probe_bound,
+                noise_margin: cfg.noise_margin,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -497,6 +509,7 @@ mod test_support {
             report_unconverged: false,
             outcomes: false,
             probe_bound: false,
+            noise_margin: false,
         }
     }
 

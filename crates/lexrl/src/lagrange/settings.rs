@@ -104,7 +104,8 @@ pub struct LppoConfig {
     pub hold_frac: f64,
     /// [`Signal::Constraint`]: at this fraction of training the estimate `ŵ_j` is read off
     /// the probe and the constrained policy (their exchange rate) and the weights are fixed
-    /// at `max(floor_j, (1 + settle_margin)·ŵ_hi)` for the rest, so the policy settles on them.
+    /// at `max(floor_j, (1 + settle_margin)·ŵ_hi)` (with `noise_margin`, at least `2·ŵ_j`)
+    /// for the rest, so the policy settles on them.
     pub settle_frac: f64,
     /// [`Signal::Constraint`]: PID gains on the constraint error (in units of `ε_j`, clipped
     /// to ±1) acting on the log weight; the integral gain is `eta`.
@@ -245,6 +246,15 @@ pub struct LppoConfig {
     /// `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unfinished_probe_bound: bool,
+    /// [`Signal::Constraint`]: a measured settled weight is at least twice the estimate
+    /// `ŵ_j`, besides `(1 + settle_margin)·ŵ_hi`. A learner that explores with noise
+    /// symmetric about its mean, trained at weight `w` on a penalty that grows linearly past
+    /// a limit, has its mean where the chance of a sample past the limit is `w*/w`: past the
+    /// limit for every `w < 2·w*`, whatever its spread — and its downstream PPO is judged on
+    /// its mean (docs/lppo-rules.md, "The margin a noisy learner needs"). Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub noise_margin: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -304,6 +314,7 @@ impl Default for LppoConfig {
             unconverged_lr_restart: true,
             outcome_rate: true,
             unfinished_probe_bound: true,
+            noise_margin: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -378,7 +389,7 @@ impl LppoConfig {
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
-    /// `unfinished_probe_bound`) off when
+    /// `unfinished_probe_bound`, `noise_margin`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -396,6 +407,7 @@ impl LppoConfig {
             self.unconverged_lr_restart = false;
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
+            self.noise_margin = false;
             self.mean_action_envs = 0;
         }
         self

@@ -18,7 +18,10 @@ use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
 
 mod lower_bound;
+mod settled_weight;
 mod unfinished;
+
+use settled_weight::settled_weight;
 
 /// The largest weight the controller moves to (the smallest is [`MIN_WEIGHT`]).
 const MAX_WEIGHT: f64 = 1e6;
@@ -677,19 +680,7 @@ impl Controller {
         // trade-off seen), the floor weight already gave a safe learner and the floor stands.
         let mut estimates = rate.clone();
         for (j, e) in estimates.iter().enumerate() {
-            let on_floor = !e.estimate.is_finite() || e.estimate <= floor[j];
-            // The upper end of the interval: the weight at which the threshold is covered.
-            let high = if e.high.is_finite() {
-                e.high
-            } else {
-                e.estimate
-            };
-            let w = if on_floor {
-                floor[j]
-            } else {
-                (high * (1.0 + gains.settle_margin)).max(floor[j])
-            };
-            self.log_weights[j] = w.max(MIN_WEIGHT).ln();
+            self.log_weights[j] = settled_weight(e, floor[j], gains).max(MIN_WEIGHT).ln();
         }
         // After a second hold that found nothing safer than the probe either, a policy that
         // is no safer than the probe and worse at the lowest priority (at the boosted weight

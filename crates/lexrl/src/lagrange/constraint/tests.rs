@@ -53,8 +53,8 @@ fn round_trip(mult: &Multipliers, cfg: &LppoConfig) -> Multipliers {
     back
 }
 
-/// The settled weight is `1.5 × ŵ_hi`, and the state survives a JSON round trip
-/// (checkpoints) with its NaNs.
+/// The settled weight is the larger of `1.5 × ŵ_hi` and `2·ŵ` (`lppo.noise_margin`), and
+/// the state survives a JSON round trip (checkpoints) with its NaNs.
 #[test]
 fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
     let cfg = LppoConfig::default();
@@ -90,8 +90,9 @@ fn constraint_rule_measures_the_rate_between_probe_and_safe_policy() {
     let report = &mult.threshold_report()[0];
     assert!((report.threshold.estimate - 10.0).abs() < 0.1, "{report:?}");
     assert!(report.threshold.low <= report.threshold.estimate && report.threshold.estimate <= report.threshold.high);
+    let t = &report.threshold;
     assert!(
-        (report.weight - 1.5 * report.threshold.high).abs() < 1e-9,
+        (report.weight - (1.5 * t.high).max(2.0 * t.estimate)).abs() < 1e-9,
         "{report:?}"
     );
     assert!(!report.floored);
