@@ -271,6 +271,11 @@ pub struct Constraint {
     gains: Gains,
     /// Measure on discounted returns (`lppo.discounted_estimate`).
     discounted: bool,
+    /// `lppo.extend_drifting_probe`, and how much longer the probe ran (0, or `explore_frac`
+    /// once a drifting probe was extended; saved in checkpoints): every later phase comes that
+    /// much later.
+    extend_drifting_probe: bool,
+    probe_extension: f64,
     controller: Controller,
 }
 
@@ -283,10 +288,11 @@ impl Constraint {
         let warm = warmup_factor(self.warmup_hold, self.warmup_ramp, progress) >= 1.0;
         let warmup_end = self.warmup_hold + self.warmup_ramp;
         let probe_end = if self.probe.runs() {
-            self.probe.explore_frac
+            self.probe.explore_frac + self.probe_extension
         } else {
             0.0
         };
+        let settle_frac = self.settle_at();
         // A second restart (the held policy had learned what the floor prefers) starts the
         // hold again.
         let hold_start = probe_end
@@ -294,7 +300,7 @@ impl Constraint {
             .max(self.controller.retried_at().unwrap_or(0.0));
         let hold_end = hold_start + self.hold_frac;
         // The constrained policy S is pooled over the second half of hold and control.
-        let pooling = warm && progress >= (hold_start + self.settle_frac) / 2.0;
+        let pooling = warm && progress >= (hold_start + settle_frac) / 2.0;
         // The probe measures what the floor weights prefer: the actor learns at them once any
         // warm-up is over, and throughout when every floor is 0 (the warm-up scales 0 to 0).
         let at_floor = warm || floor.iter().all(|&f| f == 0.0);
@@ -302,7 +308,7 @@ impl Constraint {
             Phase::Probe {
                 pooling: at_floor && progress >= probe_end / 2.0,
             }
-        } else if progress >= self.settle_frac {
+        } else if progress >= settle_frac {
             Phase::Settled
         } else if progress < hold_end {
             Phase::Hold {
@@ -314,10 +320,36 @@ impl Constraint {
                 pooling,
                 // Room for a second hold and a controller after it.
                 can_retry: self.probe.restarts()
-                    && progress + 2.0 * self.hold_frac <= self.settle_frac,
+                    && progress + 2.0 * self.hold_frac <= settle_frac,
                 boost: self.restart_boost,
             }
         }
+    }
+
+    /// Where the weights settle: `settle_frac`, later by the probe's extension.
+    fn settle_at(&self) -> f64 {
+        self.settle_frac + self.probe_extension
+    }
+
+    /// With `lppo.extend_drifting_probe`, on the update that would end the probe (from
+    /// `before` to `after`): where the probe is still drifting towards a less safe behaviour
+    /// ([`Controller::probe_drifting`]) and a final phase is left after a settle
+    /// `explore_frac` later, the probe runs as long again on its networks, its window starts
+    /// afresh, and every later phase comes `explore_frac` later. Whether it did.
+    fn extend_drifting_probe(&mut self, floor: &[f64], before: f64, after: f64) -> bool {
+        let end = self.probe.explore_frac;
+        let extends = self.extend_drifting_probe
+            && self.probe.runs()
+            && self.probe_extension == 0.0
+            && before < end
+            && after >= end
+            && self.settle_frac + end < 1.0
+            && self.controller.probe_drifting(floor, self.gains);
+        if extends {
+            self.probe_extension = end;
+            self.controller.restart_probe_window();
+        }
+        extends
     }
 }
 
@@ -378,6 +410,8 @@ impl Rule for Constraint {
                 probe_bound: cfg.unfinished_probe_bound,
             },
             discounted: cfg.discounted_estimate,
+            extend_drifting_probe: cfg.extend_drifting_probe,
+            probe_extension: 0.0,
             controller: Controller::new(&coefficients.weights(), &start),
         }
     }
@@ -388,6 +422,7 @@ impl Rule for Constraint {
         let phase = self.phase(now.progress, &floor);
         let gains = Gains {
             eta: now.eta,
+            hold_on_until: self.gains.hold_on_until + self.probe_extension,
             ..self.gains
         };
         // The returns the policies are measured on: discounted from each episode's first step
@@ -414,13 +449,19 @@ impl Rule for Constraint {
     /// At the probe's end (with `restart`), and when the controller asks for it (a second
     /// hold, or a fresh learner at the floor after it). The weights need no move: the
     /// controller's schedule sets them.
-    fn restart(&mut self, _c: &mut Coefficients, before: f64, after: f64) -> bool {
-        self.probe.restarts_between(before, after) || self.controller.take_restart_request()
+    /// A drifting probe that runs on keeps its networks; the restart comes at its new end.
+    fn restart(&mut self, c: &mut Coefficients, before: f64, after: f64) -> bool {
+        if self.extend_drifting_probe(&c.floor(), before, after) {
+            return self.controller.take_restart_request();
+        }
+        let end = self.probe.explore_frac + self.probe_extension;
+        let probe_ends = self.probe.restarts() && before < end && after >= end;
+        probe_ends || self.controller.take_restart_request()
     }
 
-    /// The weights are fixed from `settle_frac` on.
+    /// The weights are fixed from `settle_frac` on (later by the probe's extension).
     fn settles_at(&self) -> Option<f64> {
-        Some(self.settle_frac)
+        Some(self.settle_at())
     }
 
     fn fresh_at_settle(&self) -> bool {
@@ -463,6 +504,7 @@ impl Rule for Constraint {
 
     fn save(&self, saved: &mut SavedMultipliers) {
         saved.controller = Some(self.controller.clone());
+        saved.probe_extension = self.probe_extension;
     }
 
     fn restore(&mut self, saved: &SavedMultipliers) -> Result<(), String> {
@@ -470,6 +512,7 @@ impl Rule for Constraint {
             .controller
             .clone()
             .ok_or("the checkpoint's multipliers have no controller (not a constraint-rule run)")?;
+        self.probe_extension = saved.probe_extension;
         Ok(())
     }
 }

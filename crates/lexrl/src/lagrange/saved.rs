@@ -31,6 +31,15 @@ pub struct SavedMultipliers {
     /// The constraint rule: its controller.
     #[serde(default)]
     pub controller: Option<Controller>,
+    /// The constraint rule: how much longer its probe ran (`lppo.extend_drifting_probe`); left
+    /// out where it did not.
+    #[serde(default, skip_serializing_if = "not_extended")]
+    pub probe_extension: f64,
+}
+
+/// Whether the probe ran its scheduled length (the field is then left out of checkpoints).
+fn not_extended(extension: &f64) -> bool {
+    *extension == 0.0
 }
 
 impl SavedMultipliers {
@@ -46,6 +55,7 @@ impl SavedMultipliers {
             archive: Vec::new(),
             floor: coefficients.saved_floor().to_vec(),
             controller: None,
+            probe_extension: 0.0,
         }
     }
 }

@@ -245,6 +245,15 @@ pub struct LppoConfig {
     /// `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unfinished_probe_bound: bool,
+    /// [`Signal::Constraint`]: where the probe, at its end, is still drifting towards a less
+    /// safe behaviour — over its pooled window its return under the floor weights rises while
+    /// a higher priority's falls — it runs as long again on its networks, its window starts
+    /// afresh (the second half of the longer probe), and the hold, the controller and the
+    /// settle come `explore_frac` later, out of the final phase (only where `settle_frac +
+    /// explore_frac < 1`) (docs/lppo-rules.md, "A drifting probe runs as long again"). Default
+    /// on; a saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub extend_drifting_probe: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -304,6 +313,7 @@ impl Default for LppoConfig {
             unconverged_lr_restart: true,
             outcome_rate: true,
             unfinished_probe_bound: true,
+            extend_drifting_probe: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -378,7 +388,7 @@ impl LppoConfig {
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
-    /// `unfinished_probe_bound`) off when
+    /// `unfinished_probe_bound`, `extend_drifting_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -396,6 +406,7 @@ impl LppoConfig {
             self.unconverged_lr_restart = false;
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
+            self.extend_drifting_probe = false;
             self.mean_action_envs = 0;
         }
         self

@@ -17,6 +17,7 @@ use super::measure::{
 use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
 
+mod drifting_probe;
 mod lower_bound;
 mod unfinished;
 
