@@ -10,7 +10,8 @@
 //!
 //! 1. **probe** (`explore_frac`) at the floor weights: the policy learns what the floor
 //!    prefers — in the hard regime the task-greedy behaviour `G` that `w*` is about. Its
-//!    returns over the probe's second half are pooled, one rollout's snapshot at a time.
+//!    returns over the probe's second half are pooled, one rollout's snapshot at a time. A
+//!    probe still drifting at its end runs as long again (below).
 //! 2. **hold** (`hold_frac`, after a network restart, or on the probe's networks without
 //!    `restart`): the weights sit at their start
 //!    (`lambda_init`: 22 for two objectives), so the fresh policy learns the higher
@@ -173,6 +174,23 @@
 //! the hold's weight `U` (fresh networks trained at it met the constraint, which a learner
 //! converged at a weight below `w*` would not), and the weight is `min(U, 3·L)` — above `w*`
 //! wherever `w* < 3·L`, and never above `3·max(w*, floor)` since `L ≤ w*`.
+//!
+//! **A drifting probe runs as long again** (`lppo.extend_drifting_probe`, default). The
+//! signs above read a probe that had not finished at the settle, when nothing is left to do
+//! but report a lower bound. At the probe's end the rule can see it too: a probe still between
+//! behaviours (no return vector holds half of its window's episodes, the share test of
+//! `lppo.outcome_rate`) whose return under the floor weights still rises while a higher
+//! priority's falls ([`measure::rising`] over its window's snapshots) is still trading safety
+//! for task at the floor's prices, so it has not reached what the floor prefers
+//! ([`Controller::probe_drifting`](controller::Controller::probe_drifting)). It then runs as long again on its networks,
+//! its window starting afresh (the second half of the longer probe), and the hold, the
+//! controller and the settle come `explore_frac` later, out of the final phase — only where
+//! `settle_frac + explore_frac < 1`, so a final phase is left (`lex-delay-hard` with a new
+//! user's settings: probes at one hazard step, 0.51 `w*`, at 0.2 drive the greedy route by
+//! 0.4). A probe settled on one behaviour and drifting slowly away from it is stuck near a
+//! local optimum of the floor's objective and is left alone: more time on the same networks
+//! did not take it far (default settings, the same toy: seeds 0 and 4 run on to 0.4 ended on
+//! the hazard route two steps slow and on one hazard step).
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
