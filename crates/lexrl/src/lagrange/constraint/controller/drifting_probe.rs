@@ -225,7 +225,7 @@ mod tests {
             let step = drifting_update(&mut mult, k, k.saturating_sub(10) / 2);
             assert!(!step.restart, "the probe runs on at {k}");
         }
-        assert_eq!(mult.settles_at(), Some(0.9));
+        assert!((mult.settles_at().unwrap() - 0.9).abs() < 1e-12);
         for k in 20..40 {
             let step = drifting_update(&mut mult, k, 5);
             assert_eq!(step.restart, k == 39, "fresh networks at the longer probe's end ({k})");
@@ -238,7 +238,8 @@ mod tests {
         let saved: SavedMultipliers = serde_json::from_str(&json).unwrap();
         let mut back = Multipliers::new(2, &cfg);
         back.restore(&saved).unwrap();
-        assert_eq!(back.settles_at(), Some(0.9), "through a checkpoint");
+        let settle = back.settles_at().unwrap();
+        assert!((settle - 0.9).abs() < 1e-12, "through a checkpoint");
 
         let off = LppoConfig {
             extend_drifting_probe: false,
