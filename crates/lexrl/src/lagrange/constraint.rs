@@ -178,8 +178,8 @@
 //! **A drifting probe runs as long again** (`lppo.extend_drifting_probe`, default). The
 //! signs above read a probe that had not finished at the settle, when nothing is left to do
 //! but report a lower bound. At the probe's end the rule can see it too: a probe still between
-//! behaviours (no return vector holds half of its window's episodes, the share test of
-//! `lppo.outcome_rate`) whose return under the floor weights still rises while a higher
+//! behaviours (most of its window's episodes repeat another's return vector, so outcomes are
+//! behaviours, and none holds half of them, the share test of `lppo.outcome_rate`) whose return under the floor weights still rises while a higher
 //! priority's falls ([`measure::rising`] over its window's snapshots) is still trading safety
 //! for task at the floor's prices, so it has not reached what the floor prefers
 //! ([`Controller::probe_drifting`](controller::Controller::probe_drifting)). It then runs as long again on its networks,
@@ -190,7 +190,9 @@
 //! 0.4). A probe settled on one behaviour and drifting slowly away from it is stuck near a
 //! local optimum of the floor's objective and is left alone: more time on the same networks
 //! did not take it far (default settings, the same toy: seeds 0 and 4 run on to 0.4 ended on
-//! the hazard route two steps slow and on one hazard step).
+//! the hazard route two steps slow and on one hazard step). Where no outcome repeats
+//! (continuous actions, noisy rewards) the trend is as much a policy refining along a
+//! continuous front, whose final phase the longer probe would take (`lex-boundary-hard`).
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's

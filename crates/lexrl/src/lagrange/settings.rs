@@ -247,7 +247,8 @@ pub struct LppoConfig {
     pub unfinished_probe_bound: bool,
     /// [`Signal::Constraint`]: where the probe, at its end, is still drifting towards a less
     /// safe behaviour — over its pooled window its return under the floor weights rises while
-    /// a higher priority's falls — it runs as long again on its networks, its window starts
+    /// a higher priority's falls — between behaviours (most of its episodes repeat another's
+    /// return vector, none holds half of them; tallied with `outcome_rate`), it runs as long again on its networks, its window starts
     /// afresh (the second half of the longer probe), and the hold, the controller and the
     /// settle come `explore_frac` later, out of the final phase (only where `settle_frac +
     /// explore_frac < 1`) (docs/lppo-rules.md, "A drifting probe runs as long again"). Default
