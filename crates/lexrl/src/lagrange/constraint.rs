@@ -10,7 +10,8 @@
 //!
 //! 1. **probe** (`explore_frac`) at the floor weights: the policy learns what the floor
 //!    prefers — in the hard regime the task-greedy behaviour `G` that `w*` is about. Its
-//!    returns over the probe's second half are pooled, one rollout's snapshot at a time.
+//!    returns over the probe's second half are pooled, one rollout's snapshot at a time. A
+//!    probe still drifting at its end runs as long again (below).
 //! 2. **hold** (`hold_frac`, after a network restart, or on the probe's networks without
 //!    `restart`): the weights sit at their start
 //!    (`lambda_init`: 22 for two objectives), so the fresh policy learns the higher
@@ -183,6 +184,25 @@
 //! converged at a weight below `w*` would not), and the weight is `min(U, 3·L)` — above `w*`
 //! wherever `w* < 3·L`, and never above `3·max(w*, floor)` since `L ≤ w*`.
 //!
+//! **A drifting probe runs as long again** (`lppo.extend_drifting_probe`, default). The
+//! signs above read a probe that had not finished at the settle, when nothing is left to do
+//! but report a lower bound. At the probe's end the rule can see it too: a probe still between
+//! behaviours (most of its window's episodes repeat another's return vector, so outcomes are
+//! behaviours, and none holds half of them, the share test of `lppo.outcome_rate`) whose return under the floor weights still rises while a higher
+//! priority's falls ([`measure::rising`] over its window's snapshots) is still trading safety
+//! for task at the floor's prices, so it has not reached what the floor prefers
+//! ([`Controller::probe_drifting`](controller::Controller::probe_drifting)). It then runs as long again on its networks,
+//! its window starting afresh (the second half of the longer probe), and the hold, the
+//! controller and the settle come `explore_frac` later, out of the final phase — only where
+//! `settle_frac + explore_frac < 1`, so a final phase is left (`lex-delay-hard` with a new
+//! user's settings: probes at one hazard step, 0.51 `w*`, at 0.2 drive the greedy route by
+//! 0.4). A probe settled on one behaviour and drifting slowly away from it is stuck near a
+//! local optimum of the floor's objective and is left alone: more time on the same networks
+//! did not take it far (default settings, the same toy: seeds 0 and 4 run on to 0.4 ended on
+//! the hazard route two steps slow and on one hazard step). Where no outcome repeats
+//! (continuous actions, noisy rewards) the trend is as much a policy refining along a
+//! continuous front, whose final phase the longer probe would take (`lex-boundary-hard`).
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that
@@ -282,6 +302,11 @@ pub struct Constraint {
     gains: Gains,
     /// Measure on discounted returns (`lppo.discounted_estimate`).
     discounted: bool,
+    /// `lppo.extend_drifting_probe`, and how much longer the probe ran (0, or `explore_frac`
+    /// once a drifting probe was extended; saved in checkpoints): every later phase comes that
+    /// much later.
+    extend_drifting_probe: bool,
+    probe_extension: f64,
     controller: Controller,
 }
 
@@ -294,10 +319,11 @@ impl Constraint {
         let warm = warmup_factor(self.warmup_hold, self.warmup_ramp, progress) >= 1.0;
         let warmup_end = self.warmup_hold + self.warmup_ramp;
         let probe_end = if self.probe.runs() {
-            self.probe.explore_frac
+            self.probe.explore_frac + self.probe_extension
         } else {
             0.0
         };
+        let settle_frac = self.settle_at();
         // A second restart (the held policy had learned what the floor prefers) starts the
         // hold again.
         let hold_start = probe_end
@@ -305,7 +331,7 @@ impl Constraint {
             .max(self.controller.retried_at().unwrap_or(0.0));
         let hold_end = hold_start + self.hold_frac;
         // The constrained policy S is pooled over the second half of hold and control.
-        let pooling = warm && progress >= (hold_start + self.settle_frac) / 2.0;
+        let pooling = warm && progress >= (hold_start + settle_frac) / 2.0;
         // The probe measures what the floor weights prefer: the actor learns at them once any
         // warm-up is over, and throughout when every floor is 0 (the warm-up scales 0 to 0).
         let at_floor = warm || floor.iter().all(|&f| f == 0.0);
@@ -313,7 +339,7 @@ impl Constraint {
             Phase::Probe {
                 pooling: at_floor && progress >= probe_end / 2.0,
             }
-        } else if progress >= self.settle_frac {
+        } else if progress >= settle_frac {
             Phase::Settled
         } else if progress < hold_end {
             Phase::Hold {
@@ -325,10 +351,36 @@ impl Constraint {
                 pooling,
                 // Room for a second hold and a controller after it.
                 can_retry: self.probe.restarts()
-                    && progress + 2.0 * self.hold_frac <= self.settle_frac,
+                    && progress + 2.0 * self.hold_frac <= settle_frac,
                 boost: self.restart_boost,
             }
         }
+    }
+
+    /// Where the weights settle: `settle_frac`, later by the probe's extension.
+    fn settle_at(&self) -> f64 {
+        self.settle_frac + self.probe_extension
+    }
+
+    /// With `lppo.extend_drifting_probe`, on the update that would end the probe (from
+    /// `before` to `after`): where the probe is still drifting towards a less safe behaviour
+    /// ([`Controller::probe_drifting`]) and a final phase is left after a settle
+    /// `explore_frac` later, the probe runs as long again on its networks, its window starts
+    /// afresh, and every later phase comes `explore_frac` later. Whether it did.
+    fn extend_drifting_probe(&mut self, floor: &[f64], before: f64, after: f64) -> bool {
+        let end = self.probe.explore_frac;
+        let extends = self.extend_drifting_probe
+            && self.probe.runs()
+            && self.probe_extension == 0.0
+            && before < end
+            && after >= end
+            && self.settle_frac + end < 1.0
+            && self.controller.probe_drifting(floor, self.gains);
+        if extends {
+            self.probe_extension = end;
+            self.controller.restart_probe_window();
+        }
+        extends
     }
 }
 
@@ -390,6 +442,8 @@ impl Rule for Constraint {
                 noise_margin: cfg.noise_margin,
             },
             discounted: cfg.discounted_estimate,
+            extend_drifting_probe: cfg.extend_drifting_probe,
+            probe_extension: 0.0,
             controller: Controller::new(&coefficients.weights(), &start),
         }
     }
@@ -400,6 +454,7 @@ impl Rule for Constraint {
         let phase = self.phase(now.progress, &floor);
         let gains = Gains {
             eta: now.eta,
+            hold_on_until: self.gains.hold_on_until + self.probe_extension,
             ..self.gains
         };
         // The returns the policies are measured on: discounted from each episode's first step
@@ -426,13 +481,19 @@ impl Rule for Constraint {
     /// At the probe's end (with `restart`), and when the controller asks for it (a second
     /// hold, or a fresh learner at the floor after it). The weights need no move: the
     /// controller's schedule sets them.
-    fn restart(&mut self, _c: &mut Coefficients, before: f64, after: f64) -> bool {
-        self.probe.restarts_between(before, after) || self.controller.take_restart_request()
+    /// A drifting probe that runs on keeps its networks; the restart comes at its new end.
+    fn restart(&mut self, c: &mut Coefficients, before: f64, after: f64) -> bool {
+        if self.extend_drifting_probe(&c.floor(), before, after) {
+            return self.controller.take_restart_request();
+        }
+        let end = self.probe.explore_frac + self.probe_extension;
+        let probe_ends = self.probe.restarts() && before < end && after >= end;
+        probe_ends || self.controller.take_restart_request()
     }
 
-    /// The weights are fixed from `settle_frac` on.
+    /// The weights are fixed from `settle_frac` on (later by the probe's extension).
     fn settles_at(&self) -> Option<f64> {
-        Some(self.settle_frac)
+        Some(self.settle_at())
     }
 
     fn fresh_at_settle(&self) -> bool {
@@ -475,6 +536,7 @@ impl Rule for Constraint {
 
     fn save(&self, saved: &mut SavedMultipliers) {
         saved.controller = Some(self.controller.clone());
+        saved.probe_extension = self.probe_extension;
     }
 
     fn restore(&mut self, saved: &SavedMultipliers) -> Result<(), String> {
@@ -482,6 +544,7 @@ impl Rule for Constraint {
             .controller
             .clone()
             .ok_or("the checkpoint's multipliers have no controller (not a constraint-rule run)")?;
+        self.probe_extension = saved.probe_extension;
         Ok(())
     }
 }

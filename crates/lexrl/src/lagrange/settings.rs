@@ -255,6 +255,16 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub noise_margin: bool,
+    /// [`Signal::Constraint`]: where the probe, at its end, is still drifting towards a less
+    /// safe behaviour — over its pooled window its return under the floor weights rises while
+    /// a higher priority's falls — between behaviours (most of its episodes repeat another's
+    /// return vector, none holds half of them; tallied with `outcome_rate`), it runs as long again on its networks, its window starts
+    /// afresh (the second half of the longer probe), and the hold, the controller and the
+    /// settle come `explore_frac` later, out of the final phase (only where `settle_frac +
+    /// explore_frac < 1`) (docs/lppo-rules.md, "A drifting probe runs as long again"). Default
+    /// on; a saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub extend_drifting_probe: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -315,6 +325,7 @@ impl Default for LppoConfig {
             outcome_rate: true,
             unfinished_probe_bound: true,
             noise_margin: true,
+            extend_drifting_probe: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -389,7 +400,8 @@ impl LppoConfig {
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
-    /// `unfinished_probe_bound`, `noise_margin`) off when
+    /// `unfinished_probe_bound`, `noise_margin`,
+    /// `extend_drifting_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -408,6 +420,7 @@ impl LppoConfig {
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
             self.noise_margin = false;
+            self.extend_drifting_probe = false;
             self.mean_action_envs = 0;
         }
         self
