@@ -342,6 +342,8 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         fresh_at_settle: false,
                         unconverged: false,
                         lower_bound: false,
+                        measured_on: None,
+                        sampled_because: None,
                     };
                     [("safety".to_string(), t)].into()
                 })

@@ -48,7 +48,7 @@ use se_lexrl::{LppoConfig, Signal, TrainConfig, Trainer};
 /// The toys' setup, shared with the LPPO tests.
 #[path = "../tests/common/mod.rs"]
 mod common;
-use common::{toy_ppo, vec_env};
+use common::{one_env, toy_ppo, vec_env};
 use serde_json::Value;
 
 /// Every lexicographic toy: the registered envs with a known answer.
@@ -268,6 +268,11 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
     let start = Instant::now();
     let cpu_start = thread_cpu_s();
     let mut trainer = Trainer::new(cfg, env).map_err(|e| e.to_string())?;
+    if trainer.wants_mean_action_env() {
+        trainer
+            .set_mean_action_env(one_env(toy))
+            .map_err(|e| e.to_string())?;
+    }
     let mut csv = String::new();
     while !trainer.is_done() {
         let records = trainer.update().map_err(|e| e.to_string())?;

@@ -69,6 +69,7 @@ pub mod settings;
 pub mod signal_buffer;
 
 pub use coefficients::{coefficients, Coefficients};
+pub use constraint::controller::mean_action::Measurement;
 pub use pareto::{frontier_thresholds, lex_best};
 pub use report::{set_by_floor, Estimate, ThresholdReport, MIN_WEIGHT};
 pub use saved::SavedMultipliers;
@@ -197,6 +198,13 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// Once settled, which episodes the estimate was read off, and why not the mean action
+    /// where it was not (the constraint rule with `lppo.mean_action_estimate` on a continuous
+    /// action space); `None` by default.
+    fn measured_on(&self) -> Option<(Measurement, Option<String>)> {
+        None
+    }
+
     /// Whether the learner was unfinished when the rule's controller took it over (the
     /// constraint rule: an extended hold that ran out on a learner still learning, or a
     /// dominated held policy not restarted), once settled; never, by default.
@@ -281,6 +289,19 @@ pub struct Evidence {
     pub episode_discounted_returns: Vec<Vec<f64>>,
     /// `m × m` batch means `E[A_j A_k]` of the raw GAE advantages (empty when not computed).
     pub advantage_moments: Vec<Vec<f64>>,
+    /// With `lppo.mean_action_estimate` on a continuous action space: the episodes that
+    /// finished in this update's steps of the env beside the rollout that acts on the policy's
+    /// mean (undiscounted and discounted, priority order) — none of them in the fields above;
+    /// `None` where there is no such env (a discrete action space, the key off).
+    pub mean_action_returns: Option<MeanActionReturns>,
+}
+
+/// The episodes of one rollout's mean-action envs, as [`Evidence`] holds them (priority order).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MeanActionReturns {
+    pub undiscounted: Vec<Vec<f64>>,
+    /// NaN where unknown, as [`Evidence::episode_discounted_returns`].
+    pub discounted: Vec<Vec<f64>>,
 }
 
 /// Where training is when the multipliers move, and the shared rates there.
@@ -417,6 +438,7 @@ impl Multipliers {
         let floor = self.floor();
         let estimates = self.rule.estimates(&self.coefficients);
         let cross_check = self.rule.cross_check();
+        let measured_on = self.rule.measured_on();
         (0..weights.len())
             .map(|j| ThresholdReport {
                 priority: j,
@@ -430,6 +452,8 @@ impl Multipliers {
                 fresh_at_settle: self.rule.fresh_at_settle(),
                 unconverged: self.rule.unconverged(),
                 lower_bound: self.rule.lower_bound(),
+                measured_on: measured_on.as_ref().map(|m| m.0),
+                sampled_because: measured_on.as_ref().and_then(|m| m.1.clone()),
             })
             .collect()
     }

@@ -10,7 +10,10 @@
 use se_env::{EnvSpec, Episode};
 
 use crate::episodes::EpisodeWindow;
-use crate::lagrange::{Evidence, LppoConfig, MultiplierStep, Multipliers, ThresholdReport};
+use crate::lagrange::{
+    Evidence, LppoConfig, MeanActionReturns, MultiplierStep, Multipliers, ThresholdReport,
+};
+use crate::mean_action::MeanActionEpisodes;
 use crate::optimise::LearnStats;
 use crate::progress::Records;
 use crate::TrainError;
@@ -67,7 +70,9 @@ impl Lexicographic {
     /// that finished in the rollout, undiscounted and discounted (`discounted`, env order,
     /// one per finished episode), and the advantages' second moments. Each rule reads what
     /// it needs. With `mean_envs > 0` (`lppo.mean_action_envs`) the episodes are only those
-    /// of the first `mean_envs` envs, which acted on the policy's mean.
+    /// of the first `mean_envs` envs, which acted on the policy's mean. `mean_action` are the
+    /// episodes of the env beside the rollout that acted on the mean
+    /// (`lppo.mean_action_estimate`), handed over apart ([`Evidence::mean_action_returns`]).
     pub fn evidence(
         &self,
         stats: &LearnStats,
@@ -75,6 +80,7 @@ impl Lexicographic {
         finished: &[Episode],
         discounted: &[Vec<f64>],
         mean_envs: usize,
+        mean_action: Option<&MeanActionEpisodes>,
     ) -> Evidence {
         let keep = |e: &Episode| mean_envs == 0 || e.env_index < mean_envs;
         let discounted: Vec<&Vec<f64>> = if discounted.len() == finished.len() {
@@ -90,6 +96,15 @@ impl Lexicographic {
         let finished: Vec<&Episode> = finished.iter().filter(|e| keep(e)).collect();
         let order = &self.order;
         let ranked = &order[..order.len() - 1];
+        let by_priority = |rs: &[Vec<f64>]| -> Vec<Vec<f64>> {
+            rs.iter()
+                .map(|r| order.iter().map(|&j| r[j]).collect())
+                .collect()
+        };
+        let mean_action_returns = mean_action.map(|e| MeanActionReturns {
+            undiscounted: by_priority(&e.undiscounted),
+            discounted: by_priority(&e.discounted),
+        });
         Evidence {
             surrogates: ranked.iter().map(|&j| stats.surrogates[j]).collect(),
             mean_returns: ranked.iter().map(|&j| window.mean_return(j)).collect(),
@@ -110,6 +125,7 @@ impl Lexicographic {
                         .collect()
                 })
                 .collect(),
+            mean_action_returns,
         }
     }
 

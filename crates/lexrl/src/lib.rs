@@ -29,6 +29,7 @@ pub mod eval;
 pub mod lagrange;
 mod lexicographic;
 mod loss;
+mod mean_action;
 mod optimise;
 pub mod policy;
 pub mod progress;

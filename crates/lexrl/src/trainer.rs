@@ -17,11 +17,13 @@ use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
 use crate::lagrange::{Combine, LppoConfig, Multipliers, ThresholdReport};
 use crate::lexicographic::Lexicographic;
+use crate::mean_action::MeanActionEnv;
 use crate::optimise::{self, LearnSettings};
-use crate::policy::{Policy, PolicyWorkspace};
+use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::progress::Records;
 use crate::rollout::{Actor, Collector, Rollout};
 use crate::state::TrainerState;
+use crate::Signal;
 use crate::{PpoConfig, TrainError};
 
 /// Everything that decides a training run.
@@ -43,6 +45,9 @@ pub struct Trainer {
     state: TrainerState,
     collector: Collector,
     ws: PolicyWorkspace,
+    /// With `lppo.mean_action_estimate` on a continuous action space: the env beside the
+    /// rollout that acts on the policy's mean ([`Trainer::set_mean_action_env`]).
+    mean_action_env: Option<MeanActionEnv>,
 }
 
 impl Trainer {
@@ -97,7 +102,39 @@ impl Trainer {
             state,
             collector: Collector::new(env, buffer),
             ws: PolicyWorkspace::default(),
+            mean_action_env: None,
         })
+    }
+
+    /// Whether the run measures its policies on their mean action beside the rollout: LPPO
+    /// with `lppo.mean_action_estimate` on a continuous (Gaussian) action space. A discrete
+    /// policy's argmax can loop where its samples do not, so discrete runs keep their sampled
+    /// measurement alone.
+    pub fn wants_mean_action_env(&self) -> bool {
+        self.lex
+            .as_ref()
+            .is_some_and(|l| l.cfg.mean_action_estimate && l.cfg.signal == Signal::Constraint)
+            && matches!(self.state.policy.head, ActionHead::Gaussian { .. })
+    }
+
+    /// Gives the run its mean-action env: one env of the same problem (refused otherwise),
+    /// reset with a seed of its own, stepped `ppo.n_steps` steps per update on the policy's
+    /// mean ([`crate::mean_action`]). Ignored where [`Trainer::wants_mean_action_env`] is
+    /// false. Nothing of it reaches the rollout or the update.
+    pub fn set_mean_action_env(&mut self, env: Box<dyn VecEnv>) -> Result<(), TrainError> {
+        if !self.wants_mean_action_env() {
+            return Ok(());
+        }
+        if env.spec() != &self.spec {
+            return Err(TrainError::Config(format!(
+                "the mean-action env is {}, the run's env {}",
+                env.spec().name,
+                self.spec.name
+            )));
+        }
+        let seed = se_env::seed_for_env(self.cfg.seed, self.cfg.ppo.num_envs);
+        self.mean_action_env = Some(MeanActionEnv::new(env, seed)?);
+        Ok(())
     }
 
     /// Collects one rollout and learns from it. Returns the update's progress records.
@@ -127,6 +164,16 @@ impl Trainer {
         for ep in &finished {
             s.window.push(ep.clone());
         }
+        // The mean-action env: the policy that collected the rollout, on its mean.
+        let mean_action = match &mut self.mean_action_env {
+            Some(env) if self.lex.is_some() => Some(env.run(
+                &s.policy,
+                &mut self.ws,
+                self.cfg.ppo.n_steps,
+                self.cfg.ppo.gamma,
+            )?),
+            _ => None,
+        };
 
         // Optimisation: epochs of minibatch steps on the combined advantage.
         let learning_rate = self.cfg.ppo.learning_rate_at(schedule_progress);
@@ -161,7 +208,14 @@ impl Trainer {
         // networks start again.
         let mut multiplier_step = None;
         if let (Some(lex), Some(multipliers)) = (&self.lex, &mut s.multipliers) {
-            let evidence = lex.evidence(&stats, &s.window, &finished, &discounted, mean_envs);
+            let evidence = lex.evidence(
+                &stats,
+                &s.window,
+                &finished,
+                &discounted,
+                mean_envs,
+                mean_action.as_ref(),
+            );
             let step = multipliers.update(&evidence, progress, after);
             s.coefficient_history
                 .push(lex.to_env_order(&step.coefficients));

@@ -316,6 +316,7 @@ mod tests {
         assert!(constraint.contains("unconverged_lr_restart = true"));
         assert!(constraint.contains("outcome_rate = true"));
         assert!(constraint.contains("unfinished_probe_bound = true"));
+        assert!(constraint.contains("mean_action_estimate = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -330,6 +331,7 @@ mod tests {
         assert!(!frontier.lppo.unconverged_lr_restart);
         assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
         assert!(!frontier.lppo.unfinished_probe_bound);
+        assert!(!frontier.lppo.mean_action_estimate);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -341,6 +343,7 @@ mod tests {
         assert!(!text.contains("unconverged_lr_restart"));
         assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
         assert!(!text.contains("unfinished_probe_bound"));
+        assert!(!text.contains("mean_action_estimate"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

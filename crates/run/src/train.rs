@@ -193,6 +193,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
             // directory is made: a refused config leaves no directory behind.
             check_memory(cfg, env.spec(), available_bytes())?;
             let mut trainer = Trainer::new(train_config(cfg), env)?;
+            add_mean_action_env(&mut trainer, cfg)?;
             if let Some(init) = &opts.init_from {
                 let source = init.source()?;
                 trainer
@@ -302,6 +303,15 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
     })
 }
 
+/// Gives `trainer` the one env it measures its policy's mean action on, where it wants one
+/// (`lppo.mean_action_estimate` on a continuous action space).
+fn add_mean_action_env(trainer: &mut Trainer, cfg: &RunConfig) -> Result<()> {
+    if trainer.wants_mean_action_env() {
+        trainer.set_mean_action_env(make_vec_env(&cfg.env, 1, cfg, false)?)?;
+    }
+    Ok(())
+}
+
 /// The trainer from the newest checkpoint of `dir` that loads — warning about each newer one
 /// that does not — or from the one `opts.resume_from` names. Checkpoints newer than the one
 /// loaded are set aside (see [`crate::resume`]).
@@ -316,7 +326,8 @@ fn resume_trainer(cfg: &RunConfig, dir: &Path, opts: &TrainOptions) -> Result<Tr
     for ckpt in candidates(dir, opts.resume_from.as_deref())? {
         let env = make_vec_env(&cfg.env, cfg.ppo.num_envs, cfg, cfg.ppo.parallel_envs)?;
         match Trainer::resume(train_config(cfg), env, &ckpt) {
-            Ok((trainer, exact)) => {
+            Ok((mut trainer, exact)) => {
+                add_mean_action_env(&mut trainer, cfg)?;
                 for (bad, why) in &skipped {
                     eprintln!(
                         "warning: checkpoint {bad} cannot be loaded ({why}); resuming from {} \

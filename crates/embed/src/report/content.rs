@@ -273,7 +273,7 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
                 interval,
                 number(t.weight, 3),
                 number(t.floor, 3),
-                t.measured_note().into(),
+                t.measured_note(),
             ];
             if settle_column {
                 row.push(settle_note(t));

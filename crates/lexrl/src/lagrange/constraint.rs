@@ -223,6 +223,7 @@ use crate::lagrange::settings::{warmup_factor, LppoConfig};
 
 use super::probe::Probe;
 use super::{Coefficients, Estimate, Evidence, Moment, Rule, SavedMultipliers};
+use controller::mean_action::{MeanActionPools, Measurement};
 use controller::{Controller, Phase};
 
 /// The controller's settings (from [`LppoConfig`]); `eta` is the update's scheduled `η_t`.
@@ -272,6 +273,8 @@ pub struct Constraint {
     /// Measure on discounted returns (`lppo.discounted_estimate`).
     discounted: bool,
     controller: Controller,
+    /// `lppo.mean_action_estimate`: the mean-action episodes beside the sampled pools.
+    mean_action: MeanActionPools,
 }
 
 impl Constraint {
@@ -317,6 +320,23 @@ impl Constraint {
                     && progress + 2.0 * self.hold_frac <= self.settle_frac,
                 boost: self.restart_boost,
             }
+        }
+    }
+}
+
+impl Constraint {
+    /// The returns the policies are measured on: discounted from each episode's first step
+    /// (the objective PPO optimises), without the episodes whose sums are unknown; or
+    /// undiscounted without `lppo.discounted_estimate`.
+    fn measured(&self, undiscounted: &[Vec<f64>], discounted: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        if self.discounted {
+            discounted
+                .iter()
+                .filter(|r| r.iter().all(|x| x.is_finite()))
+                .cloned()
+                .collect()
+        } else {
+            undiscounted.to_vec()
         }
     }
 }
@@ -379,6 +399,7 @@ impl Rule for Constraint {
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
+            mean_action: MeanActionPools::default(),
         }
     }
 
@@ -390,24 +411,25 @@ impl Rule for Constraint {
             eta: now.eta,
             ..self.gains
         };
-        // The returns the policies are measured on: discounted from each episode's first step
-        // (the objective PPO optimises), without the episodes whose sums are unknown.
-        let discounted: Vec<Vec<f64>>;
-        let returns = if self.discounted {
-            discounted = evidence
-                .episode_discounted_returns
-                .iter()
-                .filter(|r| r.iter().all(|x| x.is_finite()))
-                .cloned()
-                .collect();
-            &discounted
-        } else {
-            &evidence.episode_returns
-        };
+        let returns = self.measured(&evidence.episode_returns, &evidence.episode_discounted_returns);
+        let (before, settled) = (self.controller.pooled_parts(), self.controller.estimates().is_some());
         let step = self
             .controller
-            .step(returns, phase, &floor, gains, now.progress);
-        c.set_weights(&step.weights);
+            .step(&returns, phase, &floor, gains, now.progress);
+        let mut weights = step.weights;
+        // With `lppo.mean_action_estimate` on a continuous action space: the mean-action
+        // episodes follow the sampled windows, and are read at the settle.
+        if let Some(mean) = &evidence.mean_action_returns {
+            let mean = self.measured(&mean.undiscounted, &mean.discounted);
+            self.controller
+                .follow_mean_action(&mut self.mean_action, before, &mean);
+            if !settled && self.controller.estimates().is_some() {
+                self.controller
+                    .settle_on_mean_action(&mut self.mean_action, &floor, gains);
+                weights = self.controller.weights();
+            }
+        }
+        c.set_weights(&weights);
         step.errors
     }
 
@@ -443,6 +465,12 @@ impl Rule for Constraint {
         self.controller.unfinished_at_settle()
     }
 
+    fn measured_on(&self) -> Option<(Measurement, Option<String>)> {
+        self.mean_action
+            .measured_on
+            .map(|m| (m, self.mean_action.sampled_because.clone()))
+    }
+
     fn measures_discounted(&self) -> bool {
         self.discounted
     }
@@ -463,6 +491,7 @@ impl Rule for Constraint {
 
     fn save(&self, saved: &mut SavedMultipliers) {
         saved.controller = Some(self.controller.clone());
+        saved.mean_action = self.mean_action.active.then(|| self.mean_action.clone());
     }
 
     fn restore(&mut self, saved: &SavedMultipliers) -> Result<(), String> {
@@ -470,6 +499,7 @@ impl Rule for Constraint {
             .controller
             .clone()
             .ok_or("the checkpoint's multipliers have no controller (not a constraint-rule run)")?;
+        self.mean_action = saved.mean_action.clone().unwrap_or_default();
         Ok(())
     }
 }

@@ -52,6 +52,16 @@ pub struct ThresholdReport {
     /// `summary.json` when `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub lower_bound: bool,
+    /// [`super::Signal::Constraint`] with `lppo.mean_action_estimate` on a continuous action
+    /// space, once settled: which episodes the estimate was read off — `"mean_action"` (the
+    /// envs that acted on the policy's mean) or `"sampled"` (the mean-action episodes were no
+    /// valid measurement, or the sampled estimate was one they do not replace). Left out of
+    /// `summary.json` elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_on: Option<super::Measurement>,
+    /// With [`Self::measured_on`] `"sampled"`: why not the mean action.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampled_because: Option<String>,
 }
 
 impl ThresholdReport {
@@ -64,13 +74,19 @@ impl ThresholdReport {
     /// How the weight came about, in words: "floored", "measured", "measured, not
     /// converged" (the constraint rule's estimate of a learner still learning when its
     /// extended hold ran out), or "measured, lower bound" (its estimate off a probe that had
-    /// not found what the floor prefers).
-    pub fn measured_note(&self) -> &'static str {
-        match (self.set_by_floor(), self.unconverged, self.lower_bound) {
+    /// not found what the floor prefers); with [`Self::measured_on`], ", mean action" or
+    /// ", sampled" after it.
+    pub fn measured_note(&self) -> String {
+        let how = match (self.set_by_floor(), self.unconverged, self.lower_bound) {
             (true, _, _) => "floored",
             (false, true, _) => "measured, not converged",
             (false, false, true) => "measured, lower bound",
             (false, false, false) => "measured",
+        };
+        match self.measured_on {
+            Some(super::Measurement::MeanAction) => format!("{how}, mean action"),
+            Some(super::Measurement::Sampled) => format!("{how}, sampled"),
+            None => how.to_string(),
         }
     }
 }

@@ -8,6 +8,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use super::constraint::controller::mean_action::MeanActionPools;
 use super::constraint::controller::Controller;
 use super::Coefficients;
 
@@ -31,6 +32,10 @@ pub struct SavedMultipliers {
     /// The constraint rule: its controller.
     #[serde(default)]
     pub controller: Option<Controller>,
+    /// The constraint rule with `lppo.mean_action_estimate` on a continuous action space: the
+    /// mean-action episodes beside its pools.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_action: Option<MeanActionPools>,
 }
 
 impl SavedMultipliers {
@@ -46,6 +51,7 @@ impl SavedMultipliers {
             archive: Vec::new(),
             floor: coefficients.saved_floor().to_vec(),
             controller: None,
+            mean_action: None,
         }
     }
 }

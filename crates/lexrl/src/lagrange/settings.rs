@@ -245,6 +245,22 @@ pub struct LppoConfig {
     /// `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unfinished_probe_bound: bool,
+    /// [`Signal::Constraint`], continuous (Gaussian) action spaces only: one more env of the
+    /// same problem, beside the rollout, acts on the policy's mean action as many steps per
+    /// update as each env of the rollout (no sample, no normaliser update, nothing in the PPO
+    /// update: the sampled run is the one it is without the key), and its episodes are a second
+    /// measurement: the sampled pools do everything they did (hold, controller, restarts,
+    /// tests, the choice of `S` and `G`), and at the settle the mean-action episodes of the
+    /// snapshots chosen for `S` and `G` give the rate — or the floor, where the probe's mean is
+    /// not less safe than `S`'s — with the interval the union of both measurements', where they
+    /// are a valid measurement (enough episodes, means no worse than their samples, an interval
+    /// that holds its estimate) and the sampled estimate was measured off the two pools;
+    /// elsewhere the sampled estimate stands. `summary.json`'s `thresholds` say which
+    /// (`"measured_on"`, and `"sampled_because"`) (docs/lppo-rules.md, "The threshold read off
+    /// the mean action"). Discrete action spaces are as without the key. Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_estimate: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -304,6 +320,7 @@ impl Default for LppoConfig {
             unconverged_lr_restart: true,
             outcome_rate: true,
             unfinished_probe_bound: true,
+            mean_action_estimate: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -378,7 +395,7 @@ impl LppoConfig {
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
-    /// `unfinished_probe_bound`) off when
+    /// `unfinished_probe_bound`, `mean_action_estimate`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -396,6 +413,7 @@ impl LppoConfig {
             self.unconverged_lr_restart = false;
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
+            self.mean_action_estimate = false;
             self.mean_action_envs = 0;
         }
         self

@@ -26,6 +26,7 @@ fn evidence(k: usize) -> Evidence {
         episode_discounted_returns: episodes.clone(),
         episode_returns: episodes,
         advantage_moments: vec![vec![0.01, -0.05 + wobble], vec![-0.05 + wobble, 1.0]],
+        mean_action_returns: None,
     }
 }
 

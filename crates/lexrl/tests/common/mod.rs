@@ -18,6 +18,12 @@ pub fn vec_env(name: &str) -> Box<dyn VecEnv> {
     Box::new(NativeVecEnv::new(envs, false))
 }
 
+/// One copy of the toy `name`: the env that acts on the policy's mean beside a rollout
+/// (`Trainer::set_mean_action_env`).
+pub fn one_env(name: &str) -> Box<dyn VecEnv> {
+    Box::new(NativeVecEnv::new(vec![se_toys::make(name).unwrap()], false))
+}
+
 /// The PPO settings of the toys' measurements: 8 × 128 steps per rollout.
 pub fn toy_ppo() -> PpoConfig {
     PpoConfig {

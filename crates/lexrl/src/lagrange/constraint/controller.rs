@@ -18,6 +18,7 @@ use super::Gains;
 use crate::lagrange::{Estimate, MIN_WEIGHT};
 
 mod lower_bound;
+pub mod mean_action;
 mod unfinished;
 
 /// The largest weight the controller moves to (the smallest is [`MIN_WEIGHT`]).

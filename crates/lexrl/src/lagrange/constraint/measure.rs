@@ -11,7 +11,7 @@ use crate::lagrange::pareto::frontier_thresholds;
 use crate::lagrange::Estimate;
 
 /// Batches of the estimation window (the t-interval has `BATCHES − 1` degrees of freedom).
-const BATCHES: usize = 5;
+pub(crate) const BATCHES: usize = 5;
 
 /// One policy's measured returns: the episodes that finished in one rollout.
 #[derive(Clone, Debug, PartialEq)]

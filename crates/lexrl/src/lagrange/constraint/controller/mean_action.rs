@@ -1,0 +1,367 @@
+//! The threshold read off the mean action (`lppo.mean_action_estimate`): on a continuous
+//! action space an env acting on the policy's mean runs beside the sampled ones, and its
+//! episodes are a second measurement of the same policies. The sampled pools do everything
+//! they do without it; at the settle the mean-action episodes of the snapshots that the
+//! sampled pools chose for `S` and `G` give the rate — or the floor, where the probe's mean is
+//! not less safe than the constrained policy's — wherever they are a valid measurement. The
+//! rule's doc, [`super::super`], says why.
+
+use serde::{Deserialize, Serialize};
+
+use super::super::measure::{chosen_parts, exchange_rate, Pool, BATCHES, NO_ESTIMATE};
+use super::super::Gains;
+use super::{on_floor, Controller, Measured};
+use crate::lagrange::{Estimate, MIN_WEIGHT};
+
+/// The fewest mean-action episodes a pool needs to be a measurement: two per batch of the
+/// interval from consecutive batches ([`super::super::measure::batch_interval`]), the least
+/// with which each batch has an error bar — the sampled pools' interval is read the same way.
+const MIN_EPISODES: usize = 2 * BATCHES;
+
+/// Which episodes the settle's estimate was read off (`summary.json`'s `"measured_on"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measurement {
+    /// The mean-action episodes: the rate between the policies without their exploration
+    /// noise, or the floor where the probe's mean was not less safe.
+    MeanAction,
+    /// The sampled episodes: the mean-action ones were no valid measurement, or the sampled
+    /// estimate was one they do not replace (the floor, stand-ins, a lower bound).
+    Sampled,
+}
+
+/// The mean-action episodes beside the sampled pools: one pool per part of the probe's and of
+/// the constrained policy's sampled windows, in the same order (saved in checkpoints).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeanActionPools {
+    /// Whether envs acted on the mean for the rule (a continuous action space with the key).
+    pub active: bool,
+    probe_parts: Vec<Pool>,
+    constrained_parts: Vec<Pool>,
+    /// Once settled: which measurement the estimate came from, and why not the mean action
+    /// where it did not.
+    pub measured_on: Option<Measurement>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampled_because: Option<String>,
+}
+
+impl Controller {
+    /// How many parts the probe's and the constrained policy's windows have (before a step,
+    /// for [`Self::follow_mean_action`]).
+    pub fn pooled_parts(&self) -> (usize, usize) {
+        (self.probe_parts.len(), self.constrained_parts.len())
+    }
+
+    /// After a step that began with `before` parts ([`Self::pooled_parts`]): the rollout's
+    /// mean-action episodes `returns` join `pools` as a part of each window the step added a
+    /// sampled part to (an empty one where none finished); where the step emptied `S`'s window
+    /// (a second restart), theirs is emptied too.
+    pub fn follow_mean_action(
+        &self,
+        pools: &mut MeanActionPools,
+        before: (usize, usize),
+        returns: &[Vec<f64>],
+    ) {
+        pools.active = true;
+        let mut part = Pool::default();
+        part.add(returns);
+        if self.probe_parts.len() > before.0 {
+            pools.probe_parts.push(part.clone());
+        }
+        if self.constrained_parts.len() < pools.constrained_parts.len() {
+            pools.constrained_parts.clear();
+        }
+        if self.constrained_parts.len() > before.1 {
+            pools.constrained_parts.push(part);
+        }
+    }
+
+    /// Right after the settle: where the mean-action episodes are a valid measurement of the
+    /// policies the sampled settle measured ([`Self::mean_action_rate`]), their rate replaces
+    /// the estimate — its interval the union of both, so the weight `(1 + settle_margin)·ŵ_hi`
+    /// keeps the margin the sampled learner needed — or, where the probe's mean was not less
+    /// safe than `S`'s, the floor stands; the weights follow. Records which measurement was
+    /// used in `pools`.
+    pub fn settle_on_mean_action(
+        &mut self,
+        pools: &mut MeanActionPools,
+        floor: &[f64],
+        gains: Gains,
+    ) {
+        if !pools.active {
+            return;
+        }
+        let Some(sampled) = self.estimates.clone() else {
+            return;
+        };
+        match self.mean_action_rate(pools, &sampled, floor, gains) {
+            Err(why) => {
+                pools.measured_on = Some(Measurement::Sampled);
+                pools.sampled_because = Some(why);
+            }
+            Ok(mean) => {
+                let estimates: Vec<Estimate> = mean
+                    .iter()
+                    .zip(&sampled)
+                    .enumerate()
+                    .map(|(j, (m, s))| {
+                        if m.estimate.is_finite() && m.estimate > floor[j] {
+                            Estimate {
+                                estimate: m.estimate,
+                                low: m.low.min(s.low),
+                                high: m.high.max(s.high),
+                            }
+                        } else {
+                            *m
+                        }
+                    })
+                    .collect();
+                for (j, e) in estimates.iter().enumerate() {
+                    let w = if on_floor(std::slice::from_ref(e), &floor[j..=j]) {
+                        floor[j]
+                    } else {
+                        (e.high * (1.0 + gains.settle_margin)).max(floor[j])
+                    };
+                    self.log_weights[j] = w.max(MIN_WEIGHT).ln();
+                }
+                self.estimates = Some(estimates);
+                pools.measured_on = Some(Measurement::MeanAction);
+            }
+        }
+    }
+
+    /// The exchange rate between the mean-action episodes of the snapshots the sampled settle
+    /// chose for `S` (best at the lowest priority among those meeting the constraints) and for
+    /// `G` (what the floor weights prefer), with its interval as the sampled rate's; or why
+    /// they are no valid measurement: the sampled estimate is one they do not replace (the
+    /// floor — the probe's samples, noise and all, were no less safe than `S`'s —, stand-ins,
+    /// a lower bound, an `S` that avoided the task), the parts are not aligned (a run resumed
+    /// from a checkpoint without them), a pool has fewer than [`MIN_EPISODES`] episodes (an
+    /// `S` whose mean does not finish its episodes), a mean that is worse than its own samples
+    /// on some objective (beyond `z` standard errors, and the slack `ε_j` on a higher
+    /// priority), a rate above every weight the learner was trained at (no trade-off it
+    /// made), or an interval that does not hold its estimate.
+    ///
+    /// Why a mean worse than its samples is no measurement: where each objective's reward is
+    /// concave in the action (a hinge cost, a task linear or saturating in it) the mean action
+    /// earns at least the samples' expected reward at every state (Jensen), so the mean of a
+    /// policy the samples are a noisy copy of is at least as good on every objective. A mean
+    /// that is worse — that stands still where its samples move, sits beyond the action's
+    /// bound where the samples inside it are slower, or crosses a limit its samples keep —
+    /// is not the behaviour the constraint judged on the samples.
+    fn mean_action_rate(
+        &self,
+        pools: &MeanActionPools,
+        sampled: &[Estimate],
+        floor: &[f64],
+        gains: Gains,
+    ) -> Result<Vec<Estimate>, String> {
+        let k = self.log_weights.len();
+        if on_floor(sampled, floor) {
+            return Err("the sampled estimate is the floor".into());
+        }
+        if self.stood_in || self.lower_bound {
+            return Err("the sampled estimate was read off stand-ins or is a lower bound".into());
+        }
+        let slack: Vec<f64> = (0..k).map(|j| self.slack(j, gains)).collect();
+        let probe_weights: Vec<f64> = floor.iter().copied().chain([1.0]).collect();
+        let task: Vec<f64> = (0..=k).map(|j| if j == k { 1.0 } else { 0.0 }).collect();
+        let (s, g) = (self.cheapest_constrained(gains), self.preferred_probe(floor, gains));
+        if let (true, Some(s), Some(g)) = (gains.avoiding, s.snapshot(), g.snapshot()) {
+            if self.rate_beyond_the_learners_weights(&exchange_rate(&s, &g, floor, &slack, gains)) {
+                return Err("the constrained policy avoided the task".into());
+            }
+        }
+        if pools.probe_parts.len() != self.probe_parts.len()
+            || pools.constrained_parts.len() != self.constrained_parts.len()
+        {
+            return Err("the mean-action parts are not those of the sampled windows".into());
+        }
+        // The mean-action parts of the sampled parts chosen for `S` and `G`.
+        let chosen = |sampled: &[Pool], mean: &'_ [Pool], weights: &[f64]| -> Vec<Pool> {
+            let picked = chosen_parts(sampled, weights, gains).unwrap_or_default();
+            sampled
+                .iter()
+                .zip(mean)
+                .filter(|(p, _)| picked.iter().any(|q| std::ptr::eq(*p, *q)))
+                .map(|(_, m)| m.clone())
+                .collect()
+        };
+        let s_parts = chosen(&self.constrained_parts, &pools.constrained_parts, &task);
+        let g_parts = chosen(&self.probe_parts, &pools.probe_parts, &probe_weights);
+        let merged = |parts: &[Pool]| {
+            let mut pool = Pool::default();
+            parts.iter().for_each(|p| pool.merge(p));
+            pool
+        };
+        let (s_mean, g_mean) = (merged(&s_parts), merged(&g_parts));
+        for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
+            if mean.episodes < MIN_EPISODES {
+                return Err(format!(
+                    "{name}'s mean-action episodes: {}, fewer than {MIN_EPISODES}",
+                    mean.episodes
+                ));
+            }
+            let (Some(m), Some(x)) = (mean.snapshot(), samples.snapshot()) else {
+                return Err(format!("{name} has no sampled snapshot"));
+            };
+            let apart = |j: usize| gains.z * x.se[j].hypot(m.se[j]);
+            if let Some(j) = (0..k).find(|&j| x.mean[j] - m.mean[j] > apart(j).max(slack[j])) {
+                return Err(format!(
+                    "{name}'s mean action is less safe than its samples (priority {j}): {:.4} against {:.4}",
+                    m.mean[j], x.mean[j]
+                ));
+            }
+            if x.mean[k] - m.mean[k] > apart(k) {
+                return Err(format!(
+                    "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
+                    m.mean[k], x.mean[k]
+                ));
+            }
+        }
+        let rate = Measured {
+            s: &s_mean,
+            s_parts: Some(s_parts.iter().collect()),
+            g: &g_mean,
+            g_parts: Some(g_parts.iter().collect()),
+        }
+        .rate(floor, &slack, gains);
+        if gains.avoiding && self.rate_beyond_the_learners_weights(&rate) {
+            return Err("the mean-action rate is above every weight the learner was trained at".into());
+        }
+        for e in rate.iter().filter(|e| e.estimate.is_finite()) {
+            if !(e.estimate > 0.0 && e.high.is_finite() && e.low <= e.estimate && e.estimate <= e.high) {
+                return Err(format!(
+                    "the mean-action interval [{}, {}] does not hold its estimate {}",
+                    e.low, e.high, e.estimate
+                ));
+            }
+        }
+        Ok(rate
+            .into_iter()
+            .map(|e| if e.estimate.is_finite() { e } else { NO_ESTIMATE })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::lagrange::{
+        Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
+        ThresholdReport,
+    };
+
+    /// `n` episodes at `r`, the entries wobbling by ±0.01 (undiscounted and discounted alike).
+    fn episodes(r: [f64; 2], n: usize) -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| {
+                let d = if i % 2 == 0 { 0.01 } else { -0.01 };
+                vec![r[0] + d, r[1] - d]
+            })
+            .collect()
+    }
+
+    /// One rollout: four sampled episodes at `sampled`, `mean_n` mean-action ones at `mean`
+    /// (no mean-action envs at all with `mean` = `None`).
+    fn rollout(sampled: [f64; 2], mean: Option<([f64; 2], usize)>) -> Evidence {
+        let s = episodes(sampled, 4);
+        Evidence {
+            episode_discounted_returns: s.clone(),
+            episode_returns: s,
+            mean_action_returns: mean.map(|(r, n)| MeanActionReturns {
+                undiscounted: episodes(r, n),
+                discounted: episodes(r, n),
+            }),
+            ..Evidence::default()
+        }
+    }
+
+    /// The probe then the constrained policy, a rollout each of 100 updates (probe 0–19, hold
+    /// 20–29, controller 30–69, settled from 70), through a checkpoint half-way; the report
+    /// at the settle and the weight.
+    fn run(
+        g: [f64; 2],
+        s: [f64; 2],
+        mean: Option<([f64; 2], [f64; 2])>,
+        mean_n: impl Fn(usize) -> usize,
+    ) -> ThresholdReport {
+        let cfg = LppoConfig::default();
+        let mut mult = Multipliers::new(2, &cfg);
+        for k in 0..71 {
+            let sampled = if k < 20 { g } else { s };
+            let m = mean.map(|(gm, sm)| (if k < 20 { gm } else { sm }, mean_n(k)));
+            mult.update(&rollout(sampled, m), k as f64 / 100.0, (k + 1) as f64 / 100.0);
+            if k == 50 {
+                let json = serde_json::to_string(&mult.saved()).unwrap();
+                let saved: SavedMultipliers = serde_json::from_str(&json).unwrap();
+                let mut back = Multipliers::new(2, &cfg);
+                back.restore(&saved).unwrap();
+                assert_eq!(serde_json::to_string(&back.saved()).unwrap(), json);
+                mult = back;
+            }
+        }
+        mult.threshold_report().remove(0)
+    }
+
+    // The sampled policies: exploration noise costs safety at both, so the sampled rate
+    // (4 task for 0.8 safety) overstates the behaviours' (4 for 1).
+    const G_SAMPLED: [f64; 2] = [-1.1, -1.0];
+    const S_SAMPLED: [f64; 2] = [-0.3, -5.0];
+    const G_MEAN: [f64; 2] = [-1.0, -1.0];
+    const S_MEAN: [f64; 2] = [0.0, -5.0];
+
+    /// The rate is read off the mean-action episodes of the pooled snapshots (4, where the
+    /// sampled ones read 5); the interval holds both, and the weight is argued from its top.
+    #[test]
+    fn the_mean_action_episodes_give_the_rate_beside_the_sampled_pools() {
+        let sampled = run(G_SAMPLED, S_SAMPLED, None, |_| 0);
+        assert!((sampled.threshold.estimate - 5.0).abs() < 0.1, "{sampled:?}");
+        assert_eq!(sampled.measured_on, None, "no mean-action envs: as before");
+        let mean = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |_| 2);
+        let t = mean.threshold;
+        assert!((t.estimate - 4.0).abs() < 0.1, "{mean:?}");
+        assert_eq!(mean.measured_on, Some(Measurement::MeanAction));
+        assert!(t.low <= t.estimate && t.high >= sampled.threshold.high, "{mean:?}");
+        assert!((mean.weight - 1.5 * t.high).abs() < 1e-9, "{mean:?}");
+        assert_eq!(mean.measured_note(), "measured, mean action");
+    }
+
+    /// A probe whose mean is no less safe than the constrained policy's (its samples' cost is
+    /// all noise): the floor.
+    #[test]
+    fn a_probe_whose_mean_is_as_safe_as_s_leaves_the_floor() {
+        let r = run(G_SAMPLED, S_SAMPLED, Some(([0.0, -1.0], S_MEAN)), |_| 2);
+        assert!((r.weight - 2.0).abs() < 1e-9, "{r:?}");
+        assert!(r.floored || r.set_by_floor(), "{r:?}");
+        assert_eq!(r.measured_on, Some(Measurement::MeanAction));
+    }
+
+    /// Where the mean-action pools are no measurement the sampled estimate stands and the
+    /// report says why: an `S` whose mean stands still (less task return than its samples), one
+    /// whose mean is less safe than its samples, too few episodes; and a sampled floor is never
+    /// replaced.
+    #[test]
+    fn the_sampled_estimate_stands_where_the_mean_action_is_no_measurement() {
+        let still = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, [0.0, -9.0])), |_| 2);
+        assert!((still.threshold.estimate - 5.0).abs() < 0.1, "{still:?}");
+        assert_eq!(still.measured_on, Some(Measurement::Sampled));
+        let why = still.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert_eq!(still.measured_note(), "measured, sampled");
+
+        let unsafe_mean = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, [-0.6, -5.0])), |_| 2);
+        assert_eq!(unsafe_mean.measured_on, Some(Measurement::Sampled));
+        let why = unsafe_mean.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action is less safe than its samples"), "{why}");
+
+        let few = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |k| usize::from(k % 4 == 0));
+        assert!((few.threshold.estimate - 5.0).abs() < 0.1, "{few:?}");
+        let why = few.sampled_because.clone().unwrap();
+        assert!(why.contains("fewer than 10"), "{why}");
+
+        // The sampled probe no less safe than S: the floor, whatever the means say.
+        let floored = run(S_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |_| 2);
+        assert!((floored.weight - 2.0).abs() < 1e-9, "{floored:?}");
+        assert_eq!(floored.measured_on, Some(Measurement::Sampled));
+    }
+}
