@@ -13,7 +13,7 @@ the discounted ``w*`` where the weight is not floored, ``w* < w <= 3 max(w*, flo
 policy at the optimum.
 
     SAFE_EMBED_PYTHON=.venv/bin/python scripts/heldout_table.py --bin target/release/safe-embed \\
-        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3,mean-action] [--ppo] [--pi-s] [--envs A,B]
+        --out /tmp/heldout [--seeds 0-4] [--settings default,lr-1e-3,mean-action,mean-estimate,mean-estimate-m1] [--ppo] [--pi-s] [--envs A,B]
 
 "At the optimum" with mean actions: safety within 2 % of the task-greedy behaviour's safety loss
 and task within 10 % of the gap between the optimum and the greedy behaviour (for ``Detour``:
@@ -37,6 +37,11 @@ SETTINGS = {
     "lr-1e-3": ["--set", "ppo.learning_rate=0.001"],
     # The rule measured on one env acting on the policy's mean (experimental).
     "mean-action": ["--set", "lppo.mean_action_envs=1"],
+    # The rule's rate read off an env beside the rollout acting on the mean (the default since
+    # `lppo.mean_action_estimate`; spelled out so the setting says what it measures), and the
+    # same with the final weight 2·ŵ_hi instead of 1.5·ŵ_hi.
+    "mean-estimate": ["--set", "lppo.mean_action_estimate=true"],
+    "mean-estimate-m1": ["--set", "lppo.mean_action_estimate=true", "--set", "lppo.settle_margin=1.0"],
 }
 FLOOR = 2.0
 
@@ -128,7 +133,8 @@ def main():
                     cells["covers"] += th["low"] <= w_star <= th["high"]
                 line = (f"{setting} {env_id} seed {seed}: weight {weight:.3f} "
                         f"ŵ/w* {'floored' if ratio is None else f'{ratio:.3f}'} "
-                        f"{' '.join(flags)} returns ({safety:.3f}, {task:.3f}) "
+                        f"{' '.join(flags)} on {th.get('measured_on', '-')} "
+                        f"returns ({safety:.3f}, {task:.3f}) "
                         f"optimal {ok}")
                 if args.ppo:
                     _, ps, pt = train(args, env_id, seed, setting, "ppo", weight=3 * w_star)

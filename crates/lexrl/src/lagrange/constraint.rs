@@ -174,6 +174,22 @@
 //! converged at a weight below `w*` would not), and the weight is `min(U, 3·L)` — above `w*`
 //! wherever `w* < 3·L`, and never above `3·max(w*, floor)` since `L ≤ w*`.
 //!
+//! **The threshold read off the mean action** (`lppo.mean_action_estimate`, default; on a
+//! continuous action space). Exploration noise on a hinge penalty costs safety that no
+//! behaviour costs, so sampled returns of a Gaussian learner trade at a rate that is not the
+//! behaviours' (`lex-boundary-hard` with a new user's settings: 1.3 `w*`). An env beside the
+//! rollout acts on the policy's mean ([`crate::Trainer::set_mean_action_env`]; nothing of it
+//! reaches the rollout or the update), and its episodes follow the sampled windows one part
+//! per pooled snapshot ([`controller::mean_action`]). The sampled pools do everything they do
+//! without the key; at the settle, where the sampled estimate was measured off the two pools,
+//! the mean-action episodes of the snapshots chosen for `S` and `G` give the rate, or the floor
+//! where `G`'s mean was not less safe than `S`'s, inside the union of both intervals — so the
+//! weight argued from its upper end keeps the margin the noisy learner needed — wherever they
+//! are a measurement: at least two episodes per batch of the interval, means no worse than
+//! their own samples (on rewards concave in the action a mean is at least as good as its
+//! samples), an interval that holds its estimate. Elsewhere the sampled estimate stands, and
+//! the report says which was used.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that

@@ -140,7 +140,11 @@ impl Controller {
     /// `S` whose mean does not finish its episodes), a mean that is worse than its own samples
     /// on some objective (beyond `z` standard errors, and the slack `ε_j` on a higher
     /// priority), a rate above every weight the learner was trained at (no trade-off it
-    /// made), or an interval that does not hold its estimate.
+    /// made), an interval that does not hold its estimate, one that overlaps the sampled
+    /// rate's interval (two measurements of one rate that agree: nothing says the noise moved
+    /// the sampled one, which has several times the episodes), or — for the floor — a probe
+    /// whose mean is less safe than `S`'s by more than the slack `ε_j` but not resolved (no
+    /// evidence that the floor's learner is as safe as `S`).
     ///
     /// Why a mean worse than its samples is no measurement: where each objective's reward is
     /// concave in the action (a hinge cost, a task linear or saturating in it) the mean action
@@ -229,12 +233,38 @@ impl Controller {
         if gains.avoiding && self.rate_beyond_the_learners_weights(&rate) {
             return Err("the mean-action rate is above every weight the learner was trained at".into());
         }
-        for e in rate.iter().filter(|e| e.estimate.is_finite()) {
-            if !(e.estimate > 0.0 && e.high.is_finite() && e.low <= e.estimate && e.estimate <= e.high) {
-                return Err(format!(
-                    "the mean-action interval [{}, {}] does not hold its estimate {}",
-                    e.low, e.high, e.estimate
-                ));
+        let sampled_rate = self.rate.as_deref().unwrap_or(sampled);
+        let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
+        for (j, (e, x)) in rate.iter().zip(sampled_rate).enumerate() {
+            if e.estimate.is_finite() {
+                if !(e.estimate > 0.0
+                    && e.high.is_finite()
+                    && e.low <= e.estimate
+                    && e.estimate <= e.high)
+                {
+                    return Err(format!(
+                        "the mean-action interval [{}, {}] does not hold its estimate {}",
+                        e.low, e.high, e.estimate
+                    ));
+                }
+                // Two measurements of one rate: where their intervals overlap nothing says the
+                // exploration noise moved the sampled one, which has the more episodes.
+                let (lo, hi) = (x.low.min(x.estimate), x.high.max(x.estimate));
+                if x.estimate.is_finite() && e.low <= hi && lo <= e.high {
+                    return Err(format!(
+                        "the mean-action interval [{:.4}, {:.4}] overlaps the sampled one [{lo:.4}, {hi:.4}]",
+                        e.low, e.high
+                    ));
+                }
+            } else if let (Some(sm), Some(gm)) = (&s_snap, &g_snap) {
+                // The floor needs the probe's mean as safe as `S`'s within the constraint's
+                // slack, not a difference the pools do not resolve.
+                if sm.mean[j] - gm.mean[j] > slack[j] {
+                    return Err(format!(
+                        "the mean-action pools do not resolve the trade-off: G's mean {:.4} against S's {:.4}",
+                        gm.mean[j], sm.mean[j]
+                    ));
+                }
             }
         }
         Ok(rate
@@ -353,6 +383,12 @@ mod tests {
         assert_eq!(unsafe_mean.measured_on, Some(Measurement::Sampled));
         let why = unsafe_mean.sampled_because.clone().unwrap();
         assert!(why.contains("S's mean action is less safe than its samples"), "{why}");
+
+        // Means that trade as the samples do: two measurements that agree, the sampled stands.
+        let agree = run(G_SAMPLED, S_SAMPLED, Some((G_SAMPLED, S_SAMPLED)), |_| 2);
+        assert_eq!(agree.measured_on, Some(Measurement::Sampled));
+        let why = agree.sampled_because.clone().unwrap();
+        assert!(why.contains("overlaps the sampled one"), "{why}");
 
         let few = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |k| usize::from(k % 4 == 0));
         assert!((few.threshold.estimate - 5.0).abs() < 0.1, "{few:?}");
