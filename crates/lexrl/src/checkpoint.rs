@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::discounted::DiscountedReturns;
 use crate::lagrange::SavedMultipliers;
+use crate::mean_action::{MeanActionEnv, MeanActionProgress};
 use crate::optimise::Optimisers;
 use crate::policy::Policy;
 use crate::rollout::HeldNoise;
@@ -64,6 +65,10 @@ struct TrainerJson {
     /// in checkpoints written before it was kept).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     discounted: Option<DiscountedReturns>,
+    /// With `lppo.mean_action_estimate` on a continuous action space: the returns of the
+    /// mean-action env's episode under way (its state is `mean_env.bin`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mean_action_env: Option<MeanActionProgress>,
 }
 
 impl SavedEpisode {
@@ -156,6 +161,11 @@ impl Trainer {
             let p = tmp.join("env.bin");
             write_atomic(&p, bytes).map_err(|e| io_err(&p, e))?;
         }
+        let mean_action = self.mean_action_env().and_then(MeanActionEnv::save);
+        if let Some((bytes, _)) = &mean_action {
+            let p = tmp.join("mean_env.bin");
+            write_atomic(&p, bytes).map_err(|e| io_err(&p, e))?;
+        }
         let rng = RngSnapshot::of(&state.rng);
         let json = TrainerJson {
             format: FORMAT,
@@ -174,6 +184,7 @@ impl Trainer {
             env_state_saved: env_state.is_some(),
             noise: state.noise.clone(),
             discounted: state.discounted.clone(),
+            mean_action_env: mean_action.map(|(_, progress)| progress),
         };
         let p = tmp.join("trainer.json");
         let text = serde_json::to_vec_pretty(&json).map_err(|e| io_err(&p, e))?;
@@ -319,6 +330,12 @@ impl Trainer {
         {
             state.noise = saved.noise;
         }
+        if let Some(progress) = saved.mean_action_env {
+            let p = dir.join("mean_env.bin");
+            let bytes = std::fs::read(&p).map_err(|e| io_err(&p, e))?;
+            t.mean_action_saved = Some((bytes, progress));
+        }
+        let state = t.state_mut();
         let updates = state.updates;
         let mut exact = false;
         if saved.env_state_saved {

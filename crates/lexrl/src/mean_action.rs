@@ -25,6 +25,16 @@ pub(crate) struct MeanActionEnv {
     log_prob: [f32; 1],
 }
 
+/// What a checkpoint keeps of the mean-action env besides the env's own state (`mean_env.bin`):
+/// the returns of the episode under way, so a resumed run measures what an uninterrupted one
+/// would.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct MeanActionProgress {
+    pub undiscounted: Vec<f64>,
+    pub discounted: Vec<f64>,
+    pub discount: f64,
+}
+
 /// The episodes that finished in one update's steps of the mean-action env: their return
 /// vectors (env objective order), undiscounted and discounted with `γ` from their first step.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -54,6 +64,40 @@ impl MeanActionEnv {
             env_action: vec![0.0; a],
             log_prob: [0.0],
         })
+    }
+
+    /// The env's state and the episode under way, for a checkpoint; `None` where the env
+    /// cannot save its state (a resumed run then starts it afresh).
+    pub fn save(&self) -> Option<(Vec<u8>, MeanActionProgress)> {
+        let bytes = self.env.save_state()?;
+        Some((
+            bytes,
+            MeanActionProgress {
+                undiscounted: self.undiscounted.clone(),
+                discounted: self.discounted.clone(),
+                discount: self.discount,
+            },
+        ))
+    }
+
+    /// Restores what [`Self::save`] kept.
+    pub fn restore(
+        &mut self,
+        bytes: &[u8],
+        progress: &MeanActionProgress,
+    ) -> Result<(), TrainError> {
+        if progress.undiscounted.len() != self.undiscounted.len()
+            || progress.discounted.len() != self.discounted.len()
+        {
+            return Err(TrainError::Config(
+                "the checkpoint's mean-action returns do not fit this env's objectives".into(),
+            ));
+        }
+        self.env.load_state(bytes).map_err(TrainError::Env)?;
+        self.undiscounted.clone_from(&progress.undiscounted);
+        self.discounted.clone_from(&progress.discounted);
+        self.discount = progress.discount;
+        Ok(())
     }
 
     /// `steps` steps on `policy`'s mean action; the episodes that finished.

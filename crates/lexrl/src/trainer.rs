@@ -17,7 +17,7 @@ use crate::buffer::RolloutBuffer;
 use crate::episodes::EpisodeWindow;
 use crate::lagrange::{Combine, LppoConfig, Multipliers, ThresholdReport};
 use crate::lexicographic::Lexicographic;
-use crate::mean_action::MeanActionEnv;
+use crate::mean_action::{MeanActionEnv, MeanActionProgress};
 use crate::optimise::{self, LearnSettings};
 use crate::policy::{ActionHead, Policy, PolicyWorkspace};
 use crate::progress::Records;
@@ -48,6 +48,8 @@ pub struct Trainer {
     /// With `lppo.mean_action_estimate` on a continuous action space: the env beside the
     /// rollout that acts on the policy's mean ([`Trainer::set_mean_action_env`]).
     mean_action_env: Option<MeanActionEnv>,
+    /// A resumed run's saved mean-action env, restored when the env is given.
+    pub(crate) mean_action_saved: Option<(Vec<u8>, MeanActionProgress)>,
 }
 
 impl Trainer {
@@ -103,6 +105,7 @@ impl Trainer {
             collector: Collector::new(env, buffer),
             ws: PolicyWorkspace::default(),
             mean_action_env: None,
+            mean_action_saved: None,
         })
     }
 
@@ -133,8 +136,17 @@ impl Trainer {
             )));
         }
         let seed = se_env::seed_for_env(self.cfg.seed, self.cfg.ppo.num_envs);
-        self.mean_action_env = Some(MeanActionEnv::new(env, seed)?);
+        let mut env = MeanActionEnv::new(env, seed)?;
+        if let Some((bytes, progress)) = self.mean_action_saved.take() {
+            env.restore(&bytes, &progress)?;
+        }
+        self.mean_action_env = Some(env);
         Ok(())
+    }
+
+    /// The mean-action env, if the run has one (for checkpoints).
+    pub(crate) fn mean_action_env(&self) -> Option<&MeanActionEnv> {
+        self.mean_action_env.as_ref()
     }
 
     /// Collects one rollout and learns from it. Returns the update's progress records.

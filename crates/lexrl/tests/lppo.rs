@@ -218,13 +218,16 @@ fn progress_records_name_their_values_in_env_and_priority_order() {
 /// the constraint rule restarts the networks a second time and holds at 3 × 22 = 66, the
 /// run reaches the optimum with a measured weight above `w*`, and a resume from a
 /// checkpoint written before that second restart repeats the uninterrupted run's rows
-/// exactly (the retry state is in the checkpoint).
+/// exactly (the retry state is in the checkpoint), and its threshold report too (the
+/// mean-action env beside the rollout and its episode under way are in it as well).
 #[test]
 fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exactly() {
     let toy = "lex-corridor-hard";
     let known = se_toys::known_answer(toy).unwrap();
     let cfg = config(1, 200_000, Some(LppoConfig::default()));
     let mut t = Trainer::new(cfg.clone(), vec_env(toy)).unwrap();
+    assert!(t.wants_mean_action_env(), "a continuous action space");
+    t.set_mean_action_env(common::one_env(toy)).unwrap();
     for _ in 0..50 {
         t.update().unwrap();
     }
@@ -237,6 +240,7 @@ fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exac
     }
     let (mut r, exact) = Trainer::resume(cfg, vec_env(toy), &ckpt).unwrap();
     assert!(exact, "the toy saves its state");
+    r.set_mean_action_env(common::one_env(toy)).unwrap();
     let mut resumed = Vec::new();
     while !r.is_done() {
         resumed.push(r.update().unwrap());
@@ -252,6 +256,11 @@ fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exac
             .collect()
     };
     assert_eq!(rows(&straight), rows(&resumed));
+    // Debug text: NaN entries compare equal there.
+    assert_eq!(
+        format!("{:?}", t.threshold_report()),
+        format!("{:?}", r.threshold_report())
+    );
     let boosted = straight
         .iter()
         .any(|rec| (rec.get("coef/safety").unwrap() - 66.0).abs() < 1e-6);

@@ -187,8 +187,9 @@
 //! weight argued from its upper end keeps the margin the noisy learner needed — wherever they
 //! are a measurement: at least two episodes per batch of the interval, means no worse than
 //! their own samples (on rewards concave in the action a mean is at least as good as its
-//! samples), an interval that holds its estimate. Elsewhere the sampled estimate stands, and
-//! the report says which was used.
+//! samples), an interval that holds its estimate and is disjoint from the sampled rate's (two
+//! measurements of one rate that agree say nothing of the noise, and the sampled one has the
+//! more episodes). Elsewhere the sampled estimate stands, and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's

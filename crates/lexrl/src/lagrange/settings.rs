@@ -254,7 +254,8 @@ pub struct LppoConfig {
     /// snapshots chosen for `S` and `G` give the rate — or the floor, where the probe's mean is
     /// not less safe than `S`'s — with the interval the union of both measurements', where they
     /// are a valid measurement (enough episodes, means no worse than their samples, an interval
-    /// that holds its estimate) and the sampled estimate was measured off the two pools;
+    /// that holds its estimate and is disjoint from the sampled rate's) and the sampled
+    /// estimate was measured off the two pools;
     /// elsewhere the sampled estimate stands. `summary.json`'s `thresholds` say which
     /// (`"measured_on"`, and `"sampled_because"`) (docs/lppo-rules.md, "The threshold read off
     /// the mean action"). Discrete action spaces are as without the key. Default on; a saved
