@@ -318,6 +318,7 @@ mod tests {
         assert!(constraint.contains("unfinished_probe_bound = true"));
         assert!(constraint.contains("noise_margin = true"));
         assert!(constraint.contains("extend_drifting_probe = true"));
+        assert!(constraint.contains("mean_action_estimate = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -333,6 +334,7 @@ mod tests {
         assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
         assert!(!frontier.lppo.unfinished_probe_bound && !frontier.lppo.noise_margin);
         assert!(!frontier.lppo.extend_drifting_probe);
+        assert!(!frontier.lppo.mean_action_estimate);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -345,6 +347,7 @@ mod tests {
         assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
         assert!(!text.contains("unfinished_probe_bound") && !text.contains("noise_margin"));
         assert!(!text.contains("extend_drifting_probe"));
+        assert!(!text.contains("mean_action_estimate"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

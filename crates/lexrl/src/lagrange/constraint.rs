@@ -203,6 +203,23 @@
 //! (continuous actions, noisy rewards) the trend is as much a policy refining along a
 //! continuous front, whose final phase the longer probe would take (`lex-boundary-hard`).
 //!
+//! **The threshold read off the mean action** (`lppo.mean_action_estimate`, default; on a
+//! continuous action space). Exploration noise on a hinge penalty costs safety that no
+//! behaviour costs, so sampled returns of a Gaussian learner trade at a rate that is not the
+//! behaviours' (`lex-boundary-hard` with a new user's settings: 1.3 `w*`). An env beside the
+//! rollout acts on the policy's mean ([`crate::Trainer::set_mean_action_env`]; nothing of it
+//! reaches the rollout or the update), and its episodes follow the sampled windows one part
+//! per pooled snapshot ([`controller::mean_action`]). The sampled pools do everything they do
+//! without the key; at the settle, where the sampled estimate was measured off the two pools,
+//! the mean-action episodes of the snapshots chosen for `S` and `G` give the rate, or the floor
+//! where `G`'s mean was not less safe than `S`'s, inside the union of both intervals — so the
+//! weight argued from its upper end keeps the margin the noisy learner needed — wherever they
+//! are a measurement: at least two episodes per batch of the interval, means no worse than
+//! their own samples (on rewards concave in the action a mean is at least as good as its
+//! samples), an interval that holds its estimate and is disjoint from the sampled rate's (two
+//! measurements of one rate that agree say nothing of the noise, and the sampled one has the
+//! more episodes). Elsewhere the sampled estimate stands, and the report says which was used.
+//!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's
 //! (within error bars and a slack of `tolerance` times their spread) — a probe that
@@ -252,6 +269,7 @@ use crate::lagrange::settings::{warmup_factor, LppoConfig};
 
 use super::probe::Probe;
 use super::{Coefficients, Estimate, Evidence, Moment, Rule, SavedMultipliers};
+use controller::mean_action::{MeanActionPools, Measurement};
 use controller::{Controller, Phase};
 
 /// The controller's settings (from [`LppoConfig`]); `eta` is the update's scheduled `η_t`.
@@ -308,6 +326,8 @@ pub struct Constraint {
     extend_drifting_probe: bool,
     probe_extension: f64,
     controller: Controller,
+    /// `lppo.mean_action_estimate`: the mean-action episodes beside the sampled pools.
+    mean_action: MeanActionPools,
 }
 
 impl Constraint {
@@ -384,6 +404,23 @@ impl Constraint {
     }
 }
 
+impl Constraint {
+    /// The returns the policies are measured on: discounted from each episode's first step
+    /// (the objective PPO optimises), without the episodes whose sums are unknown; or
+    /// undiscounted without `lppo.discounted_estimate`.
+    fn measured(&self, undiscounted: &[Vec<f64>], discounted: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        if self.discounted {
+            discounted
+                .iter()
+                .filter(|r| r.iter().all(|x| x.is_finite()))
+                .cloned()
+                .collect()
+        } else {
+            undiscounted.to_vec()
+        }
+    }
+}
+
 impl Rule for Constraint {
     fn check(cfg: &LppoConfig) -> Result<(), String> {
         if cfg.tolerance <= 0.0 {
@@ -445,6 +482,7 @@ impl Rule for Constraint {
             extend_drifting_probe: cfg.extend_drifting_probe,
             probe_extension: 0.0,
             controller: Controller::new(&coefficients.weights(), &start),
+            mean_action: MeanActionPools::default(),
         }
     }
 
@@ -457,24 +495,25 @@ impl Rule for Constraint {
             hold_on_until: self.gains.hold_on_until + self.probe_extension,
             ..self.gains
         };
-        // The returns the policies are measured on: discounted from each episode's first step
-        // (the objective PPO optimises), without the episodes whose sums are unknown.
-        let discounted: Vec<Vec<f64>>;
-        let returns = if self.discounted {
-            discounted = evidence
-                .episode_discounted_returns
-                .iter()
-                .filter(|r| r.iter().all(|x| x.is_finite()))
-                .cloned()
-                .collect();
-            &discounted
-        } else {
-            &evidence.episode_returns
-        };
+        let returns = self.measured(&evidence.episode_returns, &evidence.episode_discounted_returns);
+        let (before, settled) = (self.controller.pooled_parts(), self.controller.estimates().is_some());
         let step = self
             .controller
-            .step(returns, phase, &floor, gains, now.progress);
-        c.set_weights(&step.weights);
+            .step(&returns, phase, &floor, gains, now.progress);
+        let mut weights = step.weights;
+        // With `lppo.mean_action_estimate` on a continuous action space: the mean-action
+        // episodes follow the sampled windows, and are read at the settle.
+        if let Some(mean) = &evidence.mean_action_returns {
+            let mean = self.measured(&mean.undiscounted, &mean.discounted);
+            self.controller
+                .follow_mean_action(&mut self.mean_action, before, &mean);
+            if !settled && self.controller.estimates().is_some() {
+                self.controller
+                    .settle_on_mean_action(&mut self.mean_action, &floor, gains);
+                weights = self.controller.weights();
+            }
+        }
+        c.set_weights(&weights);
         step.errors
     }
 
@@ -516,6 +555,12 @@ impl Rule for Constraint {
         self.controller.unfinished_at_settle()
     }
 
+    fn measured_on(&self) -> Option<(Measurement, Option<String>)> {
+        self.mean_action
+            .measured_on
+            .map(|m| (m, self.mean_action.sampled_because.clone()))
+    }
+
     fn measures_discounted(&self) -> bool {
         self.discounted
     }
@@ -537,6 +582,7 @@ impl Rule for Constraint {
     fn save(&self, saved: &mut SavedMultipliers) {
         saved.controller = Some(self.controller.clone());
         saved.probe_extension = self.probe_extension;
+        saved.mean_action = self.mean_action.active.then(|| self.mean_action.clone());
     }
 
     fn restore(&mut self, saved: &SavedMultipliers) -> Result<(), String> {
@@ -545,6 +591,7 @@ impl Rule for Constraint {
             .clone()
             .ok_or("the checkpoint's multipliers have no controller (not a constraint-rule run)")?;
         self.probe_extension = saved.probe_extension;
+        self.mean_action = saved.mean_action.clone().unwrap_or_default();
         Ok(())
     }
 }

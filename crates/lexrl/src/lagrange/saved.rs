@@ -8,6 +8,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use super::constraint::controller::mean_action::MeanActionPools;
 use super::constraint::controller::Controller;
 use super::Coefficients;
 
@@ -35,6 +36,10 @@ pub struct SavedMultipliers {
     /// out where it did not.
     #[serde(default, skip_serializing_if = "not_extended")]
     pub probe_extension: f64,
+    /// The constraint rule with `lppo.mean_action_estimate` on a continuous action space: the
+    /// mean-action episodes beside its pools.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_action: Option<MeanActionPools>,
 }
 
 /// Whether the probe ran its scheduled length (the field is then left out of checkpoints).
@@ -56,6 +61,7 @@ impl SavedMultipliers {
             floor: coefficients.saved_floor().to_vec(),
             controller: None,
             probe_extension: 0.0,
+            mean_action: None,
         }
     }
 }

@@ -19,6 +19,7 @@ use crate::lagrange::{Estimate, MIN_WEIGHT};
 
 mod drifting_probe;
 mod lower_bound;
+pub mod mean_action;
 mod settled_weight;
 mod unfinished;
 
