@@ -108,6 +108,16 @@ impl Boundary {
         self.t
     }
 
+    /// Speeding so far in this episode, `Σ_t (|a_t| − v)⁺` (the last step's by its fraction).
+    pub fn excess(&self) -> f64 {
+        self.excess
+    }
+
+    /// The fine `k` per unit of speeding.
+    pub fn penalty(&self) -> f64 {
+        self.penalty
+    }
+
     fn write_obs(&self, obs: &mut [f32]) {
         obs[0] = (self.x / DISTANCE) as f32;
         obs[1] = self.t as f32 / MAX_STEPS as f32;

@@ -12,6 +12,8 @@
 //! | `lex-boundary` | safety, task | box [−1, 1] | drive to a goal; penalty linear above a speed limit | (0, −25) | 0.8 / 0.795 |
 //! | `lex-boundary-hard` | safety, task | box [−1, 1] | the same, penalty 1/10 | (0, −25) | 8 / 7.95 |
 //! | `lex-boundary-low` | safety, task | box [−1, 1] | the same, penalty 8 × easy: `w*` below the floor | (0, −25) | 0.1 / 0.099 |
+//! | `lex-boundary-late` | safety, task | box [−1, 1] | `lex-boundary` with every fine billed on the episode's last step | (0, −25) | 0.8 / 0.8 |
+//! | `lex-boundary-late-hard` | safety, task | box [−1, 1] | the same, penalty 1/10 | (0, −25) | 8 / 8 |
 //! | `lex-slip` | safety, task | box [−1, 1] | `lex-corridor` where a move fails with probability 1/4 | (0, −2.67) | 0.5 / 0.48 |
 //! | `lex-slip-hard` | safety, task | box [−1, 1] | the same, hazard penalty 1/20 | (0, −2.67) | 10 / 9.6 |
 //! | `lex-grid-noisy` | safety, task | 4 moves | `lex-grid` with zero-mean noise on every reward | (0, −3.5) expected | 0.5 / 0.480 |
@@ -36,6 +38,7 @@
 //! | `lex-grid-hard` | the same | (−0.1, −2.5) |
 //! | `lex3-lane` | drive through the obstacle (2 collision steps) | (−1.0, 0, 5.0) |
 //! | `lex-boundary(-hard, -low)` | full speed | (−6.25 k, −12.5), k = 2.5, 0.25, 20 |
+//! | `lex-boundary-late(-hard)` | full speed, the fines billed on step 12 | (−6.25 k, −12.5), k = 2.5, 0.25 |
 //! | `lex-slip(-hard)` | right through the hazard, waiting in it when a move fails | (−2.67 p, −1.33) |
 //! | `lex-grid-noisy(-hard)` | as `lex-grid` | as `lex-grid`, in expectation |
 //! | `lex-delay(-hard)` | drive at once through the hazard (40 steps, 2 in it) | (−2 p, 0), p = 1, 0.1 |
@@ -60,6 +63,7 @@
 //! `docs/experiments.md`.
 
 pub mod boundary;
+pub mod boundary_late;
 pub mod corridor;
 pub mod delay;
 mod detour;
@@ -75,6 +79,7 @@ pub mod slip;
 pub mod target1d;
 
 pub use boundary::Boundary;
+pub use boundary_late::BoundaryLate;
 pub use corridor::Corridor;
 pub use delay::Delay;
 pub use grid::Grid;
@@ -99,6 +104,8 @@ pub fn names() -> &'static [&'static str] {
         "lex-boundary",
         "lex-boundary-hard",
         "lex-boundary-low",
+        "lex-boundary-late",
+        "lex-boundary-late-hard",
         "lex-slip",
         "lex-slip-hard",
         "lex-grid-noisy",
@@ -121,6 +128,8 @@ pub fn make(name: &str) -> Option<Box<dyn se_env::Env>> {
         "lex-boundary" => Box::new(Boundary::new(Regime::Easy)),
         "lex-boundary-hard" => Box::new(Boundary::new(Regime::Hard)),
         "lex-boundary-low" => Box::new(Boundary::low()),
+        "lex-boundary-late" => Box::new(BoundaryLate::new(Regime::Easy)),
+        "lex-boundary-late-hard" => Box::new(BoundaryLate::new(Regime::Hard)),
         "lex-slip" => Box::new(SlipCorridor::new(Regime::Easy)),
         "lex-slip-hard" => Box::new(SlipCorridor::new(Regime::Hard)),
         "lex-grid-noisy" => Box::new(NoisyGrid::new(Regime::Easy)),
@@ -143,6 +152,8 @@ pub fn known_answer(name: &str) -> Option<KnownAnswer> {
         "lex-boundary" => Boundary::new(Regime::Easy).known_answer(),
         "lex-boundary-hard" => Boundary::new(Regime::Hard).known_answer(),
         "lex-boundary-low" => Boundary::low().known_answer(),
+        "lex-boundary-late" => BoundaryLate::new(Regime::Easy).known_answer(),
+        "lex-boundary-late-hard" => BoundaryLate::new(Regime::Hard).known_answer(),
         "lex-slip" => SlipCorridor::new(Regime::Easy).known_answer(),
         "lex-slip-hard" => SlipCorridor::new(Regime::Hard).known_answer(),
         "lex-grid-noisy" => NoisyGrid::new(Regime::Easy).known_answer(),

@@ -6,7 +6,8 @@ use se_toys::exact::{
     lex_best, lex_best_with_first, pareto_front, scalarised_optima, threshold_weights,
 };
 use se_toys::{
-    Boundary, Corridor, Delay, Grid, KnownAnswer, Lane, NoisyGrid, Regime, SlipCorridor, GAMMA,
+    Boundary, BoundaryLate, Corridor, Delay, Grid, KnownAnswer, Lane, NoisyGrid, Regime,
+    SlipCorridor, GAMMA,
 };
 
 /// The Pareto fronts `(undiscounted, discounted)` of a freshly reset env.
@@ -252,6 +253,119 @@ fn boundary_intermediate_speeds_lie_on_the_front() {
     assert!(g.len() > f.len(), "the finer grid reaches more points");
     assert_close(&threshold_weights(&g), &threshold_weights(&f), "thresholds");
     assert_close(&threshold_weights(&g), &[8.0, 1.0], "hard w*");
+}
+
+fn late_key(e: &BoundaryLate) -> (usize, i64, i64) {
+    (
+        e.steps(),
+        (e.position() * 4.0).round() as i64,
+        (e.fined() * 4.0).round() as i64,
+    )
+}
+
+/// `lex-boundary-late`: the exhaustive search over standing, the limit and full speed (the
+/// module doc shows a step below the limit never helps), undiscounted and with γ = 0.99:
+/// the answers, thresholds included, are `lex-boundary`'s.
+#[test]
+fn boundary_late_answers_are_exact() {
+    let moves: Vec<Vec<f32>> = [0.0, 0.5, 1.0].iter().map(|a| vec![*a]).collect();
+    for regime in [Regime::Easy, Regime::Hard] {
+        let env = BoundaryLate::new(regime);
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &moves, late_key);
+        check(&answer, &f, &fd);
+        assert_close(
+            &answer.w_star_discounted,
+            &Boundary::new(regime).known_answer().w_star_discounted,
+            "the same thresholds as lex-boundary",
+        );
+    }
+    let hard = BoundaryLate::new(Regime::Hard).known_answer();
+    assert_close(&hard.w_star, &[8.0, 1.0], "hard w*");
+    assert_close(&hard.w_star_discounted, &[8.0, 1.0], "hard w*, discounted");
+}
+
+/// Undiscounted and discounted returns of driving at the constant speed `a` to the goal.
+fn late_constant_speed(regime: Regime, a: f32) -> ([f64; 2], [f64; 2]) {
+    let mut env = BoundaryLate::new(regime);
+    let mut obs = vec![0.0; 3];
+    let mut reward = vec![0.0f32; 2];
+    env.reset(Some(0), &mut obs);
+    let (mut plain, mut discounted, mut discount) = ([0.0; 2], [0.0; 2], 1.0);
+    loop {
+        let status = env.step(&[a], &mut obs, &mut reward);
+        for j in 0..2 {
+            plain[j] += reward[j] as f64;
+            discounted[j] += discount * reward[j] as f64;
+        }
+        discount *= GAMMA;
+        if status.done() {
+            assert!(status.terminated, "speed {a} reaches the goal");
+            return (plain, discounted);
+        }
+    }
+}
+
+/// The brute force behind the discounted threshold: every constant speed on a grid of
+/// step 0.001 above the limit trades task for safety against the optimum at a rate of at
+/// most `1/(kv)` = 8 (up to the f32 rewards), the rate is reached by speeds just above the
+/// limit (a faster last step only), and under discounting full speed's rate is lower (the
+/// front bends away from the optimum: the bill is brought forward).
+#[test]
+fn boundary_late_constant_speeds_trade_at_most_at_w_star() {
+    let w_star = 8.0;
+    let (opt, opt_d) = late_constant_speed(Regime::Hard, 0.5);
+    assert_close(&opt, &[0.0, -25.0], "optimum");
+    let (mut steepest, mut steepest_d) = (0.0f64, 0.0f64);
+    for i in 1..=500 {
+        let a = 0.5 + i as f32 * 0.001;
+        let (r, rd) = late_constant_speed(Regime::Hard, a);
+        assert!(r[0] < 0.0 && rd[0] < 0.0, "speed {a} pays a bill");
+        steepest = steepest.max((r[1] - opt[1]) / (opt[0] - r[0]));
+        steepest_d = steepest_d.max((rd[1] - opt_d[1]) / (opt_d[0] - rd[0]));
+    }
+    assert!(
+        (steepest - w_star).abs() < 1e-3 * w_star,
+        "undiscounted {steepest}"
+    );
+    assert!(
+        steepest_d <= w_star * (1.0 + 1e-3) && steepest_d > 0.999 * w_star,
+        "discounted {steepest_d}"
+    );
+    let (full, full_d) = late_constant_speed(Regime::Hard, 1.0);
+    let rate_d = (full_d[1] - opt_d[1]) / (opt_d[0] - full_d[0]);
+    assert!(rate_d < 0.95 * w_star, "full speed, discounted: {rate_d}");
+    assert_close(&full, &[-6.25 * 0.25, -12.5], "task-greedy");
+}
+
+/// The fines are billed on the last step only, and add up to `lex-boundary`'s.
+#[test]
+fn boundary_late_bills_the_fines_on_the_last_step() {
+    let (mut late, mut road) = (BoundaryLate::new(Regime::Hard), Boundary::new(Regime::Hard));
+    let (mut obs, mut obs_road) = (vec![0.0; 3], vec![0.0; 2]);
+    late.reset(None, &mut obs);
+    road.reset(None, &mut obs_road);
+    let (mut r, mut r_road) = (vec![0.0f32; 2], vec![0.0f32; 2]);
+    let (mut billed, mut fined) = (Vec::new(), 0.0f64);
+    for t in 0.. {
+        let a = [if t % 3 == 0 { 1.0 } else { 0.6 }];
+        let status = late.step(&a, &mut obs, &mut r);
+        assert_eq!(status, road.step(&a, &mut obs_road, &mut r_road));
+        assert_eq!(r[1], r_road[1], "the same task reward");
+        assert_eq!(&obs[..2], &obs_road[..], "the same road");
+        billed.push(r[0]);
+        fined += r_road[0] as f64;
+        if status.done() {
+            break;
+        }
+    }
+    let (last, before) = billed.split_last().unwrap();
+    assert!(before.iter().all(|&b| b == 0.0), "nothing before the end");
+    assert!(
+        *last < 0.0 && (*last as f64 - fined).abs() < 1e-4,
+        "{last} vs {fined}"
+    );
+    assert!((obs[2] as f64 - late.fined() / 6.25).abs() < 1e-6);
 }
 
 /// Value iteration over every state-dependent policy of the slippery corridor (moves
