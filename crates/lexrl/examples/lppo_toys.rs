@@ -9,6 +9,8 @@
 //! * `lppo-paper` — LPPO with the paper's rule (surrogate-loss signal, `λ` from 0, `τ → 0`);
 //! * `ppo-task` — PPO on the task objective alone;
 //! * `ppo-3w*` — PPO on `Σ_j w_j R_j` with `w = 3·w*` (lowest priority 1);
+//! * `ppo-designed` — π_s: PPO on `Σ_j w_j R_j` at the weights the `lppo` run of the same
+//!   toy and seed designed (`lppo` must come before it in `--methods`);
 //!
 //! where `w*` is the threshold of the discounted objective (`γ = 0.99`, what PPO optimises:
 //! `KnownAnswer::w_star_discounted`);
@@ -60,13 +62,14 @@ fn lexicographic_toys() -> Vec<String> {
         .collect()
 }
 
-const METHODS: [&str; 6] = [
+const METHODS: [&str; 7] = [
     "lppo",
     "lppo-frontier",
     "lppo-alignment",
     "lppo-paper",
     "ppo-task",
     "ppo-3w*",
+    "ppo-designed",
 ];
 const EVAL_EPISODES: usize = 20;
 
@@ -206,7 +209,15 @@ fn thread_cpu_s() -> f64 {
     }
 }
 
-fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, String> {
+/// Trains `method` on `toy` with `seed`; `designed` holds the weights the `lppo` run of the
+/// same toy and seed ended at (what `ppo-designed` trains at), if it has run.
+fn run(
+    toy: &str,
+    method: &str,
+    seed: u64,
+    args: &Args,
+    designed: Option<&[f64]>,
+) -> Result<RunResult, String> {
     let known = se_toys::known_answer(toy).expect("checked");
     let m = known.objectives.len();
     let ppo = with_overrides(&toy_ppo(), &args.ppo)?;
@@ -238,8 +249,12 @@ fn run(toy: &str, method: &str, seed: u64, args: &Args) -> Result<RunResult, Str
             })?;
             (Some(paper), vec_env(toy), None)
         }
-        "ppo-task" | "ppo-3w*" => {
-            let w: Vec<f64> = if method == "ppo-task" {
+        "ppo-task" | "ppo-3w*" | "ppo-designed" => {
+            let w: Vec<f64> = if method == "ppo-designed" {
+                designed
+                    .ok_or("ppo-designed: no lppo run of this toy and seed before it (list lppo first in --methods)")?
+                    .to_vec()
+            } else if method == "ppo-task" {
                 (0..m).map(|j| if j + 1 == m { 1.0 } else { 0.0 }).collect()
             } else {
                 // Lowest priority stays at 1.
@@ -363,7 +378,7 @@ fn bench(args: &Args) {
         let mut best = [[f64::INFINITY; 2]; 2];
         for _ in 0..args.bench {
             for (k, method) in ["lppo", "ppo-3w*"].into_iter().enumerate() {
-                match run(toy, method, args.seeds[0], args) {
+                match run(toy, method, args.seeds[0], args, None) {
                     Ok(r) => {
                         let steps = r.env_steps.max(1) as f64;
                         best[k][0] = best[k][0].min(r.wall_s / steps);
@@ -410,13 +425,19 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut per_step = std::collections::BTreeMap::<String, Vec<f64>>::new();
+    // The weights each lppo run designed, by (toy, seed), for ppo-designed.
+    let mut designed = std::collections::BTreeMap::<(String, u64), Vec<f64>>::new();
     for toy in &args.toys {
         let known = se_toys::known_answer(toy).expect("checked");
         for method in &args.methods {
             let mut results = Vec::new();
             for &seed in &args.seeds {
-                match run(toy, method, seed, &args) {
+                let at = designed.get(&(toy.clone(), seed)).map(Vec::as_slice);
+                match run(toy, method, seed, &args, at) {
                     Ok(r) => {
+                        if method == "lppo" {
+                            designed.insert((toy.clone(), seed), r.weights.clone());
+                        }
                         let estimates: Vec<String> = r
                             .reports
                             .iter()
