@@ -280,8 +280,11 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
     ppo.minibatch_size = 256;
     ppo.learning_rate = 3e-4;
     let run = |fresh_lr_restart: bool| {
+        // Without `hold_while_no_better`, which holds this learner on as unfinished, so that
+        // `unconverged_lr_restart` gives the schedule afresh whatever `fresh_lr_restart` says.
         let lppo = LppoConfig {
             fresh_lr_restart,
+            hold_while_no_better: false,
             ..LppoConfig::default()
         };
         let cfg = TrainConfig {

@@ -317,6 +317,7 @@ mod tests {
         assert!(constraint.contains("outcome_rate = true"));
         assert!(constraint.contains("unfinished_probe_bound = true"));
         assert!(constraint.contains("noise_margin = true"));
+        assert!(constraint.contains("hold_while_no_better = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -331,6 +332,7 @@ mod tests {
         assert!(!frontier.lppo.unconverged_lr_restart);
         assert!(!frontier.lppo.unsettled_interval && !frontier.lppo.outcome_rate);
         assert!(!frontier.lppo.unfinished_probe_bound && !frontier.lppo.noise_margin);
+        assert!(!frontier.lppo.hold_while_no_better);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -342,6 +344,7 @@ mod tests {
         assert!(!text.contains("unconverged_lr_restart"));
         assert!(!text.contains("unsettled_interval") && !text.contains("outcome_rate"));
         assert!(!text.contains("unfinished_probe_bound") && !text.contains("noise_margin"));
+        assert!(!text.contains("hold_while_no_better"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

@@ -142,6 +142,15 @@
 //! at the optimum in 2/5 seeds at 1.8 `w*`). A measured weight is therefore at least twice
 //! the estimate.
 //!
+//! **A held policy no better than the probe** (`lppo.hold_while_no_better`, default;
+//! `controller::no_better`). A learner converged at the hold's weights took `G`'s behaviour
+//! or scores better than `G` under them; one slower than `G` and no better under them is
+//! still learning, however much safer, and the hold's end treats it as a dominated one (held
+//! on, flagged unconverged if the hold runs out, the final phase's schedule afresh). The
+//! dominance test alone missed it where a bill at the episode's end is discounted away in
+//! the untrained policies' long episodes, which shrinks the slack (`lex-boundary-late-hard`
+//! with a new user's settings: π_r safety −1.0, against −0.2 with the key).
+//!
 //! **An `S` that has not settled** (`lppo.unsettled_interval`, default). A constrained policy
 //! whose return under the weights at the top of the interval is still rising over the last
 //! half of its pooling window ([`measure::still_rising`]) is still getting cheaper at the
@@ -266,6 +275,8 @@ pub struct Gains {
     pub probe_bound: bool,
     /// `lppo.noise_margin`.
     pub noise_margin: bool,
+    /// `lppo.hold_while_no_better`.
+    pub hold_no_better: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -388,6 +399,7 @@ impl Rule for Constraint {
                 outcomes: cfg.outcome_rate,
                 probe_bound: cfg.unfinished_probe_bound,
                 noise_margin: cfg.noise_margin,
+                hold_no_better: cfg.hold_while_no_better,
             },
             discounted: cfg.discounted_estimate,
             controller: Controller::new(&coefficients.weights(), &start),
@@ -510,6 +522,7 @@ mod test_support {
             outcomes: false,
             probe_bound: false,
             noise_margin: false,
+            hold_no_better: false,
         }
     }
 

@@ -255,6 +255,17 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub noise_margin: bool,
+    /// [`Signal::Constraint`]: at the hold's end a held policy slower than the probe `G` and
+    /// no better than it under the hold's own weights is a learner still learning, as a
+    /// dominated one is (`hold_while_dominated`, `report_unconverged` and
+    /// `unconverged_lr_restart` treat it alike): a learner converged at those weights either
+    /// took `G`'s behaviour or scores better than `G` under them. The dominance test's "no
+    /// safer" has a slack that shrinks where a bill at the episode's end is discounted away
+    /// in the untrained policies' long episodes (docs/lppo-rules.md, "A late bill and the
+    /// learner's last phase"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hold_while_no_better: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -315,6 +326,7 @@ impl Default for LppoConfig {
             outcome_rate: true,
             unfinished_probe_bound: true,
             noise_margin: true,
+            hold_while_no_better: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -389,7 +401,7 @@ impl LppoConfig {
     /// `interval_from_batches`, `settled_lr_restart`, `runaway_restart`, `task_avoiding_check`,
     /// `fresh_lr_restart`, `unsettled_interval`, `hold_while_dominated`, `outcome_rate`,
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
-    /// `unfinished_probe_bound`, `noise_margin`) off when
+    /// `unfinished_probe_bound`, `noise_margin`, `hold_while_no_better`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -408,6 +420,7 @@ impl LppoConfig {
             self.outcome_rate = false;
             self.unfinished_probe_bound = false;
             self.noise_margin = false;
+            self.hold_while_no_better = false;
             self.mean_action_envs = 0;
         }
         self

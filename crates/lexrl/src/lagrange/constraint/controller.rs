@@ -19,6 +19,7 @@ use crate::lagrange::{Estimate, MIN_WEIGHT};
 
 mod lower_bound;
 mod settled_weight;
+mod no_better;
 mod unfinished;
 
 use settled_weight::settled_weight;
@@ -471,17 +472,17 @@ impl Controller {
     ) -> bool {
         let was = self.holding_on;
         if gains.report_unconverged && was && progress > gains.hold_on_until {
-            self.hold_ran_out = self.still_learning_when_cut(s, gains);
+            self.hold_ran_out = self.still_learning_when_cut(s, floor, gains);
         }
         self.holding_on = progress <= gains.hold_on_until
             && match s {
                 None => was,
                 Some(s) if was => {
                     let from = self.held_values.len().saturating_sub(self.hold_steps);
-                    self.dominated_by_probe(s, gains) == Some(true) || rising(&self.held_values[from..], gains.z)
+                    self.held_unfinished(s, floor, gains) || rising(&self.held_values[from..], gains.z)
                 }
                 Some(s) => self.probe_was_learning(floor, gains)
-                        && self.dominated_by_probe(s, gains) == Some(true),
+                        && self.held_unfinished(s, floor, gains),
             };
         if self.holding_on && !was {
             self.hold_steps = self.held_values.len().max(3);

@@ -79,13 +79,18 @@ impl Controller {
 
     /// With `lppo.report_unconverged`, on the step at which the extended hold reaches
     /// `hold_on_until`: would it have gone on — the held policy `s` still dominated by the
-    /// probe, or the learner's own objective still rising over the hold's window
-    /// ([`Self::holds_on`]'s test)? A step without a snapshot counts as still learning (the
-    /// hold was on).
-    pub(super) fn still_learning_when_cut(&self, s: Option<&Snapshot>, gains: Gains) -> bool {
+    /// probe (or no better than it, [`Self::held_unfinished`]), or the learner's own objective
+    /// still rising over the hold's window ([`Self::holds_on`]'s test)? A step without a
+    /// snapshot counts as still learning (the hold was on).
+    pub(super) fn still_learning_when_cut(
+        &self,
+        s: Option<&Snapshot>,
+        floor: &[f64],
+        gains: Gains,
+    ) -> bool {
         let from = self.held_values.len().saturating_sub(self.hold_steps);
         s.is_none_or(|s| {
-            self.dominated_by_probe(s, gains) == Some(true)
+            self.held_unfinished(s, floor, gains)
                 || rising(&self.held_values[from..], gains.z)
         })
     }
