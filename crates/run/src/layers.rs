@@ -319,6 +319,7 @@ mod tests {
         assert!(constraint.contains("noise_margin = true"));
         assert!(constraint.contains("extend_drifting_probe = true"));
         assert!(constraint.contains("mean_action_estimate = true"));
+        assert!(constraint.contains("hold_while_no_better = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -335,6 +336,7 @@ mod tests {
         assert!(!frontier.lppo.unfinished_probe_bound && !frontier.lppo.noise_margin);
         assert!(!frontier.lppo.extend_drifting_probe);
         assert!(!frontier.lppo.mean_action_estimate);
+        assert!(!frontier.lppo.hold_while_no_better);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -348,6 +350,7 @@ mod tests {
         assert!(!text.contains("unfinished_probe_bound") && !text.contains("noise_margin"));
         assert!(!text.contains("extend_drifting_probe"));
         assert!(!text.contains("mean_action_estimate"));
+        assert!(!text.contains("hold_while_no_better"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

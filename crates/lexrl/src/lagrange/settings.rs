@@ -282,6 +282,17 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_estimate: bool,
+    /// [`Signal::Constraint`]: at the hold's end a held policy slower than the probe `G` and
+    /// no better than it under the hold's own weights is a learner still learning, as a
+    /// dominated one is (`hold_while_dominated`, `report_unconverged` and
+    /// `unconverged_lr_restart` treat it alike): a learner converged at those weights either
+    /// took `G`'s behaviour or scores better than `G` under them. The dominance test's "no
+    /// safer" has a slack that shrinks where a bill at the episode's end is discounted away
+    /// in the untrained policies' long episodes (docs/lppo-rules.md, "A late bill and the
+    /// learner's last phase"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hold_while_no_better: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -344,6 +355,7 @@ impl Default for LppoConfig {
             noise_margin: true,
             extend_drifting_probe: true,
             mean_action_estimate: true,
+            hold_while_no_better: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -420,7 +432,7 @@ impl LppoConfig {
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
-    /// `mean_action_estimate`) off when
+    /// `mean_action_estimate`, `hold_while_no_better`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -441,6 +453,7 @@ impl LppoConfig {
             self.noise_margin = false;
             self.extend_drifting_probe = false;
             self.mean_action_estimate = false;
+            self.hold_while_no_better = false;
             self.mean_action_envs = 0;
         }
         self
