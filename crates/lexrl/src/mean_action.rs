@@ -6,33 +6,33 @@
 //! it reaches the rollout, the PPO update or the random stream: the sampled run is the one it
 //! would be without it.
 
-use se_env::VecEnv;
+use se_env::{Episode, VecEnv};
 
+use crate::discounted::{self, DiscountedReturns};
 use crate::policy::{Policy, PolicyWorkspace};
 use crate::TrainError;
 
-/// The mean-action env and the returns of the episode under way in it.
+/// The mean-action env and the discounted returns of the episode under way in it (its
+/// undiscounted returns are the vector env's own episode records).
 pub(crate) struct MeanActionEnv {
     env: Box<dyn VecEnv>,
-    undiscounted: Vec<f64>,
-    discounted: Vec<f64>,
-    /// `γ^t` at the episode's current step.
-    discount: f64,
-    /// Scratch: the normalised observation, the action and its log-probability.
+    progress: MeanActionProgress,
+    /// Scratch: the normalised observation, the action and its log-probability, the ended
+    /// episode's discounted sums and the drained episode records.
     obs: Vec<f32>,
     action: Vec<f32>,
     env_action: Vec<f32>,
     log_prob: [f32; 1],
+    ended: Vec<Vec<f64>>,
+    drained: Vec<Episode>,
 }
 
-/// What a checkpoint keeps of the mean-action env besides the env's own state (`mean_env.bin`):
-/// the returns of the episode under way, so a resumed run measures what an uninterrupted one
-/// would.
+/// What a checkpoint keeps of the mean-action env besides the env's own state (`mean_env.bin`,
+/// which holds the undiscounted returns of the episode under way): its discounted returns, so
+/// a resumed run measures what an uninterrupted one would.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct MeanActionProgress {
-    pub undiscounted: Vec<f64>,
-    pub discounted: Vec<f64>,
-    pub discount: f64,
+    pub discounted: DiscountedReturns,
 }
 
 /// The episodes that finished in one update's steps of the mean-action env: their return
@@ -56,28 +56,22 @@ impl MeanActionEnv {
         let (m, a) = (env.spec().num_objectives(), env.spec().action_dim());
         Ok(MeanActionEnv {
             env,
-            undiscounted: vec![0.0; m],
-            discounted: vec![0.0; m],
-            discount: 1.0,
+            progress: MeanActionProgress {
+                discounted: DiscountedReturns::new(1, m),
+            },
             obs: Vec::new(),
             action: vec![0.0; a],
             env_action: vec![0.0; a],
             log_prob: [0.0],
+            ended: vec![Vec::new()],
+            drained: Vec::new(),
         })
     }
 
     /// The env's state and the episode under way, for a checkpoint; `None` where the env
     /// cannot save its state (a resumed run then starts it afresh).
     pub fn save(&self) -> Option<(Vec<u8>, MeanActionProgress)> {
-        let bytes = self.env.save_state()?;
-        Some((
-            bytes,
-            MeanActionProgress {
-                undiscounted: self.undiscounted.clone(),
-                discounted: self.discounted.clone(),
-                discount: self.discount,
-            },
-        ))
+        Some((self.env.save_state()?, self.progress.clone()))
     }
 
     /// Restores what [`Self::save`] kept.
@@ -86,17 +80,16 @@ impl MeanActionEnv {
         bytes: &[u8],
         progress: &MeanActionProgress,
     ) -> Result<(), TrainError> {
-        if progress.undiscounted.len() != self.undiscounted.len()
-            || progress.discounted.len() != self.discounted.len()
+        if !progress
+            .discounted
+            .fits(1, self.env.spec().num_objectives())
         {
             return Err(TrainError::Config(
                 "the checkpoint's mean-action returns do not fit this env's objectives".into(),
             ));
         }
         self.env.load_state(bytes).map_err(TrainError::Env)?;
-        self.undiscounted.clone_from(&progress.undiscounted);
-        self.discounted.clone_from(&progress.discounted);
-        self.discount = progress.discount;
+        self.progress = progress.clone();
         Ok(())
     }
 
@@ -109,7 +102,7 @@ impl MeanActionEnv {
         gamma: f64,
     ) -> Result<MeanActionEpisodes, TrainError> {
         let mut out = MeanActionEpisodes::default();
-        let mut drained = Vec::new();
+        let m = self.env.spec().num_objectives();
         for _ in 0..steps {
             policy.normalize_obs(self.env.observations(), &mut self.obs);
             policy.act(&self.obs, 1, ws, None, &mut self.action, &mut self.log_prob);
@@ -122,21 +115,16 @@ impl MeanActionEnv {
                     update: 0,
                 });
             }
-            for (j, &r) in rewards.iter().enumerate() {
-                self.undiscounted[j] += f64::from(r);
-                self.discounted[j] += self.discount * f64::from(r);
-            }
-            self.discount *= gamma;
-            self.env.drain_episodes(&mut drained);
-            drained.clear();
-            if self.env.terminated()[0] || self.env.truncated()[0] {
-                let m = self.undiscounted.len();
-                out.undiscounted
-                    .push(std::mem::replace(&mut self.undiscounted, vec![0.0; m]));
-                out.discounted
-                    .push(std::mem::replace(&mut self.discounted, vec![0.0; m]));
-                self.discount = 1.0;
-            }
+            let done = self.env.terminated()[0] || self.env.truncated()[0];
+            self.progress
+                .discounted
+                .step(rewards, &[done], gamma, &mut self.ended);
+            self.env.drain_episodes(&mut self.drained);
+            out.undiscounted
+                .extend(self.drained.iter().map(|e| e.returns.clone()));
+            out.discounted
+                .extend(discounted::of_episodes(&self.drained, &mut self.ended, m));
+            self.drained.clear();
         }
         Ok(out)
     }
