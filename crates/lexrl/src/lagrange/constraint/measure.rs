@@ -90,6 +90,15 @@ impl Pool {
         (pool.episodes >= 2).then_some(pool)
     }
 
+    /// The pool of every episode of `parts`.
+    pub fn merged<'a>(parts: impl IntoIterator<Item = &'a Pool>) -> Pool {
+        let mut pool = Pool::default();
+        for p in parts {
+            pool.merge(p);
+        }
+        pool
+    }
+
     /// Adds every episode of `other`.
     pub fn merge(&mut self, other: &Pool) {
         if other.episodes == 0 {
@@ -223,11 +232,7 @@ pub(crate) fn weighted_return(pool: &Pool, weights: &[f64]) -> Option<(f64, f64)
 
 /// The pool of [`chosen_parts`]; `None` without parts.
 pub(crate) fn best_parts(parts: &[Pool], weights: &[f64], gains: Gains) -> Option<Pool> {
-    let mut pool = Pool::default();
-    for p in chosen_parts(parts, weights, gains)? {
-        pool.merge(p);
-    }
-    Some(pool)
+    Some(Pool::merged(chosen_parts(parts, weights, gains)?))
 }
 
 /// Those `parts` (in their order) whose return under `weights` (`Σ_j weights_j J_j`), plus
@@ -276,13 +281,7 @@ pub fn still_rising(parts: &[Pool], weights: &[f64], gains: Gains) -> bool {
     }
     let recent = &parts[parts.len() / 2..];
     let half = recent.len() / 2;
-    let pooled = |ps: &[Pool]| {
-        let mut pool = Pool::default();
-        for p in ps {
-            pool.merge(p);
-        }
-        weighted_return(&pool, weights)
-    };
+    let pooled = |ps: &[Pool]| weighted_return(&Pool::merged(ps), weights);
     let (Some((first, first_se)), Some((second, second_se))) =
         (pooled(&recent[..half]), pooled(&recent[half..]))
     else {
@@ -318,11 +317,7 @@ pub fn batch_interval(
     }
     let batch = |parts: &[&Pool], b: usize| -> Option<Snapshot> {
         let n = parts.len();
-        let mut pool = Pool::default();
-        for p in &parts[b * n / batches..(b + 1) * n / batches] {
-            pool.merge(p);
-        }
-        pool.snapshot()
+        Pool::merged(parts[b * n / batches..(b + 1) * n / batches].iter().copied()).snapshot()
     };
     let rates: Vec<f64> = (0..batches)
         .filter_map(|b| {

@@ -198,12 +198,7 @@ impl Controller {
         };
         let s_parts = chosen(&self.constrained_parts, &pools.constrained_parts, &task);
         let g_parts = chosen(&self.probe_parts, &pools.probe_parts, &probe_weights);
-        let merged = |parts: &[Pool]| {
-            let mut pool = Pool::default();
-            parts.iter().for_each(|p| pool.merge(p));
-            pool
-        };
-        let (s_mean, g_mean) = (merged(&s_parts), merged(&g_parts));
+        let (s_mean, g_mean) = (Pool::merged(&s_parts), Pool::merged(&g_parts));
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
             if mean.episodes < MIN_EPISODES {
                 return Err(format!(
