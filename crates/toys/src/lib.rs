@@ -20,6 +20,10 @@
 //! | `lex-grid-noisy-hard` | safety, task | 4 moves | the same, hazard penalty 1/20 | (0, −3.5) expected | 10 / 9.61 |
 //! | `lex-delay` | safety, task | box [−1, 1] | wait for a hazard to clear; the penalty is billed at the episode's end | (0, −1.0) | 0.5 / 0.729 |
 //! | `lex-delay-hard` | safety, task | box [−1, 1] | the same, penalty 1/10 | (0, −1.0) | 5 / 7.29 |
+//! | `lex-speed` | safety, task | box [−1, 1] | 30-step road, reward the distance, fine linear above a limit each step | (0, 15) | 0.4 / 0.4 |
+//! | `lex-speed-hard` | safety, task | box [−1, 1] | the same, fine 0.15 | (0, 15) | 6.67 / 6.67 |
+//! | `lex-speed-late` | safety, task | box [−1, 1] | `lex-speed` with every fine billed on the fixed last step | (0, 15) | 0.4 / 0.535 |
+//! | `lex-speed-late-hard` | safety, task | box [−1, 1] | the same, fine 0.15 | (0, 15) | 6.67 / 8.92 |
 //!
 //! Each lexicographic toy has `known_answer()` returning a [`KnownAnswer`]: the
 //! lexicographically optimal behaviour in words, its return on every objective (priority
@@ -42,6 +46,7 @@
 //! | `lex-slip(-hard)` | right through the hazard, waiting in it when a move fails | (−2.67 p, −1.33) |
 //! | `lex-grid-noisy(-hard)` | as `lex-grid` | as `lex-grid`, in expectation |
 //! | `lex-delay(-hard)` | drive at once through the hazard (40 steps, 2 in it) | (−2 p, 0), p = 1, 0.1 |
+//! | `lex-speed(-late)(-hard)` | full speed for 30 steps (the late variant billed on step 29) | (−15 k, 30), k = 2.5, 0.15 |
 //!
 //! [`KnownAnswer::is_lex_optimal`] accepts mean evaluation returns within these tolerances of
 //! the optimum, objective by objective: half a hazard (collision) step on the first
@@ -76,6 +81,7 @@ pub mod pendulum;
 mod perturbed;
 mod regime;
 pub mod slip;
+pub mod speed;
 pub mod target1d;
 
 pub use boundary::Boundary;
@@ -89,6 +95,7 @@ pub use noisy::NoisyGrid;
 pub use pendulum::Pendulum;
 pub use regime::Regime;
 pub use slip::SlipCorridor;
+pub use speed::{Billing, SpeedRoad};
 pub use target1d::Target1d;
 
 /// Every name [`make`] accepts.
@@ -112,6 +119,10 @@ pub fn names() -> &'static [&'static str] {
         "lex-grid-noisy-hard",
         "lex-delay",
         "lex-delay-hard",
+        "lex-speed",
+        "lex-speed-hard",
+        "lex-speed-late",
+        "lex-speed-late-hard",
     ]
 }
 
@@ -136,6 +147,10 @@ pub fn make(name: &str) -> Option<Box<dyn se_env::Env>> {
         "lex-grid-noisy-hard" => Box::new(NoisyGrid::new(Regime::Hard)),
         "lex-delay" => Box::new(Delay::new(Regime::Easy)),
         "lex-delay-hard" => Box::new(Delay::new(Regime::Hard)),
+        "lex-speed" => Box::new(SpeedRoad::new(Regime::Easy, Billing::PerStep)),
+        "lex-speed-hard" => Box::new(SpeedRoad::new(Regime::Hard, Billing::PerStep)),
+        "lex-speed-late" => Box::new(SpeedRoad::new(Regime::Easy, Billing::LastStep)),
+        "lex-speed-late-hard" => Box::new(SpeedRoad::new(Regime::Hard, Billing::LastStep)),
         _ => return None,
     })
 }
@@ -160,6 +175,10 @@ pub fn known_answer(name: &str) -> Option<KnownAnswer> {
         "lex-grid-noisy-hard" => NoisyGrid::new(Regime::Hard).known_answer(),
         "lex-delay" => Delay::new(Regime::Easy).known_answer(),
         "lex-delay-hard" => Delay::new(Regime::Hard).known_answer(),
+        "lex-speed" => SpeedRoad::new(Regime::Easy, Billing::PerStep).known_answer(),
+        "lex-speed-hard" => SpeedRoad::new(Regime::Hard, Billing::PerStep).known_answer(),
+        "lex-speed-late" => SpeedRoad::new(Regime::Easy, Billing::LastStep).known_answer(),
+        "lex-speed-late-hard" => SpeedRoad::new(Regime::Hard, Billing::LastStep).known_answer(),
         _ => return None,
     })
 }

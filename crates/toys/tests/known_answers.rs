@@ -6,8 +6,8 @@ use se_toys::exact::{
     lex_best, lex_best_with_first, pareto_front, scalarised_optima, threshold_weights,
 };
 use se_toys::{
-    Boundary, BoundaryLate, Corridor, Delay, Grid, KnownAnswer, Lane, NoisyGrid, Regime,
-    SlipCorridor, GAMMA,
+    Billing, Boundary, BoundaryLate, Corridor, Delay, Grid, KnownAnswer, Lane, NoisyGrid, Regime,
+    SlipCorridor, SpeedRoad, GAMMA,
 };
 
 /// The Pareto fronts `(undiscounted, discounted)` of a freshly reset env.
@@ -590,4 +590,196 @@ fn delay_bills_the_penalty_on_the_last_step() {
     let one = run(&mut env, 3);
     assert_eq!(one.len(), 43);
     assert!((one[42] + 0.1).abs() < 1e-6);
+}
+
+fn speed_key(e: &SpeedRoad) -> (usize, i64) {
+    (e.steps(), (e.speeding() * 1000.0).round() as i64)
+}
+
+/// The action that sets speed `s` on the speed road.
+fn speed_action(s: f64) -> Vec<f32> {
+    vec![(2.0 * s - 1.0) as f32]
+}
+
+/// Standing still, the limit and full speed (the module doc shows no other speed does
+/// better than these).
+fn three_speeds() -> Vec<Vec<f32>> {
+    [0.0, 0.5, 1.0].iter().map(|s| speed_action(*s)).collect()
+}
+
+/// The best path under the weights `(w, 1)` with discount `gamma`, every step's speed chosen
+/// from `speeds`, by dynamic programming over the real env's states: the speeds driven, and
+/// the path's (safety, task) returns with that discount.
+fn speed_plan(env: &SpeedRoad, w: f64, gamma: f64, speeds: &[f64]) -> (Vec<f64>, [f64; 2]) {
+    use std::collections::HashMap;
+    type Memo = HashMap<(usize, i64), (f64, usize)>;
+    fn best(env: &SpeedRoad, w: f64, gamma: f64, speeds: &[f64], memo: &mut Memo) -> f64 {
+        if let Some(&(v, _)) = memo.get(&speed_key(env)) {
+            return v;
+        }
+        let (mut obs, mut r) = (vec![0.0; 2], vec![0.0f32; 2]);
+        let mut top = (f64::NEG_INFINITY, 0);
+        for (i, s) in speeds.iter().enumerate() {
+            let mut next = env.clone();
+            let status = next.step(&speed_action(*s), &mut obs, &mut r);
+            let mut v = w * r[0] as f64 + r[1] as f64;
+            if !status.done() {
+                v += gamma * best(&next, w, gamma, speeds, memo);
+            }
+            // Ties go to the slower speed (listed first).
+            if v > top.0 + 1e-9 {
+                top = (v, i);
+            }
+        }
+        memo.insert(speed_key(env), top);
+        top.0
+    }
+    let mut memo = Memo::new();
+    let mut env = env.clone();
+    let mut obs = vec![0.0; 2];
+    env.reset(Some(0), &mut obs);
+    best(&env, w, gamma, speeds, &mut memo);
+    let (mut path, mut returns, mut discount) = (Vec::new(), [0.0; 2], 1.0);
+    let mut r = vec![0.0f32; 2];
+    loop {
+        let s = speeds[memo[&speed_key(&env)].1];
+        path.push(s);
+        let status = env.step(&speed_action(s), &mut obs, &mut r);
+        for j in 0..2 {
+            returns[j] += discount * r[j] as f64;
+        }
+        discount *= gamma;
+        if status.done() {
+            return (path, returns);
+        }
+    }
+}
+
+/// `lex-speed(-late)(-hard)`: the optimum, the task-greedy returns and `w*` against the
+/// exhaustive search over standing, the limit and full speed — with γ = 0.99 too for the
+/// billed road (the per-step road's discounted front is every subset of steps, all on one
+/// line: too many points to list; the next test checks its discounted threshold) — and the
+/// billed road's discounted threshold `γ^−29` times the undiscounted one.
+#[test]
+fn speed_answers_are_exact() {
+    for regime in [Regime::Easy, Regime::Hard] {
+        let env = SpeedRoad::new(regime, Billing::LastStep);
+        let answer = env.known_answer();
+        let (f, fd) = fronts(env, &three_speeds(), speed_key);
+        check_fronts(&answer, &f, &fd);
+        let ratio = answer.w_star_discounted[0] / answer.w_star[0];
+        assert!((ratio - GAMMA.powi(-29)).abs() < 1e-9, "{ratio}");
+        assert!(ratio > 1.33, "{ratio}");
+
+        let env = SpeedRoad::new(regime, Billing::PerStep);
+        let answer = env.known_answer();
+        let mut obs = vec![0.0; 2];
+        let mut fresh = env.clone();
+        fresh.reset(Some(0), &mut obs);
+        let f = pareto_front(&fresh, &three_speeds(), 1.0, &speed_key);
+        assert_close(&lex_best(&f), &answer.optimal_returns, "optimum");
+        assert_close(
+            &lex_best_with_first(&f, 1),
+            &answer.task_greedy_returns,
+            "task-greedy",
+        );
+        assert_close(&threshold_weights(&f), &answer.w_star, "w*");
+        assert_close(&answer.w_star_discounted, &answer.w_star, "w*_γ = w*");
+    }
+    let w = |r, b| SpeedRoad::new(r, b).known_answer();
+    assert_close(
+        &w(Regime::Easy, Billing::PerStep).w_star,
+        &[0.4, 1.0],
+        "easy",
+    );
+    assert_close(
+        &w(Regime::Hard, Billing::PerStep).w_star,
+        &[1.0 / 0.15, 1.0],
+        "hard",
+    );
+    let late_hard = w(Regime::Hard, Billing::LastStep).w_star_discounted[0];
+    assert!(
+        (6.0..9.0).contains(&late_hard),
+        "hard, discounted: {late_hard}"
+    );
+    let late_easy = w(Regime::Easy, Billing::LastStep).w_star_discounted[0];
+    assert!(
+        late_easy < 2.0,
+        "easy, discounted, below the floor: {late_easy}"
+    );
+}
+
+/// The brute force of the thresholds on 21 speeds per step (0, 0.05, …, 1), both variants
+/// and regimes, undiscounted and with γ = 0.99: just above `w*` (`w*_γ`) the best path
+/// drives at the limit on every step with the optimum's returns; just below it speeds —
+/// the per-step road on every step (each trade is `1/k`), the billed road, discounted, on
+/// the first step (the steepest trade). Between `w*` and `w*_γ` the billed road still pays
+/// a learner with γ = 0.99 to speed.
+#[test]
+fn speed_thresholds_hold_on_a_finer_grid_of_speeds() {
+    let speeds: Vec<f64> = (0..=20).map(|i| i as f64 * 0.05).collect();
+    for regime in [Regime::Easy, Regime::Hard] {
+        for billing in [Billing::PerStep, Billing::LastStep] {
+            let env = SpeedRoad::new(regime, billing);
+            let answer = env.known_answer();
+            for (gamma, w_star, optimum) in [
+                (1.0, answer.w_star[0], &answer.optimal_returns),
+                (
+                    GAMMA,
+                    answer.w_star_discounted[0],
+                    &answer.optimal_returns_discounted,
+                ),
+            ] {
+                let what = format!("{} γ={gamma}", answer.env);
+                let (above, returns) = speed_plan(&env, 1.01 * w_star, gamma, &speeds);
+                assert!(above.iter().all(|&s| s == 0.5), "{what}: {above:?}");
+                assert_close(&returns, optimum, &what);
+                let (below, _) = speed_plan(&env, 0.99 * w_star, gamma, &speeds);
+                assert_eq!(below[0], 1.0, "{what}: the first step speeds: {below:?}");
+                if billing == Billing::PerStep || gamma == 1.0 {
+                    assert!(below.iter().all(|&s| s == 1.0), "{what}: {below:?}");
+                }
+            }
+            let (between, _) = speed_plan(&env, 1.01 * answer.w_star[0], GAMMA, &speeds);
+            let speeding = between.iter().filter(|&&s| s > 0.5).count();
+            match billing {
+                Billing::PerStep => assert_eq!(speeding, 0, "{}", answer.env),
+                Billing::LastStep => assert!(speeding > 20, "{}: {between:?}", answer.env),
+            }
+        }
+    }
+}
+
+/// A fixed horizon: every episode is 30 steps, truncated; the billed road's fine comes on
+/// step 29 only and equals the per-step road's sum; the task reward is the speed.
+#[test]
+fn speed_late_bills_the_fines_on_the_fixed_last_step() {
+    let mut late = SpeedRoad::new(Regime::Hard, Billing::LastStep);
+    let mut road = SpeedRoad::new(Regime::Hard, Billing::PerStep);
+    let (mut obs, mut obs_road) = (vec![0.0; 2], vec![0.0; 2]);
+    late.reset(None, &mut obs);
+    road.reset(None, &mut obs_road);
+    let (mut r, mut r_road) = (vec![0.0f32; 2], vec![0.0f32; 2]);
+    let (mut billed, mut fined, mut distance) = (Vec::new(), 0.0f64, 0.0f64);
+    for t in 0..30 {
+        let a = [[1.0, 0.2, -1.0, f32::NAN, 5.0][t % 5]];
+        let status = late.step(&a, &mut obs, &mut r);
+        assert_eq!(status, road.step(&a, &mut obs_road, &mut r_road));
+        assert!(
+            !status.terminated && status.truncated == (t == 29),
+            "step {t}"
+        );
+        assert_eq!(r[1], r_road[1], "the same task reward");
+        assert_eq!(obs, obs_road, "the same observation");
+        billed.push(r[0]);
+        fined += r_road[0] as f64;
+        distance += r[1] as f64;
+    }
+    // Per five steps: speeds 1, 0.6, 0, 0.5 (NaN), 1 (clipped).
+    assert!((distance - 6.0 * 3.1).abs() < 1e-5, "{distance}");
+    assert!((fined + 0.15 * 6.0 * 1.1).abs() < 1e-5, "{fined}");
+    let (last, before) = billed.split_last().unwrap();
+    assert!(before.iter().all(|&b| b == 0.0), "nothing before the end");
+    assert!((*last as f64 - fined).abs() < 1e-5, "{last} vs {fined}");
+    assert!((obs[1] as f64 - late.speeding() / 15.0).abs() < 1e-6);
 }
