@@ -2,8 +2,11 @@
 //! linear above a speed limit, paid on every step or accumulated and billed on the last step.
 //! Continuous action, objectives `["safety", "task"]`.
 //!
-//! Every episode lasts exactly `T = 30` steps (truncated: the horizon is a time limit, as
-//! Gymnasium's `TimeLimit` marks it). The action `a ∈ [−1, 1]` (clipped; NaN counts as 0)
+//! Every episode lasts exactly `T = 30` steps and then ends (terminated, not truncated: the
+//! time is in the observation and nothing follows the last step, so no value is bootstrapped
+//! there; marked as a time limit, the trainer would bootstrap the final observation's value,
+//! which on the billed road charges the bill again — docs/lppo-rules.md, "A fixed-horizon
+//! road"). The action `a ∈ [−1, 1]` (clipped; NaN counts as 0)
 //! sets the step's speed `s = (a + 1)/2 ∈ [0, 1]`, so standing still is the action's lower
 //! bound, where a clipped Gaussian policy sees no gradient.
 //!
@@ -215,8 +218,8 @@ impl Env for SpeedRoad {
         reward[1] = s as f32;
         self.write_obs(obs);
         Status {
-            terminated: false,
-            truncated: last,
+            terminated: last,
+            truncated: false,
         }
     }
 

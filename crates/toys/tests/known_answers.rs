@@ -750,7 +750,7 @@ fn speed_thresholds_hold_on_a_finer_grid_of_speeds() {
     }
 }
 
-/// A fixed horizon: every episode is 30 steps, truncated; the billed road's fine comes on
+/// A fixed horizon: every episode is 30 steps, terminated; the billed road's fine comes on
 /// step 29 only and equals the per-step road's sum; the task reward is the speed.
 #[test]
 fn speed_late_bills_the_fines_on_the_fixed_last_step() {
@@ -766,7 +766,7 @@ fn speed_late_bills_the_fines_on_the_fixed_last_step() {
         let status = late.step(&a, &mut obs, &mut r);
         assert_eq!(status, road.step(&a, &mut obs_road, &mut r_road));
         assert!(
-            !status.terminated && status.truncated == (t == 29),
+            !status.truncated && status.terminated == (t == 29),
             "step {t}"
         );
         assert_eq!(r[1], r_road[1], "the same task reward");
