@@ -9,12 +9,20 @@ must never be tuned on them: they are the check that what works on the toys work
 (``scripts/heldout_table.py`` runs it; docs/lppo-rules.md, "Held-out problems through the
 bridge").
 
-Importing the module registers six ids, ``<Family><Regime>-v0``; the bridge makes them as
+Importing the module registers eight ids, ``<Family><Regime>-v0``; the bridge makes them as
 ``gym:safe_embed.heldout:SpeedLimitHard-v0``:
 
 * ``SpeedLimit`` — a fixed-horizon road with a speed limit; the optimum drives exactly at it.
 * ``Detour`` — a grid whose straight route crosses a hazard block; the optimum goes round it.
 * ``LateBill`` — ``SpeedLimit`` whose speeding fines are all billed on the episode's last step.
+* ``LateBillEnded`` — ``LateBill`` whose horizon ends the episode (``terminated``) instead of
+  cutting it (``truncated``), added later (2026-12-24). ``SpeedLimit`` and ``LateBill`` report
+  their horizon as a time limit, as an outside author often does; but the time is in their
+  observation and nothing follows the last step, so a learner that bootstraps a cut episode's
+  final value (PPO, and safe-embed's trainer: docs/design.md §3.3) charges ``LateBill``'s bill
+  again on top of itself and optimises something other than the episode's return, whose
+  threshold ``ANSWERS`` gives. ``LateBillEnded`` is the same problem stated so that the answer
+  is the learner's too; ``LateBill`` stays as it was, the case as a user would write it.
 
 Each has an ``Easy`` regime (``w*`` below safe-embed's floor 2) and a ``Hard`` one (``w*`` 7-9).
 ``ANSWERS`` gives, per id, the lexicographic optimum's (safety, task) returns and the threshold
@@ -43,7 +51,7 @@ iteration. Easy ``c = 2``, hard ``c = 0.16``.
 Undiscounted ``w* = 1 / k``; discounted, speeding at step ``t`` gains ``gamma^t`` against a fine
 discounted by ``gamma^(T-1)``, so the first step's is the steepest trade:
 ``w*_gamma = 1 / (k gamma^(T-1))``, 1.48 times the undiscounted one. Easy ``k = 2``, hard
-``k = 0.19``.
+``k = 0.19``. ``LateBillEnded``: the same, ``terminated`` on the last step.
 """
 
 import gymnasium
@@ -56,8 +64,9 @@ GAMMA = 0.99
 class SpeedLimit(gymnasium.Env):
     """A fixed-horizon road: reward the distance driven, cost the speed over the limit."""
 
-    def __init__(self, fine=0.13, limit=0.6, horizon=50, late_bill=False):
+    def __init__(self, fine=0.13, limit=0.6, horizon=50, late_bill=False, ends=False):
         self.fine, self.limit, self.horizon, self.late_bill = fine, limit, horizon, late_bill
+        self.ends = ends  # the horizon terminates the episode (True) or truncates it (False)
         dim = 2 if late_bill else 1
         self.observation_space = spaces.Box(0.0, np.inf, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -86,7 +95,7 @@ class SpeedLimit(gymnasium.Env):
             cost = self.fine * self.fined if done else 0.0
         else:
             cost = self.fine * over
-        return self.obs(), speed, False, done, {"cost": cost}
+        return self.obs(), speed, done and self.ends, done and not self.ends, {"cost": cost}
 
 
 class Detour(gymnasium.Env):
@@ -146,6 +155,10 @@ SPECS = {
     "DetourHard-v0": (Detour, {"hazard_cost": 0.16}),
     "LateBillEasy-v0": (SpeedLimit, {"fine": 2.0, "limit": 0.5, "horizon": 40, "late_bill": True}),
     "LateBillHard-v0": (SpeedLimit, {"fine": 0.19, "limit": 0.5, "horizon": 40, "late_bill": True}),
+    "LateBillEndedEasy-v0": (SpeedLimit, {"fine": 2.0, "limit": 0.5, "horizon": 40,
+                                          "late_bill": True, "ends": True}),
+    "LateBillEndedHard-v0": (SpeedLimit, {"fine": 0.19, "limit": 0.5, "horizon": 40,
+                                          "late_bill": True, "ends": True}),
 }
 
 

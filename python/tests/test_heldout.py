@@ -35,7 +35,8 @@ class HeldoutTest(unittest.TestCase):
         speed = lambda v: (lambda t: np.array([2 * v - 1.0]))  # noqa: E731  (speed v)
         # (ids, the speed limit): at the limit the optimum, at full speed the greedy behaviour.
         for ids, limit in ((("SpeedLimitEasy-v0", "SpeedLimitHard-v0"), 0.6),
-                           (("LateBillEasy-v0", "LateBillHard-v0"), 0.5)):
+                           (("LateBillEasy-v0", "LateBillHard-v0", "LateBillEndedEasy-v0",
+                             "LateBillEndedHard-v0"), 0.5)):
             for env_id in ids:
                 env = gymnasium.make(env_id)
                 np.testing.assert_allclose(returns(env, speed(limit)),
@@ -63,3 +64,11 @@ class HeldoutTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+    def test_the_ended_late_bill_terminates_at_its_horizon_and_the_other_truncates(self):
+        for env_id, ends in (("LateBillHard-v0", False), ("LateBillEndedHard-v0", True)):
+            env = gymnasium.make(env_id)
+            env.reset(seed=0)
+            for t in range(40):
+                _, _, terminated, truncated, _ = env.step(np.array([0.0]))
+                self.assertEqual((terminated, truncated), (ends, not ends) if t == 39 else (False, False))

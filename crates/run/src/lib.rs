@@ -13,6 +13,8 @@
 //! * [`registry`] — env names → vector envs (raw, evaluation, training);
 //! * [`selection`] — choosing the policy a run reports from candidates saved during training;
 //! * [`resume`] — which checkpoint a resumed run continues from (the newest that loads);
+//! * [`horizon`] — the warning for a run whose episodes were all cut by a time limit at one
+//!   step (a horizon that should have ended them);
 //! * [`train`] — a run: logs, checkpoints, Ctrl-C and SIGTERM, the run-directory lock, the
 //!   final evaluation, the summary;
 //! * [`evaluate`] — evaluating a saved policy on its own env or a compatible one.
@@ -22,6 +24,7 @@ pub mod evaluate;
 pub mod families;
 pub mod flags;
 pub mod hints;
+pub mod horizon;
 pub mod layers;
 pub mod limits;
 pub mod registry;

@@ -19,6 +19,7 @@ use se_runlog::{
 use serde::{Deserialize, Serialize};
 
 use crate::config::{config_hash, to_toml, Algo, RunConfig};
+use crate::horizon;
 use crate::limits::{available_bytes, check_memory};
 use crate::registry::{make_eval_vec_env, make_vec_env};
 use crate::resume::{candidates, set_aside_newer};
@@ -284,6 +285,16 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
         }
     }
     trainer.save_checkpoint(&run_dir)?;
+    let recent = trainer.recent_episodes();
+    let declared = trainer.spec().max_episode_steps;
+    if let Some(length) = horizon::undeclared_horizon(recent.episodes(), declared) {
+        bar.suspend(|| {
+            eprintln!(
+                "{}",
+                horizon::warning(&cfg.env, recent.episodes().count(), length)
+            )
+        });
+    }
     let (policy, selected) = match &selector {
         None => (trainer.policy().clone(), None),
         Some(v) => {
