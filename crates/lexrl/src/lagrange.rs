@@ -212,6 +212,12 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// The fraction of training at which the networks the final phase carries on last
+    /// started (the constraint rule's probe restart, or its second restart); 0 by default.
+    fn networks_started_at(&self) -> f64 {
+        0.0
+    }
+
     /// Whether the rule's estimates are on returns discounted with PPO's `γ` (the
     /// constraint rule with `lppo.discounted_estimate`); undiscounted by default.
     fn measures_discounted(&self) -> bool {
@@ -474,6 +480,12 @@ impl Multipliers {
     /// ([`Rule::unfinished_at_settle`]).
     pub fn unfinished_at_settle(&self) -> bool {
         self.rule.unfinished_at_settle()
+    }
+
+    /// The fraction of training at which the networks last started
+    /// ([`Rule::networks_started_at`]).
+    pub fn networks_started_at(&self) -> f64 {
+        self.rule.networks_started_at()
     }
 
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;

@@ -26,6 +26,8 @@ use crate::state::TrainerState;
 use crate::Signal;
 use crate::{PpoConfig, TrainError};
 
+mod lr_budget;
+
 /// Everything that decides a training run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainConfig {
@@ -331,7 +333,8 @@ impl Trainer {
     /// `lppo.settled_lr_restart` (or `lppo.fresh_lr_restart` where the networks started
     /// afresh there, or `lppo.unconverged_lr_restart` where the learner was unfinished when the
     /// controller took it over), the final phase follows the schedule afresh: `(progress − s) /
-    /// (1 − s)` from `s` on.
+    /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, after
+    /// holding the schedule's start long enough to sum a run's learning ([`lr_budget`]).
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;
@@ -344,6 +347,15 @@ impl Trainer {
                     && progress >= s
                     && s < 1.0 =>
             {
+                if lex.cfg.unconverged_lr_restart
+                    && lex.cfg.unfinished_lr_budget
+                    && multipliers.unfinished_at_settle()
+                    && !multipliers.fresh_at_settle()
+                {
+                    let started = multipliers.networks_started_at();
+                    let held = lr_budget::held_at_start(&self.cfg.ppo, started, s);
+                    return lr_budget::final_schedule_progress(progress, s, held);
+                }
                 (progress - s) / (1.0 - s)
             }
             _ => progress,

@@ -567,6 +567,16 @@ impl Rule for Constraint {
         self.controller.unfinished_at_settle()
     }
 
+    /// The probe's restart (with `restart`; later by its extension), or the second restart.
+    fn networks_started_at(&self) -> f64 {
+        let probe_end = if self.probe.restarts() {
+            self.probe.explore_frac + self.probe_extension
+        } else {
+            0.0
+        };
+        probe_end.max(self.controller.retried_at().unwrap_or(0.0))
+    }
+
     fn measured_on(&self) -> Option<(Measurement, Option<String>)> {
         self.mean_action
             .measured_on

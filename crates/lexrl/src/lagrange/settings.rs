@@ -293,6 +293,18 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_while_no_better: bool,
+    /// [`Signal::Constraint`] with `unconverged_lr_restart`: where the learner was unfinished
+    /// when the controller took it over (and its networks did not start afresh at the settle),
+    /// the final phase holds `ppo.learning_rate` before the schedule runs afresh, for the least
+    /// fraction of training that brings the learning rate its networks have summed since they
+    /// started up to what a run from scratch sums — never a rate above `ppo.learning_rate`:
+    /// PPO from scratch at the settled weight, which the embedding is compared with, had that
+    /// much, and a learner's progress at a weight goes with its summed rate
+    /// (docs/lppo-rules.md, "An unfinished learner's final phase gets a run's learning").
+    /// Default on; a saved `config.toml` without the key means `false`, and `false` is left
+    /// out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unfinished_lr_budget: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -356,6 +368,7 @@ impl Default for LppoConfig {
             extend_drifting_probe: true,
             mean_action_estimate: true,
             hold_while_no_better: true,
+            unfinished_lr_budget: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -432,7 +445,7 @@ impl LppoConfig {
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
-    /// `mean_action_estimate`, `hold_while_no_better`) off when
+    /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -454,6 +467,7 @@ impl LppoConfig {
             self.extend_drifting_probe = false;
             self.mean_action_estimate = false;
             self.hold_while_no_better = false;
+            self.unfinished_lr_budget = false;
             self.mean_action_envs = 0;
         }
         self
