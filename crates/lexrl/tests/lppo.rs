@@ -329,3 +329,71 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
         }
     }
 }
+
+/// `lex-boundary-late-hard` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch
+/// 256, 300 k steps), seed 3: the hold runs out on a learner still learning, so the final
+/// phase (updates 105–147) follows the schedule afresh. With `unfinished_lr_budget` it holds
+/// the user's rate for 0.15 of training first (the networks, restarted at 0.2, had summed
+/// 0.275 of a run's updates at that rate by the settle at 0.7, a run from scratch sums 0.5):
+/// the rate is 3e-4 until update 125 and never above it, and the policy ends at the optimum
+/// with mean actions; without the key the rate at update 115 is already below 0.8 of it and
+/// the policy ends over the safety tolerance. The weights are the same either way.
+#[test]
+fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
+    let toy = "lex-boundary-late-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let mut ppo = toy_ppo();
+    ppo.n_steps = 256;
+    ppo.minibatch_size = 256;
+    ppo.learning_rate = 3e-4;
+    let run = |unfinished_lr_budget: bool| {
+        let lppo = LppoConfig {
+            unfinished_lr_budget,
+            ..LppoConfig::default()
+        };
+        let cfg = TrainConfig {
+            seed: 3,
+            total_steps: 300_000,
+            ppo: ppo.clone(),
+            lppo: Some(lppo),
+        };
+        let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
+        if t.wants_mean_action_env() {
+            t.set_mean_action_env(common::one_env(toy)).unwrap();
+        }
+        let mut rates = Vec::new();
+        while !t.is_done() {
+            rates.push(t.update().unwrap().get("learning_rate").unwrap());
+        }
+        (t, rates)
+    };
+    let (with, with_rates) = run(true);
+    let (without, without_rates) = run(false);
+    assert_eq!(
+        with.weights(),
+        without.weights(),
+        "the key acts after the settle only"
+    );
+    assert!(with_rates.iter().all(|&r| r <= 3e-4 * (1.0 + 1e-6)));
+    // Updates 105..=125 (indices 104..125) at the user's rate, then the schedule afresh.
+    assert!(
+        with_rates[104..125].iter().all(|&r| r > 0.999 * 3e-4),
+        "{with_rates:?}"
+    );
+    assert!(
+        with_rates[140] < 0.5 * 3e-4,
+        "the schedule's tail: {}",
+        with_rates[140]
+    );
+    assert!(without_rates[114] < 0.8 * 3e-4, "{without_rates:?}");
+    let with_returns = eval_returns(&with, toy);
+    assert!(
+        known.is_lex_optimal(&with_returns),
+        "returns {with_returns:?}"
+    );
+    let without_returns = eval_returns(&without, toy);
+    assert!(
+        !known.is_lex_optimal(&without_returns),
+        "returns {without_returns:?}"
+    );
+}

@@ -114,7 +114,11 @@
 //! ŵ 1.3 `w*` off a policy still far inside the front). A learner unfinished in either way
 //! gets, with `lppo.unconverged_lr_restart`, the learning-rate schedule afresh for its final
 //! phase ([`Rule::unfinished_at_settle`]): the schedule's tail is for fine-tuning a policy
-//! that has converged.
+//! that has converged. With `lppo.unfinished_lr_budget` that final phase first holds
+//! `ppo.learning_rate` until the networks, from their start ([`Rule::networks_started_at`]),
+//! have summed as much learning rate as a run from scratch does (the trainer's `lr_budget`):
+//! a learner's progress at a weight goes with its summed rate, and PPO from scratch at the
+//! settled weight is what π_r is compared with.
 //!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
