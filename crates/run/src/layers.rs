@@ -320,6 +320,7 @@ mod tests {
         assert!(constraint.contains("extend_drifting_probe = true"));
         assert!(constraint.contains("mean_action_estimate = true"));
         assert!(constraint.contains("hold_while_no_better = true"));
+        assert!(constraint.contains("mean_action_narrower = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -337,6 +338,7 @@ mod tests {
         assert!(!frontier.lppo.extend_drifting_probe);
         assert!(!frontier.lppo.mean_action_estimate);
         assert!(!frontier.lppo.hold_while_no_better);
+        assert!(!frontier.lppo.mean_action_narrower);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -351,6 +353,7 @@ mod tests {
         assert!(!text.contains("extend_drifting_probe"));
         assert!(!text.contains("mean_action_estimate"));
         assert!(!text.contains("hold_while_no_better"));
+        assert!(!text.contains("mean_action_narrower"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

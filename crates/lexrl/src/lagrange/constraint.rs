@@ -315,6 +315,8 @@ pub struct Gains {
     pub noise_margin: bool,
     /// `lppo.hold_while_no_better`.
     pub hold_no_better: bool,
+    /// `lppo.mean_action_narrower`.
+    pub mean_narrower: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -489,6 +491,7 @@ impl Rule for Constraint {
                 probe_bound: cfg.unfinished_probe_bound,
                 noise_margin: cfg.noise_margin,
                 hold_no_better: cfg.hold_while_no_better,
+                mean_narrower: cfg.mean_action_narrower,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -633,6 +636,7 @@ mod test_support {
             probe_bound: false,
             noise_margin: false,
             hold_no_better: false,
+            mean_narrower: false,
         }
     }
 

@@ -293,6 +293,15 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_while_no_better: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where the mean-action rate's
+    /// interval overlaps the sampled rate's (two measurements of one rate that agree), the
+    /// one with the strictly narrower interval stands — the mean action's where it is the
+    /// narrower (a sampled rate read off a few parts, with the samples' noise on top), the
+    /// sampled one otherwise, as without the key (docs/lppo-rules.md, "Two measurements that
+    /// agree: the narrower"). Default on; a saved `config.toml` without the key means `false`,
+    /// and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_narrower: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -356,6 +365,7 @@ impl Default for LppoConfig {
             extend_drifting_probe: true,
             mean_action_estimate: true,
             hold_while_no_better: true,
+            mean_action_narrower: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -432,7 +442,7 @@ impl LppoConfig {
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
-    /// `mean_action_estimate`, `hold_while_no_better`) off when
+    /// `mean_action_estimate`, `hold_while_no_better`, `mean_action_narrower`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -454,6 +464,7 @@ impl LppoConfig {
             self.extend_drifting_probe = false;
             self.mean_action_estimate = false;
             self.hold_while_no_better = false;
+            self.mean_action_narrower = false;
             self.mean_action_envs = 0;
         }
         self

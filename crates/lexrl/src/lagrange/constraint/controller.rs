@@ -20,6 +20,7 @@ use crate::lagrange::{Estimate, MIN_WEIGHT};
 mod drifting_probe;
 mod lower_bound;
 pub mod mean_action;
+mod narrower_measurement;
 mod settled_weight;
 mod no_better;
 mod unfinished;

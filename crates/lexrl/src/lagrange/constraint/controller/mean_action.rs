@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::super::measure::{chosen_parts, exchange_rate, Pool, BATCHES, NO_ESTIMATE};
 use super::super::Gains;
+use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
 use super::{on_floor, Controller, Measured};
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -55,8 +56,9 @@ impl Controller {
 
     /// After a step that began with `before` parts ([`Self::pooled_parts`]): the rollout's
     /// mean-action episodes `returns` join `pools` as a part of each window the step added a
-    /// sampled part to (an empty one where none finished); where the step emptied `S`'s window
-    /// (a second restart), theirs is emptied too.
+    /// sampled part to (an empty one where none finished); where the probe's window started
+    /// afresh (a drifting probe that runs as long again) or the step emptied `S`'s window (a
+    /// second restart), theirs is emptied too.
     pub fn follow_mean_action(
         &self,
         pools: &mut MeanActionPools,
@@ -66,6 +68,11 @@ impl Controller {
         pools.active = true;
         let mut part = Pool::default();
         part.add(returns);
+        // A probe window that started afresh (`lppo.extend_drifting_probe`) has fewer parts
+        // than were followed: its old parts measure the first half of the longer probe.
+        if self.probe_parts.len() < pools.probe_parts.len() {
+            pools.probe_parts.clear();
+        }
         if self.probe_parts.len() > before.0 {
             pools.probe_parts.push(part.clone());
         }
@@ -250,7 +257,11 @@ impl Controller {
                 // Two measurements of one rate: where their intervals overlap nothing says the
                 // exploration noise moved the sampled one, which has the more episodes.
                 let (lo, hi) = (x.low.min(x.estimate), x.high.max(x.estimate));
-                if x.estimate.is_finite() && e.low <= hi && lo <= e.high {
+                if x.estimate.is_finite()
+                    && e.low <= hi
+                    && lo <= e.high
+                    && !(gains.mean_narrower && narrower_than_sampled(e, lo, hi))
+                {
                     return Err(format!(
                         "the mean-action interval [{:.4}, {:.4}] overlaps the sampled one [{lo:.4}, {hi:.4}]",
                         e.low, e.high
