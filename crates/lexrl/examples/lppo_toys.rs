@@ -24,7 +24,9 @@
 //! env steps and wall
 //! seconds per run, and the wall time per env step of LPPO relative to PPO. Per seed (on
 //! stderr) it prints the rule's threshold estimate with its interval and "measured" or
-//! "floored".
+//! "floored"; with `--verbose` also, where a continuous toy's mean-action measurement was
+//! refused, why (`summary.json`'s `sampled_because`), and every 20 updates the coefficients
+//! and recent returns.
 //!
 //! ```text
 //! cargo run --release -p se-lexrl --example lppo_toys -- \
@@ -472,6 +474,12 @@ fn main() {
                             estimates.join("; "),
                             r.wall_s
                         );
+                        if args.verbose {
+                            // Where the mean-action measurement was refused: why.
+                            for e in r.reports.iter().filter_map(|e| e.sampled_because.as_ref()) {
+                                eprintln!("  {toy} {method} seed {seed}: sampled because {e}");
+                            }
+                        }
                         results.push(r);
                     }
                     Err(e) => eprintln!("{toy} {method} seed {seed}: failed: {e}"),

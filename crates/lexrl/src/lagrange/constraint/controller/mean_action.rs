@@ -287,6 +287,9 @@ impl Controller {
 
 #[cfg(test)]
 mod tests {
+    use super::super::super::test_support::gains;
+    use super::super::{Controller, Phase};
+    use super::MeanActionPools;
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -342,6 +345,28 @@ mod tests {
             }
         }
         mult.threshold_report().remove(0)
+    }
+
+    /// A probe window that starts afresh (`lppo.extend_drifting_probe`): the mean-action
+    /// parts start afresh with it, one per sampled part, so the settle can read them.
+    #[test]
+    fn the_mean_action_parts_follow_a_probe_window_that_starts_afresh() {
+        let mut c = Controller::new(&[2.0], &[20.0]);
+        let mut pools = MeanActionPools::default();
+        let probe = |c: &mut Controller, pools: &mut MeanActionPools, n: usize| {
+            for _ in 0..n {
+                let before = c.pooled_parts();
+                let returns = episodes([-1.0, -1.0], 4);
+                c.step(&returns, Phase::Probe { pooling: true }, &[2.0], gains(), 0.1);
+                c.follow_mean_action(pools, before, &episodes([-1.0, -0.9], 2));
+            }
+        };
+        probe(&mut c, &mut pools, 6);
+        assert_eq!(pools.probe_parts.len(), 6);
+        c.restart_probe_window();
+        probe(&mut c, &mut pools, 3);
+        assert_eq!(c.probe_parts.len(), 3);
+        assert_eq!(pools.probe_parts.len(), 3, "the old window's parts are gone");
     }
 
     // The sampled policies: exploration noise costs safety at both, so the sampled rate
