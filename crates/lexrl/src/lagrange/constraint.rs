@@ -227,7 +227,11 @@
 //! their own samples (on rewards concave in the action a mean is at least as good as its
 //! samples), an interval that holds its estimate and is disjoint from the sampled rate's (two
 //! measurements of one rate that agree say nothing of the noise, and the sampled one has the
-//! more episodes). Elsewhere the sampled estimate stands, and the report says which was used.
+//! more episodes) — or, with `lppo.mean_action_narrower` (default), overlaps it but is
+//! strictly the narrower: of two consistent measurements the more precise one stands
+//! ([`controller::narrower_measurement`]; a sampled rate read off two chosen parts has a
+//! t-quantile of 12.7 on top of the samples' noise). Elsewhere the sampled estimate stands,
+//! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
 //! from the probe's snapshots whose return under the floor weights reaches the best one's

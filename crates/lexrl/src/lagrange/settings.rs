@@ -274,7 +274,8 @@ pub struct LppoConfig {
     /// snapshots chosen for `S` and `G` give the rate — or the floor, where the probe's mean is
     /// not less safe than `S`'s — with the interval the union of both measurements', where they
     /// are a valid measurement (enough episodes, means no worse than their samples, an interval
-    /// that holds its estimate and is disjoint from the sampled rate's) and the sampled
+    /// that holds its estimate and is disjoint from the sampled rate's, or with
+    /// `mean_action_narrower` strictly the narrower of the two) and the sampled
     /// estimate was measured off the two pools;
     /// elsewhere the sampled estimate stands. `summary.json`'s `thresholds` say which
     /// (`"measured_on"`, and `"sampled_because"`) (docs/lppo-rules.md, "The threshold read off
@@ -298,8 +299,8 @@ pub struct LppoConfig {
     /// one with the strictly narrower interval stands — the mean action's where it is the
     /// narrower (a sampled rate read off a few parts, with the samples' noise on top), the
     /// sampled one otherwise, as without the key (docs/lppo-rules.md, "Two measurements that
-    /// agree: the narrower"). Default on; a saved `config.toml` without the key means `false`,
-    /// and `false` is left out of it.
+    /// agree: the narrower one"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_narrower: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs

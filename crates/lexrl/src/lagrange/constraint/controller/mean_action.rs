@@ -154,7 +154,9 @@ impl Controller {
     /// priority), a rate above every weight the learner was trained at (no trade-off it
     /// made), an interval that does not hold its estimate, one that overlaps the sampled
     /// rate's interval (two measurements of one rate that agree: nothing says the noise moved
-    /// the sampled one, which has several times the episodes), or — for the floor — a probe
+    /// the sampled one, which has several times the episodes) unless, with
+    /// `lppo.mean_action_narrower`, it is strictly the narrower
+    /// ([`super::narrower_measurement`]), or — for the floor — a probe
     /// whose mean is less safe than `S`'s by more than the slack `ε_j` but not resolved (no
     /// evidence that the floor's learner is as safe as `S`).
     ///
@@ -255,7 +257,8 @@ impl Controller {
                     ));
                 }
                 // Two measurements of one rate: where their intervals overlap nothing says the
-                // exploration noise moved the sampled one, which has the more episodes.
+                // exploration noise moved the sampled one, which has the more episodes — and
+                // with `lppo.mean_action_narrower` the narrower of the two stands.
                 let (lo, hi) = (x.low.min(x.estimate), x.high.max(x.estimate));
                 if x.estimate.is_finite()
                     && e.low <= hi
