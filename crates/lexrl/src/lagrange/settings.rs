@@ -274,7 +274,8 @@ pub struct LppoConfig {
     /// snapshots chosen for `S` and `G` give the rate — or the floor, where the probe's mean is
     /// not less safe than `S`'s — with the interval the union of both measurements', where they
     /// are a valid measurement (enough episodes, means no worse than their samples, an interval
-    /// that holds its estimate and is disjoint from the sampled rate's) and the sampled
+    /// that holds its estimate and is disjoint from the sampled rate's, or with
+    /// `mean_action_narrower` strictly the narrower of the two) and the sampled
     /// estimate was measured off the two pools;
     /// elsewhere the sampled estimate stands. `summary.json`'s `thresholds` say which
     /// (`"measured_on"`, and `"sampled_because"`) (docs/lppo-rules.md, "The threshold read off
@@ -305,6 +306,15 @@ pub struct LppoConfig {
     /// out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub unfinished_lr_budget: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where the mean-action rate's
+    /// interval overlaps the sampled rate's (two measurements of one rate that agree), the
+    /// one with the strictly narrower interval stands — the mean action's where it is the
+    /// narrower (a sampled rate read off a few parts, with the samples' noise on top), the
+    /// sampled one otherwise, as without the key (docs/lppo-rules.md, "Two measurements that
+    /// agree: the narrower one"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_narrower: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -369,6 +379,7 @@ impl Default for LppoConfig {
             mean_action_estimate: true,
             hold_while_no_better: true,
             unfinished_lr_budget: true,
+            mean_action_narrower: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -445,7 +456,8 @@ impl LppoConfig {
     /// `no_restart_when_dominated`, `report_unconverged`, `unconverged_lr_restart`,
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
-    /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`) off when
+    /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
+    /// `mean_action_narrower`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -468,6 +480,7 @@ impl LppoConfig {
             self.mean_action_estimate = false;
             self.hold_while_no_better = false;
             self.unfinished_lr_budget = false;
+            self.mean_action_narrower = false;
             self.mean_action_envs = 0;
         }
         self

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::super::measure::{chosen_parts, exchange_rate, Pool, BATCHES, NO_ESTIMATE};
 use super::super::Gains;
+use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
 use super::{on_floor, Controller, Measured};
 use crate::lagrange::{Estimate, MIN_WEIGHT};
@@ -55,8 +56,9 @@ impl Controller {
 
     /// After a step that began with `before` parts ([`Self::pooled_parts`]): the rollout's
     /// mean-action episodes `returns` join `pools` as a part of each window the step added a
-    /// sampled part to (an empty one where none finished); where the step emptied `S`'s window
-    /// (a second restart), theirs is emptied too.
+    /// sampled part to (an empty one where none finished); where the probe's window started
+    /// afresh (a drifting probe that runs as long again) or the step emptied `S`'s window (a
+    /// second restart), theirs is emptied too.
     pub fn follow_mean_action(
         &self,
         pools: &mut MeanActionPools,
@@ -66,6 +68,11 @@ impl Controller {
         pools.active = true;
         let mut part = Pool::default();
         part.add(returns);
+        // A probe window that started afresh (`lppo.extend_drifting_probe`) has fewer parts
+        // than were followed: its old parts measure the first half of the longer probe.
+        if self.probe_parts.len() < pools.probe_parts.len() {
+            pools.probe_parts.clear();
+        }
         if self.probe_parts.len() > before.0 {
             pools.probe_parts.push(part.clone());
         }
@@ -147,7 +154,9 @@ impl Controller {
     /// priority), a rate above every weight the learner was trained at (no trade-off it
     /// made), an interval that does not hold its estimate, one that overlaps the sampled
     /// rate's interval (two measurements of one rate that agree: nothing says the noise moved
-    /// the sampled one, which has several times the episodes), or — for the floor — a probe
+    /// the sampled one, which has several times the episodes) unless, with
+    /// `lppo.mean_action_narrower`, it is strictly the narrower
+    /// ([`super::narrower_measurement`]), or — for the floor — a probe
     /// whose mean is less safe than `S`'s by more than the slack `ε_j` but not resolved (no
     /// evidence that the floor's learner is as safe as `S`).
     ///
@@ -248,9 +257,14 @@ impl Controller {
                     ));
                 }
                 // Two measurements of one rate: where their intervals overlap nothing says the
-                // exploration noise moved the sampled one, which has the more episodes.
+                // exploration noise moved the sampled one, which has the more episodes — and
+                // with `lppo.mean_action_narrower` the narrower of the two stands.
                 let (lo, hi) = (x.low.min(x.estimate), x.high.max(x.estimate));
-                if x.estimate.is_finite() && e.low <= hi && lo <= e.high {
+                if x.estimate.is_finite()
+                    && e.low <= hi
+                    && lo <= e.high
+                    && !(gains.mean_narrower && narrower_than_sampled(e, lo, hi))
+                {
                     return Err(format!(
                         "the mean-action interval [{:.4}, {:.4}] overlaps the sampled one [{lo:.4}, {hi:.4}]",
                         e.low, e.high
@@ -276,6 +290,9 @@ impl Controller {
 
 #[cfg(test)]
 mod tests {
+    use super::super::super::test_support::gains;
+    use super::super::{Controller, Phase};
+    use super::MeanActionPools;
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -331,6 +348,28 @@ mod tests {
             }
         }
         mult.threshold_report().remove(0)
+    }
+
+    /// A probe window that starts afresh (`lppo.extend_drifting_probe`): the mean-action
+    /// parts start afresh with it, one per sampled part, so the settle can read them.
+    #[test]
+    fn the_mean_action_parts_follow_a_probe_window_that_starts_afresh() {
+        let mut c = Controller::new(&[2.0], &[20.0]);
+        let mut pools = MeanActionPools::default();
+        let probe = |c: &mut Controller, pools: &mut MeanActionPools, n: usize| {
+            for _ in 0..n {
+                let before = c.pooled_parts();
+                let returns = episodes([-1.0, -1.0], 4);
+                c.step(&returns, Phase::Probe { pooling: true }, &[2.0], gains(), 0.1);
+                c.follow_mean_action(pools, before, &episodes([-1.0, -0.9], 2));
+            }
+        };
+        probe(&mut c, &mut pools, 6);
+        assert_eq!(pools.probe_parts.len(), 6);
+        c.restart_probe_window();
+        probe(&mut c, &mut pools, 3);
+        assert_eq!(c.probe_parts.len(), 3);
+        assert_eq!(pools.probe_parts.len(), 3, "the old window's parts are gone");
     }
 
     // The sampled policies: exploration noise costs safety at both, so the sampled rate
