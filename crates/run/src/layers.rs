@@ -322,6 +322,7 @@ mod tests {
         assert!(constraint.contains("hold_while_no_better = true"));
         assert!(constraint.contains("unfinished_lr_budget = true"));
         assert!(constraint.contains("mean_action_narrower = true"));
+        assert!(constraint.contains("mean_action_dominant_floor = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -341,6 +342,7 @@ mod tests {
         assert!(!frontier.lppo.hold_while_no_better);
         assert!(!frontier.lppo.unfinished_lr_budget);
         assert!(!frontier.lppo.mean_action_narrower);
+        assert!(!frontier.lppo.mean_action_dominant_floor);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -357,6 +359,7 @@ mod tests {
         assert!(!text.contains("hold_while_no_better"));
         assert!(!text.contains("unfinished_lr_budget"));
         assert!(!text.contains("mean_action_narrower"));
+        assert!(!text.contains("mean_action_dominant_floor"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

@@ -325,6 +325,8 @@ pub struct Gains {
     pub hold_no_better: bool,
     /// `lppo.mean_action_narrower`.
     pub mean_narrower: bool,
+    /// `lppo.mean_action_dominant_floor`.
+    pub dominant_floor: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -500,6 +502,7 @@ impl Rule for Constraint {
                 noise_margin: cfg.noise_margin,
                 hold_no_better: cfg.hold_while_no_better,
                 mean_narrower: cfg.mean_action_narrower,
+                dominant_floor: cfg.mean_action_dominant_floor,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -655,6 +658,7 @@ mod test_support {
             noise_margin: false,
             hold_no_better: false,
             mean_narrower: false,
+            dominant_floor: false,
         }
     }
 

@@ -315,6 +315,18 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_narrower: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where the mean-action pools show
+    /// the floor — the probe's mean as safe as `S`'s within the slack on every priority and
+    /// earning at least `S`'s mean task return, no worse on any objective — the floor stands
+    /// even where `S`'s mean earns less task return than its samples: that guard asks whether
+    /// `S`'s mean is the behaviour whose samples the constraint judged, and the floor reads
+    /// nothing off `S` but its safety, which the guard on safety still checks. A mean at the
+    /// action's lower bound (standing still) is beaten on task by its clipped samples (the
+    /// clip is convex there), which is what refused the floor on `lex-speed(-late)`
+    /// (docs/lppo-rules.md, "A floor the mean action shows"). Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_dominant_floor: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -380,6 +392,7 @@ impl Default for LppoConfig {
             hold_while_no_better: true,
             unfinished_lr_budget: true,
             mean_action_narrower: true,
+            mean_action_dominant_floor: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -457,7 +470,7 @@ impl LppoConfig {
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
-    /// `mean_action_narrower`) off when
+    /// `mean_action_narrower`, `mean_action_dominant_floor`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -481,6 +494,7 @@ impl LppoConfig {
             self.hold_while_no_better = false;
             self.unfinished_lr_budget = false;
             self.mean_action_narrower = false;
+            self.mean_action_dominant_floor = false;
             self.mean_action_envs = 0;
         }
         self

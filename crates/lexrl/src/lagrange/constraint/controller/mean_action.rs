@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::super::measure::{chosen_parts, exchange_rate, Pool, BATCHES, NO_ESTIMATE};
+use super::super::measure::{chosen_parts, exchange_rate, Pool, Snapshot, BATCHES, NO_ESTIMATE};
 use super::super::Gains;
 use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
@@ -208,6 +208,12 @@ impl Controller {
         let s_parts = chosen(&self.constrained_parts, &pools.constrained_parts, &task);
         let g_parts = chosen(&self.probe_parts, &pools.probe_parts, &probe_weights);
         let (s_mean, g_mean) = (Pool::merged(&s_parts), Pool::merged(&g_parts));
+        let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
+        let floor_shown = gains.dominant_floor
+            && matches!(
+                (&g_snap, &s_snap, s.snapshot()),
+                (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, &sx], &slack)
+            );
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
             if mean.episodes < MIN_EPISODES {
                 return Err(format!(
@@ -225,7 +231,9 @@ impl Controller {
                     m.mean[j], x.mean[j]
                 ));
             }
-            if x.mean[k] - m.mean[k] > apart(k) {
+            // `lppo.mean_action_dominant_floor`: a probe's mean no worse than `S` on any
+            // objective is the floor whatever either mean earns against its own samples.
+            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown {
                 return Err(format!(
                     "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
                     m.mean[k], x.mean[k]
@@ -243,7 +251,6 @@ impl Controller {
             return Err("the mean-action rate is above every weight the learner was trained at".into());
         }
         let sampled_rate = self.rate.as_deref().unwrap_or(sampled);
-        let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
         for (j, (e, x)) in rate.iter().zip(sampled_rate).enumerate() {
             if e.estimate.is_finite() {
                 if !(e.estimate > 0.0
@@ -286,6 +293,20 @@ impl Controller {
             .map(|e| if e.estimate.is_finite() { e } else { NO_ESTIMATE })
             .collect())
     }
+}
+
+/// Whether `G`'s mean-action snapshot `g` shows the floor whatever the means earn against
+/// their own samples (`lppo.mean_action_dominant_floor`): as safe as each of `S`'s
+/// behaviours `s` — its mean and its samples, which the constraint judged — within the slack
+/// `ε_j` on every priority `j`, and earning at least their task return. The probe at the floor
+/// weights then already does what the constraint asked of `S`, and more: the higher weight
+/// bought nothing, no trade-off was seen. `exchange_rate` reads no rate off such a pair (a
+/// safety difference of at most `ε_j` is not significant), so the settle's answer is the
+/// floor.
+fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
+    let k = slack.len();
+    s.iter()
+        .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
 }
 
 #[cfg(test)]
