@@ -5,6 +5,21 @@
 //! sampled pools chose for `S` and `G` give the rate — or the floor, where the probe's mean is
 //! not less safe than the constrained policy's — wherever they are a valid measurement. The
 //! rule's doc, [`super::super`], says why.
+//!
+//! A floor the means show (`lppo.mean_action_dominant_floor`): where `G`'s mean is as safe
+//! as `S`'s mean and as `S`'s samples (within the slack `ε_j`) and earns at least the task
+//! return of both, the floor stands even where a mean earns less task return than its own
+//! samples. That guard asks whether a mean is a copy of the behaviour the sampled pools
+//! judged, from Jensen on rewards concave in the action; the floor needs less. It says the
+//! higher weight bought nothing: the probe's deterministic policy, trained at the floor, is
+//! already no worse on any objective than what the constraint accepted (`S`'s samples) or its
+//! mean, and that is read directly off the episodes, not inferred through Jensen. And the
+//! premise fails where the guard refused it on the fixed-horizon road: at the action's lower
+//! bound (standing still) the clip is convex, so a mean at or below it is beaten on task by
+//! its samples however converged it is. The guards on safety stay (a mean less safe than its
+//! samples on a hinge cost is no copy of them, and a `G` mean less safe than `S`'s shows no
+//! floor anyway), and where the probe's mean is less safe than `S`'s or slower than either of
+//! `S`'s behaviours the task guards refuse as before.
 
 use serde::{Deserialize, Serialize};
 
@@ -166,7 +181,9 @@ impl Controller {
     /// policy the samples are a noisy copy of is at least as good on every objective. A mean
     /// that is worse — that stands still where its samples move, sits beyond the action's
     /// bound where the samples inside it are slower, or crosses a limit its samples keep —
-    /// is not the behaviour the constraint judged on the samples.
+    /// is not the behaviour the constraint judged on the samples — except, with
+    /// `lppo.mean_action_dominant_floor`, on task where the means show the floor
+    /// ([`dominant_floor`]; the module doc says why).
     fn mean_action_rate(
         &self,
         pools: &MeanActionPools,
@@ -312,8 +329,9 @@ fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::gains;
+    use super::super::super::measure::Snapshot;
     use super::super::{Controller, Phase};
-    use super::MeanActionPools;
+    use super::{dominant_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -353,7 +371,17 @@ mod tests {
         mean: Option<([f64; 2], [f64; 2])>,
         mean_n: impl Fn(usize) -> usize,
     ) -> ThresholdReport {
-        let cfg = LppoConfig::default();
+        run_with(LppoConfig::default(), g, s, mean, mean_n)
+    }
+
+    /// [`run`] with the settings `cfg`.
+    fn run_with(
+        cfg: LppoConfig,
+        g: [f64; 2],
+        s: [f64; 2],
+        mean: Option<([f64; 2], [f64; 2])>,
+        mean_n: impl Fn(usize) -> usize,
+    ) -> ThresholdReport {
         let mut mult = Multipliers::new(2, &cfg);
         for k in 0..71 {
             let sampled = if k < 20 { g } else { s };
@@ -463,5 +491,69 @@ mod tests {
         let floored = run(S_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |_| 2);
         assert!((floored.weight - 2.0).abs() < 1e-9, "{floored:?}");
         assert_eq!(floored.measured_on, Some(Measurement::Sampled));
+    }
+
+    /// `(safety, task)` means with no spread.
+    fn snap(mean: [f64; 2]) -> Snapshot {
+        Snapshot {
+            episodes: 10,
+            mean: mean.to_vec(),
+            se: vec![0.0; 2],
+        }
+    }
+
+    /// The floor test of `lppo.mean_action_dominant_floor`: the probe's mean no worse than each
+    /// of `S`'s behaviours on every objective, safety within the slack.
+    #[test]
+    fn the_dominant_floor_needs_the_probe_no_worse_than_each_of_s() {
+        let (sm, sx) = (snap([0.0, 2.5]), snap([-0.2, 4.4]));
+        let slack = [0.05];
+        assert!(dominant_floor(&snap([0.0, 5.7]), &[&sm, &sx], &slack), "new-user lex-speed");
+        assert!(dominant_floor(&snap([-0.04, 4.4]), &[&sm, &sx], &slack), "within the slack");
+        assert!(!dominant_floor(&snap([-0.1, 5.7]), &[&sm, &sx], &slack), "less safe than S's mean");
+        assert!(!dominant_floor(&snap([0.0, 4.0]), &[&sm, &sx], &slack), "slower than S's samples");
+        assert!(!dominant_floor(&snap([0.0, 2.0]), &[&sm, &sx], &slack), "slower than S's mean");
+    }
+
+    // The means of the fixed-horizon road with a new user's settings (`lex-speed`): both at
+    // the limit's safe side, each beaten on task by its own samples (the clip at the lower
+    // action bound is convex), the probe's no less safe than `S` and faster.
+    const G_MEAN_SLOW: [f64; 2] = [0.0, -1.5];
+    const S_MEAN_STILL: [f64; 2] = [0.0, -9.0];
+
+    /// Means that show the floor — the probe's as safe as `S`'s mean and samples and faster
+    /// than both — leave the floor with `lppo.mean_action_dominant_floor` although each is
+    /// beaten on task by its own samples; without the key the sampled estimate stands, refused
+    /// by the task guard on `S`.
+    #[test]
+    fn a_probe_mean_no_worse_than_s_leaves_the_floor_whatever_the_means_earn_on_task() {
+        let means = Some((G_MEAN_SLOW, S_MEAN_STILL));
+        let on = run(G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+        assert!(on.floored || on.set_by_floor(), "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction));
+        let cfg = LppoConfig {
+            mean_action_dominant_floor: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        assert_eq!(off.measured_on, Some(Measurement::Sampled));
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+    }
+
+    /// With the key the task guards still refuse where the means do not show the floor: a
+    /// probe's mean less safe than `S`'s (`lex-boundary-late` seed 0: `S` stands still, the
+    /// probe's mean at full speed), or one as safe but slower than `S`'s samples.
+    #[test]
+    fn the_task_guards_stand_where_the_means_do_not_show_the_floor() {
+        for g_mean in [[-1.0, -1.5], [0.0, -7.0]] {
+            let r = run(G_SAMPLED, S_SAMPLED, Some((g_mean, S_MEAN_STILL)), |_| 2);
+            assert!((r.threshold.estimate - 5.0).abs() < 0.1, "{r:?}");
+            assert_eq!(r.measured_on, Some(Measurement::Sampled));
+            let why = r.sampled_because.clone().unwrap();
+            assert!(why.contains("S's mean action earns less task return"), "{why}");
+        }
     }
 }
