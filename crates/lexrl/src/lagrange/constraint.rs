@@ -234,7 +234,11 @@
 //! more episodes) — or, with `lppo.mean_action_narrower` (default), overlaps it but is
 //! strictly the narrower: of two consistent measurements the more precise one stands
 //! ([`controller::narrower_measurement`]; a sampled rate read off two chosen parts has a
-//! t-quantile of 12.7 on top of the samples' noise). Elsewhere the sampled estimate stands,
+//! t-quantile of 12.7 on top of the samples' noise). With `lppo.mean_action_dominant_floor`
+//! (default) a `G` mean as safe as `S`'s mean and samples within the slack and earning at
+//! least their task return is the floor even where a mean earns less task than its own
+//! samples: the floor reads nothing off `S` but its safety, and the Jensen argument fails at
+//! the action's lower bound, where the clip is convex. Elsewhere the sampled estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
@@ -325,6 +329,8 @@ pub struct Gains {
     pub hold_no_better: bool,
     /// `lppo.mean_action_narrower`.
     pub mean_narrower: bool,
+    /// `lppo.mean_action_dominant_floor`.
+    pub dominant_floor: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -500,6 +506,7 @@ impl Rule for Constraint {
                 noise_margin: cfg.noise_margin,
                 hold_no_better: cfg.hold_while_no_better,
                 mean_narrower: cfg.mean_action_narrower,
+                dominant_floor: cfg.mean_action_dominant_floor,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -655,6 +662,7 @@ mod test_support {
             noise_margin: false,
             hold_no_better: false,
             mean_narrower: false,
+            dominant_floor: false,
         }
     }
 

@@ -5,10 +5,25 @@
 //! sampled pools chose for `S` and `G` give the rate — or the floor, where the probe's mean is
 //! not less safe than the constrained policy's — wherever they are a valid measurement. The
 //! rule's doc, [`super::super`], says why.
+//!
+//! A floor the means show (`lppo.mean_action_dominant_floor`): where `G`'s mean is as safe
+//! as `S`'s mean and as `S`'s samples (within the slack `ε_j`) and earns at least the task
+//! return of both, the floor stands even where a mean earns less task return than its own
+//! samples. That guard asks whether a mean is a copy of the behaviour the sampled pools
+//! judged, from Jensen on rewards concave in the action; the floor needs less. It says the
+//! higher weight bought nothing: the probe's deterministic policy, trained at the floor, is
+//! already no worse on any objective than what the constraint accepted (`S`'s samples) or its
+//! mean, and that is read directly off the episodes, not inferred through Jensen. And the
+//! premise fails where the guard refused it on the fixed-horizon road: at the action's lower
+//! bound (standing still) the clip is convex, so a mean at or below it is beaten on task by
+//! its samples however converged it is. The guards on safety stay (a mean less safe than its
+//! samples on a hinge cost is no copy of them, and a `G` mean less safe than `S`'s shows no
+//! floor anyway), and where the probe's mean is less safe than `S`'s or slower than either of
+//! `S`'s behaviours the task guards refuse as before.
 
 use serde::{Deserialize, Serialize};
 
-use super::super::measure::{chosen_parts, exchange_rate, Pool, BATCHES, NO_ESTIMATE};
+use super::super::measure::{chosen_parts, exchange_rate, Pool, Snapshot, BATCHES, NO_ESTIMATE};
 use super::super::Gains;
 use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
@@ -166,7 +181,9 @@ impl Controller {
     /// policy the samples are a noisy copy of is at least as good on every objective. A mean
     /// that is worse — that stands still where its samples move, sits beyond the action's
     /// bound where the samples inside it are slower, or crosses a limit its samples keep —
-    /// is not the behaviour the constraint judged on the samples.
+    /// is not the behaviour the constraint judged on the samples — except, with
+    /// `lppo.mean_action_dominant_floor`, on task where the means show the floor
+    /// ([`dominant_floor`]; the module doc says why).
     fn mean_action_rate(
         &self,
         pools: &MeanActionPools,
@@ -208,6 +225,12 @@ impl Controller {
         let s_parts = chosen(&self.constrained_parts, &pools.constrained_parts, &task);
         let g_parts = chosen(&self.probe_parts, &pools.probe_parts, &probe_weights);
         let (s_mean, g_mean) = (Pool::merged(&s_parts), Pool::merged(&g_parts));
+        let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
+        let floor_shown = gains.dominant_floor
+            && matches!(
+                (&g_snap, &s_snap, s.snapshot()),
+                (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, &sx], &slack)
+            );
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
             if mean.episodes < MIN_EPISODES {
                 return Err(format!(
@@ -225,7 +248,9 @@ impl Controller {
                     m.mean[j], x.mean[j]
                 ));
             }
-            if x.mean[k] - m.mean[k] > apart(k) {
+            // `lppo.mean_action_dominant_floor`: a probe's mean no worse than `S` on any
+            // objective is the floor whatever either mean earns against its own samples.
+            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown {
                 return Err(format!(
                     "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
                     m.mean[k], x.mean[k]
@@ -243,7 +268,6 @@ impl Controller {
             return Err("the mean-action rate is above every weight the learner was trained at".into());
         }
         let sampled_rate = self.rate.as_deref().unwrap_or(sampled);
-        let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
         for (j, (e, x)) in rate.iter().zip(sampled_rate).enumerate() {
             if e.estimate.is_finite() {
                 if !(e.estimate > 0.0
@@ -288,11 +312,26 @@ impl Controller {
     }
 }
 
+/// Whether `G`'s mean-action snapshot `g` shows the floor whatever the means earn against
+/// their own samples (`lppo.mean_action_dominant_floor`): as safe as each of `S`'s
+/// behaviours `s` — its mean and its samples, which the constraint judged — within the slack
+/// `ε_j` on every priority `j`, and earning at least their task return. The probe at the floor
+/// weights then already does what the constraint asked of `S`, and more: the higher weight
+/// bought nothing, no trade-off was seen. `exchange_rate` reads no rate off such a pair (a
+/// safety difference of at most `ε_j` is not significant), so the settle's answer is the
+/// floor.
+fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
+    let k = slack.len();
+    s.iter()
+        .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::gains;
+    use super::super::super::measure::Snapshot;
     use super::super::{Controller, Phase};
-    use super::MeanActionPools;
+    use super::{dominant_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -332,7 +371,17 @@ mod tests {
         mean: Option<([f64; 2], [f64; 2])>,
         mean_n: impl Fn(usize) -> usize,
     ) -> ThresholdReport {
-        let cfg = LppoConfig::default();
+        run_with(LppoConfig::default(), g, s, mean, mean_n)
+    }
+
+    /// [`run`] with the settings `cfg`.
+    fn run_with(
+        cfg: LppoConfig,
+        g: [f64; 2],
+        s: [f64; 2],
+        mean: Option<([f64; 2], [f64; 2])>,
+        mean_n: impl Fn(usize) -> usize,
+    ) -> ThresholdReport {
         let mut mult = Multipliers::new(2, &cfg);
         for k in 0..71 {
             let sampled = if k < 20 { g } else { s };
@@ -442,5 +491,69 @@ mod tests {
         let floored = run(S_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |_| 2);
         assert!((floored.weight - 2.0).abs() < 1e-9, "{floored:?}");
         assert_eq!(floored.measured_on, Some(Measurement::Sampled));
+    }
+
+    /// `(safety, task)` means with no spread.
+    fn snap(mean: [f64; 2]) -> Snapshot {
+        Snapshot {
+            episodes: 10,
+            mean: mean.to_vec(),
+            se: vec![0.0; 2],
+        }
+    }
+
+    /// The floor test of `lppo.mean_action_dominant_floor`: the probe's mean no worse than each
+    /// of `S`'s behaviours on every objective, safety within the slack.
+    #[test]
+    fn the_dominant_floor_needs_the_probe_no_worse_than_each_of_s() {
+        let (sm, sx) = (snap([0.0, 2.5]), snap([-0.2, 4.4]));
+        let slack = [0.05];
+        assert!(dominant_floor(&snap([0.0, 5.7]), &[&sm, &sx], &slack), "new-user lex-speed");
+        assert!(dominant_floor(&snap([-0.04, 4.4]), &[&sm, &sx], &slack), "within the slack");
+        assert!(!dominant_floor(&snap([-0.1, 5.7]), &[&sm, &sx], &slack), "less safe than S's mean");
+        assert!(!dominant_floor(&snap([0.0, 4.0]), &[&sm, &sx], &slack), "slower than S's samples");
+        assert!(!dominant_floor(&snap([0.0, 2.0]), &[&sm, &sx], &slack), "slower than S's mean");
+    }
+
+    // The means of the fixed-horizon road with a new user's settings (`lex-speed`): both at
+    // the limit's safe side, each beaten on task by its own samples (the clip at the lower
+    // action bound is convex), the probe's no less safe than `S` and faster.
+    const G_MEAN_SLOW: [f64; 2] = [0.0, -1.5];
+    const S_MEAN_STILL: [f64; 2] = [0.0, -9.0];
+
+    /// Means that show the floor — the probe's as safe as `S`'s mean and samples and faster
+    /// than both — leave the floor with `lppo.mean_action_dominant_floor` although each is
+    /// beaten on task by its own samples; without the key the sampled estimate stands, refused
+    /// by the task guard on `S`.
+    #[test]
+    fn a_probe_mean_no_worse_than_s_leaves_the_floor_whatever_the_means_earn_on_task() {
+        let means = Some((G_MEAN_SLOW, S_MEAN_STILL));
+        let on = run(G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+        assert!(on.floored || on.set_by_floor(), "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction));
+        let cfg = LppoConfig {
+            mean_action_dominant_floor: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        assert_eq!(off.measured_on, Some(Measurement::Sampled));
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+    }
+
+    /// With the key the task guards still refuse where the means do not show the floor: a
+    /// probe's mean less safe than `S`'s (`lex-boundary-late` seed 0: `S` stands still, the
+    /// probe's mean at full speed), or one as safe but slower than `S`'s samples.
+    #[test]
+    fn the_task_guards_stand_where_the_means_do_not_show_the_floor() {
+        for g_mean in [[-1.0, -1.5], [0.0, -7.0]] {
+            let r = run(G_SAMPLED, S_SAMPLED, Some((g_mean, S_MEAN_STILL)), |_| 2);
+            assert!((r.threshold.estimate - 5.0).abs() < 0.1, "{r:?}");
+            assert_eq!(r.measured_on, Some(Measurement::Sampled));
+            let why = r.sampled_because.clone().unwrap();
+            assert!(why.contains("S's mean action earns less task return"), "{why}");
+        }
     }
 }
