@@ -237,8 +237,9 @@
 //! t-quantile of 12.7 on top of the samples' noise). With `lppo.mean_action_dominant_floor`
 //! (default) a `G` mean as safe as `S`'s mean and samples within the slack and earning at
 //! least their task return is the floor even where a mean earns less task than its own
-//! samples: the floor reads nothing off `S` but its safety, and the Jensen argument fails at
-//! the action's lower bound, where the clip is convex. Elsewhere the sampled estimate stands,
+//! samples: the floor needs no mean to copy its samples, only a probe mean no worse than
+//! each of `S`'s behaviours, and the Jensen argument fails at the action's lower bound, where
+//! the clip is convex. Elsewhere the sampled estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
