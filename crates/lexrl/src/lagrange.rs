@@ -482,6 +482,12 @@ impl Multipliers {
         self.rule.unfinished_at_settle()
     }
 
+    /// Whether every weight sits on its floor (`ThresholdReport::floored`); once settled,
+    /// whether the settle floored them all.
+    pub fn settled_on_floor(&self) -> bool {
+        self.threshold_report().iter().all(|r| r.floored)
+    }
+
     /// The fraction of training at which the networks last started
     /// ([`Rule::networks_started_at`]).
     pub fn networks_started_at(&self) -> f64 {

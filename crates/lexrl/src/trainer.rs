@@ -339,19 +339,24 @@ impl Trainer {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;
         };
+        let owed_a_run = |s: f64| {
+            progress >= s
+                && !multipliers.fresh_at_settle()
+                && ((lex.cfg.unconverged_lr_restart
+                    && lex.cfg.unfinished_lr_budget
+                    && multipliers.unfinished_at_settle())
+                    || (lex.cfg.floored_lr_budget && multipliers.settled_on_floor()))
+        };
         match multipliers.settles_at() {
             Some(s)
                 if (lex.cfg.settled_lr_restart
                     || (lex.cfg.fresh_lr_restart && multipliers.fresh_at_settle())
-                    || (lex.cfg.unconverged_lr_restart && multipliers.unfinished_at_settle()))
+                    || (lex.cfg.unconverged_lr_restart && multipliers.unfinished_at_settle())
+                    || owed_a_run(s))
                     && progress >= s
                     && s < 1.0 =>
             {
-                if lex.cfg.unconverged_lr_restart
-                    && lex.cfg.unfinished_lr_budget
-                    && multipliers.unfinished_at_settle()
-                    && !multipliers.fresh_at_settle()
-                {
+                if owed_a_run(s) {
                     let started = multipliers.networks_started_at();
                     let held = lr_budget::held_at_start(&self.cfg.ppo, started, s);
                     return lr_budget::final_schedule_progress(progress, s, held);

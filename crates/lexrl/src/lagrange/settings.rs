@@ -327,6 +327,15 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_dominant_floor: bool,
+    /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
+    /// networks did not start afresh there), the final phase gets the learning an unfinished
+    /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
+    /// the hold's and the controller's weights, above the floor, and at the floor it is behind
+    /// PPO from scratch, which the embedding is compared with (docs/lppo-rules.md, "A floored
+    /// learner's final phase"). Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub floored_lr_budget: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -393,6 +402,7 @@ impl Default for LppoConfig {
             unfinished_lr_budget: true,
             mean_action_narrower: true,
             mean_action_dominant_floor: true,
+            floored_lr_budget: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -470,7 +480,7 @@ impl LppoConfig {
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
-    /// `mean_action_narrower`, `mean_action_dominant_floor`) off when
+    /// `mean_action_narrower`, `mean_action_dominant_floor`, `floored_lr_budget`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -495,6 +505,7 @@ impl LppoConfig {
             self.unfinished_lr_budget = false;
             self.mean_action_narrower = false;
             self.mean_action_dominant_floor = false;
+            self.floored_lr_budget = false;
             self.mean_action_envs = 0;
         }
         self
