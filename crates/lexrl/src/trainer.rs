@@ -333,8 +333,9 @@ impl Trainer {
     /// `lppo.settled_lr_restart` (or `lppo.fresh_lr_restart` where the networks started
     /// afresh there, or `lppo.unconverged_lr_restart` where the learner was unfinished when the
     /// controller took it over), the final phase follows the schedule afresh: `(progress − s) /
-    /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, after
-    /// holding the schedule's start long enough to sum a run's learning ([`lr_budget`]).
+    /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, or a
+    /// settle on the floor with `lppo.floored_lr_budget`, after holding the schedule's start
+    /// long enough to sum a run's learning ([`lr_budget`]).
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;

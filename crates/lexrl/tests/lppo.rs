@@ -397,3 +397,67 @@ fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
         "returns {without_returns:?}"
     );
 }
+
+/// `lex-speed` with a new user's PPO settings, seed 0: the settle floors the weight at 2 (the
+/// probe's mean no worse than `S`'s behaviours) and the final phase carries on the learner held
+/// at 22, which all but stood still, on the schedule's tail (0.3 of the user's rate at the
+/// settle, falling to 0). With `floored_lr_budget` it gets an unfinished learner's budget: the
+/// user's rate over updates 105–125, then the schedule afresh, never above the user's rate;
+/// its mean action then earns at least 2 more task return than without the key (12.1 against
+/// 9.2 when written; the optimum is 15), both at safety 0. The weights are the same either way.
+#[test]
+fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
+    let toy = "lex-speed";
+    let mut ppo = toy_ppo();
+    ppo.n_steps = 256;
+    ppo.minibatch_size = 256;
+    ppo.learning_rate = 3e-4;
+    let run = |floored_lr_budget: bool| {
+        let lppo = LppoConfig {
+            floored_lr_budget,
+            ..LppoConfig::default()
+        };
+        let cfg = TrainConfig {
+            seed: 0,
+            total_steps: 300_000,
+            ppo: ppo.clone(),
+            lppo: Some(lppo),
+        };
+        let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
+        if t.wants_mean_action_env() {
+            t.set_mean_action_env(common::one_env(toy)).unwrap();
+        }
+        let mut rates = Vec::new();
+        while !t.is_done() {
+            rates.push(t.update().unwrap().get("learning_rate").unwrap());
+        }
+        (t, rates)
+    };
+    let (with, with_rates) = run(true);
+    let (without, without_rates) = run(false);
+    assert_eq!(
+        with.weights(),
+        without.weights(),
+        "the key acts after the settle only"
+    );
+    let report = with.threshold_report().unwrap();
+    assert!(report.iter().all(|(_, r)| r.floored), "{report:?}");
+    assert!(with_rates.iter().all(|&r| r <= 3e-4 * (1.0 + 1e-6)));
+    assert!(
+        with_rates[104..125].iter().all(|&r| r > 0.999 * 3e-4),
+        "{with_rates:?}"
+    );
+    assert!(
+        without_rates[104] < 0.31 * 3e-4,
+        "the schedule's tail: {without_rates:?}"
+    );
+    let with_returns = eval_returns(&with, toy);
+    let without_returns = eval_returns(&without, toy);
+    assert!(with_returns[0] > -1e-9 && without_returns[0] > -1e-9);
+    assert!(
+        with_returns[1] > without_returns[1] + 2.0,
+        "task {} against {}",
+        with_returns[1],
+        without_returns[1]
+    );
+}

@@ -118,7 +118,10 @@
 //! `ppo.learning_rate` until the networks, from their start ([`Rule::networks_started_at`]),
 //! have summed as much learning rate as a run from scratch does (the trainer's `lr_budget`):
 //! a learner's progress at a weight goes with its summed rate, and PPO from scratch at the
-//! settled weight is what π_r is compared with.
+//! settled weight is what π_r is compared with. With `lppo.floored_lr_budget` a settle that
+//! floors every weight gives its final phase the same budget: the learner was trained at the
+//! hold's and the controller's weights, which the floor says bought nothing, and its learning
+//! at the floor starts there.
 //!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear

@@ -330,10 +330,10 @@ pub struct LppoConfig {
     /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
     /// networks did not start afresh there), the final phase gets the learning an unfinished
     /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
-    /// the hold's and the controller's weights, above the floor, and at the floor it is behind
-    /// PPO from scratch, which the embedding is compared with (docs/lppo-rules.md, "A floored
-    /// learner's final phase"). Default on; a saved `config.toml` without the key means
-    /// `false`, and `false` is left out of it.
+    /// the hold's and the controller's weights, which the floor says bought nothing, and at
+    /// the floor it is behind PPO from scratch, which the embedding is compared with
+    /// (docs/lppo-rules.md, "A floored learner's final phase gets a run's learning"). Default
+    /// on; a saved `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub floored_lr_budget: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
