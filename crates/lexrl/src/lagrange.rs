@@ -173,6 +173,12 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         None
     }
 
+    /// Whether the rule has fixed the multipliers (the constraint rule's settle has run:
+    /// [`Rule::settles_at`] says when it will); never, by default.
+    fn settled(&self) -> bool {
+        false
+    }
+
     /// Whether the networks started afresh when the multipliers were fixed (the constraint
     /// rule's settle, for a stuck policy); never, by default.
     fn fresh_at_settle(&self) -> bool {
@@ -482,10 +488,10 @@ impl Multipliers {
         self.rule.unfinished_at_settle()
     }
 
-    /// Whether every weight sits on its floor (`ThresholdReport::floored`); once settled,
-    /// whether the settle floored them all.
+    /// Whether the rule has settled and put every weight on its floor
+    /// (`ThresholdReport::floored`); false before the settle, whatever the weights are then.
     pub fn settled_on_floor(&self) -> bool {
-        self.threshold_report().iter().all(|r| r.floored)
+        self.rule.settled() && self.threshold_report().iter().all(|r| r.floored)
     }
 
     /// The fraction of training at which the networks last started

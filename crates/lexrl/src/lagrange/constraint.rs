@@ -569,6 +569,10 @@ impl Rule for Constraint {
         Some(self.settle_at())
     }
 
+    fn settled(&self) -> bool {
+        self.controller.estimates().is_some()
+    }
+
     fn fresh_at_settle(&self) -> bool {
         self.controller.fresh_at_settle()
     }
