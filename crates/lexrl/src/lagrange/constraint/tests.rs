@@ -342,3 +342,32 @@ fn a_checkpoint_of_another_rule_is_refused_with_a_reason() {
         .unwrap_err();
     assert!(err.contains("3 objectives"), "{err}");
 }
+
+/// What `lppo.floored_lr_budget` reads ([`Multipliers::settled_on_floor`]): false before the
+/// settle, also where the weight sits on the floor then (the probe's updates; on the toys also
+/// a controller that has relaxed the weight to the floor); true once the settle floors it (a
+/// learner always safe at the task's best: nothing to trade); false after a settle that
+/// measures a rate (the greedy probe and the safe policy: `w* = 10`).
+#[test]
+fn only_a_settle_that_floors_the_weight_counts_as_settled_on_the_floor() {
+    let cfg = LppoConfig::default();
+    let mut mult = Multipliers::new(2, &cfg);
+    for k in 0..70 {
+        update(&mut mult, &of([0.0, -1.0], k), k);
+        if k < 19 {
+            assert!(mult.threshold_report()[0].floored, "the probe at the floor");
+        }
+        assert!(!mult.settled_on_floor(), "update {k}: not settled");
+    }
+    update(&mut mult, &of([0.0, -1.0], 70), 70);
+    assert!(mult.settled_on_floor());
+    assert!(round_trip(&mult, &cfg).settled_on_floor(), "through a checkpoint");
+
+    let mut measured = Multipliers::new(2, &cfg);
+    for k in 0..71 {
+        let evidence = if k < 20 { greedy(k) } else { safe(k) };
+        update(&mut measured, &evidence, k);
+    }
+    assert!(!measured.threshold_report()[0].floored);
+    assert!(!measured.settled_on_floor());
+}
