@@ -21,15 +21,17 @@
 //! A settle that puts every weight on its floor owes the same (`lppo.floored_lr_budget`). The
 //! floor says the hold's weight, and the controller's on its way down, bought nothing the floor
 //! does not: the learner the final phase carries on was trained at weights the run then
-//! dropped, and learning at the floor — the weight π_r is judged at — starts at the settle. On
-//! the easy fixed-horizon road with a new user's settings the learner held at 22 all but stood
-//! still, and at the settle its return under the floor's weights was what PPO from scratch at
-//! the floor had by its update 25 of 147; on the schedule's tail (0.3 of the rate, falling to 0) its final phase
-//! summed 0.045 of the run's updates at the user's rate, a run from scratch sums 0.5. Counting
-//! every update since the networks started as learning towards the floor, as for an unfinished
-//! learner, the difference is the least it lacks. A learner that had converged at the floor
-//! before the settle gets more updates at the rate PPO from scratch had at its start, never
-//! more.
+//! dropped. On the easy fixed-horizon road with a new user's settings the learner held at 22
+//! all but stood still, and at the settle its return under the floor's weights was what PPO
+//! from scratch at the floor had by its updates 25–30 of 147. On the schedule's tail (0.3 of
+//! the rate, falling to 0) its final phase summed 0.045 of the run's updates at the user's
+//! rate, where a run from scratch sums 0.5. Counting every update since the networks started
+//! as learning towards the floor, as for an unfinished learner, gives the least it lacks. That
+//! is the lower bound, so the schedule still anneals at the end. Crediting none of those
+//! updates would hold the user's rate to the end, and on `lex-boundary` with the toys' default
+//! settings that cost two seeds of five (docs/lppo-rules.md, "A floored learner's final phase
+//! gets a run's learning"). A learner that had converged at the floor before the settle gets
+//! more updates at the rate PPO from scratch had at its start, never more.
 
 use crate::config::LrSchedule;
 use crate::PpoConfig;
