@@ -333,25 +333,31 @@ impl Trainer {
     /// `lppo.settled_lr_restart` (or `lppo.fresh_lr_restart` where the networks started
     /// afresh there, or `lppo.unconverged_lr_restart` where the learner was unfinished when the
     /// controller took it over), the final phase follows the schedule afresh: `(progress − s) /
-    /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, after
-    /// holding the schedule's start long enough to sum a run's learning ([`lr_budget`]).
+    /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, or a
+    /// settle on the floor with `lppo.floored_lr_budget`, after holding the schedule's start
+    /// long enough to sum a run's learning ([`lr_budget`]).
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;
+        };
+        let owed_a_run = |s: f64| {
+            progress >= s
+                && !multipliers.fresh_at_settle()
+                && ((lex.cfg.unconverged_lr_restart
+                    && lex.cfg.unfinished_lr_budget
+                    && multipliers.unfinished_at_settle())
+                    || (lex.cfg.floored_lr_budget && multipliers.settled_on_floor()))
         };
         match multipliers.settles_at() {
             Some(s)
                 if (lex.cfg.settled_lr_restart
                     || (lex.cfg.fresh_lr_restart && multipliers.fresh_at_settle())
-                    || (lex.cfg.unconverged_lr_restart && multipliers.unfinished_at_settle()))
+                    || (lex.cfg.unconverged_lr_restart && multipliers.unfinished_at_settle())
+                    || owed_a_run(s))
                     && progress >= s
                     && s < 1.0 =>
             {
-                if lex.cfg.unconverged_lr_restart
-                    && lex.cfg.unfinished_lr_budget
-                    && multipliers.unfinished_at_settle()
-                    && !multipliers.fresh_at_settle()
-                {
+                if owed_a_run(s) {
                     let started = multipliers.networks_started_at();
                     let held = lr_budget::held_at_start(&self.cfg.ppo, started, s);
                     return lr_budget::final_schedule_progress(progress, s, held);
