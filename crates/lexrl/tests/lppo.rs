@@ -330,6 +330,31 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
     }
 }
 
+/// LPPO with `lppo` on `toy` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch
+/// 256, 300 k steps) and the seed `seed`, to the end: the trainer and each update's learning
+/// rate.
+fn run_with_new_user_ppo(toy: &str, seed: u64, lppo: LppoConfig) -> (Trainer, Vec<f64>) {
+    let mut ppo = toy_ppo();
+    ppo.n_steps = 256;
+    ppo.minibatch_size = 256;
+    ppo.learning_rate = 3e-4;
+    let cfg = TrainConfig {
+        seed,
+        total_steps: 300_000,
+        ppo,
+        lppo: Some(lppo),
+    };
+    let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
+    if t.wants_mean_action_env() {
+        t.set_mean_action_env(common::one_env(toy)).unwrap();
+    }
+    let mut rates = Vec::new();
+    while !t.is_done() {
+        rates.push(t.update().unwrap().get("learning_rate").unwrap());
+    }
+    (t, rates)
+}
+
 /// `lex-boundary-late-hard` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch
 /// 256, 300 k steps), seed 3: the hold runs out on a learner still learning, so the final
 /// phase (updates 105–147) follows the schedule afresh. With `unfinished_lr_budget` it holds
@@ -342,30 +367,12 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
 fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
     let toy = "lex-boundary-late-hard";
     let known = se_toys::known_answer(toy).unwrap();
-    let mut ppo = toy_ppo();
-    ppo.n_steps = 256;
-    ppo.minibatch_size = 256;
-    ppo.learning_rate = 3e-4;
     let run = |unfinished_lr_budget: bool| {
         let lppo = LppoConfig {
             unfinished_lr_budget,
             ..LppoConfig::default()
         };
-        let cfg = TrainConfig {
-            seed: 3,
-            total_steps: 300_000,
-            ppo: ppo.clone(),
-            lppo: Some(lppo),
-        };
-        let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
-        if t.wants_mean_action_env() {
-            t.set_mean_action_env(common::one_env(toy)).unwrap();
-        }
-        let mut rates = Vec::new();
-        while !t.is_done() {
-            rates.push(t.update().unwrap().get("learning_rate").unwrap());
-        }
-        (t, rates)
+        run_with_new_user_ppo(toy, 3, lppo)
     };
     let (with, with_rates) = run(true);
     let (without, without_rates) = run(false);
@@ -408,30 +415,12 @@ fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
 #[test]
 fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
     let toy = "lex-speed";
-    let mut ppo = toy_ppo();
-    ppo.n_steps = 256;
-    ppo.minibatch_size = 256;
-    ppo.learning_rate = 3e-4;
     let run = |floored_lr_budget: bool| {
         let lppo = LppoConfig {
             floored_lr_budget,
             ..LppoConfig::default()
         };
-        let cfg = TrainConfig {
-            seed: 0,
-            total_steps: 300_000,
-            ppo: ppo.clone(),
-            lppo: Some(lppo),
-        };
-        let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
-        if t.wants_mean_action_env() {
-            t.set_mean_action_env(common::one_env(toy)).unwrap();
-        }
-        let mut rates = Vec::new();
-        while !t.is_done() {
-            rates.push(t.update().unwrap().get("learning_rate").unwrap());
-        }
-        (t, rates)
+        run_with_new_user_ppo(toy, 0, lppo)
     };
     let (with, with_rates) = run(true);
     let (without, without_rates) = run(false);
