@@ -316,11 +316,11 @@ pub struct LppoConfig {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_narrower: bool,
     /// [`Signal::Constraint`] with `mean_action_estimate`: where the mean-action pools show
-    /// the floor — the probe's mean as safe as `S`'s within the slack on every priority and
-    /// earning at least `S`'s mean task return, no worse on any objective — the floor stands
-    /// even where `S`'s mean earns less task return than its samples: that guard asks whether
-    /// `S`'s mean is the behaviour whose samples the constraint judged, and the floor reads
-    /// nothing off `S` but its safety, which the guard on safety still checks. A mean at the
+    /// the floor — the probe's mean as safe as `S`'s mean and as `S`'s samples within the slack
+    /// on every priority and earning at least the task return of both, no worse on any
+    /// objective — the floor stands even where a mean earns less task return than its own
+    /// samples: that guard asks whether a mean is the behaviour whose samples the constraint
+    /// judged, which the floor does not need; the guards on safety still check. A mean at the
     /// action's lower bound (standing still) is beaten on task by its clipped samples (the
     /// clip is convex there), which is what refused the floor on `lex-speed(-late)`
     /// (docs/lppo-rules.md, "A floor the mean action shows"). Default on; a saved
