@@ -340,6 +340,7 @@ fn synthetic_experiment(dir: &Path, with_ae: bool) -> Report {
                         discounted: true,
                         stood_in: false,
                         fresh_at_settle: false,
+                        from_probe: false,
                         unconverged: false,
                         lower_bound: false,
                         measured_on: None,
@@ -603,9 +604,9 @@ fn the_equivalence_table_says_which_crash_free_verdicts_the_episodes_resolve() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// A seed whose settle read the rate off stand-ins and gave fresh networks says so in the
-/// thresholds table (a column only when some seed did); `summary.json`'s entry leaves both
-/// keys out when they are false.
+/// A seed whose settle read the rate off stand-ins and gave fresh networks, or started the
+/// final phase from the probe, says so in the thresholds table (a column only when some seed
+/// did); `summary.json`'s entry leaves those keys out when they are false.
 #[test]
 fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     let dir = temp_dir("stood-in");
@@ -615,7 +616,7 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     report.weights.thresholds[2]
         .get_mut("safety")
         .unwrap()
-        .fresh_at_settle = true;
+        .from_probe = true;
     write_report(&report, &dir).unwrap();
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(
@@ -627,7 +628,7 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
         "{md}"
     );
     assert!(
-        md.contains("| 2.00 | measured | fresh networks | fail |"),
+        md.contains("| 2.00 | measured | from the probe | fail |"),
         "{md}"
     );
     assert!(md.contains("| 2.00 | measured | — | pass |"), "{md}");
@@ -637,6 +638,8 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     assert_eq!(used["fresh_at_settle"], true);
     let unused = json(&report.weights.thresholds[0]["safety"]);
     assert!(unused.get("stood_in").is_none() && unused.get("fresh_at_settle").is_none());
+    assert!(unused.get("from_probe").is_none());
+    assert_eq!(json(&report.weights.thresholds[2]["safety"])["from_probe"], true);
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -455,8 +455,13 @@ fn main() {
                                         c.estimate, c.low, c.high
                                     )
                                 });
+                                let settle = match (e.fresh_at_settle, e.from_probe) {
+                                    (true, _) => ", fresh networks",
+                                    (_, true) => ", from the probe",
+                                    _ => "",
+                                };
                                 format!(
-                                    "ŵ {:.3} [{:.3}, {:.3}] → {:.3} ({}){own}",
+                                    "ŵ {:.3} [{:.3}, {:.3}] → {:.3} ({}{settle}){own}",
                                     e.threshold.estimate,
                                     e.threshold.low,
                                     e.threshold.high,

@@ -4,7 +4,8 @@
 //! `policy.safetensors` + `policy.json` (the policy and its normalisers — all that evaluation
 //! needs), `optimizer.safetensors` (Adam moments), `trainer.json` (counters, random generator,
 //! multipliers, recent episodes) and `env.bin` (the environments' state, when they can save
-//! it). It is written under a temporary name and renamed into place, then
+//! it); between an LPPO probe's end and the settle, with `lppo.floored_from_probe`, `probe/`
+//! holds the probe's networks as the top level holds the current ones. It is written under a temporary name and renamed into place, then
 //! `checkpoints/latest` (written atomically) is pointed at it: a crash at any moment leaves
 //! the previous checkpoint intact.
 
@@ -21,7 +22,7 @@ use crate::mean_action::{MeanActionEnv, MeanActionProgress};
 use crate::optimise::Optimisers;
 use crate::policy::Policy;
 use crate::rollout::HeldNoise;
-use crate::state::TrainerState;
+use crate::state::{Networks, TrainerState};
 use crate::trainer::{TrainConfig, Trainer};
 use crate::TrainError;
 
@@ -69,6 +70,10 @@ struct TrainerJson {
     /// mean-action env's episode under way (its state is `mean_env.bin`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     mean_action_env: Option<MeanActionProgress>,
+    /// With `lppo.floored_from_probe`, between the probe's end and the settle: the probe's
+    /// networks are kept in `probe/` (policy and optimiser files as at the top level).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    probe_networks_saved: bool,
 }
 
 impl SavedEpisode {
@@ -156,6 +161,12 @@ impl Trainer {
         save_policy(&state.policy, &tmp)?;
         let p = tmp.join("optimizer.safetensors");
         save_safetensors(&p, &state.optimisers.tensors()).map_err(|e| io_err(&p, e))?;
+        if let Some(kept) = &state.probe_networks {
+            let probe = tmp.join("probe");
+            save_policy(&kept.policy, &probe)?;
+            let p = probe.join("optimizer.safetensors");
+            save_safetensors(&p, &kept.optimisers.tensors()).map_err(|e| io_err(&p, e))?;
+        }
         let env_state = self.env().save_state();
         if let Some(bytes) = &env_state {
             let p = tmp.join("env.bin");
@@ -185,6 +196,7 @@ impl Trainer {
             noise: state.noise.clone(),
             discounted: state.discounted.clone(),
             mean_action_env: mean_action.map(|(_, progress)| progress),
+            probe_networks_saved: state.probe_networks.is_some(),
         };
         let p = tmp.join("trainer.json");
         let text = serde_json::to_vec_pretty(&json).map_err(|e| io_err(&p, e))?;
@@ -291,6 +303,15 @@ impl Trainer {
         let p = dir.join("optimizer.safetensors");
         let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
         state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+        if saved.probe_networks_saved {
+            let probe = dir.join("probe");
+            let policy = load_policy(&probe)?;
+            let mut optimisers = Optimisers::for_policy(&policy);
+            let p = probe.join("optimizer.safetensors");
+            let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
+            optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+            state.probe_networks = Some(Box::new(Networks { policy, optimisers }));
+        }
         let rng = RngSnapshot {
             seed: saved
                 .rng_seed

@@ -167,6 +167,21 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
+    /// After the update from `before` to `after` (its [`Rule::restart`] taken into account):
+    /// whether the networks, before any restart now, are the probe's at its end, for a final
+    /// phase to start from ([`Rule::floored_from_probe`]). Never, by default.
+    fn keeps_probe(&self, before: f64, after: f64) -> bool {
+        let _ = (before, after);
+        false
+    }
+
+    /// Whether a settle that puts every weight on its floor starts the final phase from the
+    /// networks [`Rule::keeps_probe`] kept (the constraint rule with
+    /// `lppo.floored_from_probe`); never, by default.
+    fn floored_from_probe(&self) -> bool {
+        false
+    }
+
     /// The fraction of training from which the rule keeps the multipliers fixed (the
     /// constraint rule's `settle_frac`); `None` for a rule that moves them to the end.
     fn settles_at(&self) -> Option<f64> {
@@ -339,6 +354,12 @@ pub struct MultiplierStep {
     pub coefficients: Vec<f64>,
     /// Whether the networks start again from freshly initialised ones now ([`Rule::restart`]).
     pub restart: bool,
+    /// Whether the networks, before any restart now, are the probe's at its end: the trainer
+    /// keeps a copy for a final phase on the floor ([`Rule::keeps_probe`]).
+    pub keep_probe: bool,
+    /// Whether the final phase starts now from the kept probe networks, instead of the
+    /// current ones or fresh ones ([`Multipliers::final_from_probe`]).
+    pub from_probe: bool,
 }
 
 /// The `η` and `τ` schedules every rule shares (from `[lppo]`).
@@ -390,6 +411,12 @@ pub struct Multipliers {
     rates: Rates,
     updates: u64,
     rule: Box<dyn Rule>,
+    /// With [`Rule::keeps_probe`]: the fraction of training at which the probe's networks
+    /// were kept.
+    probe_kept_at: Option<f64>,
+    /// Whether the settle put every weight on its floor and the final phase started from the
+    /// probe's networks ([`Rule::floored_from_probe`]).
+    from_probe: bool,
 }
 
 impl Multipliers {
@@ -402,6 +429,8 @@ impl Multipliers {
             rates: Rates::new(cfg),
             updates: 0,
             rule,
+            probe_kept_at: None,
+            from_probe: false,
         }
     }
 
@@ -422,7 +451,8 @@ impl Multipliers {
 
     /// One update, once per rollout, that takes training from `progress` to `after`
     /// (fractions of the run's updates): the rule moves the multipliers on `evidence`, then
-    /// says whether the networks restart.
+    /// says whether the networks restart, and whether they are the probe's to keep or the
+    /// final phase starts from the kept ones.
     pub fn update(&mut self, evidence: &Evidence, progress: f64, after: f64) -> MultiplierStep {
         let now = Moment {
             progress,
@@ -430,15 +460,32 @@ impl Multipliers {
             tau: self.rates.tau(progress),
         };
         self.updates += 1;
+        let was_settled = self.rule.settled();
         let signals = self.rule.update(&mut self.coefficients, evidence, now);
         let coefficients = self.coefficients.values();
         let restart = self.rule.restart(&mut self.coefficients, progress, after);
+        let keep_probe = self.rule.keeps_probe(progress, after);
+        if keep_probe {
+            self.probe_kept_at = Some(after);
+        }
+        // A settle on the floor that gives the learner new networks (one the probe dominates,
+        // or one that avoided the task) gives it the probe's.
+        let from_probe = restart
+            && !was_settled
+            && self.rule.settled()
+            && self.rule.fresh_at_settle()
+            && self.rule.floored_from_probe()
+            && self.probe_kept_at.is_some()
+            && self.settled_on_floor();
+        self.from_probe |= from_probe;
         MultiplierStep {
             tau: now.tau,
             eta: now.eta,
             signals,
             coefficients,
             restart,
+            keep_probe,
+            from_probe,
         }
     }
 
@@ -461,7 +508,8 @@ impl Multipliers {
                 controller: cross_check.as_ref().map(|e| e[j]),
                 discounted: self.rule.measures_discounted(),
                 stood_in: self.rule.stood_in(),
-                fresh_at_settle: self.rule.fresh_at_settle(),
+                fresh_at_settle: self.rule.fresh_at_settle() && !self.from_probe,
+                from_probe: self.from_probe,
                 unconverged: self.rule.unconverged(),
                 lower_bound: self.rule.lower_bound(),
                 measured_on: measured_on.as_ref().map(|m| m.0),
@@ -488,6 +536,11 @@ impl Multipliers {
         self.rule.unfinished_at_settle()
     }
 
+    /// Whether the rule has fixed the multipliers ([`Rule::settled`]).
+    pub fn settled(&self) -> bool {
+        self.rule.settled()
+    }
+
     /// Whether the rule has settled and put every weight on its floor
     /// (`ThresholdReport::floored`); false before the settle, whatever the weights are then.
     pub fn settled_on_floor(&self) -> bool {
@@ -500,6 +553,12 @@ impl Multipliers {
         self.rule.networks_started_at()
     }
 
+    /// Where the final phase started from the probe's networks ([`Rule::floored_from_probe`]):
+    /// the fraction of training at which the probe ended and they were kept.
+    pub fn final_from_probe(&self) -> Option<f64> {
+        self.probe_kept_at.filter(|_| self.from_probe)
+    }
+
     /// The frontier rule's threshold estimates `ŵ_j` now (priority order, one per multiplier;
     /// what `signal/*` logs). `None` for the other rules or while the archive is empty.
     pub fn threshold_estimates(&self) -> Option<Vec<f64>> {
@@ -509,6 +568,8 @@ impl Multipliers {
     /// The multipliers as a checkpoint holds them.
     pub fn saved(&self) -> SavedMultipliers {
         let mut saved = SavedMultipliers::of(&self.coefficients, self.updates);
+        saved.probe_kept_at = self.probe_kept_at;
+        saved.from_probe = self.from_probe;
         self.rule.save(&mut saved);
         saved
     }
@@ -519,6 +580,8 @@ impl Multipliers {
         self.coefficients.restore(saved)?;
         self.rule.restore(saved)?;
         self.updates = saved.updates;
+        self.probe_kept_at = saved.probe_kept_at;
+        self.from_probe = saved.from_probe;
         Ok(())
     }
 }

@@ -34,6 +34,16 @@ pub(crate) struct TrainerState {
     pub coefficient_history: Vec<Vec<f64>>,
     /// LPPO: each env's discounted return of its current episode so far (`None` for PPO).
     pub discounted: Option<DiscountedReturns>,
+    /// LPPO with `lppo.floored_from_probe`: the probe's networks, kept from its end until the
+    /// settle, for a final phase on the floor to start from.
+    pub probe_networks: Option<Box<Networks>>,
+}
+
+/// A policy with its optimisers, as kept aside for later.
+#[derive(Clone)]
+pub(crate) struct Networks {
+    pub policy: Policy,
+    pub optimisers: Optimisers,
 }
 
 impl TrainerState {
@@ -56,6 +66,7 @@ impl TrainerState {
                 .map(|_| DiscountedReturns::new(cfg.ppo.num_envs, spec.num_objectives())),
             multipliers,
             coefficient_history: Vec::new(),
+            probe_networks: None,
         }
     }
 
@@ -65,6 +76,26 @@ impl TrainerState {
     pub fn restart_networks(&mut self, spec: &EnvSpec, ppo: &PpoConfig) {
         self.policy = new_policy(spec, ppo, &mut self.rng);
         self.optimisers = Optimisers::for_policy(&self.policy);
+    }
+
+    /// Keeps a copy of the networks as they are now (the probe's, at its end).
+    pub fn keep_probe_networks(&mut self) {
+        self.probe_networks = Some(Box::new(Networks {
+            policy: self.policy.clone(),
+            optimisers: self.optimisers.clone(),
+        }));
+    }
+
+    /// The kept probe networks take over (`lppo.floored_from_probe`); whether there were any.
+    pub fn resume_probe_networks(&mut self) -> bool {
+        match self.probe_networks.take() {
+            Some(kept) => {
+                self.policy = kept.policy;
+                self.optimisers = kept.optimisers;
+                true
+            }
+            None => false,
+        }
     }
 }
 

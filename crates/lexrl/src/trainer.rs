@@ -231,10 +231,18 @@ impl Trainer {
                 mean_action.as_ref(),
             );
             let step = multipliers.update(&evidence, progress, after);
+            let settled = multipliers.settled();
             s.coefficient_history
                 .push(lex.to_env_order(&step.coefficients));
-            if step.restart {
+            if step.keep_probe {
+                s.keep_probe_networks();
+            }
+            let from_probe = step.from_probe && s.resume_probe_networks();
+            if step.restart && !from_probe {
                 s.restart_networks(&self.spec, &self.cfg.ppo);
+            }
+            if settled {
+                s.probe_networks = None; // nothing starts from them after the settle
             }
             multiplier_step = Some(step);
         }
@@ -335,7 +343,8 @@ impl Trainer {
     /// controller took it over), the final phase follows the schedule afresh: `(progress − s) /
     /// (1 − s)` from `s` on — for an unfinished learner with `lppo.unfinished_lr_budget`, or a
     /// settle on the floor with `lppo.floored_lr_budget`, after holding the schedule's start
-    /// long enough to sum a run's learning ([`lr_budget`]).
+    /// long enough to sum a run's learning ([`lr_budget`]). New networks at the settle, fresh
+    /// or the probe's (`lppo.floored_from_probe`), count as fresh here.
     fn lr_schedule_progress(&self, progress: f64) -> f64 {
         let Some((lex, multipliers)) = self.lexicographic() else {
             return progress;

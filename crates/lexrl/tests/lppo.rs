@@ -290,10 +290,12 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
     ppo.learning_rate = 3e-4;
     let run = |fresh_lr_restart: bool| {
         // Without `hold_while_no_better`, which holds this learner on as unfinished, so that
-        // `unconverged_lr_restart` gives the schedule afresh whatever `fresh_lr_restart` says.
+        // `unconverged_lr_restart` gives the schedule afresh whatever `fresh_lr_restart` says;
+        // and without `floored_from_probe`, which gives it the probe's networks, not fresh ones.
         let lppo = LppoConfig {
             fresh_lr_restart,
             hold_while_no_better: false,
+            floored_from_probe: false,
             ..LppoConfig::default()
         };
         let cfg = TrainConfig {
@@ -412,12 +414,14 @@ fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
 /// user's rate over updates 105–125, then the schedule afresh, never above the user's rate;
 /// its mean action then earns at least 2 more task return than without the key (12.1 against
 /// 9.2 when written; the optimum is 15), both at safety 0. The weights are the same either way.
+/// (Both without `floored_from_probe`, which gives this final phase the probe's networks.)
 #[test]
 fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
     let toy = "lex-speed";
     let run = |floored_lr_budget: bool| {
         let lppo = LppoConfig {
             floored_lr_budget,
+            floored_from_probe: false,
             ..LppoConfig::default()
         };
         run_with_new_user_ppo(toy, 0, lppo)
@@ -449,4 +453,61 @@ fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
         with_returns[1],
         without_returns[1]
     );
+}
+
+/// `lex-delay` with a new user's PPO settings, seed 0: the learner held at 22 learned to stand
+/// still (safe, the task at −15 against the probe's −1), the settle floors the weight at 2 and,
+/// the probe dominating the learner, gives it new networks — with `floored_from_probe` the
+/// probe's, kept from its end (update 30), which were PPO at the floor already. A checkpoint
+/// written between the probe's end and the settle holds them (`probe/`), and the run resumed
+/// from it repeats the uninterrupted run's rows exactly; the run ends at the optimum with mean
+/// actions and reports that its final phase started from the probe.
+#[test]
+fn a_dominated_floored_learner_starts_again_from_the_probe_and_resumes_exactly() {
+    let toy = "lex-delay";
+    let known = se_toys::known_answer(toy).unwrap();
+    let mut ppo = toy_ppo();
+    ppo.n_steps = 256;
+    ppo.minibatch_size = 256;
+    ppo.learning_rate = 3e-4;
+    let cfg = TrainConfig {
+        seed: 0,
+        total_steps: 300_000,
+        ppo,
+        lppo: Some(LppoConfig::default()),
+    };
+    let mut t = Trainer::new(cfg.clone(), vec_env(toy)).unwrap();
+    for _ in 0..60 {
+        t.update().unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("se-lppo-from-probe-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ckpt = t.save_checkpoint(&dir).unwrap();
+    assert!(ckpt.join("probe").join("policy.safetensors").is_file());
+    let mut straight = Vec::new();
+    while !t.is_done() {
+        straight.push(t.update().unwrap());
+    }
+    let (mut r, exact) = Trainer::resume(cfg, vec_env(toy), &ckpt).unwrap();
+    assert!(exact, "the toy saves its state");
+    let mut resumed = Vec::new();
+    while !r.is_done() {
+        resumed.push(r.update().unwrap());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+    let rows = |u: &[se_lexrl::progress::Records]| -> Vec<Vec<(String, u64)>> {
+        u.iter()
+            .map(|rec| {
+                rec.deterministic()
+                    .map(|(k, v)| (k.to_string(), v.to_bits()))
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(rows(&straight), rows(&resumed));
+    let report = &t.threshold_report().unwrap()[0].1;
+    assert!(report.floored && report.from_probe, "{report:?}");
+    assert!(!report.fresh_at_settle, "{report:?}");
+    let returns = eval_returns(&t, toy);
+    assert!(known.is_lex_optimal(&returns), "returns {returns:?}");
 }

@@ -324,6 +324,7 @@ mod tests {
         assert!(constraint.contains("mean_action_narrower = true"));
         assert!(constraint.contains("mean_action_dominant_floor = true"));
         assert!(constraint.contains("floored_lr_budget = true"));
+        assert!(constraint.contains("floored_from_probe = true"));
         let frontier = resolve_sets(&[
             "algo=\"lppo\"",
             "env=\"lex-grid\"",
@@ -345,6 +346,7 @@ mod tests {
         assert!(!frontier.lppo.mean_action_narrower);
         assert!(!frontier.lppo.mean_action_dominant_floor);
         assert!(!frontier.lppo.floored_lr_budget);
+        assert!(!frontier.lppo.floored_from_probe);
         let text = to_toml(&frontier);
         assert!(!text.contains("discounted_estimate") && !text.contains("interval_from_batches"));
         assert!(!text.contains("runaway_restart") && !text.contains("task_avoiding_check"));
@@ -363,6 +365,7 @@ mod tests {
         assert!(!text.contains("mean_action_narrower"));
         assert!(!text.contains("mean_action_dominant_floor"));
         assert!(!text.contains("floored_lr_budget"));
+        assert!(!text.contains("floored_from_probe"));
     }
 
     /// `lppo.mean_action_envs` (experimental, 0 by default) is a valid key although its

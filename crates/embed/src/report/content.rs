@@ -237,7 +237,7 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
         .thresholds
         .iter()
         .flat_map(|per_seed| per_seed.values())
-        .any(|t| t.stood_in || t.fresh_at_settle);
+        .any(|t| t.stood_in || t.fresh_at_settle || t.from_probe);
     let mut header: Vec<String> = ["seed", "objective", "ŵ", "interval", "weight", "floor", ""]
         .iter()
         .map(|s| s.to_string())
@@ -292,13 +292,21 @@ fn thresholds_table(w: &WeightsReport, seeds: &[u64], eq: &Equivalence) -> Optio
 
 /// What the constraint rule's settle did beyond reading the pooled policies: "stand-ins"
 /// (the rate was read off the policies that stood in for them), "fresh networks" (the
-/// policy started afresh at the settled weight), both, or nothing.
+/// policy started afresh at the settled weight) or "from the probe" (the final phase on the
+/// floor started from the probe's networks), those that apply, or nothing.
 fn settle_note(t: &se_lexrl::lagrange::ThresholdReport) -> String {
-    match (t.stood_in, t.fresh_at_settle) {
-        (true, true) => "stand-ins, fresh networks".into(),
-        (true, false) => "stand-ins".into(),
-        (false, true) => "fresh networks".into(),
-        (false, false) => MISSING.into(),
+    let notes: Vec<&str> = [
+        (t.stood_in, "stand-ins"),
+        (t.fresh_at_settle, "fresh networks"),
+        (t.from_probe, "from the probe"),
+    ]
+    .into_iter()
+    .filter_map(|(on, note)| on.then_some(note))
+    .collect();
+    if notes.is_empty() {
+        MISSING.into()
+    } else {
+        notes.join(", ")
     }
 }
 

@@ -123,6 +123,20 @@
 //! hold's and the controller's weights, which the floor says bought nothing, and its learning
 //! at the floor starts there.
 //!
+//! **A dominated floored learner starts again from the probe** (`lppo.floored_from_probe`,
+//! default, with `restart`). Where a floored settle gives the learner new networks (the probe
+//! dominates it, or it avoided the task), they are the probe's, kept from the probe's end
+//! ([`Rule::keeps_probe`], [`Rule::floored_from_probe`]), not freshly drawn ones. The probe is
+//! PPO at the floor weights, the weights the run ends with; fresh networks started that
+//! learning again from nothing with 0.3 of training left, too little on the held-out late
+//! bill (`LateBillEasy`: π_r stood still at task 0 in four seeds of five where PPO at the
+//! floor reached 10.6–11.4). They follow the schedule afresh as fresh networks do: holding
+//! the user's rate to sum a run's learning, as `floored_lr_budget` does, took `lex3-lane` with
+//! the toys' default settings (learning rate 1e-3) off the optimum in two seeds of five. A
+//! floored learner the probe does not dominate carries on with its own networks: started from
+//! the probe instead (with that budget), `lex3-lane`, `lex-delay` and `lex-boundary-late` with
+//! the toys' default settings reached the optimum in fewer seeds.
+//!
 //! Fresh networks at the settle (for any of the stuck policies above) follow the learning-rate
 //! schedule afresh with `lppo.fresh_lr_restart` (default; [`Rule::fresh_at_settle`]): a linear
 //! schedule has 0.3 of its rate left there, too little for a learner starting from scratch.
@@ -356,6 +370,8 @@ pub struct Constraint {
     /// much later.
     extend_drifting_probe: bool,
     probe_extension: f64,
+    /// `lppo.floored_from_probe`.
+    floored_from_probe: bool,
     controller: Controller,
     /// `lppo.mean_action_estimate`: the mean-action episodes beside the sampled pools.
     mean_action: MeanActionPools,
@@ -515,6 +531,7 @@ impl Rule for Constraint {
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
             probe_extension: 0.0,
+            floored_from_probe: cfg.floored_from_probe && probe.restarts(),
             controller: Controller::new(&coefficients.weights(), &start),
             mean_action: MeanActionPools::default(),
         }
@@ -562,6 +579,17 @@ impl Rule for Constraint {
         let end = self.probe.explore_frac + self.probe_extension;
         let probe_ends = self.probe.restarts() && before < end && after >= end;
         probe_ends || self.controller.take_restart_request()
+    }
+
+    /// With `lppo.floored_from_probe`: on the update that ends the probe (its networks then
+    /// restart), a longer probe's at its new end.
+    fn keeps_probe(&self, before: f64, after: f64) -> bool {
+        let end = self.probe.explore_frac + self.probe_extension;
+        self.floored_from_probe && before < end && after >= end
+    }
+
+    fn floored_from_probe(&self) -> bool {
+        self.floored_from_probe
     }
 
     /// The weights are fixed from `settle_frac` on (later by the probe's extension).

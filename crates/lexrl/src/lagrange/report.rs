@@ -40,6 +40,11 @@ pub struct ThresholdReport {
     /// `summary.json` when `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fresh_at_settle: bool,
+    /// [`super::Signal::Constraint`] with `lppo.floored_from_probe`, once settled on the
+    /// floor: the final phase started from the probe's networks (PPO at the floor weights).
+    /// Left out of `summary.json` when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub from_probe: bool,
     /// [`super::Signal::Constraint`], once settled: the estimate is of a learner that had not
     /// converged — the hold extended for a slow learner ran out while it was still learning —
     /// so its interval reaches down to the floor (`lppo.report_unconverged`). Left out of

@@ -40,6 +40,13 @@ pub struct SavedMultipliers {
     /// mean-action episodes beside its pools.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_action: Option<MeanActionPools>,
+    /// With `lppo.floored_from_probe`: where the probe's networks were kept (the checkpoint
+    /// holds them in `probe/` until the settle), and whether the final phase started from
+    /// them. Left out where not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe_kept_at: Option<f64>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub from_probe: bool,
 }
 
 /// Whether the probe ran its scheduled length (the field is then left out of checkpoints).
@@ -62,6 +69,8 @@ impl SavedMultipliers {
             controller: None,
             probe_extension: 0.0,
             mean_action: None,
+            probe_kept_at: None,
+            from_probe: false,
         }
     }
 }

@@ -336,6 +336,16 @@ pub struct LppoConfig {
     /// on; a saved `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub floored_lr_budget: bool,
+    /// [`Signal::Constraint`] with `restart`: where the settle puts every weight on its floor
+    /// and gives the learner new networks (the probe dominates it, or it avoided the task),
+    /// the new networks are the probe's, kept from the probe's end, not freshly drawn ones;
+    /// their learning rate follows the schedule afresh, as fresh networks' does
+    /// (`fresh_lr_restart`). The probe is PPO at the floor weights, which the run ends with, and
+    /// a fresh learner would start that learning again with less of training left
+    /// (docs/lppo-rules.md, "A dominated floored learner starts again from the probe"). Default
+    /// on; a saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub floored_from_probe: bool,
     /// [`Signal::Constraint`] (experimental, off by default): the first `mean_action_envs` envs
     /// of the vector env act on the policy's mean action (the argmax for a categorical
     /// policy) instead of a sample, their steps are left out of the PPO update, and the rule
@@ -403,6 +413,7 @@ impl Default for LppoConfig {
             mean_action_narrower: true,
             mean_action_dominant_floor: true,
             floored_lr_budget: true,
+            floored_from_probe: true,
             mean_action_envs: 0,
             cost_limit: None,
         }
@@ -480,7 +491,8 @@ impl LppoConfig {
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
-    /// `mean_action_narrower`, `mean_action_dominant_floor`, `floored_lr_budget`) off when
+    /// `mean_action_narrower`, `mean_action_dominant_floor`, `floored_lr_budget`,
+    /// `floored_from_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -506,6 +518,7 @@ impl LppoConfig {
             self.mean_action_narrower = false;
             self.mean_action_dominant_floor = false;
             self.floored_lr_budget = false;
+            self.floored_from_probe = false;
             self.mean_action_envs = 0;
         }
         self

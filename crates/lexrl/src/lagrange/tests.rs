@@ -91,8 +91,11 @@ const FIELDS: [&str; 8] = [
     "controller",
 ];
 
+/// The fields a rule writes only where it has state for them (left out otherwise).
+const OPTIONAL: [&str; 4] = ["probe_extension", "mean_action", "probe_kept_at", "from_probe"];
+
 /// The record keeps the layout of the checkpoints written before the rules had files of
-/// their own: every field for every rule, the unused ones empty.
+/// their own: every field for every rule, the unused ones empty (besides [`OPTIONAL`]).
 #[test]
 fn the_checkpoint_record_has_the_same_fields_for_every_rule() {
     for signal in SIGNALS {
@@ -104,7 +107,9 @@ fn the_checkpoint_record_has_the_same_fields_for_every_rule() {
         run(&mut mult, 0, 12);
         let text = serde_json::to_string(&mult.saved()).unwrap();
         let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-        assert_eq!(json.as_object().unwrap().len(), FIELDS.len(), "{signal:?}");
+        let fields = json.as_object().unwrap().keys();
+        let always = fields.filter(|k| !OPTIONAL.contains(&k.as_str())).count();
+        assert_eq!(always, FIELDS.len(), "{signal:?}");
         let at: Vec<usize> = FIELDS
             .iter()
             .map(|f| text.find(&format!("\"{f}\":")).unwrap())

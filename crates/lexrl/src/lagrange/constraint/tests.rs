@@ -371,3 +371,61 @@ fn only_a_settle_that_floors_the_weight_counts_as_settled_on_the_floor() {
     assert!(!measured.threshold_report()[0].floored);
     assert!(!measured.settled_on_floor());
 }
+
+/// `lppo.floored_from_probe`: the update that ends the probe (the 20th of 100) asks the
+/// trainer to keep its networks. A learner that falls behind the probe at the task (safe at
+/// −2 against the probe's −1) is floored and, dominated by the probe, gets new networks at the
+/// settle: the probe's, kept, instead of fresh ones — on that update only;
+/// `final_from_probe` then says where the probe ended, and that survives a checkpoint. A
+/// floored learner as good as the probe carries on with its own networks, a settle that
+/// measures a rate starts nothing from the probe, and without the key nothing is kept.
+#[test]
+fn a_floored_learner_the_probe_dominates_starts_again_from_the_probe() {
+    let cfg = LppoConfig::default();
+    assert!(cfg.floored_from_probe, "default on");
+    let behind = |k: usize| if k < 20 { of([0.0, -1.0], k) } else { of([0.0, -2.0], k) };
+    let mut mult = Multipliers::new(2, &cfg);
+    let mut from_probe = Vec::new();
+    for k in 0..100 {
+        let was_settled = mult.settled();
+        let step = update(&mut mult, &behind(k), k);
+        assert_eq!(step.keep_probe, k == 19, "update {k}");
+        if step.from_probe {
+            assert!(step.restart, "new networks at {k}");
+            assert!(!was_settled && mult.settled(), "on the settle's update ({k})");
+            from_probe.push(k);
+        }
+    }
+    assert_eq!(from_probe.len(), 1, "{from_probe:?}");
+    assert!(mult.settled_on_floor());
+    assert_eq!(mult.final_from_probe(), Some(0.2));
+    let report = &mult.threshold_report()[0];
+    assert!(report.from_probe && !report.fresh_at_settle, "{report:?}");
+    assert_eq!(round_trip(&mult, &cfg).final_from_probe(), Some(0.2));
+
+    let mut as_good = Multipliers::new(2, &cfg);
+    for k in 0..100 {
+        let step = update(&mut as_good, &of([0.0, -1.0], k), k);
+        assert!(!step.from_probe && (k == 19 || !step.restart), "update {k}");
+    }
+    assert!(as_good.settled_on_floor() && as_good.final_from_probe().is_none());
+
+    let mut measured = Multipliers::new(2, &cfg);
+    for k in 0..100 {
+        let evidence = if k < 20 { greedy(k) } else { safe(k) };
+        assert!(!update(&mut measured, &evidence, k).from_probe);
+    }
+    assert_eq!(measured.final_from_probe(), None);
+
+    let off = LppoConfig {
+        floored_from_probe: false,
+        ..LppoConfig::default()
+    };
+    let mut without = Multipliers::new(2, &off);
+    for k in 0..100 {
+        let step = update(&mut without, &behind(k), k);
+        assert!(!step.keep_probe && !step.from_probe, "update {k}");
+    }
+    assert!(without.settled_on_floor() && without.final_from_probe().is_none());
+    assert!(without.threshold_report()[0].fresh_at_settle, "fresh networks without the key");
+}
