@@ -639,7 +639,10 @@ fn a_settle_on_stand_ins_with_fresh_networks_is_shown_per_seed() {
     let unused = json(&report.weights.thresholds[0]["safety"]);
     assert!(unused.get("stood_in").is_none() && unused.get("fresh_at_settle").is_none());
     assert!(unused.get("from_probe").is_none());
-    assert_eq!(json(&report.weights.thresholds[2]["safety"])["from_probe"], true);
+    assert_eq!(
+        json(&report.weights.thresholds[2]["safety"])["from_probe"],
+        true
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -92,7 +92,12 @@ const FIELDS: [&str; 8] = [
 ];
 
 /// The fields a rule writes only where it has state for them (left out otherwise).
-const OPTIONAL: [&str; 4] = ["probe_extension", "mean_action", "probe_kept_at", "from_probe"];
+const OPTIONAL: [&str; 4] = [
+    "probe_extension",
+    "mean_action",
+    "probe_kept_at",
+    "from_probe",
+];
 
 /// The record keeps the layout of the checkpoints written before the rules had files of
 /// their own: every field for every rule, the unused ones empty (besides [`OPTIONAL`]).
