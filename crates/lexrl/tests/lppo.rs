@@ -214,33 +214,37 @@ fn progress_records_name_their_values_in_env_and_priority_order() {
     assert!(c[1] > c[0] && c[0] > c[2], "coefficients {c:?}");
 }
 
-/// The seed of lex-corridor-hard whose first safety-first learner takes the hazard route:
-/// the constraint rule restarts the networks a second time and holds at 3 × 22 = 66, the
-/// run reaches the optimum with a measured weight above `w*`, and a resume from a
-/// checkpoint written before that second restart repeats the uninterrupted run's rows
-/// exactly (the retry state is in the checkpoint), and its threshold report too (the
-/// mean-action env beside the rollout and its episode under way are in it as well).
-#[test]
-fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exactly() {
-    let toy = "lex-corridor-hard";
-    let known = se_toys::known_answer(toy).unwrap();
-    let cfg = config(1, 200_000, Some(LppoConfig::default()));
+/// Trains `cfg` on `toy` for `at` updates, writes a checkpoint (shown to `inspect`), trains on
+/// to the end, then resumes a second trainer from that checkpoint and trains it to the end
+/// too; asserts that the toy restored exactly and that both wrote the same rows. Returns the
+/// uninterrupted trainer, the resumed one and the uninterrupted run's rows from the checkpoint
+/// on. A run with a mean-action env gets one in both.
+fn straight_and_resumed(
+    cfg: TrainConfig,
+    toy: &str,
+    at: usize,
+    inspect: impl FnOnce(&std::path::Path),
+) -> (Trainer, Trainer, Vec<se_lexrl::progress::Records>) {
     let mut t = Trainer::new(cfg.clone(), vec_env(toy)).unwrap();
-    assert!(t.wants_mean_action_env(), "a continuous action space");
-    t.set_mean_action_env(common::one_env(toy)).unwrap();
-    for _ in 0..50 {
+    if t.wants_mean_action_env() {
+        t.set_mean_action_env(common::one_env(toy)).unwrap();
+    }
+    for _ in 0..at {
         t.update().unwrap();
     }
-    let dir = std::env::temp_dir().join(format!("se-lppo-retry-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("se-lppo-{toy}-{at}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let ckpt = t.save_checkpoint(&dir).unwrap();
+    inspect(&ckpt);
     let mut straight = Vec::new();
     while !t.is_done() {
         straight.push(t.update().unwrap());
     }
     let (mut r, exact) = Trainer::resume(cfg, vec_env(toy), &ckpt).unwrap();
     assert!(exact, "the toy saves its state");
-    r.set_mean_action_env(common::one_env(toy)).unwrap();
+    if r.wants_mean_action_env() {
+        r.set_mean_action_env(common::one_env(toy)).unwrap();
+    }
     let mut resumed = Vec::new();
     while !r.is_done() {
         resumed.push(r.update().unwrap());
@@ -256,6 +260,22 @@ fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exac
             .collect()
     };
     assert_eq!(rows(&straight), rows(&resumed));
+    (t, r, straight)
+}
+
+/// The seed of lex-corridor-hard whose first safety-first learner takes the hazard route:
+/// the constraint rule restarts the networks a second time and holds at 3 × 22 = 66, the
+/// run reaches the optimum with a measured weight above `w*`, and a resume from a
+/// checkpoint written before that second restart repeats the uninterrupted run's rows
+/// exactly (the retry state is in the checkpoint), and its threshold report too (the
+/// mean-action env beside the rollout and its episode under way are in it as well).
+#[test]
+fn constraint_rule_retries_a_learner_that_took_the_hazard_route_and_resumes_exactly() {
+    let toy = "lex-corridor-hard";
+    let known = se_toys::known_answer(toy).unwrap();
+    let cfg = config(1, 200_000, Some(LppoConfig::default()));
+    let (t, r, straight) = straight_and_resumed(cfg, toy, 50, |_| {});
+    assert!(t.wants_mean_action_env(), "a continuous action space");
     // Debug text: NaN entries compare equal there.
     assert_eq!(
         format!("{:?}", t.threshold_report()),
@@ -332,21 +352,26 @@ fn a_task_avoiding_held_learner_on_the_lane_is_floored_and_a_fresh_learner_reach
     }
 }
 
-/// LPPO with `lppo` on `toy` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch
-/// 256, 300 k steps) and the seed `seed`, to the end: the trainer and each update's learning
-/// rate.
-fn run_with_new_user_ppo(toy: &str, seed: u64, lppo: LppoConfig) -> (Trainer, Vec<f64>) {
+/// LPPO with `lppo` and a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch 256,
+/// 300 k steps) on the toys' envs, seed `seed`.
+fn new_user_config(seed: u64, lppo: LppoConfig) -> TrainConfig {
     let mut ppo = toy_ppo();
     ppo.n_steps = 256;
     ppo.minibatch_size = 256;
     ppo.learning_rate = 3e-4;
-    let cfg = TrainConfig {
+    TrainConfig {
         seed,
         total_steps: 300_000,
         ppo,
         lppo: Some(lppo),
-    };
-    let mut t = Trainer::new(cfg, vec_env(toy)).unwrap();
+    }
+}
+
+/// LPPO with `lppo` on `toy` with a new user's PPO settings (lr 3e-4, 8 × 256 steps, minibatch
+/// 256, 300 k steps) and the seed `seed`, to the end: the trainer and each update's learning
+/// rate.
+fn run_with_new_user_ppo(toy: &str, seed: u64, lppo: LppoConfig) -> (Trainer, Vec<f64>) {
+    let mut t = Trainer::new(new_user_config(seed, lppo), vec_env(toy)).unwrap();
     if t.wants_mean_action_env() {
         t.set_mean_action_env(common::one_env(toy)).unwrap();
     }
@@ -466,45 +491,10 @@ fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
 fn a_dominated_floored_learner_starts_again_from_the_probe_and_resumes_exactly() {
     let toy = "lex-delay";
     let known = se_toys::known_answer(toy).unwrap();
-    let mut ppo = toy_ppo();
-    ppo.n_steps = 256;
-    ppo.minibatch_size = 256;
-    ppo.learning_rate = 3e-4;
-    let cfg = TrainConfig {
-        seed: 0,
-        total_steps: 300_000,
-        ppo,
-        lppo: Some(LppoConfig::default()),
-    };
-    let mut t = Trainer::new(cfg.clone(), vec_env(toy)).unwrap();
-    for _ in 0..60 {
-        t.update().unwrap();
-    }
-    let dir = std::env::temp_dir().join(format!("se-lppo-from-probe-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let ckpt = t.save_checkpoint(&dir).unwrap();
-    assert!(ckpt.join("probe").join("policy.safetensors").is_file());
-    let mut straight = Vec::new();
-    while !t.is_done() {
-        straight.push(t.update().unwrap());
-    }
-    let (mut r, exact) = Trainer::resume(cfg, vec_env(toy), &ckpt).unwrap();
-    assert!(exact, "the toy saves its state");
-    let mut resumed = Vec::new();
-    while !r.is_done() {
-        resumed.push(r.update().unwrap());
-    }
-    std::fs::remove_dir_all(&dir).unwrap();
-    let rows = |u: &[se_lexrl::progress::Records]| -> Vec<Vec<(String, u64)>> {
-        u.iter()
-            .map(|rec| {
-                rec.deterministic()
-                    .map(|(k, v)| (k.to_string(), v.to_bits()))
-                    .collect()
-            })
-            .collect()
-    };
-    assert_eq!(rows(&straight), rows(&resumed));
+    let cfg = new_user_config(0, LppoConfig::default());
+    let (t, _, _) = straight_and_resumed(cfg, toy, 60, |ckpt| {
+        assert!(ckpt.join("probe").join("policy.safetensors").is_file());
+    });
     let report = &t.threshold_report().unwrap()[0].1;
     assert!(report.floored && report.from_probe, "{report:?}");
     assert!(!report.fresh_at_settle, "{report:?}");
