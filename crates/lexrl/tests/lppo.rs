@@ -439,14 +439,12 @@ fn an_unfinished_learners_final_phase_sums_a_runs_learning_rate() {
 /// user's rate over updates 105–125, then the schedule afresh, never above the user's rate;
 /// its mean action then earns at least 2 more task return than without the key (12.1 against
 /// 9.2 when written; the optimum is 15), both at safety 0. The weights are the same either way.
-/// (Both without `floored_from_probe`, which gives this final phase the probe's networks.)
 #[test]
 fn a_floored_learners_final_phase_sums_a_runs_learning_rate() {
     let toy = "lex-speed";
     let run = |floored_lr_budget: bool| {
         let lppo = LppoConfig {
             floored_lr_budget,
-            floored_from_probe: false,
             ..LppoConfig::default()
         };
         run_with_new_user_ppo(toy, 0, lppo)
