@@ -5,9 +5,9 @@
 //! needs), `optimizer.safetensors` (Adam moments), `trainer.json` (counters, random generator,
 //! multipliers, recent episodes) and `env.bin` (the environments' state, when they can save
 //! it); between an LPPO probe's end and the settle, with `lppo.floored_from_probe`, `probe/`
-//! holds the probe's networks as the top level holds the current ones. It is written under a temporary name and renamed into place, then
-//! `checkpoints/latest` (written atomically) is pointed at it: a crash at any moment leaves
-//! the previous checkpoint intact.
+//! holds the probe's networks as the top level holds the current ones. It is written under a
+//! temporary name and renamed into place, then `checkpoints/latest` (written atomically) is
+//! pointed at it: a crash at any moment leaves the previous checkpoint intact.
 
 use std::path::{Path, PathBuf};
 

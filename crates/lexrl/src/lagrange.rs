@@ -175,9 +175,9 @@ pub trait Rule: fmt::Debug + Send + Sync + CloneRule {
         false
     }
 
-    /// Whether a settle that puts every weight on its floor starts the final phase from the
-    /// networks [`Rule::keeps_probe`] kept (the constraint rule with
-    /// `lppo.floored_from_probe`); never, by default.
+    /// Whether a settle that puts every weight on its floor and gives the learner new networks
+    /// gives it the ones [`Rule::keeps_probe`] kept instead of fresh ones (the constraint rule
+    /// with `lppo.floored_from_probe`); never, by default.
     fn floored_from_probe(&self) -> bool {
         false
     }

@@ -1,6 +1,7 @@
 //! [`TrainerState`]: everything about a trainer that changes as it trains — the networks,
 //! their optimisers, the random generator, the counters, the recent episodes, the held
-//! exploration noise and (LPPO) the multipliers. A checkpoint is this plus the envs' state;
+//! exploration noise and (LPPO) the multipliers, with the probe's networks where they are kept
+//! for the final phase. A checkpoint is this plus the envs' state;
 //! everything else a trainer holds is rebuilt from its [`crate::TrainConfig`].
 
 use rand::SeedableRng;
