@@ -256,7 +256,10 @@
 //! least their task return is the floor even where a mean earns less task than its own
 //! samples: the floor needs no mean to copy its samples, only a probe mean no worse than
 //! each of `S`'s behaviours, and the Jensen argument fails at the action's lower bound, where
-//! the clip is convex. Elsewhere the sampled estimate stands,
+//! the clip is convex. With `lppo.mean_action_preferred_floor` (default) an `S` mean that the
+//! probe's own objective at the floor weights scores above `G`'s mean and samples is the floor
+//! even where `G`'s mean is no copy of its samples or `S`'s mean earns less task than its
+//! samples: the probe had not found what the floor prefers. Elsewhere the sampled estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
@@ -349,6 +352,8 @@ pub struct Gains {
     pub mean_narrower: bool,
     /// `lppo.mean_action_dominant_floor`.
     pub dominant_floor: bool,
+    /// `lppo.mean_action_preferred_floor`.
+    pub preferred_floor: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -527,6 +532,7 @@ impl Rule for Constraint {
                 hold_no_better: cfg.hold_while_no_better,
                 mean_narrower: cfg.mean_action_narrower,
                 dominant_floor: cfg.mean_action_dominant_floor,
+                preferred_floor: cfg.mean_action_preferred_floor,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -699,6 +705,7 @@ mod test_support {
             hold_no_better: false,
             mean_narrower: false,
             dominant_floor: false,
+            preferred_floor: false,
         }
     }
 

@@ -327,6 +327,18 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_dominant_floor: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where the probe's own objective at
+    /// the floor weights (`Σ_j floor_j J_j + J_lowest`) scores `S`'s mean above `G`'s mean and
+    /// above `G`'s samples (beyond `z` standard errors of each difference), the guards that
+    /// ask whether `G`'s mean is a copy of its samples, and whether `S`'s mean earns the task
+    /// return of its samples, do not refuse the mean-action measurement; its rate is then below
+    /// the floor, so the floor stands. The probe had not found what the floor prefers: a safe
+    /// behaviour the learner has is already the better one at the floor's prices
+    /// (docs/lppo-rules.md, "A safe mean the floor prefers"). The guard that `S`'s mean is as
+    /// safe as its samples stays. Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_preferred_floor: bool,
     /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
     /// networks did not start afresh there), the final phase gets the learning an unfinished
     /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
@@ -412,6 +424,7 @@ impl Default for LppoConfig {
             unfinished_lr_budget: true,
             mean_action_narrower: true,
             mean_action_dominant_floor: true,
+            mean_action_preferred_floor: true,
             floored_lr_budget: true,
             floored_from_probe: true,
             mean_action_envs: 0,
@@ -491,8 +504,8 @@ impl LppoConfig {
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
-    /// `mean_action_narrower`, `mean_action_dominant_floor`, `floored_lr_budget`,
-    /// `floored_from_probe`) off when
+    /// `mean_action_narrower`, `mean_action_dominant_floor`, `mean_action_preferred_floor`,
+    /// `floored_lr_budget`, `floored_from_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -517,6 +530,7 @@ impl LppoConfig {
             self.unfinished_lr_budget = false;
             self.mean_action_narrower = false;
             self.mean_action_dominant_floor = false;
+            self.mean_action_preferred_floor = false;
             self.floored_lr_budget = false;
             self.floored_from_probe = false;
             self.mean_action_envs = 0;

@@ -20,10 +20,24 @@
 //! samples on a hinge cost is no copy of them, and a `G` mean less safe than `S`'s shows no
 //! floor anyway), and where the probe's mean is less safe than `S`'s or slower than either of
 //! `S`'s behaviours the task guards refuse as before.
+//!
+//! A safe mean the floor prefers (`lppo.mean_action_preferred_floor`): where the probe's own
+//! objective at the floor weights, `Σ_j floor_j J_j + J_lowest`, scores `S`'s mean above `G`'s
+//! mean and above `G`'s samples, the probe had not found what the floor prefers: a behaviour
+//! the learner has, and one that meets the constraint, is already the better one at the
+//! floor's prices. The rate between the two means is then below the floor, and the floor
+//! stands, even where `G`'s mean is no copy of its samples (it sits past the action's upper
+//! bound, full speed, where its clipped samples are slower and safer) or `S`'s mean earns a
+//! little less task return than its samples: both behaviours of `G` lose to `S`'s mean, so
+//! which of them is the probe's does not matter, and `S`'s mean is judged as the behaviour it
+//! is. The guard that `S`'s mean is as safe as its samples stays: the constraint accepted
+//! `S` on its samples' safety.
 
 use serde::{Deserialize, Serialize};
 
-use super::super::measure::{chosen_parts, exchange_rate, Pool, Snapshot, BATCHES, NO_ESTIMATE};
+use super::super::measure::{
+    chosen_parts, exchange_rate, weighted_return, Pool, Snapshot, BATCHES, NO_ESTIMATE,
+};
 use super::super::Gains;
 use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
@@ -183,7 +197,9 @@ impl Controller {
     /// bound where the samples inside it are slower, or crosses a limit its samples keep —
     /// is not the behaviour the constraint judged on the samples — except, with
     /// `lppo.mean_action_dominant_floor`, on task where the means show the floor
-    /// ([`dominant_floor`]; the module doc says why).
+    /// ([`dominant_floor`]), and, with `lppo.mean_action_preferred_floor`, on `G`'s safety and
+    /// on both tasks where the floor's objective prefers `S`'s mean to both of `G`'s behaviours
+    /// ([`preferred_floor`]; the module doc says why).
     fn mean_action_rate(
         &self,
         pools: &MeanActionPools,
@@ -231,6 +247,8 @@ impl Controller {
                 (&g_snap, &s_snap, s.snapshot()),
                 (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, &sx], &slack)
             );
+        let floor_preferred =
+            gains.preferred_floor && preferred_floor(&s_mean, &[&g_mean, &g], &probe_weights, gains.z);
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
             if mean.episodes < MIN_EPISODES {
                 return Err(format!(
@@ -242,15 +260,21 @@ impl Controller {
                 return Err(format!("{name} has no sampled snapshot"));
             };
             let apart = |j: usize| gains.z * x.se[j].hypot(m.se[j]);
+            // `lppo.mean_action_preferred_floor`: where `S`'s mean beats both of `G`'s
+            // behaviours at the floor's prices, `G`'s mean need be no copy of its samples.
+            let copy_needed = !(floor_preferred && name == "G");
             if let Some(j) = (0..k).find(|&j| x.mean[j] - m.mean[j] > apart(j).max(slack[j])) {
-                return Err(format!(
-                    "{name}'s mean action is less safe than its samples (priority {j}): {:.4} against {:.4}",
-                    m.mean[j], x.mean[j]
-                ));
+                if copy_needed {
+                    return Err(format!(
+                        "{name}'s mean action is less safe than its samples (priority {j}): {:.4} against {:.4}",
+                        m.mean[j], x.mean[j]
+                    ));
+                }
             }
             // `lppo.mean_action_dominant_floor`: a probe's mean no worse than `S` on any
-            // objective is the floor whatever either mean earns against its own samples.
-            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown {
+            // objective is the floor whatever either mean earns against its own samples; and
+            // so is, with `lppo.mean_action_preferred_floor`, an `S` mean the floor prefers.
+            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown && !floor_preferred {
                 return Err(format!(
                     "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
                     m.mean[k], x.mean[k]
@@ -326,12 +350,29 @@ fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
         .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
 }
 
+/// Whether the probe's own objective — the return under the floor weights `weights`,
+/// `Σ_j floor_j J_j + J_lowest` — scores `S`'s mean-action pool `s` above each of `G`'s
+/// behaviours `g` (its mean-action pool and its samples) by more than `z` standard errors of
+/// the difference (`lppo.mean_action_preferred_floor`): the probe had not found what the floor
+/// prefers, since a behaviour the learner has, which meets the constraint, is already the
+/// better one at the floor's prices. The rate between `S`'s mean and `G`'s is then below the
+/// floor.
+fn preferred_floor(s: &Pool, g: &[&Pool], weights: &[f64], z: f64) -> bool {
+    let Some((s_score, s_se)) = weighted_return(s, weights) else {
+        return false;
+    };
+    g.iter().all(|g| {
+        matches!(weighted_return(g, weights),
+            Some((score, se)) if s_score - score > z * s_se.hypot(se))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::gains;
-    use super::super::super::measure::Snapshot;
+    use super::super::super::measure::{Pool, Snapshot};
     use super::super::{Controller, Phase};
-    use super::{dominant_floor, MeanActionPools};
+    use super::{dominant_floor, preferred_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -555,5 +596,74 @@ mod tests {
             let why = r.sampled_because.clone().unwrap();
             assert!(why.contains("S's mean action earns less task return"), "{why}");
         }
+    }
+
+    /// A pool of `n` episodes at `r` (see [`episodes`]).
+    fn pool(r: [f64; 2], n: usize) -> Pool {
+        let mut p = Pool::default();
+        p.add(&episodes(r, n));
+        p
+    }
+
+    /// The floor test of `lppo.mean_action_preferred_floor` on the pools of new-user
+    /// `lex-boundary-late` seed 0 (scores at the floor 2: `S`'s mean −36.5, `G`'s mean at full
+    /// speed −39.5, its samples −38.6): `S`'s mean must beat each of `G`'s behaviours, beyond
+    /// the noise.
+    #[test]
+    fn the_preferred_floor_needs_s_mean_above_both_of_gs_behaviours_at_the_floor() {
+        let w = [2.0, 1.0];
+        let (g_mean, g_samples) = (pool([-13.85, -11.8], 10), pool([-12.26, -14.1], 40));
+        assert!(preferred_floor(&pool([0.0, -36.5], 10), &[&g_mean, &g_samples], &w, 2.0));
+        // Beats the mean but not the samples (−38.62): level with them within the noise, or
+        // below them.
+        for s in [[0.0, -38.61], [0.0, -38.7]] {
+            assert!(!preferred_floor(&pool(s, 10), &[&g_mean, &g_samples], &w, 2.0), "{s:?}");
+        }
+        // Only where S's mean is better at the floor's prices: at weight 4 the probe's speed
+        // no longer pays for itself, and G (−66.8) loses to S's mean (−36.5) there too.
+        assert!(preferred_floor(&pool([0.0, -36.5], 10), &[&g_mean], &[4.0, 1.0], 2.0));
+        assert!(!preferred_floor(&Pool::default(), &[&g_mean], &w, 2.0), "no episodes");
+    }
+
+    // A probe at full speed (its mean past the action's upper bound, less safe than its clipped
+    // samples) and a constrained policy whose mean is safe: at the floor 2 the probe scores
+    // −3.2 on its samples and −3.8 on its mean, `S`'s mean −3.0 or −2.9, and `S`'s samples
+    // −3.5 (the sampled rate 2.4 is above the floor).
+    const G_FAST: [f64; 2] = [-1.1, -1.0];
+    const S_NOISY: [f64; 2] = [-0.3, -2.9];
+    const G_MEAN_FAST: [f64; 2] = [-1.5, -0.8];
+
+    /// Where the floor's objective prefers `S`'s mean to both of `G`'s behaviours the floor
+    /// stands with `lppo.mean_action_preferred_floor`, though `G`'s mean is less safe than its
+    /// samples and (in the first case) `S`'s mean earns less task return than its samples;
+    /// without the key the sampled estimate stands, refused by those guards. An `S` mean the
+    /// floor does not prefer is refused as before.
+    #[test]
+    fn a_safe_mean_the_floor_prefers_leaves_the_floor() {
+        let off_cfg = LppoConfig {
+            mean_action_preferred_floor: false,
+            ..LppoConfig::default()
+        };
+        for (s_mean, guard) in [
+            ([0.0, -3.0], "S's mean action earns less task return"),
+            ([0.0, -2.9], "G's mean action is less safe than its samples"),
+        ] {
+            let means = Some((G_MEAN_FAST, s_mean));
+            let on = run(G_FAST, S_NOISY, means, |_| 2);
+            assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+            assert!(on.floored || on.set_by_floor(), "{on:?}");
+            assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+            assert!(on.threshold.estimate < 2.0, "the means' rate: {on:?}");
+            let off = run_with(off_cfg.clone(), G_FAST, S_NOISY, means, |_| 2);
+            assert!(off.threshold.estimate > 2.0 && off.weight > 2.0, "{off:?}");
+            assert_eq!(off.measured_on, Some(Measurement::Sampled));
+            let why = off.sampled_because.clone().unwrap();
+            assert!(why.contains(guard), "{why}");
+        }
+        let slow = run(G_FAST, S_NOISY, Some((G_MEAN_FAST, [0.0, -3.4])), |_| 2);
+        assert!(slow.weight > 2.0, "{slow:?}");
+        assert_eq!(slow.measured_on, Some(Measurement::Sampled));
+        let why = slow.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
     }
 }
