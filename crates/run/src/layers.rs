@@ -324,6 +324,7 @@ mod tests {
         assert!(constraint.contains("mean_action_narrower = true"));
         assert!(constraint.contains("mean_action_dominant_floor = true"));
         assert!(constraint.contains("mean_action_preferred_floor = true"));
+        assert!(constraint.contains("mean_action_slow_s_bound = true"));
         assert!(constraint.contains("floored_lr_budget = true"));
         assert!(constraint.contains("floored_from_probe = true"));
         let frontier = resolve_sets(&[
@@ -347,6 +348,7 @@ mod tests {
         assert!(!frontier.lppo.mean_action_narrower);
         assert!(!frontier.lppo.mean_action_dominant_floor);
         assert!(!frontier.lppo.mean_action_preferred_floor);
+        assert!(!frontier.lppo.mean_action_slow_s_bound);
         assert!(!frontier.lppo.floored_lr_budget);
         assert!(!frontier.lppo.floored_from_probe);
         let text = to_toml(&frontier);
@@ -367,6 +369,7 @@ mod tests {
         assert!(!text.contains("mean_action_narrower"));
         assert!(!text.contains("mean_action_dominant_floor"));
         assert!(!text.contains("mean_action_preferred_floor"));
+        assert!(!text.contains("mean_action_slow_s_bound"));
         assert!(!text.contains("floored_lr_budget"));
         assert!(!text.contains("floored_from_probe"));
     }

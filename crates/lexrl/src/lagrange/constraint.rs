@@ -259,7 +259,10 @@
 //! the clip is convex. With `lppo.mean_action_preferred_floor` (default) an `S` mean that the
 //! probe's own objective at the floor weights scores above `G`'s mean and samples is the floor
 //! even where `G`'s mean is no copy of its samples or `S`'s mean earns less task than its
-//! samples: the probe had not found what the floor prefers. Elsewhere the sampled estimate stands,
+//! samples: the probe had not found what the floor prefers. With
+//! `lppo.mean_action_slow_s_bound` (default) an `S` mean that earns less task than its samples
+//! still gives the rate where that rate is below the sampled one: a slower `S` only steepens
+//! it. Elsewhere the sampled estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
@@ -354,6 +357,8 @@ pub struct Gains {
     pub dominant_floor: bool,
     /// `lppo.mean_action_preferred_floor`.
     pub preferred_floor: bool,
+    /// `lppo.mean_action_slow_s_bound`.
+    pub slow_s_bound: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -533,6 +538,7 @@ impl Rule for Constraint {
                 mean_narrower: cfg.mean_action_narrower,
                 dominant_floor: cfg.mean_action_dominant_floor,
                 preferred_floor: cfg.mean_action_preferred_floor,
+                slow_s_bound: cfg.mean_action_slow_s_bound,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -706,6 +712,7 @@ mod test_support {
             mean_narrower: false,
             dominant_floor: false,
             preferred_floor: false,
+            slow_s_bound: false,
         }
     }
 

@@ -339,6 +339,17 @@ pub struct LppoConfig {
     /// `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_preferred_floor: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where `S`'s mean earns less task
+    /// return than its samples (and is as safe as them), the mean-action rate still stands if
+    /// it is below the sampled rate. A slower `S` can only steepen the rate read between the
+    /// two means — a weight must then pay for more task to prefer `S` — so the rate is an
+    /// upper bound on what a mean earning its samples' task would read, and one below the
+    /// sampled rate says that the sampled rate overstated. A measured weight never falls
+    /// below the sampled settle's; a rate below the floor floors it, as any mean-action rate
+    /// does (docs/lppo-rules.md, "A slower safe mean bounds the rate"). Default on;
+    /// a saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_slow_s_bound: bool,
     /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
     /// networks did not start afresh there), the final phase gets the learning an unfinished
     /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
@@ -425,6 +436,7 @@ impl Default for LppoConfig {
             mean_action_narrower: true,
             mean_action_dominant_floor: true,
             mean_action_preferred_floor: true,
+            mean_action_slow_s_bound: true,
             floored_lr_budget: true,
             floored_from_probe: true,
             mean_action_envs: 0,
@@ -505,7 +517,7 @@ impl LppoConfig {
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
     /// `mean_action_narrower`, `mean_action_dominant_floor`, `mean_action_preferred_floor`,
-    /// `floored_lr_budget`, `floored_from_probe`) off when
+    /// `mean_action_slow_s_bound`, `floored_lr_budget`, `floored_from_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -531,6 +543,7 @@ impl LppoConfig {
             self.mean_action_narrower = false;
             self.mean_action_dominant_floor = false;
             self.mean_action_preferred_floor = false;
+            self.mean_action_slow_s_bound = false;
             self.floored_lr_budget = false;
             self.floored_from_probe = false;
             self.mean_action_envs = 0;

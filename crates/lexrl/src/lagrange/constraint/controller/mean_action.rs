@@ -32,6 +32,15 @@
 //! which of them is the probe's does not matter, and `S`'s mean is judged as the behaviour it
 //! is. The guard that `S`'s mean is as safe as its samples stays: the constraint accepted
 //! `S` on its samples' safety.
+//!
+//! A slower safe mean bounds the rate (`lppo.mean_action_slow_s_bound`): where `S`'s mean earns
+//! less task return than its samples (and is as safe as them), the rate between the two means
+//! is steeper than the one a mean earning its samples' task would give — a weight must pay for
+//! more task to prefer `S` — so it is an upper bound on that rate. Where it is below the sampled
+//! rate, the sampled rate overstated, and the mean-action rate stands; elsewhere the task guard
+//! refuses as before. A measured weight never falls below the sampled settle's (a rate below
+//! the floor floors it, as any mean-action rate does). The same does not hold for `G`: a
+//! slower `G` mean makes the rate shallower, so its task guard stays.
 
 use serde::{Deserialize, Serialize};
 
@@ -199,13 +208,34 @@ impl Controller {
     /// `lppo.mean_action_dominant_floor`, on task where the means show the floor
     /// ([`dominant_floor`]), and, with `lppo.mean_action_preferred_floor`, on `G`'s safety and
     /// on both tasks where the floor's objective prefers `S`'s mean to both of `G`'s behaviours
-    /// ([`preferred_floor`]; the module doc says why).
+    /// ([`preferred_floor`]), and, with `lppo.mean_action_slow_s_bound`, on `S`'s task where
+    /// the rate comes out below the sampled one (the module doc says why).
     fn mean_action_rate(
         &self,
         pools: &MeanActionPools,
         sampled: &[Estimate],
         floor: &[f64],
         gains: Gains,
+    ) -> Result<Vec<Estimate>, String> {
+        // A refusal after the `S` task guard was held (`lppo.mean_action_slow_s_bound`) gives
+        // that guard's reason, the one it would have given at once without the key.
+        let mut slow_s = None;
+        let rate = self.mean_action_rate_holding(pools, sampled, floor, gains, &mut slow_s);
+        match (rate, slow_s) {
+            (Err(_), Some(why)) => Err(why),
+            (rate, _) => rate,
+        }
+    }
+
+    /// [`Self::mean_action_rate`], with the `S` task guard's refusal held in `slow_s` where
+    /// `lppo.mean_action_slow_s_bound` asks for it.
+    fn mean_action_rate_holding(
+        &self,
+        pools: &MeanActionPools,
+        sampled: &[Estimate],
+        floor: &[f64],
+        gains: Gains,
+        slow_s: &mut Option<String>,
     ) -> Result<Vec<Estimate>, String> {
         let k = self.log_weights.len();
         if on_floor(sampled, floor) {
@@ -275,10 +305,17 @@ impl Controller {
             // objective is the floor whatever either mean earns against its own samples; and
             // so is, with `lppo.mean_action_preferred_floor`, an `S` mean the floor prefers.
             if x.mean[k] - m.mean[k] > apart(k) && !floor_shown && !floor_preferred {
-                return Err(format!(
+                let why = format!(
                     "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
                     m.mean[k], x.mean[k]
-                ));
+                );
+                // `lppo.mean_action_slow_s_bound`: the refusal of `S` is held until the rate
+                // shows whether the slower mean bounds it below the sampled one.
+                if name == "S" && gains.slow_s_bound {
+                    *slow_s = Some(why);
+                } else {
+                    return Err(why);
+                }
             }
         }
         let rate = Measured {
@@ -290,6 +327,9 @@ impl Controller {
         .rate(floor, &slack, gains);
         if gains.avoiding && self.rate_beyond_the_learners_weights(&rate) {
             return Err("the mean-action rate is above every weight the learner was trained at".into());
+        }
+        if slow_s.is_some() && !bounded_below(&rate, sampled) {
+            return Err("the slower S mean's rate is not below the sampled estimate".into());
         }
         let sampled_rate = self.rate.as_deref().unwrap_or(sampled);
         for (j, (e, x)) in rate.iter().zip(sampled_rate).enumerate() {
@@ -348,6 +388,17 @@ fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
     let k = slack.len();
     s.iter()
         .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
+}
+
+/// Whether every rate of `rate`, read off a slower `S` mean (`lppo.mean_action_slow_s_bound`),
+/// is a number at most the sampled settle's estimate `sampled` (to rounding): the slower mean
+/// only steepens a rate, so one that is still below the sampled says that the sampled
+/// overstated.
+fn bounded_below(rate: &[Estimate], sampled: &[Estimate]) -> bool {
+    rate.len() == sampled.len()
+        && rate.iter().zip(sampled).all(|(e, x)| {
+            e.estimate.is_finite() && e.estimate <= x.estimate * (1.0 + 1e-9)
+        })
 }
 
 /// Whether the probe's own objective — the return under the floor weights `weights`,
@@ -665,5 +716,29 @@ mod tests {
         assert_eq!(slow.measured_on, Some(Measurement::Sampled));
         let why = slow.sampled_because.clone().unwrap();
         assert!(why.contains("S's mean action earns less task return"), "{why}");
+    }
+
+    /// `lppo.mean_action_slow_s_bound`: an `S` mean slower than its samples (task −5.2 against
+    /// −5.0) reads a rate of 4.2 off the means, steeper than the 4 of an `S` mean at its
+    /// samples' task but below the sampled 5 — it stands with the key, and the weight keeps
+    /// the sampled settle's; without the key the `S` task guard refuses it. Where the slower
+    /// mean's rate is above the sampled one (an `S` mean all but standing still) the guard
+    /// refuses with the key too (`the_sampled_estimate_stands_where_the_mean_action_is_no_measurement`).
+    #[test]
+    fn a_slower_safe_mean_whose_rate_is_below_the_sampled_one_gives_the_rate() {
+        let means = Some((G_MEAN, [0.0, -5.2]));
+        let on = run(G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((on.threshold.estimate - 4.2).abs() < 0.1, "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+        let cfg = LppoConfig {
+            mean_action_slow_s_bound: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        assert_eq!(off.measured_on, Some(Measurement::Sampled));
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert!(on.weight >= off.weight - 1e-9, "never below the sampled settle's: {on:?}");
     }
 }
