@@ -325,6 +325,7 @@ mod tests {
         assert!(constraint.contains("mean_action_dominant_floor = true"));
         assert!(constraint.contains("mean_action_preferred_floor = true"));
         assert!(constraint.contains("mean_action_slow_s_bound = true"));
+        assert!(constraint.contains("mean_action_few_episodes_floor = true"));
         assert!(constraint.contains("floored_lr_budget = true"));
         assert!(constraint.contains("floored_from_probe = true"));
         let frontier = resolve_sets(&[
@@ -349,6 +350,7 @@ mod tests {
         assert!(!frontier.lppo.mean_action_dominant_floor);
         assert!(!frontier.lppo.mean_action_preferred_floor);
         assert!(!frontier.lppo.mean_action_slow_s_bound);
+        assert!(!frontier.lppo.mean_action_few_episodes_floor);
         assert!(!frontier.lppo.floored_lr_budget);
         assert!(!frontier.lppo.floored_from_probe);
         let text = to_toml(&frontier);
@@ -370,6 +372,7 @@ mod tests {
         assert!(!text.contains("mean_action_dominant_floor"));
         assert!(!text.contains("mean_action_preferred_floor"));
         assert!(!text.contains("mean_action_slow_s_bound"));
+        assert!(!text.contains("mean_action_few_episodes_floor"));
         assert!(!text.contains("floored_lr_budget"));
         assert!(!text.contains("floored_from_probe"));
     }

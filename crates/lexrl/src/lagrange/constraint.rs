@@ -262,7 +262,9 @@
 //! samples: the probe had not found what the floor prefers. With
 //! `lppo.mean_action_slow_s_bound` (default) an `S` mean that earns less task than its samples
 //! still gives the rate where that rate is below the sampled one: a slower `S` only steepens
-//! it. Elsewhere the sampled estimate stands,
+//! it. With `lppo.mean_action_few_episodes_floor` (default) the means' floor stands on fewer
+//! than 10 episodes a pool where it holds beyond the standard errors. Elsewhere the sampled
+//! estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
@@ -359,6 +361,8 @@ pub struct Gains {
     pub preferred_floor: bool,
     /// `lppo.mean_action_slow_s_bound`.
     pub slow_s_bound: bool,
+    /// `lppo.mean_action_few_episodes_floor`.
+    pub few_episodes_floor: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -539,6 +543,7 @@ impl Rule for Constraint {
                 dominant_floor: cfg.mean_action_dominant_floor,
                 preferred_floor: cfg.mean_action_preferred_floor,
                 slow_s_bound: cfg.mean_action_slow_s_bound,
+                few_episodes_floor: cfg.mean_action_few_episodes_floor,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -713,6 +718,7 @@ mod test_support {
             dominant_floor: false,
             preferred_floor: false,
             slow_s_bound: false,
+            few_episodes_floor: false,
         }
     }
 

@@ -350,6 +350,17 @@ pub struct LppoConfig {
     /// a saved `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_slow_s_bound: bool,
+    /// [`Signal::Constraint`] with `mean_action_dominant_floor`: where a mean-action pool has
+    /// fewer than the 10 episodes a measurement needs (but at least 2 each), the floor the
+    /// means show still stands if the probe's mean is as safe as each of `S`'s behaviours
+    /// within the slack and at least as fast *beyond `z` standard errors* of each difference.
+    /// The 10 are for the interval from batches, which a floor does not have; the standard
+    /// errors take the place of the episodes the pool lacks. An `S` whose mean finishes
+    /// only 7–8 episodes of a fixed 30-step road in its chosen rollout is then floored as the
+    /// other seeds are (docs/lppo-rules.md, "A floor from fewer episodes"). Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_few_episodes_floor: bool,
     /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
     /// networks did not start afresh there), the final phase gets the learning an unfinished
     /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
@@ -437,6 +448,7 @@ impl Default for LppoConfig {
             mean_action_dominant_floor: true,
             mean_action_preferred_floor: true,
             mean_action_slow_s_bound: true,
+            mean_action_few_episodes_floor: true,
             floored_lr_budget: true,
             floored_from_probe: true,
             mean_action_envs: 0,
@@ -517,7 +529,8 @@ impl LppoConfig {
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
     /// `mean_action_narrower`, `mean_action_dominant_floor`, `mean_action_preferred_floor`,
-    /// `mean_action_slow_s_bound`, `floored_lr_budget`, `floored_from_probe`) off when
+    /// `mean_action_slow_s_bound`, `mean_action_few_episodes_floor`, `floored_lr_budget`,
+    /// `floored_from_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
     pub fn without_unread_keys(mut self) -> Self {
@@ -544,6 +557,7 @@ impl LppoConfig {
             self.mean_action_dominant_floor = false;
             self.mean_action_preferred_floor = false;
             self.mean_action_slow_s_bound = false;
+            self.mean_action_few_episodes_floor = false;
             self.floored_lr_budget = false;
             self.floored_from_probe = false;
             self.mean_action_envs = 0;

@@ -41,6 +41,15 @@
 //! refuses as before. A measured weight never falls below the sampled settle's (a rate below
 //! the floor floors it, as any mean-action rate does). The same does not hold for `G`: a
 //! slower `G` mean makes the rate shallower, so its task guard stays.
+//!
+//! A floor from fewer episodes (`lppo.mean_action_few_episodes_floor`): a pool needs 10
+//! mean-action episodes to be a measurement, two for each batch of the interval. A floor has no
+//! interval, so where a pool has fewer (at least 2 each) the floor the means show
+//! (`lppo.mean_action_dominant_floor`) still stands if it holds beyond `z` standard errors of
+//! each difference: the probe's mean as safe as each of `S`'s behaviours within the slack even
+//! at the far ends of the error bars, and faster. On a fixed-horizon road an `S` whose chosen
+//! rollout holds only 7 or 8 mean-action episodes of 30 steps is then floored as the other
+//! seeds are. A rate is still never read off fewer than 10.
 
 use serde::{Deserialize, Serialize};
 
@@ -279,8 +288,18 @@ impl Controller {
             );
         let floor_preferred =
             gains.preferred_floor && preferred_floor(&s_mean, &[&g_mean, &g], &probe_weights, gains.z);
+        // `lppo.mean_action_few_episodes_floor`: the floor shown beyond the noise needs no
+        // interval, so not the episodes one does.
+        let few_enough = gains.few_episodes_floor
+            && gains.dominant_floor
+            && s_mean.episodes.min(g_mean.episodes) >= 2
+            && matches!(
+                (&g_snap, &s_snap, s.snapshot()),
+                (Some(gm), Some(sm), Some(sx))
+                    if dominant_floor_beyond_noise(gm, &[sm, &sx], &slack, gains.z)
+            );
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
-            if mean.episodes < MIN_EPISODES {
+            if mean.episodes < MIN_EPISODES && !few_enough {
                 return Err(format!(
                     "{name}'s mean-action episodes: {}, fewer than {MIN_EPISODES}",
                     mean.episodes
@@ -390,6 +409,19 @@ fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
         .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
 }
 
+/// [`dominant_floor`] beyond the noise (`lppo.mean_action_few_episodes_floor`): `G`'s mean as
+/// safe as each of `S`'s behaviours within the slack `ε_j` after `z` standard errors of the
+/// difference are added against it, and faster by more than `z` standard errors — what a
+/// floor read off fewer episodes than an interval needs must show.
+fn dominant_floor_beyond_noise(g: &Snapshot, s: &[&Snapshot], slack: &[f64], z: f64) -> bool {
+    let k = slack.len();
+    s.iter().all(|s| {
+        let apart = |j: usize| z * s.se[j].hypot(g.se[j]);
+        (0..k).all(|j| s.mean[j] - g.mean[j] + apart(j) <= slack[j])
+            && g.mean[k] - apart(k) >= s.mean[k]
+    })
+}
+
 /// Whether every rate of `rate`, read off a slower `S` mean (`lppo.mean_action_slow_s_bound`),
 /// is a number at most the sampled settle's estimate `sampled` (to rounding): the slower mean
 /// only steepens a rate, so one that is still below the sampled says that the sampled
@@ -423,7 +455,7 @@ mod tests {
     use super::super::super::test_support::gains;
     use super::super::super::measure::{Pool, Snapshot};
     use super::super::{Controller, Phase};
-    use super::{dominant_floor, preferred_floor, MeanActionPools};
+    use super::{dominant_floor, dominant_floor_beyond_noise, preferred_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -740,5 +772,53 @@ mod tests {
         let why = off.sampled_because.clone().unwrap();
         assert!(why.contains("S's mean action earns less task return"), "{why}");
         assert!(on.weight >= off.weight - 1e-9, "never below the sampled settle's: {on:?}");
+    }
+
+    /// The floor test of `lppo.mean_action_few_episodes_floor`: the dominant floor's
+    /// comparisons must hold with `z` standard errors of each difference against them (the
+    /// numbers of new-user `lex-speed-late` seed 2: `S`'s mean 8 episodes at task 3.90 ± 0.04,
+    /// the probe's 69 at 7.04 ± 0.09, both at safety 0, slack 0.45).
+    #[test]
+    fn a_floor_from_few_episodes_must_hold_beyond_the_noise() {
+        let snap_se = |mean: [f64; 2], se: [f64; 2]| Snapshot {
+            episodes: 8,
+            mean: mean.to_vec(),
+            se: se.to_vec(),
+        };
+        let sm = snap_se([0.0, 3.90], [0.0, 0.04]);
+        let sx = snap_se([-0.1, 4.3], [0.05, 0.09]);
+        let slack = [0.45];
+        let g = snap_se([0.0, 7.04], [0.0, 0.09]);
+        assert!(dominant_floor_beyond_noise(&g, &[&sm, &sx], &slack, 2.0));
+        // Within the slack, but not once the error bars are counted against it.
+        let g_near = snap_se([-0.4, 7.04], [0.05, 0.09]);
+        assert!(dominant_floor(&g_near, &[&sm, &sx], &slack));
+        assert!(!dominant_floor_beyond_noise(&g_near, &[&sm, &sx], &slack, 2.0));
+        // Faster than S's samples, but not beyond the noise.
+        let g_level = snap_se([0.0, 4.35], [0.0, 0.09]);
+        assert!(dominant_floor(&g_level, &[&sm, &sx], &slack));
+        assert!(!dominant_floor_beyond_noise(&g_level, &[&sm, &sx], &slack, 2.0));
+    }
+
+    /// Means that show the floor beyond the noise, from fewer mean-action episodes than a
+    /// measurement needs (one every fourth update): the floor with the key; without it the
+    /// sampled estimate, refused for the episode count. Means that show no floor are refused
+    /// for the count with the key too (`the_sampled_estimate_stands_where_the_mean_action_is_no_measurement`).
+    #[test]
+    fn a_floor_the_means_show_beyond_the_noise_needs_fewer_episodes() {
+        let means = Some((G_MEAN_SLOW, S_MEAN_STILL));
+        let few = |k: usize| usize::from(k.is_multiple_of(4)) * 2;
+        let on = run(G_SAMPLED, S_SAMPLED, means, few);
+        assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+        assert!(on.floored || on.set_by_floor(), "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+        let cfg = LppoConfig {
+            mean_action_few_episodes_floor: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, few);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("fewer than 10"), "{why}");
     }
 }
