@@ -256,7 +256,15 @@
 //! least their task return is the floor even where a mean earns less task than its own
 //! samples: the floor needs no mean to copy its samples, only a probe mean no worse than
 //! each of `S`'s behaviours, and the Jensen argument fails at the action's lower bound, where
-//! the clip is convex. Elsewhere the sampled estimate stands,
+//! the clip is convex. With `lppo.mean_action_preferred_floor` (default) an `S` mean that the
+//! probe's own objective at the floor weights scores above `G`'s mean and samples is the floor
+//! even where `G`'s mean is no copy of its samples or `S`'s mean earns less task than its
+//! samples: the probe had not found what the floor prefers. With
+//! `lppo.mean_action_slow_s_bound` (default) an `S` mean that earns less task than its samples
+//! still gives the rate where that rate is below the sampled one: a slower `S` only steepens
+//! it. With `lppo.mean_action_few_episodes_floor` (default) the means' floor stands on fewer
+//! than 10 episodes a pool where it holds beyond the standard errors. Elsewhere the sampled
+//! estimate stands,
 //! and the report says which was used.
 //!
 //! The pools are measurements of one behaviour each, not of a run's history: `G` is pooled
@@ -349,6 +357,12 @@ pub struct Gains {
     pub mean_narrower: bool,
     /// `lppo.mean_action_dominant_floor`.
     pub dominant_floor: bool,
+    /// `lppo.mean_action_preferred_floor`.
+    pub preferred_floor: bool,
+    /// `lppo.mean_action_slow_s_bound`.
+    pub slow_s_bound: bool,
+    /// `lppo.mean_action_few_episodes_floor`.
+    pub few_episodes_floor: bool,
 }
 
 /// The constraint rule: its settings and its controller.
@@ -527,6 +541,9 @@ impl Rule for Constraint {
                 hold_no_better: cfg.hold_while_no_better,
                 mean_narrower: cfg.mean_action_narrower,
                 dominant_floor: cfg.mean_action_dominant_floor,
+                preferred_floor: cfg.mean_action_preferred_floor,
+                slow_s_bound: cfg.mean_action_slow_s_bound,
+                few_episodes_floor: cfg.mean_action_few_episodes_floor,
             },
             discounted: cfg.discounted_estimate,
             extend_drifting_probe: cfg.extend_drifting_probe,
@@ -699,6 +716,9 @@ mod test_support {
             hold_no_better: false,
             mean_narrower: false,
             dominant_floor: false,
+            preferred_floor: false,
+            slow_s_bound: false,
+            few_episodes_floor: false,
         }
     }
 

@@ -327,6 +327,40 @@ pub struct LppoConfig {
     /// `config.toml` without the key means `false`, and `false` is left out of it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mean_action_dominant_floor: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where the probe's own objective at
+    /// the floor weights (`Σ_j floor_j J_j + J_lowest`) scores `S`'s mean above `G`'s mean and
+    /// above `G`'s samples (beyond `z` standard errors of each difference), the guards that
+    /// ask whether `G`'s mean is a copy of its samples, and whether `S`'s mean earns the task
+    /// return of its samples, do not refuse the mean-action measurement; its rate is then below
+    /// the floor, so the floor stands. The probe had not found what the floor prefers: a safe
+    /// behaviour the learner has is already the better one at the floor's prices
+    /// (docs/lppo-rules.md, "A safe mean the floor prefers"). The guard that `S`'s mean is as
+    /// safe as its samples stays. Default on; a saved `config.toml` without the key means
+    /// `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_preferred_floor: bool,
+    /// [`Signal::Constraint`] with `mean_action_estimate`: where `S`'s mean earns less task
+    /// return than its samples (and is as safe as them), the mean-action rate still stands if
+    /// it is below the sampled rate. A slower `S` can only steepen the rate read between the
+    /// two means — a weight must then pay for more task to prefer `S` — so the rate is an
+    /// upper bound on what a mean earning its samples' task would read, and one below the
+    /// sampled rate says that the sampled rate overstated. A measured weight never falls
+    /// below the sampled settle's; a rate below the floor floors it, as any mean-action rate
+    /// does (docs/lppo-rules.md, "A slower safe mean bounds the rate"). Default on;
+    /// a saved `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_slow_s_bound: bool,
+    /// [`Signal::Constraint`] with `mean_action_dominant_floor`: where a mean-action pool has
+    /// fewer than the 10 episodes a measurement needs (but at least 2 each), the floor the
+    /// means show still stands if the probe's mean is as safe as each of `S`'s behaviours
+    /// within the slack and at least as fast *beyond `z` standard errors* of each difference.
+    /// The 10 are for the interval from batches, which a floor does not have; the standard
+    /// errors take the place of the episodes the pool lacks. An `S` whose mean finishes
+    /// only 7–8 episodes of a fixed 30-step road in its chosen rollout is then floored as the
+    /// other seeds are (docs/lppo-rules.md, "A floor from fewer episodes"). Default on; a saved
+    /// `config.toml` without the key means `false`, and `false` is left out of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mean_action_few_episodes_floor: bool,
     /// [`Signal::Constraint`]: where the settle puts every weight on its floor (and the
     /// networks did not start afresh there), the final phase gets the learning an unfinished
     /// learner's does (`unfinished_lr_budget`'s schedule): the held learner was trained at
@@ -412,6 +446,9 @@ impl Default for LppoConfig {
             unfinished_lr_budget: true,
             mean_action_narrower: true,
             mean_action_dominant_floor: true,
+            mean_action_preferred_floor: true,
+            mean_action_slow_s_bound: true,
+            mean_action_few_episodes_floor: true,
             floored_lr_budget: true,
             floored_from_probe: true,
             mean_action_envs: 0,
@@ -491,7 +528,8 @@ impl LppoConfig {
     /// `unfinished_probe_bound`, `noise_margin`,
     /// `extend_drifting_probe`,
     /// `mean_action_estimate`, `hold_while_no_better`, `unfinished_lr_budget`,
-    /// `mean_action_narrower`, `mean_action_dominant_floor`, `floored_lr_budget`,
+    /// `mean_action_narrower`, `mean_action_dominant_floor`, `mean_action_preferred_floor`,
+    /// `mean_action_slow_s_bound`, `mean_action_few_episodes_floor`, `floored_lr_budget`,
     /// `floored_from_probe`) off when
     /// another rule is chosen: they change nothing there, and off they are left out of `config.toml`, so a
     /// frontier-rule run resolves to the config (and hash) it had before the keys existed.
@@ -517,6 +555,9 @@ impl LppoConfig {
             self.unfinished_lr_budget = false;
             self.mean_action_narrower = false;
             self.mean_action_dominant_floor = false;
+            self.mean_action_preferred_floor = false;
+            self.mean_action_slow_s_bound = false;
+            self.mean_action_few_episodes_floor = false;
             self.floored_lr_budget = false;
             self.floored_from_probe = false;
             self.mean_action_envs = 0;

@@ -20,10 +20,42 @@
 //! samples on a hinge cost is no copy of them, and a `G` mean less safe than `S`'s shows no
 //! floor anyway), and where the probe's mean is less safe than `S`'s or slower than either of
 //! `S`'s behaviours the task guards refuse as before.
+//!
+//! A safe mean the floor prefers (`lppo.mean_action_preferred_floor`): where the probe's own
+//! objective at the floor weights, `Σ_j floor_j J_j + J_lowest`, scores `S`'s mean above `G`'s
+//! mean and above `G`'s samples, the probe had not found what the floor prefers: a behaviour
+//! the learner has, and one that meets the constraint, is already the better one at the
+//! floor's prices. The rate between the two means is then below the floor, and the floor
+//! stands, even where `G`'s mean is no copy of its samples (it sits past the action's upper
+//! bound, full speed, where its clipped samples are slower and safer) or `S`'s mean earns a
+//! little less task return than its samples: both behaviours of `G` lose to `S`'s mean, so
+//! which of them is the probe's does not matter, and `S`'s mean is judged as the behaviour it
+//! is. The guard that `S`'s mean is as safe as its samples stays: the constraint accepted
+//! `S` on its samples' safety.
+//!
+//! A slower safe mean bounds the rate (`lppo.mean_action_slow_s_bound`): where `S`'s mean earns
+//! less task return than its samples (and is as safe as them), the rate between the two means
+//! is steeper than the one a mean earning its samples' task would give — a weight must pay for
+//! more task to prefer `S` — so it is an upper bound on that rate. Where it is below the sampled
+//! rate, the sampled rate overstated, and the mean-action rate stands; elsewhere the task guard
+//! refuses as before. A measured weight never falls below the sampled settle's (a rate below
+//! the floor floors it, as any mean-action rate does). The same does not hold for `G`: a
+//! slower `G` mean makes the rate shallower, so its task guard stays.
+//!
+//! A floor from fewer episodes (`lppo.mean_action_few_episodes_floor`): a pool needs 10
+//! mean-action episodes to be a measurement, two for each batch of the interval. A floor has no
+//! interval, so where a pool has fewer (at least 2 each) the floor the means show
+//! (`lppo.mean_action_dominant_floor`) still stands if it holds beyond `z` standard errors of
+//! each difference: the probe's mean as safe as each of `S`'s behaviours within the slack even
+//! at the far ends of the error bars, and faster. On a fixed-horizon road an `S` whose chosen
+//! rollout holds only 7 or 8 mean-action episodes of 30 steps is then floored as the other
+//! seeds are. A rate is still never read off fewer than 10.
 
 use serde::{Deserialize, Serialize};
 
-use super::super::measure::{chosen_parts, exchange_rate, Pool, Snapshot, BATCHES, NO_ESTIMATE};
+use super::super::measure::{
+    chosen_parts, exchange_rate, weighted_return, Pool, Snapshot, BATCHES, NO_ESTIMATE,
+};
 use super::super::Gains;
 use super::narrower_measurement::narrower_than_sampled;
 use super::settled_weight::settled_weight;
@@ -183,13 +215,36 @@ impl Controller {
     /// bound where the samples inside it are slower, or crosses a limit its samples keep —
     /// is not the behaviour the constraint judged on the samples — except, with
     /// `lppo.mean_action_dominant_floor`, on task where the means show the floor
-    /// ([`dominant_floor`]; the module doc says why).
+    /// ([`dominant_floor`]), and, with `lppo.mean_action_preferred_floor`, on `G`'s safety and
+    /// on both tasks where the floor's objective prefers `S`'s mean to both of `G`'s behaviours
+    /// ([`preferred_floor`]), and, with `lppo.mean_action_slow_s_bound`, on `S`'s task where
+    /// the rate comes out below the sampled one (the module doc says why).
     fn mean_action_rate(
         &self,
         pools: &MeanActionPools,
         sampled: &[Estimate],
         floor: &[f64],
         gains: Gains,
+    ) -> Result<Vec<Estimate>, String> {
+        // A refusal after the `S` task guard was held (`lppo.mean_action_slow_s_bound`) gives
+        // that guard's reason, the one it would have given at once without the key.
+        let mut slow_s = None;
+        let rate = self.mean_action_rate_holding(pools, sampled, floor, gains, &mut slow_s);
+        match (rate, slow_s) {
+            (Err(_), Some(why)) => Err(why),
+            (rate, _) => rate,
+        }
+    }
+
+    /// [`Self::mean_action_rate`], with the `S` task guard's refusal held in `slow_s` where
+    /// `lppo.mean_action_slow_s_bound` asks for it.
+    fn mean_action_rate_holding(
+        &self,
+        pools: &MeanActionPools,
+        sampled: &[Estimate],
+        floor: &[f64],
+        gains: Gains,
+        slow_s: &mut Option<String>,
     ) -> Result<Vec<Estimate>, String> {
         let k = self.log_weights.len();
         if on_floor(sampled, floor) {
@@ -231,8 +286,20 @@ impl Controller {
                 (&g_snap, &s_snap, s.snapshot()),
                 (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, &sx], &slack)
             );
+        let floor_preferred =
+            gains.preferred_floor && preferred_floor(&s_mean, &[&g_mean, &g], &probe_weights, gains.z);
+        // `lppo.mean_action_few_episodes_floor`: the floor shown beyond the noise needs no
+        // interval, so not the episodes one does.
+        let few_enough = gains.few_episodes_floor
+            && gains.dominant_floor
+            && s_mean.episodes.min(g_mean.episodes) >= 2
+            && matches!(
+                (&g_snap, &s_snap, s.snapshot()),
+                (Some(gm), Some(sm), Some(sx))
+                    if dominant_floor_beyond_noise(gm, &[sm, &sx], &slack, gains.z)
+            );
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
-            if mean.episodes < MIN_EPISODES {
+            if mean.episodes < MIN_EPISODES && !few_enough {
                 return Err(format!(
                     "{name}'s mean-action episodes: {}, fewer than {MIN_EPISODES}",
                     mean.episodes
@@ -242,19 +309,32 @@ impl Controller {
                 return Err(format!("{name} has no sampled snapshot"));
             };
             let apart = |j: usize| gains.z * x.se[j].hypot(m.se[j]);
+            // `lppo.mean_action_preferred_floor`: where `S`'s mean beats both of `G`'s
+            // behaviours at the floor's prices, `G`'s mean need be no copy of its samples.
+            let copy_needed = !(floor_preferred && name == "G");
             if let Some(j) = (0..k).find(|&j| x.mean[j] - m.mean[j] > apart(j).max(slack[j])) {
-                return Err(format!(
-                    "{name}'s mean action is less safe than its samples (priority {j}): {:.4} against {:.4}",
-                    m.mean[j], x.mean[j]
-                ));
+                if copy_needed {
+                    return Err(format!(
+                        "{name}'s mean action is less safe than its samples (priority {j}): {:.4} against {:.4}",
+                        m.mean[j], x.mean[j]
+                    ));
+                }
             }
             // `lppo.mean_action_dominant_floor`: a probe's mean no worse than `S` on any
-            // objective is the floor whatever either mean earns against its own samples.
-            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown {
-                return Err(format!(
+            // objective is the floor whatever either mean earns against its own samples; and
+            // so is, with `lppo.mean_action_preferred_floor`, an `S` mean the floor prefers.
+            if x.mean[k] - m.mean[k] > apart(k) && !floor_shown && !floor_preferred {
+                let why = format!(
                     "{name}'s mean action earns less task return than its samples: {:.4} against {:.4}",
                     m.mean[k], x.mean[k]
-                ));
+                );
+                // `lppo.mean_action_slow_s_bound`: the refusal of `S` is held until the rate
+                // shows whether the slower mean bounds it below the sampled one.
+                if name == "S" && gains.slow_s_bound {
+                    *slow_s = Some(why);
+                } else {
+                    return Err(why);
+                }
             }
         }
         let rate = Measured {
@@ -266,6 +346,9 @@ impl Controller {
         .rate(floor, &slack, gains);
         if gains.avoiding && self.rate_beyond_the_learners_weights(&rate) {
             return Err("the mean-action rate is above every weight the learner was trained at".into());
+        }
+        if slow_s.is_some() && !bounded_below(&rate, sampled) {
+            return Err("the slower S mean's rate is not below the sampled estimate".into());
         }
         let sampled_rate = self.rate.as_deref().unwrap_or(sampled);
         for (j, (e, x)) in rate.iter().zip(sampled_rate).enumerate() {
@@ -326,12 +409,53 @@ fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
         .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
 }
 
+/// [`dominant_floor`] beyond the noise (`lppo.mean_action_few_episodes_floor`): `G`'s mean as
+/// safe as each of `S`'s behaviours within the slack `ε_j` after `z` standard errors of the
+/// difference are added against it, and faster by more than `z` standard errors — what a
+/// floor read off fewer episodes than an interval needs must show.
+fn dominant_floor_beyond_noise(g: &Snapshot, s: &[&Snapshot], slack: &[f64], z: f64) -> bool {
+    let k = slack.len();
+    s.iter().all(|s| {
+        let apart = |j: usize| z * s.se[j].hypot(g.se[j]);
+        (0..k).all(|j| s.mean[j] - g.mean[j] + apart(j) <= slack[j])
+            && g.mean[k] - apart(k) >= s.mean[k]
+    })
+}
+
+/// Whether every rate of `rate`, read off a slower `S` mean (`lppo.mean_action_slow_s_bound`),
+/// is a number at most the sampled settle's estimate `sampled` (to rounding): the slower mean
+/// only steepens a rate, so one that is still below the sampled says that the sampled
+/// overstated.
+fn bounded_below(rate: &[Estimate], sampled: &[Estimate]) -> bool {
+    rate.len() == sampled.len()
+        && rate.iter().zip(sampled).all(|(e, x)| {
+            e.estimate.is_finite() && e.estimate <= x.estimate * (1.0 + 1e-9)
+        })
+}
+
+/// Whether the probe's own objective — the return under the floor weights `weights`,
+/// `Σ_j floor_j J_j + J_lowest` — scores `S`'s mean-action pool `s` above each of `G`'s
+/// behaviours `g` (its mean-action pool and its samples) by more than `z` standard errors of
+/// the difference (`lppo.mean_action_preferred_floor`): the probe had not found what the floor
+/// prefers, since a behaviour the learner has, which meets the constraint, is already the
+/// better one at the floor's prices. The rate between `S`'s mean and `G`'s is then below the
+/// floor.
+fn preferred_floor(s: &Pool, g: &[&Pool], weights: &[f64], z: f64) -> bool {
+    let Some((s_score, s_se)) = weighted_return(s, weights) else {
+        return false;
+    };
+    g.iter().all(|g| {
+        matches!(weighted_return(g, weights),
+            Some((score, se)) if s_score - score > z * s_se.hypot(se))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::super::test_support::gains;
-    use super::super::super::measure::Snapshot;
+    use super::super::super::measure::{Pool, Snapshot};
     use super::super::{Controller, Phase};
-    use super::{dominant_floor, MeanActionPools};
+    use super::{dominant_floor, dominant_floor_beyond_noise, preferred_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -555,5 +679,146 @@ mod tests {
             let why = r.sampled_because.clone().unwrap();
             assert!(why.contains("S's mean action earns less task return"), "{why}");
         }
+    }
+
+    /// A pool of `n` episodes at `r` (see [`episodes`]).
+    fn pool(r: [f64; 2], n: usize) -> Pool {
+        let mut p = Pool::default();
+        p.add(&episodes(r, n));
+        p
+    }
+
+    /// The floor test of `lppo.mean_action_preferred_floor` on the pools of new-user
+    /// `lex-boundary-late` seed 0 (scores at the floor 2: `S`'s mean −36.5, `G`'s mean at full
+    /// speed −39.5, its samples −38.6): `S`'s mean must beat each of `G`'s behaviours, beyond
+    /// the noise.
+    #[test]
+    fn the_preferred_floor_needs_s_mean_above_both_of_gs_behaviours_at_the_floor() {
+        let w = [2.0, 1.0];
+        let (g_mean, g_samples) = (pool([-13.85, -11.8], 10), pool([-12.26, -14.1], 40));
+        assert!(preferred_floor(&pool([0.0, -36.5], 10), &[&g_mean, &g_samples], &w, 2.0));
+        // Beats the mean but not the samples (−38.62): level with them within the noise, or
+        // below them.
+        for s in [[0.0, -38.61], [0.0, -38.7]] {
+            assert!(!preferred_floor(&pool(s, 10), &[&g_mean, &g_samples], &w, 2.0), "{s:?}");
+        }
+        // Only where S's mean is better at the floor's prices: at weight 4 the probe's speed
+        // no longer pays for itself, and G (−66.8) loses to S's mean (−36.5) there too.
+        assert!(preferred_floor(&pool([0.0, -36.5], 10), &[&g_mean], &[4.0, 1.0], 2.0));
+        assert!(!preferred_floor(&Pool::default(), &[&g_mean], &w, 2.0), "no episodes");
+    }
+
+    // A probe at full speed (its mean past the action's upper bound, less safe than its clipped
+    // samples) and a constrained policy whose mean is safe: at the floor 2 the probe scores
+    // −3.2 on its samples and −3.8 on its mean, `S`'s mean −3.0 or −2.9, and `S`'s samples
+    // −3.5 (the sampled rate 2.4 is above the floor).
+    const G_FAST: [f64; 2] = [-1.1, -1.0];
+    const S_NOISY: [f64; 2] = [-0.3, -2.9];
+    const G_MEAN_FAST: [f64; 2] = [-1.5, -0.8];
+
+    /// Where the floor's objective prefers `S`'s mean to both of `G`'s behaviours the floor
+    /// stands with `lppo.mean_action_preferred_floor`, though `G`'s mean is less safe than its
+    /// samples and (in the first case) `S`'s mean earns less task return than its samples;
+    /// without the key the sampled estimate stands, refused by those guards. An `S` mean the
+    /// floor does not prefer is refused as before.
+    #[test]
+    fn a_safe_mean_the_floor_prefers_leaves_the_floor() {
+        let off_cfg = LppoConfig {
+            mean_action_preferred_floor: false,
+            ..LppoConfig::default()
+        };
+        for (s_mean, guard) in [
+            ([0.0, -3.0], "S's mean action earns less task return"),
+            ([0.0, -2.9], "G's mean action is less safe than its samples"),
+        ] {
+            let means = Some((G_MEAN_FAST, s_mean));
+            let on = run(G_FAST, S_NOISY, means, |_| 2);
+            assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+            assert!(on.floored || on.set_by_floor(), "{on:?}");
+            assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+            assert!(on.threshold.estimate < 2.0, "the means' rate: {on:?}");
+            let off = run_with(off_cfg.clone(), G_FAST, S_NOISY, means, |_| 2);
+            assert!(off.threshold.estimate > 2.0 && off.weight > 2.0, "{off:?}");
+            assert_eq!(off.measured_on, Some(Measurement::Sampled));
+            let why = off.sampled_because.clone().unwrap();
+            assert!(why.contains(guard), "{why}");
+        }
+        let slow = run(G_FAST, S_NOISY, Some((G_MEAN_FAST, [0.0, -3.4])), |_| 2);
+        assert!(slow.weight > 2.0, "{slow:?}");
+        assert_eq!(slow.measured_on, Some(Measurement::Sampled));
+        let why = slow.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+    }
+
+    /// `lppo.mean_action_slow_s_bound`: an `S` mean slower than its samples (task −5.2 against
+    /// −5.0) reads a rate of 4.2 off the means, steeper than the 4 of an `S` mean at its
+    /// samples' task but below the sampled 5 — it stands with the key, and the weight keeps
+    /// the sampled settle's; without the key the `S` task guard refuses it. Where the slower
+    /// mean's rate is above the sampled one (an `S` mean all but standing still) the guard
+    /// refuses with the key too (`the_sampled_estimate_stands_where_the_mean_action_is_no_measurement`).
+    #[test]
+    fn a_slower_safe_mean_whose_rate_is_below_the_sampled_one_gives_the_rate() {
+        let means = Some((G_MEAN, [0.0, -5.2]));
+        let on = run(G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((on.threshold.estimate - 4.2).abs() < 0.1, "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+        let cfg = LppoConfig {
+            mean_action_slow_s_bound: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        assert_eq!(off.measured_on, Some(Measurement::Sampled));
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert!(on.weight >= off.weight - 1e-9, "never below the sampled settle's: {on:?}");
+    }
+
+    /// The floor test of `lppo.mean_action_few_episodes_floor`: the dominant floor's
+    /// comparisons must hold with `z` standard errors of each difference against them (the
+    /// numbers of new-user `lex-speed-late` seed 2: `S`'s mean 8 episodes at task 3.90 ± 0.04,
+    /// the probe's 69 at 7.04 ± 0.09, both at safety 0, slack 0.45).
+    #[test]
+    fn a_floor_from_few_episodes_must_hold_beyond_the_noise() {
+        let snap_se = |mean: [f64; 2], se: [f64; 2]| Snapshot {
+            episodes: 8,
+            mean: mean.to_vec(),
+            se: se.to_vec(),
+        };
+        let sm = snap_se([0.0, 3.90], [0.0, 0.04]);
+        let sx = snap_se([-0.1, 4.3], [0.05, 0.09]);
+        let slack = [0.45];
+        let g = snap_se([0.0, 7.04], [0.0, 0.09]);
+        assert!(dominant_floor_beyond_noise(&g, &[&sm, &sx], &slack, 2.0));
+        // Within the slack, but not once the error bars are counted against it.
+        let g_near = snap_se([-0.4, 7.04], [0.05, 0.09]);
+        assert!(dominant_floor(&g_near, &[&sm, &sx], &slack));
+        assert!(!dominant_floor_beyond_noise(&g_near, &[&sm, &sx], &slack, 2.0));
+        // Faster than S's samples, but not beyond the noise.
+        let g_level = snap_se([0.0, 4.35], [0.0, 0.09]);
+        assert!(dominant_floor(&g_level, &[&sm, &sx], &slack));
+        assert!(!dominant_floor_beyond_noise(&g_level, &[&sm, &sx], &slack, 2.0));
+    }
+
+    /// Means that show the floor beyond the noise, from fewer mean-action episodes than a
+    /// measurement needs (one every fourth update): the floor with the key; without it the
+    /// sampled estimate, refused for the episode count. Means that show no floor are refused
+    /// for the count with the key too (`the_sampled_estimate_stands_where_the_mean_action_is_no_measurement`).
+    #[test]
+    fn a_floor_the_means_show_beyond_the_noise_needs_fewer_episodes() {
+        let means = Some((G_MEAN_SLOW, S_MEAN_STILL));
+        let few = |k: usize| usize::from(k.is_multiple_of(4)) * 2;
+        let on = run(G_SAMPLED, S_SAMPLED, means, few);
+        assert!((on.weight - 2.0).abs() < 1e-9, "{on:?}");
+        assert!(on.floored || on.set_by_floor(), "{on:?}");
+        assert_eq!(on.measured_on, Some(Measurement::MeanAction), "{on:?}");
+        let cfg = LppoConfig {
+            mean_action_few_episodes_floor: false,
+            ..LppoConfig::default()
+        };
+        let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, few);
+        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
+        let why = off.sampled_because.clone().unwrap();
+        assert!(why.contains("fewer than 10"), "{why}");
     }
 }
