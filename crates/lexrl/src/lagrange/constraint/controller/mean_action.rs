@@ -523,6 +523,15 @@ mod tests {
         mult.threshold_report().remove(0)
     }
 
+    /// The run kept the sampled estimate (5, from [`G_SAMPLED`] and [`S_SAMPLED`]) and says
+    /// why, with a reason that contains `why`.
+    fn assert_sampled_because(r: &ThresholdReport, why: &str) {
+        assert!((r.threshold.estimate - 5.0).abs() < 0.1, "{r:?}");
+        assert_eq!(r.measured_on, Some(Measurement::Sampled), "{r:?}");
+        let reason = r.sampled_because.as_deref().unwrap_or_default();
+        assert!(reason.contains(why), "{reason}");
+    }
+
     /// A probe window that starts afresh (`lppo.extend_drifting_probe`): the mean-action
     /// parts start afresh with it, one per sampled part, so the settle can read them.
     #[test]
@@ -589,27 +598,18 @@ mod tests {
     #[test]
     fn the_sampled_estimate_stands_where_the_mean_action_is_no_measurement() {
         let still = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, [0.0, -9.0])), |_| 2);
-        assert!((still.threshold.estimate - 5.0).abs() < 0.1, "{still:?}");
-        assert_eq!(still.measured_on, Some(Measurement::Sampled));
-        let why = still.sampled_because.clone().unwrap();
-        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert_sampled_because(&still, "S's mean action earns less task return");
         assert_eq!(still.measured_note(), "measured, sampled");
 
         let unsafe_mean = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, [-0.6, -5.0])), |_| 2);
-        assert_eq!(unsafe_mean.measured_on, Some(Measurement::Sampled));
-        let why = unsafe_mean.sampled_because.clone().unwrap();
-        assert!(why.contains("S's mean action is less safe than its samples"), "{why}");
+        assert_sampled_because(&unsafe_mean, "S's mean action is less safe than its samples");
 
         // Means that trade as the samples do: two measurements that agree, the sampled stands.
         let agree = run(G_SAMPLED, S_SAMPLED, Some((G_SAMPLED, S_SAMPLED)), |_| 2);
-        assert_eq!(agree.measured_on, Some(Measurement::Sampled));
-        let why = agree.sampled_because.clone().unwrap();
-        assert!(why.contains("overlaps the sampled one"), "{why}");
+        assert_sampled_because(&agree, "overlaps the sampled one");
 
         let few = run(G_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |k| usize::from(k % 4 == 0));
-        assert!((few.threshold.estimate - 5.0).abs() < 0.1, "{few:?}");
-        let why = few.sampled_because.clone().unwrap();
-        assert!(why.contains("fewer than 10"), "{why}");
+        assert_sampled_because(&few, "fewer than 10");
 
         // The sampled probe no less safe than S: the floor, whatever the means say.
         let floored = run(S_SAMPLED, S_SAMPLED, Some((G_MEAN, S_MEAN)), |_| 2);
@@ -661,10 +661,7 @@ mod tests {
             ..LppoConfig::default()
         };
         let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
-        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
-        assert_eq!(off.measured_on, Some(Measurement::Sampled));
-        let why = off.sampled_because.clone().unwrap();
-        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert_sampled_because(&off, "S's mean action earns less task return");
     }
 
     /// With the key the task guards still refuse where the means do not show the floor: a
@@ -674,10 +671,7 @@ mod tests {
     fn the_task_guards_stand_where_the_means_do_not_show_the_floor() {
         for g_mean in [[-1.0, -1.5], [0.0, -7.0]] {
             let r = run(G_SAMPLED, S_SAMPLED, Some((g_mean, S_MEAN_STILL)), |_| 2);
-            assert!((r.threshold.estimate - 5.0).abs() < 0.1, "{r:?}");
-            assert_eq!(r.measured_on, Some(Measurement::Sampled));
-            let why = r.sampled_because.clone().unwrap();
-            assert!(why.contains("S's mean action earns less task return"), "{why}");
+            assert_sampled_because(&r, "S's mean action earns less task return");
         }
     }
 
@@ -767,10 +761,7 @@ mod tests {
             ..LppoConfig::default()
         };
         let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, |_| 2);
-        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
-        assert_eq!(off.measured_on, Some(Measurement::Sampled));
-        let why = off.sampled_because.clone().unwrap();
-        assert!(why.contains("S's mean action earns less task return"), "{why}");
+        assert_sampled_because(&off, "S's mean action earns less task return");
         assert!(on.weight >= off.weight - 1e-9, "never below the sampled settle's: {on:?}");
     }
 
@@ -817,8 +808,6 @@ mod tests {
             ..LppoConfig::default()
         };
         let off = run_with(cfg, G_SAMPLED, S_SAMPLED, means, few);
-        assert!((off.threshold.estimate - 5.0).abs() < 0.1, "{off:?}");
-        let why = off.sampled_because.clone().unwrap();
-        assert!(why.contains("fewer than 10"), "{why}");
+        assert_sampled_because(&off, "fewer than 10");
     }
 }
