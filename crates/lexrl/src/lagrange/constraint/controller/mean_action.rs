@@ -281,11 +281,16 @@ impl Controller {
         let g_parts = chosen(&self.probe_parts, &pools.probe_parts, &probe_weights);
         let (s_mean, g_mean) = (Pool::merged(&s_parts), Pool::merged(&g_parts));
         let (s_snap, g_snap) = (s_mean.snapshot(), g_mean.snapshot());
-        let floor_shown = gains.dominant_floor
-            && matches!(
-                (&g_snap, &s_snap, s.snapshot()),
-                (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, &sx], &slack)
-            );
+        // Whether the means show the floor, with `z` standard errors of each difference
+        // counted against the comparisons (0 for the plain test).
+        let s_samples = s.snapshot();
+        let means_show_floor = |z: f64| {
+            matches!(
+                (&g_snap, &s_snap, &s_samples),
+                (Some(gm), Some(sm), Some(sx)) if dominant_floor(gm, &[sm, sx], &slack, z)
+            )
+        };
+        let floor_shown = gains.dominant_floor && means_show_floor(0.0);
         let floor_preferred =
             gains.preferred_floor && preferred_floor(&s_mean, &[&g_mean, &g], &probe_weights, gains.z);
         // `lppo.mean_action_few_episodes_floor`: the floor shown beyond the noise needs no
@@ -293,11 +298,7 @@ impl Controller {
         let few_enough = gains.few_episodes_floor
             && gains.dominant_floor
             && s_mean.episodes.min(g_mean.episodes) >= 2
-            && matches!(
-                (&g_snap, &s_snap, s.snapshot()),
-                (Some(gm), Some(sm), Some(sx))
-                    if dominant_floor_beyond_noise(gm, &[sm, &sx], &slack, gains.z)
-            );
+            && means_show_floor(gains.z);
         for (name, mean, samples) in [("S", &s_mean, &s), ("G", &g_mean, &g)] {
             if mean.episodes < MIN_EPISODES && !few_enough {
                 return Err(format!(
@@ -403,17 +404,12 @@ impl Controller {
 /// bought nothing, no trade-off was seen. `exchange_rate` reads no rate off such a pair (a
 /// safety difference of at most `ε_j` is not significant), so the settle's answer is the
 /// floor.
-fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64]) -> bool {
-    let k = slack.len();
-    s.iter()
-        .all(|s| (0..k).all(|j| s.mean[j] - g.mean[j] <= slack[j]) && g.mean[k] >= s.mean[k])
-}
-
-/// [`dominant_floor`] beyond the noise (`lppo.mean_action_few_episodes_floor`): `G`'s mean as
-/// safe as each of `S`'s behaviours within the slack `ε_j` after `z` standard errors of the
-/// difference are added against it, and faster by more than `z` standard errors — what a
-/// floor read off fewer episodes than an interval needs must show.
-fn dominant_floor_beyond_noise(g: &Snapshot, s: &[&Snapshot], slack: &[f64], z: f64) -> bool {
+///
+/// With `z` > 0 each comparison must hold with `z` standard errors of the difference counted
+/// against it — safety within the slack at the far ends of the error bars, the task faster
+/// beyond them — which is what a floor read off fewer episodes than an interval needs must
+/// show (`lppo.mean_action_few_episodes_floor`); `z` = 0 is the plain test.
+fn dominant_floor(g: &Snapshot, s: &[&Snapshot], slack: &[f64], z: f64) -> bool {
     let k = slack.len();
     s.iter().all(|s| {
         let apart = |j: usize| z * s.se[j].hypot(g.se[j]);
@@ -455,7 +451,7 @@ mod tests {
     use super::super::super::test_support::gains;
     use super::super::super::measure::{Pool, Snapshot};
     use super::super::{Controller, Phase};
-    use super::{dominant_floor, dominant_floor_beyond_noise, preferred_floor, MeanActionPools};
+    use super::{dominant_floor, preferred_floor, MeanActionPools};
     use crate::lagrange::{
         Evidence, LppoConfig, MeanActionReturns, Measurement, Multipliers, SavedMultipliers,
         ThresholdReport,
@@ -632,11 +628,11 @@ mod tests {
     fn the_dominant_floor_needs_the_probe_no_worse_than_each_of_s() {
         let (sm, sx) = (snap([0.0, 2.5]), snap([-0.2, 4.4]));
         let slack = [0.05];
-        assert!(dominant_floor(&snap([0.0, 5.7]), &[&sm, &sx], &slack), "new-user lex-speed");
-        assert!(dominant_floor(&snap([-0.04, 4.4]), &[&sm, &sx], &slack), "within the slack");
-        assert!(!dominant_floor(&snap([-0.1, 5.7]), &[&sm, &sx], &slack), "less safe than S's mean");
-        assert!(!dominant_floor(&snap([0.0, 4.0]), &[&sm, &sx], &slack), "slower than S's samples");
-        assert!(!dominant_floor(&snap([0.0, 2.0]), &[&sm, &sx], &slack), "slower than S's mean");
+        assert!(dominant_floor(&snap([0.0, 5.7]), &[&sm, &sx], &slack, 0.0), "new-user lex-speed");
+        assert!(dominant_floor(&snap([-0.04, 4.4]), &[&sm, &sx], &slack, 0.0), "within the slack");
+        assert!(!dominant_floor(&snap([-0.1, 5.7]), &[&sm, &sx], &slack, 0.0), "less safe than S's mean");
+        assert!(!dominant_floor(&snap([0.0, 4.0]), &[&sm, &sx], &slack, 0.0), "slower than S's samples");
+        assert!(!dominant_floor(&snap([0.0, 2.0]), &[&sm, &sx], &slack, 0.0), "slower than S's mean");
     }
 
     // The means of the fixed-horizon road with a new user's settings (`lex-speed`): both at
@@ -780,15 +776,15 @@ mod tests {
         let sx = snap_se([-0.1, 4.3], [0.05, 0.09]);
         let slack = [0.45];
         let g = snap_se([0.0, 7.04], [0.0, 0.09]);
-        assert!(dominant_floor_beyond_noise(&g, &[&sm, &sx], &slack, 2.0));
+        assert!(dominant_floor(&g, &[&sm, &sx], &slack, 2.0));
         // Within the slack, but not once the error bars are counted against it.
         let g_near = snap_se([-0.4, 7.04], [0.05, 0.09]);
-        assert!(dominant_floor(&g_near, &[&sm, &sx], &slack));
-        assert!(!dominant_floor_beyond_noise(&g_near, &[&sm, &sx], &slack, 2.0));
+        assert!(dominant_floor(&g_near, &[&sm, &sx], &slack, 0.0));
+        assert!(!dominant_floor(&g_near, &[&sm, &sx], &slack, 2.0));
         // Faster than S's samples, but not beyond the noise.
         let g_level = snap_se([0.0, 4.35], [0.0, 0.09]);
-        assert!(dominant_floor(&g_level, &[&sm, &sx], &slack));
-        assert!(!dominant_floor_beyond_noise(&g_level, &[&sm, &sx], &slack, 2.0));
+        assert!(dominant_floor(&g_level, &[&sm, &sx], &slack, 0.0));
+        assert!(!dominant_floor(&g_level, &[&sm, &sx], &slack, 2.0));
     }
 
     /// Means that show the floor beyond the noise, from fewer mean-action episodes than a
