@@ -11,6 +11,9 @@
 //! * `ppo-3w*` — PPO on `Σ_j w_j R_j` with `w = 3·w*` (lowest priority 1);
 //! * `ppo-designed` — π_s: PPO on `Σ_j w_j R_j` at the weights the `lppo` run of the same
 //!   toy and seed designed (`lppo` must come before it in `--methods`);
+//! * `ppo-w` — PPO on `Σ_j w_j R_j` at the higher priorities' weights given by
+//!   `--ppo-weights w1,...` (lowest priority 1): how the downstream PPO fares at any weight
+//!   (only with `--methods`);
 //!
 //! where `w*` is the threshold of the discounted objective (`γ = 0.99`, what PPO optimises:
 //! `KnownAnswer::w_star_discounted`);
@@ -31,7 +34,8 @@
 //! ```text
 //! cargo run --release -p se-lexrl --example lppo_toys -- \
 //!     [--steps 200000] [--seeds 0-4] [--toys lex-corridor,...] [--methods lppo,ppo-task,...] \
-//!     [--lppo key=value]... [--ppo key=value]... [--verbose] [--bench N] [--progress DIR]
+//!     [--lppo key=value]... [--ppo key=value]... [--ppo-weights w1,...] [--verbose] \
+//!     [--bench N] [--progress DIR]
 //! ```
 //!
 //! `--progress DIR` writes each run's update records (the columns of a run directory's
@@ -64,7 +68,7 @@ fn lexicographic_toys() -> Vec<String> {
         .collect()
 }
 
-const METHODS: [&str; 7] = [
+const METHODS: [&str; 8] = [
     "lppo",
     "lppo-frontier",
     "lppo-alignment",
@@ -72,6 +76,7 @@ const METHODS: [&str; 7] = [
     "ppo-task",
     "ppo-3w*",
     "ppo-designed",
+    "ppo-w",
 ];
 const EVAL_EPISODES: usize = 20;
 
@@ -82,6 +87,8 @@ struct Args {
     methods: Vec<String>,
     lppo: Vec<(String, Value)>,
     ppo: Vec<(String, Value)>,
+    /// The higher priorities' weights of `ppo-w` (`--ppo-weights`).
+    ppo_weights: Vec<f64>,
     verbose: bool,
     /// Where each run's progress records go (`--progress DIR`), if anywhere.
     progress: Option<std::path::PathBuf>,
@@ -94,9 +101,15 @@ fn parse_args() -> Result<Args, String> {
         steps: 200_000,
         seeds: (0..5).collect(),
         toys: lexicographic_toys(),
-        methods: METHODS.iter().map(|s| s.to_string()).collect(),
+        // `ppo-w` needs its weights, so it runs only when asked for.
+        methods: METHODS
+            .iter()
+            .filter(|m| **m != "ppo-w")
+            .map(|s| s.to_string())
+            .collect(),
         lppo: Vec::new(),
         ppo: Vec::new(),
+        ppo_weights: Vec::new(),
         verbose: false,
         progress: None,
         bench: 0,
@@ -126,6 +139,15 @@ fn parse_args() -> Result<Args, String> {
             "--methods" => args.methods = list(),
             "--lppo" => args.lppo.push(parse_override(&value)?),
             "--ppo" => args.ppo.push(parse_override(&value)?),
+            "--ppo-weights" => {
+                args.ppo_weights = value
+                    .split(',')
+                    .map(|w| w.parse::<f64>().ok().filter(|w| w.is_finite() && *w >= 0.0))
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| {
+                        format!("--ppo-weights {value}: expected weights ≥ 0, e.g. 2.4 or 3,2")
+                    })?
+            }
             _ => return Err(format!("unknown flag {flag}")),
         }
     }
@@ -141,6 +163,11 @@ fn parse_args() -> Result<Args, String> {
         if !METHODS.contains(&m.as_str()) {
             return Err(format!("--methods: unknown method {m} ({METHODS:?})"));
         }
+    }
+    if args.methods.iter().any(|m| m == "ppo-w") && args.ppo_weights.is_empty() {
+        return Err(
+            "--methods ppo-w needs --ppo-weights w1,... (the higher priorities' weights)".into(),
+        );
     }
     Ok(args)
 }
@@ -251,8 +278,17 @@ fn run(
             })?;
             (Some(paper), vec_env(toy), None)
         }
-        "ppo-task" | "ppo-3w*" | "ppo-designed" => {
-            let w: Vec<f64> = if method == "ppo-designed" {
+        "ppo-task" | "ppo-3w*" | "ppo-designed" | "ppo-w" => {
+            let w: Vec<f64> = if method == "ppo-w" {
+                if args.ppo_weights.len() + 1 != m {
+                    return Err(format!(
+                        "--ppo-weights has {} weights; {toy} has {} higher priorities",
+                        args.ppo_weights.len(),
+                        m - 1
+                    ));
+                }
+                args.ppo_weights.iter().copied().chain([1.0]).collect()
+            } else if method == "ppo-designed" {
                 designed
                     .ok_or("ppo-designed: no lppo run of this toy and seed before it (list lppo first in --methods)")?
                     .to_vec()
