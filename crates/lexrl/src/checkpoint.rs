@@ -129,6 +129,20 @@ pub fn load_policy(dir: &Path) -> Result<Policy, TrainError> {
     Policy::from_parts(&tensors, &meta).map_err(|e| io_err(&p, e))
 }
 
+/// Saves `policy` (see [`save_policy`]) and its optimisers' state into `dir`.
+fn save_networks(policy: &Policy, optimisers: &Optimisers, dir: &Path) -> Result<(), TrainError> {
+    save_policy(policy, dir)?;
+    let p = dir.join("optimizer.safetensors");
+    save_safetensors(&p, &optimisers.tensors()).map_err(|e| io_err(&p, e))
+}
+
+/// Reads the optimisers' state [`save_networks`] wrote into `dir` into `optimisers`.
+fn load_optimisers(optimisers: &mut Optimisers, dir: &Path) -> Result<(), TrainError> {
+    let p = dir.join("optimizer.safetensors");
+    let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
+    optimisers.load(&tensors).map_err(|e| io_err(&p, e))
+}
+
 /// The directory `checkpoints/latest` points at, if any.
 pub fn latest_checkpoint(run_dir: &Path) -> Result<Option<PathBuf>, TrainError> {
     let pointer = run_dir.join("checkpoints").join("latest");
@@ -158,14 +172,9 @@ impl Trainer {
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
         }
-        save_policy(&state.policy, &tmp)?;
-        let p = tmp.join("optimizer.safetensors");
-        save_safetensors(&p, &state.optimisers.tensors()).map_err(|e| io_err(&p, e))?;
+        save_networks(&state.policy, &state.optimisers, &tmp)?;
         if let Some(kept) = &state.probe_networks {
-            let probe = tmp.join("probe");
-            save_policy(&kept.policy, &probe)?;
-            let p = probe.join("optimizer.safetensors");
-            save_safetensors(&p, &kept.optimisers.tensors()).map_err(|e| io_err(&p, e))?;
+            save_networks(&kept.policy, &kept.optimisers, &tmp.join("probe"))?;
         }
         let env_state = self.env().save_state();
         if let Some(bytes) = &env_state {
@@ -251,9 +260,7 @@ impl Trainer {
         let state = self.state_mut();
         state.optimisers = Optimisers::for_policy(&policy);
         if optimiser {
-            let p = dir.join("optimizer.safetensors");
-            let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
-            state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+            load_optimisers(&mut state.optimisers, dir)?;
         }
         state.policy = policy;
         Ok(())
@@ -300,16 +307,12 @@ impl Trainer {
         let num_envs = t.config().ppo.num_envs;
         let state = t.state_mut();
         state.policy = policy;
-        let p = dir.join("optimizer.safetensors");
-        let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
-        state.optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+        load_optimisers(&mut state.optimisers, dir)?;
         if saved.probe_networks_saved {
             let probe = dir.join("probe");
             let policy = load_policy(&probe)?;
             let mut optimisers = Optimisers::for_policy(&policy);
-            let p = probe.join("optimizer.safetensors");
-            let tensors = load_safetensors(&p).map_err(|e| io_err(&p, e))?;
-            optimisers.load(&tensors).map_err(|e| io_err(&p, e))?;
+            load_optimisers(&mut optimisers, &probe)?;
             state.probe_networks = Some(Box::new(Networks { policy, optimisers }));
         }
         let rng = RngSnapshot {
